@@ -1,0 +1,357 @@
+"""Frozen configuration dataclasses, named as nav2_amcl's parameters where nav2 has them.
+
+A config file is YAML with one mapping per section::
+
+    particle_filter: {max_particles: 2000, ...}
+    motion: {robot_model_type: differential, alpha1: 0.2, ...}
+    laser: {laser_model_type: likelihood_field, z_hit: 0.5, ...}
+    recording: {scan_topic: /scan, ...}
+
+A nav2 amcl params file (``amcl: ros__parameters: {...}``, flat nav2 names) is accepted as is.
+Unknown keys are errors that list the valid ones. Validation happens once, in
+``__post_init__``; nothing is mutated after it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+ROBOT_MODELS = {
+    # name -> (kind, corrected).  "corrected" draws with sigma = sqrt(variance) (nav2 and
+    # ROS 1 "*-corrected"); ROS 1's plain "diff"/"omni" passed the variance as the sigma.
+    "differential": ("differential", True),
+    "nav2_amcl::DifferentialMotionModel": ("differential", True),
+    "diff-corrected": ("differential", True),
+    "diff": ("differential", False),
+    "omni": ("omni", True),
+    "omnidirectional": ("omni", True),
+    "nav2_amcl::OmniMotionModel": ("omni", True),
+    "omni-corrected": ("omni", True),
+    "omni-legacy": ("omni", False),
+}
+LASER_MODELS = ("likelihood_field", "likelihood_field_prob", "beam")
+COMBINATIONS = ("tempered_log", "nav2")
+UNKNOWN_SPACE = ("free", "penalized")
+RESAMPLERS = ("systematic", "multinomial")
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
+
+
+def _finite(name: str, v: float, lo: float | None = None, hi: float | None = None,
+            lo_open: bool = False) -> None:
+    _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v),
+           f"{name} must be a finite number, got {v!r}")
+    if lo is not None:
+        _check(v > lo if lo_open else v >= lo,
+               f"{name} must be {'>' if lo_open else '>='} {lo}, got {v}")
+    if hi is not None:
+        _check(v <= hi, f"{name} must be <= {hi}, got {v}")
+
+
+@dataclass(frozen=True)
+class ParticleFilterConfig:
+    min_particles: int = 500
+    max_particles: int = 2000
+    pf_err: float = 0.05
+    # Confidence of the KLD bound, as a probability (nav2 wrongly uses it as the z-value).
+    pf_z: float = 0.99
+    kld_bin_xy: float = 0.5  # nav2 hard-codes 0.5 m and 10 deg histogram bins
+    kld_bin_theta: float = math.radians(10.0)
+    resample_interval: int = 1
+    resampler: str = "systematic"
+    selective_resampling: bool = False
+    resample_ess_ratio: float = 0.5  # resample only when ESS < ratio * N (if selective)
+    recovery_alpha_slow: float = 0.0
+    recovery_alpha_fast: float = 0.0
+    update_min_d: float = 0.25
+    update_min_a: float = 0.2
+    random_seed: int = 0
+    # Convergence flag: best cluster weight and compactness.
+    converged_cluster_weight: float = 0.8
+    converged_xy_std: float = 0.3
+    converged_yaw_std: float = 0.2
+    # Initial spread when a pose is given without covariance (nav2 initial_cov_* defaults).
+    initial_cov_xx: float = 0.25
+    initial_cov_yy: float = 0.25
+    initial_cov_aa: float = (math.pi / 12.0) ** 2
+    num_threads: int = 0  # 0: numba's default (all cores)
+
+    def __post_init__(self) -> None:
+        for n in ("min_particles", "max_particles", "resample_interval", "random_seed",
+                  "num_threads"):
+            v = getattr(self, n)
+            _check(isinstance(v, int) and not isinstance(v, bool), f"{n} must be an integer")
+        _check(self.min_particles >= 1, f"min_particles must be >= 1, got {self.min_particles}")
+        _check(self.max_particles >= self.min_particles,
+               f"max_particles ({self.max_particles}) must be >= min_particles "
+               f"({self.min_particles})")
+        _check(self.resample_interval >= 1, "resample_interval must be >= 1")
+        _check(self.num_threads >= 0, "num_threads must be >= 0")
+        _finite("pf_err", self.pf_err, 0.0, lo_open=True)
+        _finite("pf_z", self.pf_z, 0.0, 1.0, lo_open=True)
+        _check(self.pf_z < 1.0, "pf_z is a confidence and must be < 1 (e.g. 0.99)")
+        _finite("kld_bin_xy", self.kld_bin_xy, 0.0, lo_open=True)
+        _finite("kld_bin_theta", self.kld_bin_theta, 0.0, lo_open=True)
+        _finite("resample_ess_ratio", self.resample_ess_ratio, 0.0, 1.0)
+        _finite("recovery_alpha_slow", self.recovery_alpha_slow, 0.0, 1.0)
+        _finite("recovery_alpha_fast", self.recovery_alpha_fast, 0.0, 1.0)
+        _check(self.recovery_alpha_slow <= self.recovery_alpha_fast
+               or self.recovery_alpha_fast == 0.0,
+               "recovery_alpha_slow must be smaller than recovery_alpha_fast")
+        _finite("update_min_d", self.update_min_d, 0.0)
+        _finite("update_min_a", self.update_min_a, 0.0)
+        _finite("converged_cluster_weight", self.converged_cluster_weight, 0.0, 1.0)
+        _finite("converged_xy_std", self.converged_xy_std, 0.0, lo_open=True)
+        _finite("converged_yaw_std", self.converged_yaw_std, 0.0, lo_open=True)
+        for n in ("initial_cov_xx", "initial_cov_yy", "initial_cov_aa"):
+            _finite(n, getattr(self, n), 0.0)
+        _check(self.resampler in RESAMPLERS,
+               f"unknown resampler '{self.resampler}' (choices: {', '.join(RESAMPLERS)})")
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    robot_model_type: str = "differential"
+    alpha1: float = 0.2
+    alpha2: float = 0.2
+    alpha3: float = 0.2
+    alpha4: float = 0.2
+    alpha5: float = 0.2
+
+    def __post_init__(self) -> None:
+        _check(self.robot_model_type in ROBOT_MODELS,
+               f"unknown robot_model_type '{self.robot_model_type}' "
+               f"(choices: {', '.join(ROBOT_MODELS)})")
+        for i in range(1, 6):
+            _finite(f"alpha{i}", getattr(self, f"alpha{i}"), 0.0)
+
+    @property
+    def kind(self) -> str:
+        return ROBOT_MODELS[self.robot_model_type][0]
+
+    @property
+    def corrected(self) -> bool:
+        return ROBOT_MODELS[self.robot_model_type][1]
+
+
+@dataclass(frozen=True)
+class LaserConfig:
+    laser_model_type: str = "likelihood_field"
+    z_hit: float = 0.5
+    z_short: float = 0.05
+    z_max: float = 0.05
+    z_rand: float = 0.5
+    sigma_hit: float = 0.2
+    lambda_short: float = 0.1
+    laser_likelihood_max_dist: float = 2.0
+    max_beams: int = 60
+    laser_min_range: float = -1.0  # <= 0: use the scan's range_min
+    laser_max_range: float = 100.0  # <= 0: use the scan's range_max
+    do_beamskip: bool = False
+    beam_skip_distance: float = 0.5
+    beam_skip_threshold: float = 0.3
+    beam_skip_error_threshold: float = 0.9
+    # "tempered_log": log w += laser_tempering * sum(log pz)  (principled default)
+    # "nav2": nav2's rules, w *= 1 + sum(pz^3) (likelihood_field, beam) or prod(pz) (_prob)
+    combination: str = "tempered_log"
+    laser_tempering: float = 0.2
+    unknown_space: str = "free"  # "penalized": end points in unknown cells score as off-map
+
+    def __post_init__(self) -> None:
+        _check(self.laser_model_type in LASER_MODELS,
+               f"unknown laser_model_type '{self.laser_model_type}' "
+               f"(choices: {', '.join(LASER_MODELS)})")
+        _check(self.combination in COMBINATIONS,
+               f"unknown combination '{self.combination}' (choices: {', '.join(COMBINATIONS)})")
+        _check(self.unknown_space in UNKNOWN_SPACE,
+               f"unknown unknown_space '{self.unknown_space}' "
+               f"(choices: {', '.join(UNKNOWN_SPACE)})")
+        for n in ("z_hit", "z_short", "z_max", "z_rand"):
+            _finite(n, getattr(self, n), 0.0)
+        _check(self.z_hit + self.z_rand > 0.0, "z_hit + z_rand must be > 0")
+        _finite("sigma_hit", self.sigma_hit, 0.0, lo_open=True)
+        _finite("lambda_short", self.lambda_short, 0.0, lo_open=True)
+        _finite("laser_likelihood_max_dist", self.laser_likelihood_max_dist, 0.0, lo_open=True)
+        _check(isinstance(self.max_beams, int) and not isinstance(self.max_beams, bool)
+               and self.max_beams >= 1, f"max_beams must be an integer >= 1, "
+               f"got {self.max_beams!r}")
+        _finite("laser_min_range", self.laser_min_range)
+        _finite("laser_max_range", self.laser_max_range)
+        _finite("beam_skip_distance", self.beam_skip_distance, 0.0, lo_open=True)
+        _finite("beam_skip_threshold", self.beam_skip_threshold, 0.0, 1.0)
+        _finite("beam_skip_error_threshold", self.beam_skip_error_threshold, 0.0, 1.0)
+        _finite("laser_tempering", self.laser_tempering, 0.0, 1.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class RecordingConfig:
+    """How to read a recording. Empty strings mean "find it"."""
+
+    scan_topic: str = ""  # default: the only sensor_msgs/LaserScan topic
+    odom_topic: str = ""  # nav_msgs/Odometry topic, used when odom_source is "odometry"
+    odom_source: str = "auto"  # auto | tf | odometry
+    odom_frame_id: str = "odom"
+    base_frame_id: str = "base_link"
+    laser_pose: tuple | None = None  # [x, y, yaw] of the laser in base; overrides /tf_static
+    laser_upside_down: bool | None = None  # override of the mount's flip
+    carmen_beam_convention: str = "gmapping"  # CARMEN bearings: gmapping | centered
+    max_odom_gap: float = 0.5  # seconds: a scan farther than this from odometry is skipped
+
+    def __post_init__(self) -> None:
+        _check(self.odom_source in ("auto", "tf", "odometry"),
+               f"unknown odom_source '{self.odom_source}' (choices: auto, tf, odometry)")
+        _check(self.carmen_beam_convention in ("gmapping", "centered"),
+               "carmen_beam_convention must be 'gmapping' or 'centered'")
+        if self.laser_pose is not None:
+            lp = tuple(self.laser_pose)
+            _check(len(lp) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v)
+                                        for v in lp), "laser_pose must be [x, y, yaw]")
+            object.__setattr__(self, "laser_pose", tuple(float(v) for v in lp))
+        _finite("max_odom_gap", self.max_odom_gap, 0.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class Config:
+    particle_filter: ParticleFilterConfig = field(default_factory=ParticleFilterConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    laser: LaserConfig = field(default_factory=LaserConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    mirror: dict = field(default_factory=dict)  # options of the mirror stage (mirror_pre)
+
+    def to_dict(self) -> dict:
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = dict(v) if isinstance(v, dict) else dataclasses.asdict(v)
+        for sec in out.values():
+            for k, v in list(sec.items()):
+                if isinstance(v, tuple):
+                    sec[k] = list(v)
+        return out
+
+    def replace(self, **sections: dict) -> Config:
+        """A new Config with some fields of some sections changed, e.g.
+        ``cfg.replace(laser={"max_beams": 30})``."""
+        return from_dict({**self.to_dict(), **{
+            k: {**self.to_dict().get(k, {}), **v} for k, v in sections.items()}})
+
+
+SECTIONS = {
+    "particle_filter": ParticleFilterConfig,
+    "motion": MotionConfig,
+    "laser": LaserConfig,
+    "recording": RecordingConfig,
+}
+
+# nav2 amcl node parameters that have no meaning offline; accepted and ignored.
+NAV2_IGNORED = {
+    "global_frame_id", "scan_topic_name", "map_topic", "tf_broadcast", "transform_tolerance",
+    "save_pose_rate", "first_map_only", "always_reset_initial_pose", "use_sim_time",
+    "bond_heartbeat_period", "set_initial_pose", "initial_pose", "use_map_topic",
+    "gui_publish_rate", "restore_defaults", "service_introspection_mode",
+    "laser_model_type_compat", "introspection_mode",
+}
+NAV2_RENAMED = {"scan_topic": ("recording", "scan_topic"),
+                "odom_frame_id": ("recording", "odom_frame_id"),
+                "base_frame_id": ("recording", "base_frame_id")}
+
+
+def _coerce(cls, key: str, value: Any) -> Any:
+    """Ints given for float fields are fine; floats for int fields are errors."""
+    f = {f.name: f for f in fields(cls)}[key]
+    default = f.default if f.default is not dataclasses.MISSING else None
+    if isinstance(default, bool):
+        _check(isinstance(value, bool), f"{key} must be true or false, got {value!r}")
+    elif isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    elif isinstance(default, str):
+        _check(isinstance(value, str), f"{key} must be a string, got {value!r}")
+    return value
+
+
+def _build_section(cls, name: str, values: Any):
+    if values is None:
+        values = {}
+    _check(isinstance(values, dict), f"config section '{name}' must be a mapping")
+    valid = [f.name for f in fields(cls)]
+    unknown = sorted(set(values) - set(valid))
+    _check(not unknown, f"unknown key(s) {', '.join(unknown)} in section '{name}' "
+           f"(valid: {', '.join(valid)})")
+    try:
+        return cls(**{k: _coerce(cls, k, v) for k, v in values.items()})
+    except TypeError as e:
+        raise ConfigError(f"section '{name}': {e}") from None
+
+
+def from_dict(doc: dict) -> Config:
+    """Build a Config from our sectioned layout or a nav2 amcl params mapping."""
+    _check(isinstance(doc, dict), "a config must be a mapping")
+    if "amcl" in doc or "ros__parameters" in doc:
+        return from_nav2(doc)
+    unknown = sorted(set(doc) - set(SECTIONS) - {"mirror"})
+    _check(not unknown, f"unknown config section(s) {', '.join(unknown)} "
+           f"(valid: {', '.join([*SECTIONS, 'mirror'])})")
+    kwargs = {name: _build_section(cls, name, doc.get(name)) for name, cls in SECTIONS.items()}
+    mirror = doc.get("mirror") or {}
+    _check(isinstance(mirror, dict), "config section 'mirror' must be a mapping")
+    return Config(**kwargs, mirror=dict(mirror))
+
+
+def from_nav2(doc: dict) -> Config:
+    """Map a nav2 amcl params YAML (``amcl: ros__parameters: {...}``) onto our sections."""
+    params = doc.get("amcl", doc)
+    if isinstance(params, dict) and "ros__parameters" in params:
+        params = params["ros__parameters"]
+    _check(isinstance(params, dict), "nav2 params: 'amcl: ros__parameters:' must be a mapping")
+    sections: dict[str, dict] = {name: {} for name in SECTIONS}
+    owner = {f.name: name for name, cls in SECTIONS.items() for f in fields(cls)}
+    unknown = []
+    for key, value in params.items():
+        if key in NAV2_IGNORED:
+            continue
+        if key in NAV2_RENAMED:
+            sec, k = NAV2_RENAMED[key]
+            sections[sec][k] = value
+        elif key in owner:
+            sections[owner[key]][key] = value
+        else:
+            unknown.append(key)
+    _check(not unknown, f"unknown nav2 amcl parameter(s): {', '.join(sorted(unknown))}")
+    # nav2 semantics where they differ from our defaults.
+    sections["laser"].setdefault("combination", "nav2")
+    return from_dict(sections)
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Read a YAML config (ours or nav2's). ``None`` gives the defaults."""
+    import yaml
+
+    doc: dict = {}
+    if path is not None:
+        path = Path(path)
+        try:
+            doc = yaml.safe_load(path.read_text()) or {}
+        except OSError as e:
+            raise ConfigError(f"cannot read config {path}: {e.strerror or e}") from None
+        except yaml.YAMLError as e:
+            raise ConfigError(f"config {path} is not valid YAML: "
+                              f"{str(e).splitlines()[0]}") from None
+    cfg = from_dict(doc)
+    if overrides:
+        cfg = cfg.replace(**overrides)
+    return cfg
+
+
+def dump_config(cfg: Config, path: str | Path) -> None:
+    import yaml
+
+    Path(path).write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
