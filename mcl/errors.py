@@ -29,3 +29,7 @@ class RecordingError(MclError):
 
 class TrajectoryError(MclError):
     """A trajectory file is malformed or does not overlap the data it is compared with."""
+
+
+class StateError(MclError):
+    """The localizer was used out of order (e.g. an update before any initial pose)."""

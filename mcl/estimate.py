@@ -1,0 +1,52 @@
+"""Pose estimates from a weighted particle set: weighted mean with a circular mean for yaw,
+covariance, and the best cluster (connected histogram bins, as nav2's pf_cluster_stats)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels.resample import cluster_labels
+
+
+@dataclass(frozen=True)
+class SetStats:
+    mean: np.ndarray  # (3,)
+    cov: np.ndarray  # (3, 3)
+    weight: float
+
+
+def weighted_stats(p: np.ndarray, w: np.ndarray) -> SetStats:
+    """Weighted mean (circular for yaw) and covariance with wrapped yaw residuals.
+    w need not be normalised."""
+    total = float(w.sum())
+    if not total > 0.0:
+        w = np.full(len(p), 1.0)
+        total = float(len(p))
+    wn = w / total
+    mx = float(wn @ p[:, 0])
+    my = float(wn @ p[:, 1])
+    myaw = float(np.arctan2(wn @ np.sin(p[:, 2]), wn @ np.cos(p[:, 2])))
+    r = np.empty_like(p)
+    r[:, 0] = p[:, 0] - mx
+    r[:, 1] = p[:, 1] - my
+    r[:, 2] = (p[:, 2] - myaw + np.pi) % (2.0 * np.pi) - np.pi
+    cov = (r * wn[:, None]).T @ r
+    return SetStats(np.array([mx, my, myaw]), 0.5 * (cov + cov.T), total)
+
+
+def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
+                 ) -> tuple[SetStats, int]:
+    """Stats of the heaviest cluster (its weight as a share of the total) and the number of
+    clusters."""
+    labels = cluster_labels(p, bin_xy, bin_theta)
+    n_clusters = int(labels.max()) + 1
+    if n_clusters == 1:
+        st = weighted_stats(p, w)
+        return SetStats(st.mean, st.cov, 1.0), 1
+    cw = np.bincount(labels, weights=w, minlength=n_clusters)
+    best = int(np.argmax(cw))
+    sel = labels == best
+    st = weighted_stats(p[sel], w[sel])
+    return SetStats(st.mean, st.cov, float(cw[best] / max(cw.sum(), 1e-300))), n_clusters

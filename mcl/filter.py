@@ -1,0 +1,112 @@
+"""The particle set and the model-free parts of MCL: weights in the log domain, effective
+sample size, O(N) resampling with KLD-sized sets, and Augmented-MCL recovery (Probabilistic
+Robotics Table 8.3). Like nav2's pf core it knows no motion or sensor model."""
+
+from __future__ import annotations
+
+import math
+from statistics import NormalDist
+
+import numpy as np
+
+from .config import ParticleFilterConfig
+from .kernels.resample import kld_sample_count, multinomial_indices, systematic_indices
+
+
+class ParticleSet:
+    """Particles (N, 3) [x, y, yaw] in the map frame with normalised weights (N,)."""
+
+    def __init__(self, cfg: ParticleFilterConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self.poses = np.zeros((0, 3))
+        self.weights = np.zeros(0)
+        # Augmented MCL: short- and long-term averages of the measurement likelihood, in logs.
+        self.log_w_slow: float | None = None
+        self.log_w_fast: float | None = None
+        # KLD bound quantile: pf_z is a confidence (nav2 uses the number itself as z).
+        self.kld_z = NormalDist().inv_cdf(cfg.pf_z)
+        self.updates_since_resample = 0
+
+    def __len__(self) -> int:
+        return int(self.poses.shape[0])
+
+    def reset(self, poses: np.ndarray) -> None:
+        self.poses = np.ascontiguousarray(poses, dtype=np.float64)
+        self.weights = np.full(len(self.poses), 1.0 / len(self.poses))
+        self.log_w_slow = None
+        self.log_w_fast = None
+        self.updates_since_resample = 0
+
+    def ess(self) -> float:
+        return float(1.0 / np.sum(self.weights * self.weights))
+
+    def reweight(self, log_lik: np.ndarray) -> float:
+        """Multiply weights by exp(log_lik); return log of the mean likelihood
+        sum_i w_i p_i (the Augmented-MCL w_avg) for the recovery averages."""
+        lw = np.log(np.maximum(self.weights, 1e-300)) + log_lik
+        if not np.all(np.isfinite(lw)):
+            lw = np.where(np.isfinite(lw), lw, -np.inf)
+        top = float(np.max(lw))
+        if not math.isfinite(top):  # every particle impossible: keep the prior weights
+            return -math.inf
+        w = np.exp(lw - top)
+        s = float(w.sum())
+        self.weights = w / s
+        log_w_avg = top + math.log(s)
+        self._track_recovery(log_w_avg)
+        self.updates_since_resample += 1
+        return log_w_avg
+
+    def _track_recovery(self, log_w_avg: float) -> None:
+        a_slow, a_fast = self.cfg.recovery_alpha_slow, self.cfg.recovery_alpha_fast
+        if a_slow <= 0.0 or a_fast <= 0.0:
+            return
+        if self.log_w_slow is None:
+            self.log_w_slow = self.log_w_fast = log_w_avg
+            return
+        # w <- w + alpha (w_avg - w), evaluated with logs to avoid underflow.
+        self.log_w_slow = np.logaddexp(math.log1p(-a_slow) + self.log_w_slow,
+                                       math.log(a_slow) + log_w_avg)
+        self.log_w_fast = np.logaddexp(math.log1p(-a_fast) + self.log_w_fast,
+                                       math.log(a_fast) + log_w_avg)
+
+    def random_share(self) -> float:
+        """Share of particles to draw at random: max(0, 1 - w_fast / w_slow)."""
+        if self.log_w_slow is None or self.log_w_fast is None:
+            return 0.0
+        return max(0.0, 1.0 - math.exp(min(0.0, self.log_w_fast - self.log_w_slow)))
+
+    def should_resample(self) -> bool:
+        if self.updates_since_resample < self.cfg.resample_interval:
+            return False
+        if self.cfg.selective_resampling:
+            return self.ess() < self.cfg.resample_ess_ratio * len(self)
+        return True
+
+    def resample(self, draw_random) -> int:
+        """Draw a new set sized by KLD-sampling; a ``random_share`` of it comes from
+        ``draw_random(k) -> (k, 3)`` poses. Returns the number of random particles."""
+        cfg = self.cfg
+        n_max = cfg.max_particles
+        if cfg.resampler == "systematic":
+            idx = systematic_indices(self.weights, n_max, float(self.rng.random()))
+        else:
+            u = np.sort(self.rng.random(n_max))
+            idx = multinomial_indices(self.weights, u)
+        self.rng.shuffle(idx)  # the KLD count walks a random order of the candidates
+        cand = self.poses[idx]
+        n = kld_sample_count(cand, cfg.kld_bin_xy, cfg.kld_bin_theta, cfg.pf_err, self.kld_z,
+                             cfg.min_particles, n_max)
+        new = cand[:n].copy()
+        n_rand = 0
+        share = self.random_share()
+        if share > 0.0:
+            n_rand = int(self.rng.binomial(n, share))
+            if n_rand > 0:
+                new[:n_rand] = draw_random(n_rand)
+            self.log_w_slow = self.log_w_fast = None  # as nav2: reset after an injection
+        self.poses = np.ascontiguousarray(new)
+        self.weights = np.full(n, 1.0 / n)
+        self.updates_since_resample = 0
+        return n_rand

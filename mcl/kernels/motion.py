@@ -1,0 +1,80 @@
+"""Odometry motion models (Probabilistic Robotics Table 5.6 "sample_motion_model_odometry", with
+nav2_amcl's semantics). Noise comes in as standard normal draws so the kernels are pure."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def angle_diff(a: float, b: float) -> float:
+    """Smallest signed difference a - b, in [-pi, pi]."""
+    d = math.atan2(math.sin(a), math.cos(a)) - math.atan2(math.sin(b), math.cos(b))
+    if d > math.pi:
+        d -= 2.0 * math.pi
+    elif d < -math.pi:
+        d += 2.0 * math.pi
+    return d
+
+
+@njit(cache=True)
+def _sigma(variance: float, corrected: bool) -> float:
+    # nav2 and ROS 1 "*-corrected" draw with the standard deviation; ROS 1's original "diff"
+    # passed the variance expression itself as the standard deviation.
+    return math.sqrt(variance) if corrected else variance
+
+
+@njit(cache=True, parallel=True)
+def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float,
+                        alphas: np.ndarray, corrected: bool, noise: np.ndarray) -> None:
+    """Move particles (N, 3) in place by the odometry increment ``delta`` = (dx, dy, dyaw) of
+    the base in the odom frame since the pose with yaw ``old_yaw``. noise: (N, 3) N(0, 1).
+
+    As nav2_amcl: rot1 is 0 for translations under 1 cm (turn in place), and the noise uses the
+    rotation folded to [0, pi/2] so driving backwards is not penalised.
+    """
+    dx, dy = delta[0], delta[1]
+    trans = math.sqrt(dx * dx + dy * dy)
+    rot1 = 0.0 if trans < 0.01 else angle_diff(math.atan2(dy, dx), old_yaw)
+    rot2 = angle_diff(delta[2], rot1)
+    rot1_n = min(abs(angle_diff(rot1, 0.0)), abs(angle_diff(rot1, math.pi)))
+    rot2_n = min(abs(angle_diff(rot2, 0.0)), abs(angle_diff(rot2, math.pi)))
+    a1, a2, a3, a4 = alphas[0], alphas[1], alphas[2], alphas[3]
+    s_rot1 = _sigma(a1 * rot1_n * rot1_n + a2 * trans * trans, corrected)
+    s_trans = _sigma(a3 * trans * trans + a4 * rot1_n * rot1_n + a4 * rot2_n * rot2_n, corrected)
+    s_rot2 = _sigma(a1 * rot2_n * rot2_n + a2 * trans * trans, corrected)
+    for i in prange(particles.shape[0]):
+        r1 = angle_diff(rot1, s_rot1 * noise[i, 0])
+        tr = trans - s_trans * noise[i, 1]
+        r2 = angle_diff(rot2, s_rot2 * noise[i, 2])
+        th = particles[i, 2]
+        particles[i, 0] += tr * math.cos(th + r1)
+        particles[i, 1] += tr * math.sin(th + r1)
+        particles[i, 2] = angle_diff(th + r1 + r2, 0.0)
+
+
+@njit(cache=True, parallel=True)
+def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas: np.ndarray,
+                corrected: bool, noise: np.ndarray) -> None:
+    """Omnidirectional model as nav2_amcl's OmniMotionModel (alpha5: strafe noise)."""
+    dx, dy = delta[0], delta[1]
+    trans = math.sqrt(dx * dx + dy * dy)
+    rot = delta[2]
+    a1, a2, a3, a4, a5 = alphas[0], alphas[1], alphas[2], alphas[3], alphas[4]
+    s_trans = _sigma(a3 * trans * trans + a1 * rot * rot, corrected)
+    s_rot = _sigma(a4 * trans * trans + a2 * rot * rot, corrected)
+    s_strafe = _sigma(a1 * rot * rot + a5 * trans * trans, corrected)
+    bearing0 = angle_diff(math.atan2(dy, dx), old_yaw)
+    for i in prange(particles.shape[0]):
+        b = bearing0 + particles[i, 2]
+        cb = math.cos(b)
+        sb = math.sin(b)
+        tr = trans + s_trans * noise[i, 0]
+        ro = rot + s_rot * noise[i, 1]
+        st = s_strafe * noise[i, 2]
+        particles[i, 0] += tr * cb + st * sb
+        particles[i, 1] += tr * sb - st * cb
+        particles[i, 2] = angle_diff(particles[i, 2] + ro, 0.0)

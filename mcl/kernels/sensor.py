@@ -1,0 +1,170 @@
+"""Per-beam sensor kernels: likelihood-field gather, beam-skip counting, beam model.
+
+Coordinates: particles come in *grid units* (cells) in the grid frame, i.e. map-frame poses
+already transformed by the map origin and divided by the resolution; beam end points come in
+cells in the base frame. The hot loop then does two FMAs, a bounds check and one gather per
+beam (Thrun et al., Probabilistic Robotics, Table 6.3, with the per-cell term precomputed).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def _gather(table: np.ndarray, gx: float, gy: float, off: float) -> float:
+    h, w = table.shape
+    if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h:
+        return table[int(gy), int(gx)]
+    return off
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def sum_field_at_endpoints(particles: np.ndarray, endpoints: np.ndarray, table: np.ndarray,
+                           off_value: float, out: np.ndarray) -> None:
+    """out[i] = sum_k table[cell of particle i's beam end point k].
+
+    particles: (N, 3) float64 grid-frame poses (x, y in cells, yaw rad).
+    endpoints: (M, 2) float64 beam end points in the base frame, in cells.
+    table: (H, W) float32 per-cell term; off_value: the term for end points off the grid.
+    """
+    n = particles.shape[0]
+    m = endpoints.shape[0]
+    for i in prange(n):
+        px = particles[i, 0]
+        py = particles[i, 1]
+        c = math.cos(particles[i, 2])
+        s = math.sin(particles[i, 2])
+        acc = 0.0
+        for k in range(m):
+            bx = endpoints[k, 0]
+            by = endpoints[k, 1]
+            acc += _gather(table, px + c * bx - s * by, py + s * bx + c * by, off_value)
+        out[i] = acc
+
+
+@njit(cache=True, parallel=True)
+def count_near_endpoints(particles: np.ndarray, endpoints: np.ndarray, dist: np.ndarray,
+                         near: float, off_value: float) -> np.ndarray:
+    """For each beam k, how many particles put its end point within ``near`` of an obstacle
+    (nav2 beam skipping: beams most particles disagree on are skipped)."""
+    n = particles.shape[0]
+    m = endpoints.shape[0]
+    counts = np.zeros(m, dtype=np.int64)
+    for k in prange(m):
+        bx = endpoints[k, 0]
+        by = endpoints[k, 1]
+        cnt = 0
+        for i in range(n):
+            c = math.cos(particles[i, 2])
+            s = math.sin(particles[i, 2])
+            d = _gather(dist, particles[i, 0] + c * bx - s * by,
+                        particles[i, 1] + s * bx + c * by, off_value)
+            if d < near:
+                cnt += 1
+        counts[k] = cnt
+    return counts
+
+
+@njit(cache=True)
+def cast_ray(blocked: np.ndarray, skip: np.ndarray, x0: float, y0: float, dx: float,
+             dy: float, max_cells: float) -> float:
+    """Distance (cells) from (x0, y0) along the unit direction (dx, dy) to the first blocked
+    cell, or ``max_cells`` when none is met within it or the ray leaves the grid.
+
+    Amanatides & Woo grid traversal (exact cell by cell), accelerated by ``skip``: a per-cell
+    distance (cells) to the nearest blocked cell centre, capped; where it exceeds 2 cells the
+    ray leaps ``skip - 1.5`` cells, which cannot jump over any blocked cell (the start point is
+    within 0.71 of its cell centre, a blocked cell extends 0.71 around its own).
+    """
+    h, w = blocked.shape
+    t = 0.0
+    while True:
+        x = x0 + dx * t
+        y = y0 + dy * t
+        if x < 0.0 or y < 0.0 or x >= w or y >= h:
+            return max_cells
+        ix = int(x)
+        iy = int(y)
+        if blocked[iy, ix]:
+            return t
+        sk = skip[iy, ix]
+        if sk > 2.0:
+            t += sk - 1.5
+            if t >= max_cells:
+                return max_cells
+            continue
+        # One DDA step: advance to the next cell boundary.
+        if dx > 0.0:
+            tx = (ix + 1.0 - x) / dx
+        elif dx < 0.0:
+            tx = (ix - x) / dx
+        else:
+            tx = np.inf
+        if dy > 0.0:
+            ty = (iy + 1.0 - y) / dy
+        elif dy < 0.0:
+            ty = (iy - y) / dy
+        else:
+            ty = np.inf
+        t += min(tx, ty) + 1e-9
+        if t >= max_cells:
+            return max_cells
+
+
+@njit(cache=True, parallel=True)
+def cast_rays(blocked: np.ndarray, skip: np.ndarray, origins: np.ndarray, angles: np.ndarray,
+              max_cells: float) -> np.ndarray:
+    """cast_ray for many rays: origins (R, 2) cells, angles (R,) rad -> ranges (R,) cells."""
+    r = origins.shape[0]
+    out = np.empty(r, dtype=np.float64)
+    for j in prange(r):
+        out[j] = cast_ray(blocked, skip, origins[j, 0], origins[j, 1], math.cos(angles[j]),
+                          math.sin(angles[j]), max_cells)
+    return out
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def beam_model_terms(particles: np.ndarray, laser: np.ndarray, bearings: np.ndarray,
+                     ranges: np.ndarray, blocked: np.ndarray, skip: np.ndarray,
+                     params: np.ndarray, cubic: bool, out: np.ndarray) -> None:
+    """Beam model (Probabilistic Robotics Table 6.1, nav2's BeamModel) per particle.
+
+    particles: (N, 3) grid-frame poses (cells, rad); laser: (2,) laser position in the base
+    frame (cells); bearings: (M,) beam directions in the base frame (rad, mount yaw and flip
+    applied); ranges: (M,) measured ranges in cells (>= range_max for no return).
+    params (densities per metre as nav2 computes them, lengths in cells):
+    [z_hit, z_short * lambda_short, z_max, z_rand / range_max_m, 1 / (2 sigma_hit^2),
+    lambda_short per cell, range_max].
+    out[i] = sum_k pz^3 when ``cubic`` (nav2) else sum_k log pz.
+    """
+    z_hit, short_gain, z_max, rand_term = params[0], params[1], params[2], params[3]
+    inv2s2, lam, rmax = params[4], params[5], params[6]
+    n = particles.shape[0]
+    m = bearings.shape[0]
+    for i in prange(n):
+        c = math.cos(particles[i, 2])
+        s = math.sin(particles[i, 2])
+        ox = particles[i, 0] + c * laser[0] - s * laser[1]
+        oy = particles[i, 1] + s * laser[0] + c * laser[1]
+        acc = 0.0
+        for k in range(m):
+            a = particles[i, 2] + bearings[k]
+            expected = cast_ray(blocked, skip, ox, oy, math.cos(a), math.sin(a), rmax)
+            z = ranges[k]
+            dz = z - expected
+            pz = z_hit * math.exp(-dz * dz * inv2s2)
+            if z < expected:
+                pz += short_gain * math.exp(-lam * z)
+            if z >= rmax:
+                pz += z_max
+            else:
+                pz += rand_term
+            if cubic:
+                acc += pz * pz * pz
+            else:
+                acc += math.log(pz) if pz > 1e-300 else -690.0
+        out[i] = acc

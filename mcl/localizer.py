@@ -1,0 +1,251 @@
+"""The stateful localizer navigation code calls: feed odometry and scans, get the pose back.
+
+    loc = Localizer(load_map("maps/office.yaml"), load_config())
+    loc.set_pose(Pose2D(1.0, 2.0, 0.0))          # or loc.start_global()
+    est = loc.update(odom_pose, scan)             # per scan; est.pose is in the map frame
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .beams import BeamSet, base_bearings, select_beams
+from .config import Config
+from .errors import MapError, PoseError, StateError
+from .estimate import best_cluster, weighted_stats
+from .filter import ParticleSet
+from .likelihood import LikelihoodField
+from .maps import OccupancyMap
+from .motion import MotionModel
+from .preprocess import NoPreprocessing
+from .sensor import make_sensor_model
+from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
+
+
+def _set_threads(n: int) -> None:
+    if n > 0:
+        import numba
+
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
+class Localizer:
+    """Monte Carlo localization of a planar robot in an occupancy map.
+
+    Parameters: ``omap`` the map; ``config`` a Config; ``mount`` the laser pose in the base
+    frame; ``preprocessor`` a scan preprocessing stage (see mcl.preprocess; None = no stage);
+    ``field`` an already built LikelihoodField of this map (to share one between localizers).
+    All poses are base poses: odometry in the odom frame, estimates in the map frame.
+    """
+
+    def __init__(self, omap: OccupancyMap, config: Config | None = None,
+                 mount: LaserMount | None = None, preprocessor=None,
+                 field: LikelihoodField | None = None) -> None:
+        self.config = config or Config()
+        self.map = omap
+        self.mount = mount or LaserMount()
+        self.stage = preprocessor if preprocessor is not None else NoPreprocessing()
+        pf = self.config.particle_filter
+        _set_threads(pf.num_threads)
+        self.field = field or LikelihoodField(omap, self.config.laser)
+        self._free_index = np.flatnonzero(omap.free.ravel())
+        if self._free_index.size == 0:
+            raise MapError(f"map {omap.source or ''} has no free cell to localize in".strip())
+        self.motion = MotionModel(self.config.motion)
+        self.sensor = make_sensor_model(self.field, self.config.laser)
+        self.rng = np.random.default_rng(pf.random_seed)
+        self.particles = ParticleSet(pf, self.rng)
+        self._last_odom: Pose2D | None = None
+        self._T_map_odom: Pose2D | None = None
+        self._estimate: Estimate | None = None
+        self._force = True
+        self.n_updates = 0
+
+    # -- initialisation ------------------------------------------------------------------
+    def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
+        """Start tracking from ``pose`` (map frame) with a Gaussian of ``covariance`` (3x3;
+        default: diag(initial_cov_xx, initial_cov_yy, initial_cov_aa))."""
+        pf = self.config.particle_filter
+        if not pose.is_finite():
+            raise PoseError(f"initial pose {pose} is not finite")
+        self.map.check_pose(pose.x, pose.y)
+        if covariance is None:
+            covariance = np.diag([pf.initial_cov_xx, pf.initial_cov_yy, pf.initial_cov_aa])
+        cov = np.asarray(covariance, dtype=np.float64)
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            raise PoseError("initial covariance must be a finite 3x3 matrix")
+        cov = 0.5 * (cov + cov.T)
+        if np.linalg.eigvalsh(cov).min() < -1e-12:
+            raise PoseError("initial covariance is not positive semi-definite")
+        n = pf.max_particles
+        draws = self.rng.multivariate_normal(np.zeros(3), cov, size=n, method="eigh")
+        poses = pose.as_array() + draws
+        poses[:, 2] = (poses[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+        self._reset(poses)
+
+    def start_global(self) -> None:
+        """Global localization: max_particles drawn uniformly over free space and heading."""
+        self._reset(self._uniform_free(self.config.particle_filter.max_particles))
+
+    def _reset(self, poses: np.ndarray) -> None:
+        self.particles.reset(poses)
+        self._force = True
+        self._last_odom = None
+        self._T_map_odom = None
+        self._estimate = None
+        if hasattr(self.stage, "reset"):
+            self.stage.reset()
+
+    def _uniform_free(self, k: int) -> np.ndarray:
+        cells = self.rng.choice(self._free_index, size=k)
+        iy, ix = np.divmod(cells, self.map.width)
+        g = np.stack([ix + self.rng.random(k), iy + self.rng.random(k)], axis=-1)
+        xy = self.map.grid_to_world(g)
+        yaw = self.rng.uniform(-math.pi, math.pi, size=k)
+        return np.column_stack([xy, yaw])
+
+    def request_update(self) -> None:
+        """Force a sensor update at the next scan, whatever the distance travelled."""
+        self._force = True
+
+    @property
+    def initialized(self) -> bool:
+        return len(self.particles) > 0
+
+    @property
+    def estimate(self) -> Estimate | None:
+        return self._estimate
+
+    # -- the algorithm -------------------------------------------------------------------
+    def update(self, odom: Pose2D | None, scan: Scan | None, force: bool = False) -> Estimate:
+        """One localization step for a scan and the odometry pose of the base at its stamp.
+
+        gate -> predict -> preprocess -> weigh -> estimate -> resample. When the robot has
+        moved less than update_min_d / update_min_a since the last update (and nothing forces
+        one), only the odometry is applied to the last estimate. ``odom`` None means "no
+        odometry" (the robot is taken to be still); ``scan`` None runs no sensor update.
+        """
+        if not self.initialized:
+            raise StateError("localizer has no particles: call set_pose() or start_global()")
+        t0 = time.perf_counter()
+        timing: dict[str, float] = {}
+        stamp = scan.stamp if scan is not None else math.nan
+        if odom is None:
+            odom = self._last_odom or Pose2D(0.0, 0.0, 0.0)
+        elif not odom.is_finite():
+            raise PoseError(f"odometry pose {odom} is not finite")
+
+        # 1. gate: on travelled distance and rotation since the last filter update.
+        if self._last_odom is None:
+            self._last_odom = odom
+        moved = math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
+        turned = abs(wrap_angle(odom.yaw - self._last_odom.yaw))
+        pf = self.config.particle_filter
+        run = (self._force or force or moved >= pf.update_min_d or turned >= pf.update_min_a)
+        if not run or scan is None:
+            return self._coast(odom, stamp, timing, t0)
+
+        # 2. predict: sample the motion model with the odometry increment.
+        t = time.perf_counter()
+        if moved > 0.0 or turned > 0.0:
+            self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
+        timing["predict"] = _ms(t)
+
+        # 3. preprocess: the stage may correct the scan (mirrors) given the predicted pose.
+        t = time.perf_counter()
+        ranges, report = self._preprocess(scan, odom)
+        beams = select_beams(scan, ranges, self.mount, self.config.laser,
+                             keep_no_return=self.sensor.keep_no_return)
+        timing["preprocess"] = _ms(t)
+
+        # 4. weigh: per-particle measurement likelihood.
+        t = time.perf_counter()
+        converged = self._estimate.converged if self._estimate is not None else False
+        if beams.size > 0:
+            self.particles.reweight(self.sensor.log_likelihood(self.particles.poses, beams,
+                                                                converged))
+        timing["weigh"] = _ms(t)
+
+        # 5. estimate: best cluster, covariance, convergence.
+        t = time.perf_counter()
+        ess = self.particles.ess()
+        est = self._make_estimate(stamp, ess, True, beams, report)
+        self._T_map_odom = est.pose.compose(odom.inverse())
+        self._last_odom = odom
+        timing["estimate"] = _ms(t)
+
+        # 6. resample: KLD-sized, selective, with Augmented-MCL random particles.
+        t = time.perf_counter()
+        if beams.size > 0 and self.particles.should_resample():
+            n_rand = self.particles.resample(self._uniform_free)
+            report = {**report, "random_particles": n_rand}
+        timing["resample"] = _ms(t)
+        self._force = False
+        self.n_updates += 1
+        timing["total"] = _ms(t0)
+        est = _with(est, timing_ms=timing, preprocess={**est.preprocess, **report})
+        self._estimate = est
+        return est
+
+    # -- helpers -------------------------------------------------------------------------
+    def _preprocess(self, scan: Scan, odom: Pose2D) -> tuple[np.ndarray, dict]:
+        ranges = scan.ranges.astype(np.float64)
+        if isinstance(self.stage, NoPreprocessing):
+            return ranges, {}
+        st = weighted_stats(self.particles.poses, self.particles.weights)
+        out, report = self.stage.process(
+            ranges, base_bearings(scan, self.mount), np.array([self.mount.x, self.mount.y]),
+            st.mean, st.cov, self.field.score_points, scan.stamp)
+        out = np.asarray(out, dtype=np.float64)
+        if out.shape != ranges.shape:
+            raise StateError(f"preprocessing stage returned {out.shape} ranges for a scan of "
+                             f"{ranges.shape}")
+        return out, dict(report or {})
+
+    def _make_estimate(self, stamp: float, ess: float, updated: bool, beams: BeamSet | None,
+                       report: dict) -> Estimate:
+        p, w = self.particles.poses, self.particles.weights
+        pf = self.config.particle_filter
+        whole = weighted_stats(p, w)
+        best, n_clusters = best_cluster(p, w, pf.kld_bin_xy, pf.kld_bin_theta)
+        cov = best.cov
+        std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
+        std_yaw = math.sqrt(max(cov[2, 2], 0.0))
+        converged = (best.weight >= pf.converged_cluster_weight
+                     and std_xy <= pf.converged_xy_std and std_yaw <= pf.converged_yaw_std)
+        info = dict(report)
+        if beams is not None:
+            info.update(beams_used=beams.size, beams_valid=beams.n_valid)
+        return Estimate(stamp, Pose2D.from_array(best.mean), cov, Pose2D.from_array(whole.mean),
+                        whole.cov, bool(converged), float(ess), len(p), updated,
+                        float(best.weight), n_clusters, {}, info)
+
+    def _coast(self, odom: Pose2D, stamp: float, timing: dict, t0: float) -> Estimate:
+        """No sensor update: carry the last estimate along the odometry."""
+        if self._estimate is None:
+            est = self._make_estimate(stamp, self.particles.ess(), False, None, {})
+            self._T_map_odom = est.pose.compose(odom.inverse())
+            self._estimate = est
+        pose = self._T_map_odom.compose(odom) if self._T_map_odom else self._estimate.pose
+        timing["total"] = _ms(t0)
+        return _with(self._estimate, stamp=stamp, pose=pose, updated=False, timing_ms=timing,
+                     preprocess={})
+
+    def pose_at(self, odom: Pose2D) -> Pose2D:
+        """Map-frame base pose for an odometry pose, with the current map->odom correction."""
+        if self._T_map_odom is None:
+            raise StateError("no estimate yet")
+        return self._T_map_odom.compose(odom)
+
+
+def _ms(t: float) -> float:
+    return (time.perf_counter() - t) * 1e3
+
+
+def _with(est: Estimate, **changes) -> Estimate:
+    import dataclasses
+
+    return dataclasses.replace(est, **changes)
