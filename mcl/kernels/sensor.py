@@ -72,46 +72,66 @@ def count_near_endpoints(particles: np.ndarray, endpoints: np.ndarray, dist: np.
 @njit(cache=True)
 def cast_ray(blocked: np.ndarray, skip: np.ndarray, x0: float, y0: float, dx: float,
              dy: float, max_cells: float) -> float:
-    """Distance (cells) from (x0, y0) along the unit direction (dx, dy) to the first blocked
-    cell, or ``max_cells`` when none is met within it or the ray leaves the grid.
+    """Distance (cells) from (x0, y0) along the unit direction (dx, dy) to where the ray enters
+    the first blocked cell, or ``max_cells`` when none is met within it or the ray leaves the
+    grid.
 
-    Amanatides & Woo grid traversal (exact cell by cell), accelerated by ``skip``: a per-cell
-    distance (cells) to the nearest blocked cell centre, capped; where it exceeds 2 cells the
-    ray leaps ``skip - 1.5`` cells, which cannot jump over any blocked cell (the start point is
-    within 0.71 of its cell centre, a blocked cell extends 0.71 around its own).
+    Amanatides & Woo grid traversal ("A fast voxel traversal algorithm", Eurographics 1987),
+    exact cell by cell with integer stepping, accelerated by ``skip``: a per-cell distance
+    (cells) to the nearest blocked cell centre. Where it exceeds 2 cells the ray leaps
+    ``skip - 1.5`` cells, which cannot jump over a blocked cell (the point is within 0.71 of its
+    cell centre, a blocked cell extends 0.71 around its own).
     """
     h, w = blocked.shape
     t = 0.0
+    inf = np.inf
     while True:
+        # (Re)start the traversal at the point at distance t.
         x = x0 + dx * t
         y = y0 + dy * t
         if x < 0.0 or y < 0.0 or x >= w or y >= h:
             return max_cells
         ix = int(x)
         iy = int(y)
-        if blocked[iy, ix]:
-            return t
-        sk = skip[iy, ix]
-        if sk > 2.0:
-            t += sk - 1.5
+        if dx > 0.0:
+            step_x, t_dx, t_mx = 1, 1.0 / dx, t + (ix + 1.0 - x) / dx
+        elif dx < 0.0:
+            step_x, t_dx, t_mx = -1, -1.0 / dx, t + (x - ix) / -dx
+        else:
+            step_x, t_dx, t_mx = 0, inf, inf
+        if dy > 0.0:
+            step_y, t_dy, t_my = 1, 1.0 / dy, t + (iy + 1.0 - y) / dy
+        elif dy < 0.0:
+            step_y, t_dy, t_my = -1, -1.0 / dy, t + (y - iy) / -dy
+        else:
+            step_y, t_dy, t_my = 0, inf, inf
+        leap = False
+        while True:
+            if blocked[iy, ix]:
+                return t
+            sk = skip[iy, ix]
+            if sk > 2.0:
+                t_leap = t + sk - 1.5
+                # Only leap when it gets farther than the next cell boundary would.
+                if t_leap > min(t_mx, t_my):
+                    t = t_leap
+                    leap = True
+                    break
+            if t_mx < t_my:
+                t = t_mx
+                t_mx += t_dx
+                ix += step_x
+                if ix < 0 or ix >= w:
+                    return max_cells
+            else:
+                t = t_my
+                t_my += t_dy
+                iy += step_y
+                if iy < 0 or iy >= h:
+                    return max_cells
             if t >= max_cells:
                 return max_cells
-            continue
-        # One DDA step: advance to the next cell boundary.
-        if dx > 0.0:
-            tx = (ix + 1.0 - x) / dx
-        elif dx < 0.0:
-            tx = (ix - x) / dx
-        else:
-            tx = np.inf
-        if dy > 0.0:
-            ty = (iy + 1.0 - y) / dy
-        elif dy < 0.0:
-            ty = (iy - y) / dy
-        else:
-            ty = np.inf
-        t += min(tx, ty) + 1e-9
-        if t >= max_cells:
+        if leap and t >= max_cells:
             return max_cells
 
 
