@@ -49,6 +49,7 @@ class Recording:
     laser_mount: LaserMount = LaserMount()
     scan_topic: str = ""
     has_odometry: bool = True
+    n_scans_hint: int | None = None  # scans the source declares (for progress bars)
 
     def __init__(self) -> None:
         self.stats = RecordingStats()

@@ -298,6 +298,7 @@ class CarmenRecording(Recording):
         broken_at = self._first_pass()
         self.laser_record = self._choose_laser(broken_at)
         self.scan_topic = self.laser_record
+        self.n_scans_hint = self.laser_counts.get(self.laser_record) or None
         self.has_odometry = True
         self._setup_geometry()
         self.stats = self._new_stats()

@@ -564,6 +564,7 @@ class RosbagRecording(Recording):
                 f"{self.path}: several sensor_msgs/LaserScan topics ({', '.join(sorted(scans))});"
                 f" choose one with the recording.scan_topic config key (--scan-topic)")
         self._scan_conns = scans[self.scan_topic]
+        self.n_scans_hint = sum(int(c.msgcount or 0) for c in self._scan_conns) or None
         self._tf_conns = [c for v in by_type["tf"].values() for c in v]
         static_conns = [c for v in by_type["tf_static"].values() for c in v]
 

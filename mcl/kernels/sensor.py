@@ -22,6 +22,9 @@ def _gather(table: np.ndarray, gx: float, gy: float, off: float) -> float:
     return off
 
 
+CHUNK = 256  # particles per work item: their poses stay in L1 while the beams stream by
+
+
 @njit(cache=True, parallel=True, fastmath=True)
 def sum_field_at_endpoints(particles: np.ndarray, endpoints: np.ndarray, table: np.ndarray,
                            off_value: float, out: np.ndarray) -> None:
@@ -30,20 +33,41 @@ def sum_field_at_endpoints(particles: np.ndarray, endpoints: np.ndarray, table: 
     particles: (N, 3) float64 grid-frame poses (x, y in cells, yaw rad).
     endpoints: (M, 2) float64 beam end points in the base frame, in cells.
     table: (H, W) float32 per-cell term; off_value: the term for end points off the grid.
+
+    Work is split into chunks of particles; inside a chunk the loop runs beam-major, so the
+    inner loop is a straight gather over neighbouring particles (whose end points for the same
+    beam lie close together in the table once the filter has converged).
     """
     n = particles.shape[0]
     m = endpoints.shape[0]
-    for i in prange(n):
-        px = particles[i, 0]
-        py = particles[i, 1]
-        c = math.cos(particles[i, 2])
-        s = math.sin(particles[i, 2])
-        acc = 0.0
-        for k in range(m):
-            bx = endpoints[k, 0]
-            by = endpoints[k, 1]
-            acc += _gather(table, px + c * bx - s * by, py + s * bx + c * by, off_value)
-        out[i] = acc
+    h, w = table.shape
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for ch in prange(n_chunks):
+        i0 = ch * CHUNK
+        i1 = min(n, i0 + CHUNK)
+        k = i1 - i0
+        px = np.empty(k)
+        py = np.empty(k)
+        c = np.empty(k)
+        s = np.empty(k)
+        acc = np.zeros(k)
+        for j in range(k):
+            px[j] = particles[i0 + j, 0]
+            py[j] = particles[i0 + j, 1]
+            c[j] = math.cos(particles[i0 + j, 2])
+            s[j] = math.sin(particles[i0 + j, 2])
+        for b in range(m):
+            bx = endpoints[b, 0]
+            by = endpoints[b, 1]
+            for j in range(k):
+                gx = px[j] + c[j] * bx - s[j] * by
+                gy = py[j] + s[j] * bx + c[j] * by
+                if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h:
+                    acc[j] += table[int(gy), int(gx)]
+                else:
+                    acc[j] += off_value
+        for j in range(k):
+            out[i0 + j] = acc[j]
 
 
 @njit(cache=True, parallel=True)

@@ -1,0 +1,217 @@
+"""Command line: ``mcl localize | simulate``. Thin: parse, build the config, call one job in
+mcl.runs, report. Heavy imports happen inside the commands so ``--help`` is instant. Library
+errors become one line on stderr and exit code 2 (set MCL_DEBUG=1 for a traceback)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+EXIT_BAD_INPUT = 2
+
+
+class CliError(Exception):
+    """A usage problem found by the CLI itself (exit code 2)."""
+
+
+def _triple(text: str, what: str) -> tuple[float, float, float]:
+    import math
+
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise CliError(f"{what} must be X,Y,YAW (metres, metres, radians), got '{text}'")
+    return vals
+
+
+class Progress:
+    """A progress bar on stderr: redrawn in place on a terminal, a line per 10% otherwise."""
+
+    def __init__(self, label: str, enabled: bool = True) -> None:
+        self.label = label
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.last_draw = 0.0
+        self.last_decile = -1
+
+    def __call__(self, done: int, total: int | None) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        rate = done / max(now - self.t0, 1e-9)
+        if total:
+            frac = min(done / total, 1.0)
+            if self.tty:
+                if now - self.last_draw < 0.1 and done < total:
+                    return
+                bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+                sys.stderr.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}% {done}/{total} "
+                                 f"{rate:7.0f}/s")
+            else:
+                decile = int(10 * frac)
+                if decile == self.last_decile:
+                    return
+                self.last_decile = decile
+                sys.stderr.write(f"{self.label}: {100 * frac:3.0f}% ({done}/{total}, "
+                                 f"{rate:.0f}/s)\n")
+        elif self.tty and now - self.last_draw >= 0.1:
+            sys.stderr.write(f"\r{self.label}: {done} ({rate:.0f}/s)")
+        self.last_draw = now
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _load_config(args):
+    from .config import load_config
+
+    overrides: dict[str, dict] = {}
+    if getattr(args, "seed", None) is not None:
+        overrides.setdefault("particle_filter", {})["random_seed"] = args.seed
+    if getattr(args, "threads", None) is not None:
+        overrides.setdefault("particle_filter", {})["num_threads"] = args.threads
+    if getattr(args, "laser_pose", None):
+        overrides.setdefault("recording", {})["laser_pose"] = list(
+            _triple(args.laser_pose, "--laser-pose"))
+    if getattr(args, "scan_topic", None):
+        overrides.setdefault("recording", {})["scan_topic"] = args.scan_topic
+    return load_config(args.config, overrides or None)
+
+
+def cmd_localize(args) -> int:
+    from . import runs
+    from .types import Pose2D
+
+    config = _load_config(args)
+    pose = Pose2D(*_triple(args.initial_pose, "--initial-pose")) if args.initial_pose else None
+    if pose is not None and args.global_localization:
+        raise CliError("give either --initial-pose or --global, not both")
+    bar = Progress("localize", not args.quiet)
+    try:
+        result = runs.localize(args.recording, args.map, args.out, config=config,
+                               initial_pose=pose, global_localization=args.global_localization,
+                               gt=args.gt, mirror=not args.no_mirror, config_path=args.config,
+                               progress=bar)
+    finally:
+        bar.close()
+    s = result.summary
+    t = s["timing"]
+    line = (f"{s['counts']['frames']} scans, {s['counts']['updates']} updates, "
+            f"update {t['update_ms_median'] or 0:.2f} ms median / {t['update_ms_p99'] or 0:.2f}"
+            f" ms p99, {t['scans_per_s'] or 0:.0f} scans/s")
+    if "ate_m" in s:
+        line += f"; ATE {s['ate_m']:.3f} m, {s['ate_deg']:.2f} deg, fail {s['fail_share']:.1%}"
+    if "final" in s:
+        f = s["final"]["pose"]
+        line += (f"; final pose ({f['x']:.3f}, {f['y']:.3f}, {f['yaw']:.3f})"
+                 f"{' converged' if s['final']['converged'] else ' NOT converged'}")
+    print(line)
+    print(f"results in {args.out}/ (trajectory.tum, summary.json, config.yaml, trajectory.png)")
+    if result.error is not None:
+        raise result.error
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from . import runs
+
+    bar = Progress("simulate", not args.quiet)
+    try:
+        info = runs.simulate(args.scene, args.out, fmt=args.format, progress=bar,
+                             overwrite=args.overwrite)
+    finally:
+        bar.close()
+    x, y, yaw = info["initial_pose"]
+    print(f"{info['scans']} scans over {info['duration_s']:.1f} s -> {info['recording']}; "
+          f"ground truth {args.out}/truth.tum")
+    print(f"initial pose: --initial-pose {x:.3f},{y:.3f},{yaw:.4f}  map: {info['map']}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mcl", description="Monte Carlo localization for 2D lidars (numba), with mirror "
+        "preprocessing. Units: metres, radians; frames per REP 103/105.")
+    p.add_argument("--version", action="version", version="mcl 0.1.0")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    lo = sub.add_parser(
+        "localize", help="replay a recording against a map",
+        description="Replay a recording (ROS 1 .bag, ROS 2 bag folder (sqlite3/mcap), CARMEN "
+        "log) against a map_server map and write DIR/trajectory.tum, summary.json, "
+        "config.yaml and trajectory.png. Without --initial-pose the robot is localized "
+        "globally.")
+    lo.add_argument("recording", help="the recording: .bag, ROS 2 bag folder, .clf[.bz2|.gz]")
+    lo.add_argument("--map", required=True, help="map_server YAML (image + resolution + origin)")
+    lo.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    lo.add_argument("--config", help="YAML config: our sections or a nav2 amcl params file")
+    lo.add_argument("--initial-pose", metavar="X,Y,YAW",
+                    help="initial base pose in the map frame (m, m, rad)")
+    lo.add_argument("--global", dest="global_localization", action="store_true",
+                    help="global localization from uniform free space (default when no "
+                    "--initial-pose is given)")
+    lo.add_argument("--no-mirror", action="store_true",
+                    help="run without the mirror preprocessing stage")
+    lo.add_argument("--gt", metavar="FILE.tum",
+                    help="reference trajectory: report ATE (no alignment) in summary.json")
+    lo.add_argument("--laser-pose", metavar="X,Y,YAW",
+                    help="laser pose in the base frame, overriding the recording's /tf_static")
+    lo.add_argument("--scan-topic", help="LaserScan topic (default: the only one)")
+    lo.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
+    lo.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    lo.add_argument("--quiet", action="store_true", help="no progress bar")
+    lo.set_defaults(func=cmd_localize)
+
+    si = sub.add_parser(
+        "simulate", help="simulate a scene into a recording with ground truth",
+        description="Turn a scene (map + route + sensor + odometry noise, see "
+        "configs/scenes/) into a ROS bag with /scan, /odom, /tf, /tf_static, plus "
+        "DIR/truth.tum and DIR/truth.json.")
+    si.add_argument("scene", help="scene YAML")
+    si.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    si.add_argument("--format", choices=("mcap", "sqlite3", "ros1"), default="mcap",
+                    help="bag format (default: ROS 2 mcap)")
+    si.add_argument("--overwrite", action="store_true",
+                    help="replace a recording already in DIR")
+    si.add_argument("--quiet", action="store_true", help="no progress bar")
+    si.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    from .errors import MclError
+
+    try:
+        return int(args.func(args) or 0)
+    except (MclError, CliError) as e:
+        if os.environ.get("MCL_DEBUG"):
+            raise
+        print(f"mcl {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"mcl {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # a bug: still one line, the traceback on request
+        if os.environ.get("MCL_DEBUG"):
+            raise
+        print(f"mcl {args.command}: internal error: {type(e).__name__}: {e} "
+              f"(set MCL_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
