@@ -5,7 +5,6 @@ errors become one line on stderr and exit code 2 (set MCL_DEBUG=1 for a tracebac
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
