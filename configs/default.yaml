@@ -1,0 +1,64 @@
+# Effective defaults of mcl (nav2_amcl names and defaults where nav2 has the parameter).
+# Every run writes its effective config beside its results (DIR/config.yaml).
+# Differences from nav2 by design: pf_z is a confidence (nav2 uses it as the z-value),
+# combination tempered_log (nav2: 1 + sum pz^3; set combination: nav2 to reproduce it).
+particle_filter:
+  min_particles: 500
+  max_particles: 2000
+  pf_err: 0.05
+  pf_z: 0.99
+  kld_bin_xy: 0.5
+  kld_bin_theta: 0.17453292519943295
+  resample_interval: 1
+  resampler: systematic
+  selective_resampling: false
+  resample_ess_ratio: 0.5
+  recovery_alpha_slow: 0.0
+  recovery_alpha_fast: 0.0
+  update_min_d: 0.25
+  update_min_a: 0.2
+  random_seed: 0
+  converged_cluster_weight: 0.8
+  converged_xy_std: 0.3
+  converged_yaw_std: 0.2
+  initial_cov_xx: 0.25
+  initial_cov_yy: 0.25
+  initial_cov_aa: 0.06853891945200942
+  num_threads: 0
+motion:
+  robot_model_type: differential
+  alpha1: 0.2
+  alpha2: 0.2
+  alpha3: 0.2
+  alpha4: 0.2
+  alpha5: 0.2
+laser:
+  laser_model_type: likelihood_field
+  z_hit: 0.5
+  z_short: 0.05
+  z_max: 0.05
+  z_rand: 0.5
+  sigma_hit: 0.2
+  lambda_short: 0.1
+  laser_likelihood_max_dist: 2.0
+  max_beams: 60
+  laser_min_range: -1.0
+  laser_max_range: 100.0
+  do_beamskip: false
+  beam_skip_distance: 0.5
+  beam_skip_threshold: 0.3
+  beam_skip_error_threshold: 0.9
+  combination: tempered_log
+  laser_tempering: 0.2
+  unknown_space: free
+recording:
+  scan_topic: ''
+  odom_topic: ''
+  odom_source: auto
+  odom_frame_id: odom
+  base_frame_id: base_link
+  laser_pose: null
+  laser_upside_down: null
+  carmen_beam_convention: gmapping
+  max_odom_gap: 0.5
+mirror: {}
