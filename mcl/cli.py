@@ -136,6 +136,22 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_map_build(args) -> int:
+    from . import runs
+
+    config = _load_config(args)
+    bar = Progress("map build", not args.quiet)
+    try:
+        info = runs.build_map(args.recording, args.poses, args.out, config=config,
+                              resolution=args.resolution, max_dt=args.max_dt, progress=bar,
+                              max_range=args.max_range, free_cutoff=args.free_cutoff)
+    finally:
+        bar.close()
+    print(f"{info['width']} x {info['height']} cells at {info['resolution']} m from "
+          f"{info['scans_used']} of {info['scans']} scans -> {info['map']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mcl", description="Monte Carlo localization for 2D lidars (numba), with mirror "
@@ -183,6 +199,31 @@ def build_parser() -> argparse.ArgumentParser:
                     help="replace a recording already in DIR")
     si.add_argument("--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=cmd_simulate)
+
+    mp = sub.add_parser("map", help="build maps from recordings",
+                        description="Occupancy maps in the map_server format.")
+    msub = mp.add_subparsers(dest="map_command", metavar="MAP_COMMAND")
+    mb = msub.add_parser(
+        "build", help="log-odds occupancy map along known poses",
+        description="Build a map_server map (YAML + PGM) from a recording and known poses "
+        "(a TUM trajectory of the base, or a radish *_reference_poses.txt of the laser): "
+        "free space is ray-cast to each return, returns are occupied, no-return beams clear "
+        "free space up to --free-cutoff.")
+    mb.add_argument("recording", help="the recording (bag, bag folder, CARMEN log)")
+    mb.add_argument("--poses", required=True, help="TUM file or radish reference-pose file")
+    mb.add_argument("--out", required=True, metavar="MAP.yaml", help="map YAML to write")
+    mb.add_argument("--resolution", type=float, default=0.05, help="cell size in m (0.05)")
+    mb.add_argument("--max-range", type=float, default=30.0,
+                    help="returns beyond this count as no return (m, 30)")
+    mb.add_argument("--free-cutoff", type=float, default=8.0,
+                    help="no-return beams clear free space up to this range (m, 8)")
+    mb.add_argument("--max-dt", type=float, default=None,
+                    help="pose/scan stamp tolerance in s (TUM 0.005, radish exact)")
+    mb.add_argument("--config", help="config YAML (its recording section is used)")
+    mb.add_argument("--laser-pose", metavar="X,Y,YAW", help="laser pose in the base frame")
+    mb.add_argument("--quiet", action="store_true", help="no progress bar")
+    mb.set_defaults(func=cmd_map_build)
+    mp.set_defaults(func=lambda a: (mp.print_help(), EXIT_BAD_INPUT)[1])
     return p
 
 

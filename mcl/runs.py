@@ -243,3 +243,60 @@ def simulate(scene_path: str | Path, out_dir: str | Path, fmt: str = "mcap",
     }
     (out / "truth.json").write_text(json.dumps(_jsonable(info), indent=2))
     return info
+
+
+def build_map(recording: str | Path, poses_path: str | Path, out_yaml: str | Path,
+              config: Config | None = None, resolution: float = 0.05,
+              max_dt: float | None = None, progress: Progress | None = None, **mapping
+              ) -> dict:
+    """``mcl map build``: occupancy map of ``recording`` along known poses (a TUM file or a
+    radish reference-pose file), written as map_server YAML + PGM. Two passes over the
+    recording: bounds, then integration. Scans without a pose within ``max_dt`` are skipped
+    (default: 5 ms for TUM files; radish reference stamps equal the scan stamps exactly)."""
+    from .beams import base_bearings
+    from .io import open_recording
+    from .io.poses import pose_file_kind, read_poses
+    from .mapping import GridMapper, MappingConfig, match_poses, scan_bounds
+    from .maps import save_map
+
+    config = config or Config()
+    mcfg = MappingConfig(resolution=resolution, **mapping)
+    with open_recording(recording, config.recording) as rec:
+        traj = read_poses(poses_path, rec.laser_mount)
+        mount = rec.laser_mount
+        frames = [(f.scan.stamp, f.index) for f in rec.frames()]
+    if not frames:
+        raise RecordingError(f"{recording}: no scans to map")
+    stamps = np.array([s for s, _ in frames])
+    if max_dt is None:
+        max_dt = 1e-6 if pose_file_kind(poses_path) == "radish" else 0.005
+    idx = match_poses(stamps, traj.stamps, max_dt, what=f"poses {poses_path}")
+    matched = int((idx >= 0).sum())
+    laser_xy = np.array([mount.x, mount.y])
+
+    def posed_scans():
+        with open_recording(recording, config.recording) as rec2:
+            for k, f in enumerate(rec2.frames()):
+                if k < len(idx) and idx[k] >= 0:
+                    yield f.scan, traj.poses[idx[k]]
+
+    bounds = [math.inf, -math.inf, math.inf, -math.inf]
+    for scan, pose in posed_scans():
+        b = scan_bounds(scan.ranges, base_bearings(scan, mount), laser_xy, pose,
+                        scan.range_min, scan.range_max, mcfg)
+        bounds = [min(bounds[0], b[0]), max(bounds[1], b[1]), min(bounds[2], b[2]),
+                  max(bounds[3], b[3])]
+    mapper = GridMapper(tuple(bounds), mcfg)
+    for k, (scan, pose) in enumerate(posed_scans()):
+        mapper.add(scan.ranges, base_bearings(scan, mount), laser_xy, pose, scan.range_min,
+                   scan.range_max)
+        if progress is not None:
+            progress(k + 1, matched)
+    omap = mapper.to_map(source=str(out_yaml))
+    out_yaml = Path(out_yaml)
+    out_yaml.parent.mkdir(parents=True, exist_ok=True)
+    save_map(omap, out_yaml)
+    return {"map": str(out_yaml), "scans_used": mapper.n_scans, "scans": len(frames),
+            "poses": len(traj), "width": omap.width, "height": omap.height,
+            "resolution": resolution, "origin": list(omap.origin),
+            "mapping": mcfg.__dict__}
