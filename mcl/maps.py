@@ -288,7 +288,7 @@ def grid_from_image(grey: np.ndarray, meta: MapMeta, alpha: np.ndarray | None = 
         if meta.mode == "scale":
             mid = (p >= meta.free_thresh) & (p <= meta.occupied_thresh)
             span = max(meta.occupied_thresh - meta.free_thresh, 1e-12)
-            scaled = np.rint(99.0 * (p - meta.free_thresh) / span)
+            scaled = np.rint(100.0 * (p - meta.free_thresh) / span)  # as nav2 map_io
             out[mid] = scaled[mid].astype(np.int8)
         if alpha is not None:
             out[np.asarray(alpha) == 0] = UNKNOWN
@@ -309,7 +309,10 @@ def load_map(path: str | Path) -> OccupancyMap:
 
 
 def save_map(omap: OccupancyMap, path: str | Path) -> Path:
-    """Write ``omap`` as map_server YAML + PGM (trinary: 0 occupied, 254 free, 205 unknown)."""
+    """Write ``omap`` as map_server YAML + PGM (trinary: 0 occupied, 254 free, 205 unknown).
+
+    The thresholds written are the ones this encoding round-trips with (0.65 / 0.196: grey
+    205 is p = 0.19608, just above free_thresh), whatever the map was loaded with."""
     path = Path(path)
     pgm = path.with_suffix(".pgm")
     img = np.full(omap.data.shape, 205, dtype=np.uint8)
@@ -322,7 +325,7 @@ def save_map(omap: OccupancyMap, path: str | Path) -> Path:
     path.write_text(
         f"image: {pgm.name}\nresolution: {omap.resolution:.6f}\n"
         f"origin: [{ox:.6f}, {oy:.6f}, {oyaw:.6f}]\nnegate: 0\n"
-        f"occupied_thresh: {omap.occupied_thresh}\nfree_thresh: {omap.free_thresh}\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
         f"mode: trinary\n"
     )
     return path

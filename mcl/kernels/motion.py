@@ -59,14 +59,24 @@ def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float
 @njit(cache=True, parallel=True)
 def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas: np.ndarray,
                 corrected: bool, noise: np.ndarray) -> None:
-    """Omnidirectional model as nav2_amcl's OmniMotionModel (alpha5: strafe noise)."""
+    """Omnidirectional model. ``corrected``: nav2_amcl's OmniMotionModel (standard deviations
+    sqrt(a3 t^2 + a4 r^2) along, sqrt(a1 r^2 + a2 t^2) in rotation, sqrt(a4 r^2 + a5 t^2)
+    across); otherwise ROS 1 amcl's original "omni" (a3 t^2 + a1 r^2, a4 t^2 + a2 r^2,
+    a1 r^2 + a5 t^2, the variances used as standard deviations)."""
     dx, dy = delta[0], delta[1]
     trans = math.sqrt(dx * dx + dy * dy)
     rot = delta[2]
     a1, a2, a3, a4, a5 = alphas[0], alphas[1], alphas[2], alphas[3], alphas[4]
-    s_trans = _sigma(a3 * trans * trans + a1 * rot * rot, corrected)
-    s_rot = _sigma(a4 * trans * trans + a2 * rot * rot, corrected)
-    s_strafe = _sigma(a1 * rot * rot + a5 * trans * trans, corrected)
+    t2 = trans * trans
+    r2 = rot * rot
+    if corrected:
+        s_trans = math.sqrt(a3 * t2 + a4 * r2)
+        s_rot = math.sqrt(a1 * r2 + a2 * t2)
+        s_strafe = math.sqrt(a4 * r2 + a5 * t2)
+    else:
+        s_trans = a3 * t2 + a1 * r2
+        s_rot = a4 * t2 + a2 * r2
+        s_strafe = a1 * r2 + a5 * t2
     bearing0 = angle_diff(math.atan2(dy, dx), old_yaw)
     for i in prange(particles.shape[0]):
         b = bearing0 + particles[i, 2]

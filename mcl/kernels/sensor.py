@@ -133,7 +133,7 @@ def cast_ray(blocked: np.ndarray, skip: np.ndarray, x0: float, y0: float, dx: fl
         while True:
             if blocked[iy, ix]:
                 return t
-            sk = skip[iy, ix]
+            sk = float(skip[iy, ix])
             if sk > 2.0:
                 t_leap = t + sk - 1.5
                 # Only leap when it gets farther than the next cell boundary would.

@@ -1,0 +1,227 @@
+"""Tests of mcl.kernels.resample: low-variance and multinomial resampling, the KLD bound
+(Fox 2003), KLD set sizing and histogram clustering, each against a slow reference."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from mcl.kernels.resample import (
+    cluster_labels,
+    kld_limit,
+    kld_sample_count,
+    multinomial_indices,
+    systematic_indices,
+)
+
+Z99 = float(norm.ppf(0.99))
+
+
+# -- references ---------------------------------------------------------------------------
+def ref_systematic(weights, n_out, u0):
+    """Index whose cumulative-weight interval holds (u0 + j) / n_out (scaled by the total)."""
+    c = np.cumsum(weights)
+    u = (u0 + np.arange(n_out)) / n_out * c[-1]
+    return np.minimum(np.searchsorted(c, u, side="left"), len(weights) - 1)
+
+
+def ref_multinomial(weights, uniforms):
+    c = np.cumsum(weights)
+    return np.minimum(np.searchsorted(c, uniforms * c[-1], side="left"), len(weights) - 1)
+
+
+def ref_kld_limit(k, err, z):
+    """Fox, IJRR 2003, eq. (12)."""
+    if k <= 1:
+        return 0.0
+    return (k - 1) / (2 * err) * (1 - 2 / (9 * (k - 1)) + math.sqrt(2 / (9 * (k - 1))) * z) ** 3
+
+
+def _bin(p, bin_xy, bin_theta):
+    n_theta = max(1, math.ceil(2 * math.pi / bin_theta - 1e-9))
+    it = math.floor(((p[2] + math.pi) % (2 * math.pi)) / bin_theta) % n_theta
+    return (math.floor(p[0] / bin_xy), math.floor(p[1] / bin_xy), it), n_theta
+
+
+def ref_kld_count(particles, bin_xy, bin_theta, err, z, n_min, n_max):
+    seen = set()
+    n = min(len(particles), n_max)
+    for i in range(n):
+        key, _ = _bin(particles[i], bin_xy, bin_theta)
+        seen.add(key)
+        if i + 1 >= n_min and i + 1 >= ref_kld_limit(len(seen), err, z):
+            return i + 1
+    return n
+
+
+def ref_clusters(particles, bin_xy, bin_theta):
+    """Breadth-first search over occupied bins, 26-neighbourhood, yaw index wrapped."""
+    keys = []
+    n_theta = 1
+    for p in particles:
+        key, n_theta = _bin(p, bin_xy, bin_theta)
+        keys.append(key)
+    occupied = set(keys)
+    label_of: dict = {}
+    for start in sorted(occupied):
+        if start in label_of:
+            continue
+        label = len(set(label_of.values()))
+        label_of[start] = label
+        queue = deque([start])
+        while queue:
+            ix, iy, it = queue.popleft()
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dt in (-1, 0, 1):
+                        nb = (ix + dx, iy + dy, (it + dt) % n_theta)
+                        if nb in occupied and nb not in label_of:
+                            label_of[nb] = label
+                            queue.append(nb)
+    return np.array([label_of[k] for k in keys])
+
+
+def _same_partition(a, b) -> bool:
+    pairs = set(zip(a.tolist(), b.tolist()))
+    return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
+
+
+# -- systematic ---------------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(8))
+def test_systematic_matches_searchsorted(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 300))
+    w = rng.random(n) ** 3
+    w[rng.random(n) < 0.2] = 0.0  # some zero weights
+    if w.sum() == 0:
+        w[0] = 1.0
+    w /= w.sum()
+    for n_out in (1, n, 2 * n + 1, 97):
+        u0 = float(rng.random())
+        idx = systematic_indices(w, n_out, u0)
+        assert idx.dtype == np.int64 and idx.shape == (n_out,)
+        np.testing.assert_array_equal(idx, ref_systematic(w, n_out, u0))
+        assert np.all(np.diff(idx) >= 0)
+        if u0 > 0:
+            assert np.all(w[idx] > 0)  # zero-weight particles are never drawn
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_systematic_counts_within_floor_ceil(seed):
+    rng = np.random.default_rng(100 + seed)
+    n = 500
+    w = rng.dirichlet(np.full(n, 0.3))
+    for n_out in (n, 1234):
+        counts = np.bincount(systematic_indices(w, n_out, float(rng.random())), minlength=n)
+        expected = n_out * w
+        assert counts.sum() == n_out
+        assert np.all(counts >= np.floor(expected) - 1e-9)
+        assert np.all(counts <= np.ceil(expected) + 1e-9)
+
+
+def test_systematic_unnormalised_and_single_weight():
+    w = np.array([2.0, 0.0, 6.0])  # total 8: intervals [0, 2], (2, 8]
+    np.testing.assert_array_equal(systematic_indices(w, 4, 0.5), [0, 2, 2, 2])
+    np.testing.assert_array_equal(systematic_indices(np.array([1.0]), 5, 0.3), np.zeros(5))
+
+
+# -- multinomial --------------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(5))
+def test_multinomial_matches_searchsorted(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 200))
+    w = rng.random(n)
+    w[rng.random(n) < 0.3] = 0.0
+    w[-1] += 1e-3
+    m = int(rng.integers(1, 500))
+    u = np.sort(rng.random(m))
+    idx = multinomial_indices(w, u)
+    np.testing.assert_array_equal(idx, ref_multinomial(w, u))
+    assert np.all(w[idx] > 0)
+
+
+def test_multinomial_frequencies():
+    rng = np.random.default_rng(3)
+    w = np.array([0.1, 0.6, 0.0, 0.3])
+    m = 200_000
+    counts = np.bincount(multinomial_indices(w, np.sort(rng.random(m))), minlength=4) / m
+    np.testing.assert_allclose(counts, w, atol=4 * math.sqrt(0.25 / m))
+
+
+# -- KLD bound ----------------------------------------------------------------------------
+def test_kld_limit_is_fox_2003():
+    for k in (0, 1, 2, 3, 10, 57, 1000, 10_000):
+        for err in (0.01, 0.05, 0.2):
+            for z in (Z99, 0.99, norm.ppf(0.95)):
+                assert kld_limit(k, err, float(z)) == pytest.approx(ref_kld_limit(k, err, z),
+                                                                    rel=1e-12)
+    assert kld_limit(1, 0.05, Z99) == 0.0
+    # Fox's example scale: 100 bins, err 0.05, 99 %: about 1400 samples
+    assert 1300 < kld_limit(100, 0.05, Z99) < 1500
+
+
+def test_nav2_z_099_gives_a_smaller_bound():
+    # nav2 passes pf_z = 0.99 as the quantile itself: that is 83.9 % confidence, not 99 %.
+    assert norm.cdf(0.99) == pytest.approx(0.839, abs=1e-3)
+    for k in (2, 10, 100, 1000):
+        assert kld_limit(k, 0.05, 0.99) < kld_limit(k, 0.05, Z99)
+    assert kld_limit(100, 0.05, 0.99) < 0.85 * kld_limit(100, 0.05, Z99)
+
+
+# -- KLD sample count ---------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(6))
+def test_kld_sample_count_matches_bin_walk(seed):
+    rng = np.random.default_rng(seed)
+    n = 3000
+    spread = [0.05, 0.5, 2.0, 10.0, 30.0, 0.5][seed]
+    particles = np.column_stack([rng.normal(3.0, spread, n), rng.normal(-7.0, spread, n),
+                                 rng.uniform(-math.pi, math.pi, n) * min(1.0, spread)])
+    for n_min, n_max in ((1, n), (100, 2000), (500, 500), (50, 5000)):
+        for bin_xy, bin_theta in ((0.5, math.radians(10)), (0.2, 0.5), (1.0, 2.0)):
+            got = kld_sample_count(particles, bin_xy, bin_theta, 0.05, Z99, n_min, n_max)
+            expected = ref_kld_count(particles, bin_xy, bin_theta, 0.05, Z99, n_min, n_max)
+            assert got == expected, (n_min, n_max, bin_xy, bin_theta)
+            assert min(n_min, n) <= got <= min(n_max, n)
+
+
+def test_kld_sample_count_one_bin_gives_min():
+    p = np.tile([0.1, 0.1, 0.0], (1000, 1))
+    assert kld_sample_count(p, 0.5, 0.2, 0.05, Z99, 37, 1000) == 37
+
+
+# -- clustering ---------------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(6))
+def test_cluster_labels_match_bfs(seed):
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-10, 10, size=(int(rng.integers(1, 6)), 3))
+    parts = [c + rng.normal(0, [0.4, 0.4, 0.3], size=(int(rng.integers(1, 200)), 3))
+             for c in centres]
+    p = np.concatenate(parts)
+    p[:, 2] = (p[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    for bin_xy, bin_theta in ((0.5, math.radians(10)), (0.25, 0.3), (1.0, 2.5), (0.5, 7.0)):
+        labels = cluster_labels(p, bin_xy, bin_theta)
+        ref = ref_clusters(p, bin_xy, bin_theta)
+        assert labels.dtype == np.int64
+        assert _same_partition(labels, ref), (bin_xy, bin_theta)
+        assert set(labels.tolist()) == set(range(labels.max() + 1))
+
+
+def test_cluster_yaw_wraps_around_pi():
+    p = np.array([[1.0, 1.0, math.pi - 0.01], [1.0, 1.0, -math.pi + 0.01]])
+    labels = cluster_labels(p, 0.5, math.radians(10))
+    assert labels[0] == labels[1]
+    # while the same pair split at yaw 0 is two clusters once a bin lies between them
+    q = np.array([[1.0, 1.0, -0.3], [1.0, 1.0, 0.3]])
+    assert len(set(cluster_labels(q, 0.5, math.radians(10)).tolist())) == 2
+    np.testing.assert_array_equal(ref_clusters(p, 0.5, math.radians(10)), [0, 0])
+
+
+def test_two_separated_clusters_and_diagonal_neighbours():
+    p = np.array([[0.1, 0.1, 0.0], [0.6, 0.6, 0.2], [5.0, 5.0, 0.0], [5.2, 5.1, 0.05]])
+    labels = cluster_labels(p, 0.5, math.radians(10))
+    assert labels[0] == labels[1]  # diagonal neighbours in x, y and yaw
+    assert labels[2] == labels[3] != labels[0]

@@ -1,0 +1,151 @@
+"""Tests of mcl.likelihood.LikelihoodField: the capped distance field and the per-cell terms
+(nav2_amcl likelihood field, Probabilistic Robotics Table 6.3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import distance_transform_edt
+
+from mcl.config import LaserConfig
+from mcl.likelihood import TERM_CUBE, TERM_LOG, LikelihoodField
+from mcl.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
+
+RES = 0.05
+
+
+def _map(seed=0, shape=(40, 50), unknown=0.0, origin=(-1.0, 2.0, 0.0)):
+    rng = np.random.default_rng(seed)
+    data = np.where(rng.random(shape) < 0.02, OCCUPIED, FREE).astype(np.int8)
+    data[rng.random(shape) < unknown] = UNKNOWN
+    data[5, 7] = OCCUPIED
+    return OccupancyMap(data, RES, origin=origin)
+
+
+def _laser(**kw):
+    base = {"laser_likelihood_max_dist": 0.4, "sigma_hit": 0.15, "z_hit": 0.7, "z_rand": 0.3}
+    base.update(kw)
+    return LaserConfig(**base)
+
+
+def ref_pz(d, laser, range_max):
+    return laser.z_hit * np.exp(-d ** 2 / (2 * laser.sigma_hit ** 2)) + laser.z_rand / range_max
+
+
+def test_dist_m_is_edt_times_resolution_capped():
+    m = _map()
+    lf = LikelihoodField(m, _laser())
+    ref = np.minimum(distance_transform_edt(~m.occupied) * RES, 0.4)
+    assert lf.dist_m.dtype == np.float32 and lf.dist_m.shape == m.data.shape
+    np.testing.assert_allclose(lf.dist_m, ref, rtol=1e-6, atol=1e-7)
+    assert lf.dist_m.max() == pytest.approx(0.4)
+    assert np.all(lf.dist_m[m.occupied] == 0.0)
+
+
+def test_default_cap_is_nav2s_two_metres():
+    m = _map(shape=(100, 100))
+    lf = LikelihoodField(m)
+    ref = np.minimum(distance_transform_edt(~m.occupied) * RES, 2.0)
+    np.testing.assert_allclose(lf.dist_m, ref, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("range_max", [3.5, 30.0])
+def test_tables_log_and_cube(range_max):
+    laser = _laser()
+    lf = LikelihoodField(_map(), laser)
+    d = lf.dist_m.astype(np.float64)
+    pz = ref_pz(d, laser, range_max)
+    t_log, off_log = lf.table(TERM_LOG, range_max)
+    t_cube, off_cube = lf.table(TERM_CUBE, range_max)
+    assert t_log.dtype == np.float32 and t_log.flags.c_contiguous
+    np.testing.assert_allclose(t_log, np.log(pz), rtol=1e-6)
+    np.testing.assert_allclose(t_cube, pz ** 3, rtol=1e-6)
+    # off the map: the term at the cap
+    p_cap = float(ref_pz(0.4, laser, range_max))
+    assert off_log == pytest.approx(math.log(p_cap), rel=1e-12)
+    assert off_cube == pytest.approx(p_cap ** 3, rel=1e-12)
+    # the farthest cells equal the off-map term
+    assert t_log.min() == pytest.approx(off_log, rel=1e-6)
+    # on an obstacle: z_hit + z_rand / range_max
+    iy, ix = np.argwhere(lf.map.occupied)[0]
+    assert t_log[iy, ix] == pytest.approx(math.log(0.7 + 0.3 / range_max), rel=1e-6)
+    # cached per (kind, range_max)
+    assert lf.table(TERM_LOG, range_max)[0] is t_log
+    assert lf.table(TERM_LOG, range_max + 1.0)[0] is not t_log
+    # pz() caps at the exact max_dist (dist_m holds float32(0.4) = 0.4000000059)
+    np.testing.assert_allclose(lf.pz(d, range_max), ref_pz(np.minimum(d, 0.4), laser, range_max),
+                               rtol=1e-12)
+    with pytest.raises(ValueError):
+        lf.table("square", range_max)
+
+
+def test_distance_at_and_score_points():
+    m = _map()
+    lf = LikelihoodField(m, _laser())
+    rng = np.random.default_rng(3)
+    ox, oy, _ = m.origin
+    pts = np.column_stack([rng.uniform(ox - 1, ox + 3.5, 500), rng.uniform(oy - 1, oy + 3, 500)])
+    d = lf.distance_at(pts)
+    ix = np.floor((pts[:, 0] - ox) / RES).astype(int)
+    iy = np.floor((pts[:, 1] - oy) / RES).astype(int)
+    on = (ix >= 0) & (iy >= 0) & (ix < m.width) & (iy < m.height)
+    assert (~on).any() and on.any()
+    np.testing.assert_array_equal(d[~on], 0.4)  # off-map: the cap
+    np.testing.assert_array_equal(d[on], lf.dist_m[iy[on], ix[on]])
+    s = lf.score_points(pts)
+    assert np.all((s >= 0.0) & (s <= 1.0))
+    np.testing.assert_allclose(s, np.exp(-d ** 2 / (2 * 0.15 ** 2)), rtol=1e-12)
+    # exactly 1 at obstacle cell centres
+    oyx = np.argwhere(m.occupied)
+    centres = m.grid_to_world(np.column_stack([oyx[:, 1] + 0.5, oyx[:, 0] + 0.5]))
+    np.testing.assert_array_equal(lf.score_points(centres), 1.0)
+    np.testing.assert_array_equal(lf.distance_at(centres), 0.0)
+
+
+def test_unknown_space_penalized():
+    m = _map(seed=1, unknown=0.1)
+    assert m.unknown.any()
+    free_lf = LikelihoodField(m, _laser(unknown_space="free"))
+    pen_lf = LikelihoodField(m, _laser(unknown_space="penalized"))
+    # the distance field is the same: distance to occupied cells
+    np.testing.assert_array_equal(free_lf.dist_m, pen_lf.dist_m)
+    t_free, off = free_lf.table(TERM_LOG, 10.0)
+    t_pen, off_pen = pen_lf.table(TERM_LOG, 10.0)
+    assert off == off_pen
+    np.testing.assert_array_equal(t_pen[m.unknown], np.float32(off))
+    np.testing.assert_array_equal(t_pen[~m.unknown], t_free[~m.unknown])
+    assert np.any(t_free[m.unknown] > off)  # some unknown cells are near obstacles
+    # map points in unknown cells score as off-map
+    iy, ix = np.nonzero(m.unknown)
+    centres = m.grid_to_world(np.column_stack([ix + 0.5, iy + 0.5]))
+    np.testing.assert_array_equal(pen_lf.distance_at(centres), 0.4)
+    np.testing.assert_array_equal(free_lf.distance_at(centres), free_lf.dist_m[iy, ix])
+    # rays stop at unknown cells when penalized; skip distances are to the nearest blocked cell
+    np.testing.assert_array_equal(pen_lf.blocked, (m.occupied | m.unknown).astype(np.uint8))
+    np.testing.assert_array_equal(free_lf.blocked, m.occupied.astype(np.uint8))
+    for lf, blocked in ((pen_lf, m.occupied | m.unknown), (free_lf, m.occupied)):
+        ref = np.minimum(distance_transform_edt(~blocked), 0.4 / RES)
+        np.testing.assert_allclose(lf.skip_cells, ref, rtol=1e-6)
+
+
+def test_map_without_obstacles():
+    m = OccupancyMap(np.zeros((20, 30), dtype=np.int8), RES)
+    lf = LikelihoodField(m, _laser())
+    np.testing.assert_array_equal(lf.dist_m, np.float32(0.4))
+    t, off = lf.table(TERM_LOG, 8.0)
+    np.testing.assert_array_equal(t, np.float32(off))
+    assert off == pytest.approx(math.log(float(ref_pz(0.4, _laser(), 8.0))))
+    assert not lf.blocked.any()
+    np.testing.assert_allclose(lf.skip_cells, 0.4 / RES)
+    assert np.all(np.isfinite(lf.skip_cells))
+    s = lf.score_points(np.array([[0.5, 0.5], [-10.0, 0.0]]))
+    np.testing.assert_allclose(s, math.exp(-0.4 ** 2 / (2 * 0.15 ** 2)), rtol=1e-6)
+    # all unknown, penalized: no occupied cell, every cell blocked and off-map
+    u = OccupancyMap(np.full((6, 7), UNKNOWN, dtype=np.int8), RES)
+    lf = LikelihoodField(u, _laser(unknown_space="penalized"))
+    assert lf.blocked.all()
+    np.testing.assert_array_equal(lf.skip_cells, 0.0)
+    t, off = lf.table(TERM_CUBE, 8.0)
+    np.testing.assert_array_equal(t, np.float32(off))
