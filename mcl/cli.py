@@ -91,7 +91,8 @@ def cmd_localize(args) -> int:
     from .types import Pose2D
 
     config = _load_config(args)
-    pose = Pose2D(*_triple(args.initial_pose, "--initial-pose")) if args.initial_pose else None
+    pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+            if args.initial_pose is not None else None)
     if pose is not None and args.global_localization:
         raise CliError("give either --initial-pose or --global, not both")
     bar = Progress("localize", not args.quiet)
@@ -126,12 +127,14 @@ def cmd_simulate(args) -> int:
     bar = Progress("simulate", not args.quiet)
     try:
         info = runs.simulate(args.scene, args.out, fmt=args.format, progress=bar,
-                             overwrite=args.overwrite)
+                             overwrite=args.overwrite, seed=args.seed, effects=args.effects)
     finally:
         bar.close()
     x, y, yaw = info["initial_pose"]
     print(f"{info['scans']} scans over {info['duration_s']:.1f} s -> {info['recording']}; "
           f"ground truth {args.out}/truth.tum")
+    if info.get("effects"):
+        print(f"effects: {', '.join(info['effects'])} (parameters in {args.out}/truth.json)")
     print(f"initial pose: --initial-pose {x:.3f},{y:.3f},{yaw:.4f}  map: {info['map']}")
     return 0
 
@@ -188,15 +191,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     si = sub.add_parser(
         "simulate", help="simulate a scene into a recording with ground truth",
-        description="Turn a scene (map + route + sensor + odometry noise, see "
-        "configs/scenes/) into a ROS bag with /scan, /odom, /tf, /tf_static, plus "
-        "DIR/truth.tum and DIR/truth.json.")
+        description="Turn a scene (map or wall/mirror/glass segments + route + sensor + "
+        "odometry noise + sensor effects, see configs/scenes/ and mcl/simulate.py) into a "
+        "ROS bag with /scan, /odom, /tf, /tf_static, plus DIR/truth.tum and DIR/truth.json "
+        "(the world and the effects with their parameters).")
     si.add_argument("scene", help="scene YAML")
     si.add_argument("--out", required=True, metavar="DIR", help="output directory")
     si.add_argument("--format", choices=("mcap", "sqlite3", "ros1"), default="mcap",
                     help="bag format (default: ROS 2 mcap)")
     si.add_argument("--overwrite", action="store_true",
                     help="replace a recording already in DIR")
+    si.add_argument("--seed", type=int, help="random seed (overrides the scene's)")
+    si.add_argument("--effects", metavar="PROFILE.yaml",
+                    help="effects profile laid over the scene's effects (a YAML file with an "
+                    "'effects:' section, e.g. written by the sim-vs-real diagnosis)")
     si.add_argument("--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=cmd_simulate)
 
@@ -227,9 +235,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+POSE_OPTIONS = ("--initial-pose", "--laser-pose")
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """argparse takes "-1.0,2,0" for an option: glue such values to their option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in POSE_OPTIONS and i + 1 < len(argv) and argv[i + 1][:1] == "-" and \
+                argv[i + 1][1:2].replace(".", "").isdigit():
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_join_negative_values(argv))
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT

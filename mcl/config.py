@@ -70,6 +70,12 @@ class ParticleFilterConfig:
     resampler: str = "systematic"
     selective_resampling: bool = False
     resample_ess_ratio: float = 0.5  # resample only when ESS < ratio * N (if selective)
+    # Adaptive tempering: an update may not leave fewer than this share of effective
+    # particles (0 disables; nav2 has no such floor).
+    min_ess_ratio: float = 0.0
+    # Global localization: candidates weighed against the first scan to seed the set
+    # (0: nav2's behaviour, max_particles uniform samples).
+    global_candidates: int = 200_000
     recovery_alpha_slow: float = 0.0
     recovery_alpha_fast: float = 0.0
     update_min_d: float = 0.25
@@ -87,7 +93,7 @@ class ParticleFilterConfig:
 
     def __post_init__(self) -> None:
         for n in ("min_particles", "max_particles", "resample_interval", "random_seed",
-                  "num_threads"):
+                  "num_threads", "global_candidates"):
             v = getattr(self, n)
             _check(isinstance(v, int) and not isinstance(v, bool), f"{n} must be an integer")
         _check(self.min_particles >= 1, f"min_particles must be >= 1, got {self.min_particles}")
@@ -96,12 +102,14 @@ class ParticleFilterConfig:
                f"({self.min_particles})")
         _check(self.resample_interval >= 1, "resample_interval must be >= 1")
         _check(self.num_threads >= 0, "num_threads must be >= 0")
+        _check(self.global_candidates >= 0, "global_candidates must be >= 0")
         _finite("pf_err", self.pf_err, 0.0, lo_open=True)
         _finite("pf_z", self.pf_z, 0.0, 1.0, lo_open=True)
         _check(self.pf_z < 1.0, "pf_z is a confidence and must be < 1 (e.g. 0.99)")
         _finite("kld_bin_xy", self.kld_bin_xy, 0.0, lo_open=True)
         _finite("kld_bin_theta", self.kld_bin_theta, 0.0, lo_open=True)
         _finite("resample_ess_ratio", self.resample_ess_ratio, 0.0, 1.0)
+        _finite("min_ess_ratio", self.min_ess_ratio, 0.0, 1.0)
         _finite("recovery_alpha_slow", self.recovery_alpha_slow, 0.0, 1.0)
         _finite("recovery_alpha_fast", self.recovery_alpha_fast, 0.0, 1.0)
         _check(self.recovery_alpha_slow <= self.recovery_alpha_fast

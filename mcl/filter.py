@@ -27,6 +27,7 @@ class ParticleSet:
         # KLD bound quantile: pf_z is a confidence (nav2 uses the number itself as z).
         self.kld_z = NormalDist().inv_cdf(cfg.pf_z)
         self.updates_since_resample = 0
+        self.last_beta = 1.0
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
@@ -42,21 +43,54 @@ class ParticleSet:
         return float(1.0 / np.sum(self.weights * self.weights))
 
     def reweight(self, log_lik: np.ndarray) -> float:
-        """Multiply weights by exp(log_lik); return log of the mean likelihood
-        sum_i w_i p_i (the Augmented-MCL w_avg) for the recovery averages."""
-        lw = np.log(np.maximum(self.weights, 1e-300)) + log_lik
-        if not np.all(np.isfinite(lw)):
-            lw = np.where(np.isfinite(lw), lw, -np.inf)
+        """Multiply weights by exp(beta * log_lik); return log of the mean likelihood
+        sum_i w_i p_i (the Augmented-MCL w_avg, always with beta = 1) for the recovery
+        averages.
+
+        beta is 1 unless the update would leave fewer than ``min_ess_ratio * N`` effective
+        particles; then it is lowered by bisection until the effective sample size reaches that
+        floor (adaptive tempering, as in SMC samplers: a diffuse prior, e.g. just after global
+        initialisation, is not collapsed by one scan onto whichever particle happens to lie
+        nearest; later scans sharpen the posterior). ``self.last_beta`` keeps the value.
+        """
+        log_lik = np.where(np.isfinite(log_lik), log_lik, -np.inf)
+        log_prior = np.log(np.maximum(self.weights, 1e-300))
+        lw = log_prior + log_lik
         top = float(np.max(lw))
         if not math.isfinite(top):  # every particle impossible: keep the prior weights
+            self.last_beta = 0.0
             return -math.inf
         w = np.exp(lw - top)
         s = float(w.sum())
-        self.weights = w / s
         log_w_avg = top + math.log(s)
+        beta = 1.0
+        floor = self.cfg.min_ess_ratio * len(w)
+        if floor > 0.0 and (s * s) / float(np.dot(w, w)) < floor:
+            beta, w = self._temper(log_prior, log_lik, floor)
+            s = float(w.sum())
+        self.last_beta = beta
+        self.weights = w / s
         self._track_recovery(log_w_avg)
         self.updates_since_resample += 1
         return log_w_avg
+
+    @staticmethod
+    def _temper(log_prior: np.ndarray, log_lik: np.ndarray, floor: float
+                ) -> tuple[float, np.ndarray]:
+        """Largest beta in (0, 1) (to 1/64 relative) whose weights keep ESS >= floor."""
+        finite = np.isfinite(log_lik)
+        ll = np.where(finite, log_lik, np.min(log_lik[finite]) if finite.any() else 0.0)
+        lo, hi = 0.0, 1.0
+        w_lo = np.exp(log_prior - np.max(log_prior))
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            lw = log_prior + mid * ll
+            w = np.exp(lw - np.max(lw))
+            if (w.sum() ** 2) / float(np.dot(w, w)) >= floor:
+                lo, w_lo = mid, w
+            else:
+                hi = mid
+        return lo, w_lo
 
     def _track_recovery(self, log_w_avg: float) -> None:
         a_slow, a_fast = self.cfg.recovery_alpha_slow, self.cfg.recovery_alpha_fast
@@ -105,7 +139,9 @@ class ParticleSet:
             n_rand = int(self.rng.binomial(n, share))
             if n_rand > 0:
                 new[:n_rand] = draw_random(n_rand)
-            self.log_w_slow = self.log_w_fast = None  # as nav2: reset after an injection
+            # No reset of w_slow / w_fast here (Probabilistic Robotics Table 8.3). nav2 zeroes
+            # both after an injection, which stops recovery just when a kidnapped robot needs
+            # it: the averages restart at the already poor likelihood.
         self.poses = np.ascontiguousarray(new)
         self.weights = np.full(n, 1.0 / n)
         self.updates_since_resample = 0

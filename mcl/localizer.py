@@ -17,6 +17,7 @@ from .config import Config
 from .errors import MapError, PoseError, StateError
 from .estimate import best_cluster, weighted_stats
 from .filter import ParticleSet
+from .kernels.resample import systematic_indices
 from .likelihood import LikelihoodField
 from .maps import OccupancyMap
 from .motion import MotionModel
@@ -60,7 +61,9 @@ class Localizer:
         self.particles = ParticleSet(pf, self.rng)
         self._last_odom: Pose2D | None = None
         self._T_map_odom: Pose2D | None = None
-        self._estimate: Estimate | None = None
+        self._estimate: Estimate | None = None  # of the last sensor update
+        self._last_returned: Estimate | None = None
+        self._global_pending = False
         self._force = True
         self.n_updates = 0
 
@@ -87,15 +90,32 @@ class Localizer:
         self._reset(poses)
 
     def start_global(self) -> None:
-        """Global localization: max_particles drawn uniformly over free space and heading."""
+        """Global localization: max_particles drawn uniformly over free space and heading.
+
+        With ``global_candidates`` > 0 the first scan then seeds the set instead: that many
+        uniform candidates are weighed against it (a few ms with the gather kernel) and
+        max_particles drawn from them, tempered so the draw keeps max_particles effective
+        samples. The robot need not move first (nav2's uniform set does need it to).
+        """
         self._reset(self._uniform_free(self.config.particle_filter.max_particles))
+        self._global_pending = self.config.particle_filter.global_candidates > 0
+
+    def _seed_from_scan(self, beams: BeamSet) -> None:
+        pf = self.config.particle_filter
+        cand = self._uniform_free(pf.global_candidates)
+        ll = self.sensor.log_likelihood(cand, beams, False)
+        _, w = ParticleSet._temper(np.zeros(len(cand)), ll, float(pf.max_particles))
+        idx = systematic_indices(w / w.sum(), pf.max_particles, float(self.rng.random()))
+        self.particles.reset(cand[idx])
 
     def _reset(self, poses: np.ndarray) -> None:
         self.particles.reset(poses)
+        self._global_pending = False
         self._force = True
         self._last_odom = None
         self._T_map_odom = None
         self._estimate = None
+        self._last_returned = None
         if hasattr(self.stage, "reset"):
             self.stage.reset()
 
@@ -117,7 +137,9 @@ class Localizer:
 
     @property
     def estimate(self) -> Estimate | None:
-        return self._estimate
+        """The estimate returned by the last update() (carried along the odometry when that
+        step ran no sensor update); None before the first update."""
+        return self._last_returned
 
     # -- the algorithm -------------------------------------------------------------------
     def update(self, odom: Pose2D | None, scan: Scan | None, force: bool = False) -> Estimate:
@@ -164,7 +186,10 @@ class Localizer:
         # 4. weigh: per-particle measurement likelihood.
         t = time.perf_counter()
         converged = self._estimate.converged if self._estimate is not None else False
-        if beams.size > 0:
+        if beams.size > 0 and self._global_pending:
+            self._seed_from_scan(beams)
+            self._global_pending = False
+        elif beams.size > 0:
             self.particles.reweight(self.sensor.log_likelihood(self.particles.poses, beams,
                                                                 converged))
         timing["weigh"] = _ms(t)
@@ -172,22 +197,27 @@ class Localizer:
         # 5. estimate: best cluster, covariance, convergence.
         t = time.perf_counter()
         ess = self.particles.ess()
-        est = self._make_estimate(stamp, ess, True, beams, report)
+        weighed = beams.size > 0
+        est = self._make_estimate(stamp, ess, weighed, beams, report)
         self._T_map_odom = est.pose.compose(odom.inverse())
         self._last_odom = odom
         timing["estimate"] = _ms(t)
 
         # 6. resample: KLD-sized, selective, with Augmented-MCL random particles.
         t = time.perf_counter()
-        if beams.size > 0 and self.particles.should_resample():
+        if weighed and self.particles.should_resample():
             n_rand = self.particles.resample(self._uniform_free)
             report = {**report, "random_particles": n_rand}
         timing["resample"] = _ms(t)
-        self._force = False
-        self.n_updates += 1
+        # A scan without one usable beam moved the particles but told nothing: the next scan
+        # gets a sensor update whatever the distance travelled.
+        self._force = not weighed
+        self.n_updates += int(weighed)
         timing["total"] = _ms(t0)
+        report = {**report, "tempering_beta": self.particles.last_beta} if weighed else report
         est = _with(est, timing_ms=timing, preprocess={**est.preprocess, **report})
         self._estimate = est
+        self._last_returned = est
         return est
 
     # -- helpers -------------------------------------------------------------------------
@@ -231,8 +261,10 @@ class Localizer:
             self._estimate = est
         pose = self._T_map_odom.compose(odom) if self._T_map_odom else self._estimate.pose
         timing["total"] = _ms(t0)
-        return _with(self._estimate, stamp=stamp, pose=pose, updated=False, timing_ms=timing,
-                     preprocess={})
+        est = _with(self._estimate, stamp=stamp, pose=pose, updated=False, timing_ms=timing,
+                    preprocess={})
+        self._last_returned = est
+        return est
 
     def pose_at(self, odom: Pose2D) -> Pose2D:
         """Map-frame base pose for an odometry pose, with the current map->odom correction."""
