@@ -1,8 +1,11 @@
-"""Occupancy grid maps from known poses (log-odds mapping, Probabilistic Robotics ch. 9).
+"""Occupancy grid maps from known poses (Probabilistic Robotics ch. 9; GMapping's counting
+model).
 
-Free space is ray-cast from the laser to each return, the return's cell is occupied; beams with
-no return (or beyond ``max_range``) clear free space up to ``free_cutoff``. The result is a
-trinary map_server map (occupied p > 0.65, free p < 0.196) as nav2's map_saver writes it.
+Every beam counts a miss in each cell it crosses before its end point and a hit in the cell of
+its return; beams with no return (or beyond ``max_range``) count misses up to ``free_cutoff``.
+A cell is occupied when hits / (hits + misses) > ``occupied_ratio`` (GMapping's occ_thresh
+0.25: a wall cell also crossed at grazing incidence by other beams stays a wall), free when it
+was seen otherwise, unknown when no beam reached it. Written as a trinary map_server map.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError, TrajectoryError
-from .kernels.mapping import integrate_beams
+from .kernels.mapping import count_beams
 from .maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap
 
 
@@ -22,10 +25,8 @@ class MappingConfig:
     resolution: float = 0.05
     max_range: float = 30.0  # returns farther than this are treated as no return
     free_cutoff: float = 8.0  # no-return beams clear free space up to this range
-    p_hit: float = 0.7
-    p_miss: float = 0.4
-    l_min: float = -2.0
-    l_max: float = 3.5
+    occupied_ratio: float = 0.25  # hits / visits above which a cell is occupied
+    min_visits: int = 1  # cells seen fewer times stay unknown
     occupied_thresh: float = 0.65
     free_thresh: float = 0.196
     margin: float = 1.0  # metres of unknown border around what was seen
@@ -33,8 +34,10 @@ class MappingConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.resolution) and self.resolution > 0):
             raise ConfigError(f"--resolution must be > 0, got {self.resolution}")
-        if not (0.5 < self.p_hit < 1.0 and 0.0 < self.p_miss < 0.5):
-            raise ConfigError("need 0.5 < p_hit < 1 and 0 < p_miss < 0.5")
+        if not 0.0 < self.occupied_ratio < 1.0:
+            raise ConfigError(f"occupied_ratio must be in (0, 1), got {self.occupied_ratio}")
+        if self.min_visits < 1:
+            raise ConfigError("min_visits must be >= 1")
         if self.max_range <= 0 or self.free_cutoff < 0:
             raise ConfigError("max_range must be > 0 and free_cutoff >= 0")
 
@@ -57,7 +60,7 @@ def _endpoints(ranges: np.ndarray, bearings: np.ndarray, laser_xy: np.ndarray, p
 
 
 class GridMapper:
-    """Accumulates scans at known poses into a log-odds grid covering ``bounds``
+    """Accumulates scans at known poses into hit/miss counts on a grid covering ``bounds``
     (xmin, xmax, ymin, ymax) in the map frame."""
 
     def __init__(self, bounds: tuple[float, float, float, float], cfg: MappingConfig) -> None:
@@ -70,9 +73,8 @@ class GridMapper:
         if w * h > 400_000_000:
             raise ConfigError(f"map of {w} x {h} cells is too large; raise --resolution")
         self.origin = (math.floor(xmin / res) * res, math.floor(ymin / res) * res)
-        self.logodds = np.zeros((h, w), dtype=np.float32)
-        self.l_occ = math.log(cfg.p_hit / (1.0 - cfg.p_hit))
-        self.l_free = math.log(cfg.p_miss / (1.0 - cfg.p_miss))
+        self.hits = np.zeros((h, w), dtype=np.int32)
+        self.misses = np.zeros((h, w), dtype=np.int32)
         self.n_scans = 0
 
     def add(self, ranges: np.ndarray, bearings: np.ndarray, laser_xy: np.ndarray,
@@ -84,15 +86,16 @@ class GridMapper:
         inv = 1.0 / self.cfg.resolution
         o = (origin - self.origin) * inv
         e = np.ascontiguousarray((ends - self.origin) * inv)
-        integrate_beams(self.logodds, float(o[0]), float(o[1]), e, hit.astype(np.bool_),
-                        self.l_free, self.l_occ, self.cfg.l_min, self.cfg.l_max)
+        count_beams(self.hits, self.misses, float(o[0]), float(o[1]), e, hit.astype(np.bool_))
         self.n_scans += 1
 
     def to_map(self, source: str = "") -> OccupancyMap:
-        p = 1.0 - 1.0 / (1.0 + np.exp(self.logodds.astype(np.float64)))
-        data = np.full(self.logodds.shape, UNKNOWN, dtype=np.int8)
-        data[p > self.cfg.occupied_thresh] = OCCUPIED
-        data[p < self.cfg.free_thresh] = FREE
+        visits = self.hits + self.misses
+        seen = visits >= self.cfg.min_visits
+        occ = seen & (self.hits > self.cfg.occupied_ratio * visits)
+        data = np.full(self.hits.shape, UNKNOWN, dtype=np.int8)
+        data[seen] = FREE
+        data[occ] = OCCUPIED
         return OccupancyMap(data, self.cfg.resolution, (self.origin[0], self.origin[1], 0.0),
                             self.cfg.occupied_thresh, self.cfg.free_thresh, source=source)
 

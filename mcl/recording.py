@@ -65,3 +65,49 @@ class Recording:
 
     def close(self) -> None:
         pass
+
+
+def compensate_latency(frames: Iterator[Frame], latency: float) -> Iterator[Frame]:
+    """Re-interpolate each frame's odometry at ``stamp - latency``.
+
+    ``latency`` (s) > 0 when a scan's header stamp is later than the moment it was measured
+    (the sim-vs-real diagnosis's ``latency.delay_s``). The odometry is interpolated linearly
+    (yaw by the shortest arc) between the odometry poses of the recent frames, so no look-ahead
+    is needed for latency >= 0; for latency < 0 the frame is held back until the next one
+    arrives. Frames before enough history exists keep the nearest odometry.
+    """
+    import math
+    from collections import deque
+
+    from .types import wrap_angle
+
+    def interp(hist, t: float) -> Pose2D | None:
+        if hist[0][0] >= t:
+            return hist[0][1]
+        for (t0, p0), (t1, p1) in zip(hist, list(hist)[1:]):
+            if t0 <= t <= t1:
+                a = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+                return Pose2D(p0.x + a * (p1.x - p0.x), p0.y + a * (p1.y - p0.y),
+                              wrap_angle(p0.yaw + a * wrap_angle(p1.yaw - p0.yaw)))
+        return hist[-1][1]
+
+    if latency == 0.0:
+        yield from frames
+        return
+    hist: deque = deque(maxlen=64)
+    pending: deque = deque()
+    for f in frames:
+        if f.odom is None:
+            yield f
+            continue
+        hist.append((f.scan.stamp, f.odom))
+        pending.append(f)
+        while pending:
+            g = pending[0]
+            t = g.scan.stamp - latency
+            if t > hist[-1][0] and latency < 0.0:
+                break  # needs odometry from a later frame
+            pending.popleft()
+            yield Frame(g.index, g.scan, interp(hist, t) if math.isfinite(t) else g.odom)
+    for g in pending:
+        yield Frame(g.index, g.scan, interp(hist, g.scan.stamp - latency))

@@ -1,5 +1,7 @@
-"""Occupancy grid mapping with known poses: log-odds inverse sensor model along each beam
-(Probabilistic Robotics Table 9.1 / 9.2), cells traversed by the exact grid traversal."""
+"""Occupancy grid mapping with known poses: per-cell hit and miss counts along each beam
+(cells traversed by the exact grid traversal). The classification is done by the caller
+(hit ratio, as GMapping's occupancy threshold; log-odds is the same statistic with other
+weights)."""
 
 from __future__ import annotations
 
@@ -10,17 +12,16 @@ from numba import njit
 
 
 @njit(cache=True)
-def integrate_beams(logodds: np.ndarray, ox: float, oy: float, ends: np.ndarray,
-                    hit: np.ndarray, l_free: float, l_occ: float, l_min: float,
-                    l_max: float) -> None:
-    """Add one scan to ``logodds`` (H, W) float32 in place.
+def count_beams(hits: np.ndarray, misses: np.ndarray, ox: float, oy: float, ends: np.ndarray,
+                hit: np.ndarray) -> None:
+    """Add one scan to the counts (H, W) int32 in place.
 
     ox, oy: the laser position in grid cells; ends (M, 2): beam end points in cells; hit (M,):
-    True where the end point is a return (cell gets l_occ), False for a free-space-only beam
-    (max range, cut off). Every cell the segment traverses before the end cell gets l_free.
-    Cells outside the grid are ignored.
+    True where the end point is a return (its cell gets a hit), False for a free-space-only
+    beam (its end cell gets a miss too). Every cell the segment traverses before the end cell
+    gets a miss. Cells outside the grid are ignored.
     """
-    h, w = logodds.shape
+    h, w = hits.shape
     for k in range(ends.shape[0]):
         ex = ends[k, 0]
         ey = ends[k, 1]
@@ -51,17 +52,15 @@ def integrate_beams(logodds: np.ndarray, ox: float, oy: float, ends: np.ndarray,
                 if ix == jx and iy == jy:
                     break
                 if 0 <= ix < w and 0 <= iy < h:
-                    v = logodds[iy, ix] + l_free
-                    logodds[iy, ix] = v if v > l_min else l_min
+                    misses[iy, ix] += 1
                 if tmx < tmy:
                     tmx += tdx
                     ix += sx
                 else:
                     tmy += tdy
                     iy += sy
-        if hit[k] and 0 <= jx < w and 0 <= jy < h:
-            v = logodds[jy, jx] + l_occ
-            logodds[jy, jx] = v if v < l_max else l_max
-        elif not hit[k] and 0 <= jx < w and 0 <= jy < h:
-            v = logodds[jy, jx] + l_free
-            logodds[jy, jx] = v if v > l_min else l_min
+        if 0 <= jx < w and 0 <= jy < h:
+            if hit[k]:
+                hits[jy, jx] += 1
+            else:
+                misses[jy, jx] += 1
