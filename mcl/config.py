@@ -89,7 +89,7 @@ class ParticleFilterConfig:
     initial_cov_xx: float = 0.25
     initial_cov_yy: float = 0.25
     initial_cov_aa: float = (math.pi / 12.0) ** 2
-    num_threads: int = 0  # 0: numba's default (all cores)
+    num_threads: int = 0  # 0: auto (all cores from 500k particle-beams per update, else 1)
 
     def __post_init__(self) -> None:
         for n in ("min_particles", "max_particles", "resample_interval", "random_seed",

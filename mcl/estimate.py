@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels.resample import cluster_labels
+from .kernels.stats import weighted_pose_stats
 
 
 @dataclass(frozen=True)
@@ -20,20 +21,9 @@ class SetStats:
 def weighted_stats(p: np.ndarray, w: np.ndarray) -> SetStats:
     """Weighted mean (circular for yaw) and covariance with wrapped yaw residuals.
     w need not be normalised."""
-    total = float(w.sum())
-    if not total > 0.0:
-        w = np.full(len(p), 1.0)
-        total = float(len(p))
-    wn = w / total
-    mx = float(wn @ p[:, 0])
-    my = float(wn @ p[:, 1])
-    myaw = float(np.arctan2(wn @ np.sin(p[:, 2]), wn @ np.cos(p[:, 2])))
-    r = np.empty_like(p)
-    r[:, 0] = p[:, 0] - mx
-    r[:, 1] = p[:, 1] - my
-    r[:, 2] = (p[:, 2] - myaw + np.pi) % (2.0 * np.pi) - np.pi
-    cov = (r * wn[:, None]).T @ r
-    return SetStats(np.array([mx, my, myaw]), 0.5 * (cov + cov.T), total)
+    mean, cov, total = weighted_pose_stats(np.ascontiguousarray(p, dtype=np.float64),
+                                           np.ascontiguousarray(w, dtype=np.float64))
+    return SetStats(mean, cov, float(total))
 
 
 def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from .config import LaserConfig
-from .kernels.edt import distance_transform
+from .kernels.edt import capped_distance_index, distance_transform, lut_gather
 from .maps import OccupancyMap
 
 # What the per-cell table holds, by how beams are combined.
@@ -25,10 +25,14 @@ TERM_CUBE = "cube"  # pz^3     (nav2's ad-hoc 1 + sum pz^3)
 class LikelihoodField:
     """Distance field and per-cell terms of an OccupancyMap.
 
+    The exact EDT is computed once as squared cell distances, capped and stored as an int32
+    index into per-distance lookup tables (a cell's squared distance is an integer, so a term
+    for every cell is one gather from a table of cap^2 + 2 entries).
+
     ``dist_m``: float32 (H, W) capped distance (metres) from each cell centre to the nearest
     occupied cell centre. ``blocked``: uint8 (H, W) cells that stop a ray (occupied, plus unknown
     when unknown space is penalized). ``skip_cells``: float32 (H, W) distance (cells) to the
-    nearest blocked cell, capped, for the ray caster's leaps.
+    nearest blocked cell, capped, for the ray caster's leaps. Both are built on first use.
     """
 
     def __init__(self, omap: OccupancyMap, laser: LaserConfig | None = None) -> None:
@@ -43,18 +47,35 @@ class LikelihoodField:
         res = omap.resolution
         cap_cells = self.max_dist / res
         if occ.any():
-            d = distance_transform(occ)
+            self._index, cap_sq = capped_distance_index(occ, cap_cells)
         else:
-            d = np.full(occ.shape, np.inf)
-        np.minimum(d, cap_cells, out=d)
-        self.dist_m = (d * res).astype(np.float32)
+            cap_sq = int(math.floor(cap_cells * cap_cells))
+            self._index = np.full(occ.shape, cap_sq + 1, dtype=np.int32)
+        d = np.sqrt(np.arange(cap_sq + 2, dtype=np.float64)) * res
+        d[-1] = self.max_dist
+        self._d_lut = np.minimum(d, self.max_dist)
         blocked = occ | omap.unknown if self.penalize_unknown else occ
-        if self.penalize_unknown and omap.unknown.any():
-            d = distance_transform(blocked)
-            np.minimum(d, cap_cells, out=d)
         self.blocked = blocked.astype(np.uint8)
-        self.skip_cells = d.astype(np.float32)
+        self._dist_m: np.ndarray | None = None
+        self._skip: np.ndarray | None = None
         self._tables: dict[tuple[str, float], tuple[np.ndarray, float]] = {}
+
+    @property
+    def dist_m(self) -> np.ndarray:
+        if self._dist_m is None:
+            self._dist_m = lut_gather(self._index, self._d_lut.astype(np.float32))
+        return self._dist_m
+
+    @property
+    def skip_cells(self) -> np.ndarray:
+        if self._skip is None:
+            res = self.map.resolution
+            if self.penalize_unknown and self.map.unknown.any():
+                d = distance_transform(self.blocked.astype(bool))
+                self._skip = np.minimum(d, self.max_dist / res).astype(np.float32)
+            else:
+                self._skip = lut_gather(self._index, (self._d_lut / res).astype(np.float32))
+        return self._skip
 
     def pz(self, d_m: np.ndarray | float, range_max: float) -> np.ndarray:
         d = np.minimum(np.asarray(d_m, dtype=np.float64), self.max_dist)
@@ -69,16 +90,17 @@ class LikelihoodField:
             return hit
         if len(self._tables) > 4:  # a recording with varying range_max: keep memory bounded
             self._tables.clear()
-        p = self.pz(self.dist_m, range_max)
+        p_lut = self.pz(self._d_lut, range_max)
         p_off = float(self.pz(self.max_dist, range_max))
-        if self.penalize_unknown:
-            p[self.map.unknown] = p_off
         if kind == TERM_LOG:
-            t, off = np.log(p), math.log(p_off)
+            lut, off = np.log(p_lut), math.log(p_off)
         elif kind == TERM_CUBE:
-            t, off = p * p * p, p_off ** 3
+            lut, off = p_lut ** 3, p_off ** 3
         else:
             raise ValueError(kind)
+        t = lut_gather(self._index, lut.astype(np.float32))
+        if self.penalize_unknown:
+            t[self.map.unknown] = off
         out = (np.ascontiguousarray(t, dtype=np.float32), float(off))
         self._tables[key] = out
         return out
@@ -91,7 +113,7 @@ class LikelihoodField:
         iy = np.floor(g[:, 1]).astype(np.int64)
         ok = (ix >= 0) & (iy >= 0) & (ix < self.map.width) & (iy < self.map.height)
         out = np.full(len(g), self.max_dist, dtype=np.float64)
-        out[ok] = self.dist_m[iy[ok], ix[ok]]
+        out[ok] = self._d_lut.astype(np.float32)[self._index[iy[ok], ix[ok]]]
         if self.penalize_unknown:
             unk = np.zeros(len(g), dtype=bool)
             unk[ok] = self.map.unknown[iy[ok], ix[ok]]

@@ -25,12 +25,26 @@ from .preprocess import NoPreprocessing
 from .sensor import make_sensor_model
 from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
 
+# Below this many particle-beams per update one thread is faster in practice: the second
+# thread saves < 0.1 ms at 2k x 60, and when another process holds a core (any robot) OpenMP's
+# spinning workers turn that into p90 latencies of several ms (benchmarks/results/core.md).
+PARALLEL_MIN_WORK = 500_000
+
 
 def _set_threads(n: int) -> None:
-    if n > 0:
-        import numba
+    import numba
 
-        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
+
+
+def threads_for(work: int, num_threads: int) -> int:
+    """numba threads for an update of ``work`` particle-beams: ``num_threads`` when > 0,
+    else all cores for large sets and one for small ones."""
+    import numba
+
+    if num_threads > 0:
+        return num_threads
+    return numba.config.NUMBA_NUM_THREADS if work >= PARALLEL_MIN_WORK else 1
 
 
 class Localizer:
@@ -50,7 +64,6 @@ class Localizer:
         self.mount = mount or LaserMount()
         self.stage = preprocessor if preprocessor is not None else NoPreprocessing()
         pf = self.config.particle_filter
-        _set_threads(pf.num_threads)
         self.field = field or LikelihoodField(omap, self.config.laser)
         self._free_index = np.flatnonzero(omap.free.ravel())
         if self._free_index.size == 0:
@@ -155,6 +168,11 @@ class Localizer:
         t0 = time.perf_counter()
         timing: dict[str, float] = {}
         stamp = scan.stamp if scan is not None else math.nan
+        n_work = len(self.particles) * self.config.laser.max_beams
+        if self._global_pending:
+            n_work = max(n_work, self.config.particle_filter.global_candidates
+                         * self.config.laser.max_beams)
+        _set_threads(threads_for(n_work, self.config.particle_filter.num_threads))
         if odom is None:
             odom = self._last_odom or Pose2D(0.0, 0.0, 0.0)
         elif not odom.is_finite():

@@ -266,16 +266,20 @@ def _read_pgm(path: Path) -> np.ndarray:
         if arr.size < width * height:
             raise MapError(f"map image {path} is truncated: {arr.size} of {width * height} pixels")
         arr = arr[: width * height]
-    arr = arr.reshape(height, width).astype(np.float64)
-    if maxval != 255:
-        arr = arr * (255.0 / maxval)
-    return arr
+    arr = arr.reshape(height, width)
+    if maxval == 255 and arr.dtype == np.uint8:
+        return arr  # the common case: thresholded through a 256-entry table
+    return arr.astype(np.float64) * (255.0 / maxval)
 
 
 def grid_from_image(grey: np.ndarray, meta: MapMeta, alpha: np.ndarray | None = None
                     ) -> np.ndarray:
     """Apply map_server's thresholds to an image (row 0 at the top); returns the int8 grid
     with row 0 at the bottom."""
+    if isinstance(grey, np.ndarray) and grey.dtype == np.uint8 and alpha is None:
+        # Every grey level maps to one cell state: classify the 256 levels once, then gather.
+        lut = grid_from_image(np.arange(256, dtype=np.float64)[None, :], meta)[0]
+        return np.ascontiguousarray(lut[grey[::-1]])
     grey = np.asarray(grey, dtype=np.float64)
     if meta.mode == "raw":
         v = np.rint(grey)
