@@ -71,17 +71,21 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
     returned in ``LocalizeResult.error`` (the CLI exits non-zero).
     """
     from .io import open_recording
-    from .io.tum import read_tum, write_tum_line
+    from .io.poses import pose_file_kind, read_poses
+    from .io.tum import write_tum_line
 
     t_start = time.perf_counter()
     config = config or Config()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     omap = omap or load_map(map_path)
-    reference = read_tum(gt) if gt is not None else None
+    if gt is not None:
+        pose_file_kind(gt)  # fail early on a missing or malformed reference
     stage = make_stage(config, mirror)
     t_map = time.perf_counter()
     rec = open_recording(recording, config.recording)
+    # A TUM reference is of the base; a radish reference is of the laser (moved to the base).
+    reference = read_poses(gt, rec.laser_mount) if gt is not None else None
     loc = Localizer(omap, config, rec.laser_mount, stage)
     t_ready = time.perf_counter()
     if initial_pose is not None and not global_localization:
