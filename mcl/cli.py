@@ -5,6 +5,7 @@ errors become one line on stderr and exit code 2 (set MCL_DEBUG=1 for a tracebac
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -155,6 +156,31 @@ def cmd_map_build(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    from .evaluation import evaluate, pose_errors
+    from .io.poses import read_poses
+    from .io.tum import read_tum
+    from .runs import _jsonable
+
+    est = read_tum(args.estimate)
+    ref = read_poses(args.reference)
+    report = evaluate(est, ref, max_dt=args.max_dt)
+    text = json.dumps(_jsonable(report), indent=2, allow_nan=False)
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).write_text(text + "\n")
+    if args.plot:
+        import numpy as np
+
+        from .plotting import plot_errors
+
+        st, te, ye = pose_errors(est, ref, max_dt=args.max_dt)
+        plot_errors(st, te, np.degrees(ye), args.plot)
+    print(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mcl", description="Monte Carlo localization for 2D lidars (numba), with mirror "
@@ -207,6 +233,20 @@ def build_parser() -> argparse.ArgumentParser:
                     "'effects:' section, e.g. written by the sim-vs-real diagnosis)")
     si.add_argument("--quiet", action="store_true", help="no progress bar")
     si.set_defaults(func=cmd_simulate)
+
+    ev = sub.add_parser(
+        "evaluate", help="trajectory errors against a reference",
+        description="ATE (translation m, heading deg, no alignment), RPE per metre, failure "
+        "share (> 0.5 m or > 10 deg), time to converge, of a TUM trajectory against a "
+        "reference (TUM of the base, or a radish reference-pose file of the laser, taken as "
+        "the base: give a TUM for a mounted laser). Poses are paired by nearest stamp.")
+    ev.add_argument("estimate", help="TUM trajectory (e.g. DIR/trajectory.tum)")
+    ev.add_argument("--ref", dest="reference", required=True, help="reference poses")
+    ev.add_argument("--max-dt", type=float, default=0.02,
+                    help="stamp tolerance when pairing poses (s, 0.02)")
+    ev.add_argument("--out", help="write the report as JSON here")
+    ev.add_argument("--plot", metavar="PNG", help="plot errors over time")
+    ev.set_defaults(func=cmd_evaluate)
 
     mp = sub.add_parser("map", help="build maps from recordings",
                         description="Occupancy maps in the map_server format.")
