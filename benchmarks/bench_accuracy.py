@@ -28,6 +28,8 @@ from mcl.types import Pose2D  # noqa: E402
 
 VARIANTS = {
     "mcl (tempered log)": {},
+    # nav2's beam combination; global localization still seeded from the first scan
+
     "nav2 combination": {"laser": {"combination": "nav2"}},
     "mcl beam model": {"laser": {"laser_model_type": "beam"}},
 }
@@ -49,7 +51,8 @@ def main() -> None:
             for mode in ("tracking", "global"):
                 out = tmp / f"{name}_{seed}_{mode}".replace(" ", "_")
                 r = runs.localize(rec, ROOT / "maps/demo_office.yaml", out, config=cfg,
-                                  initial_pose=x0 if mode == "tracking" else None, gt=gt)
+                                  initial_pose=x0 if mode == "tracking" else None, gt=gt,
+                                  mirror=False)
                 a = r.summary["ate"]
                 rows.append({"data": "demo_office (sim)", "variant": name, "seed": seed,
                              "mode": mode, "ate_m": a["ate_m"], "ate_deg": a["ate_deg"],
@@ -67,7 +70,7 @@ def main() -> None:
         for name, over in VARIANTS.items():
             cfg = Config().replace(**over)
             r = runs.localize(lab / "test_drive.bag", lab / "lab.yaml", tmp / f"lab_{name}",
-                              config=cfg)
+                              config=cfg, mirror=False)
             f = r.summary["final"]
             rows.append({"data": "quickmcl lab (real, global)", "variant": name, "seed": 0,
                          "mode": "global", "final_converged": f["converged"],
