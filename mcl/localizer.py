@@ -65,7 +65,8 @@ class Localizer:
         self.stage = preprocessor if preprocessor is not None else NoPreprocessing()
         pf = self.config.particle_filter
         self.field = field or LikelihoodField(omap, self.config.laser)
-        self._free_index = np.flatnonzero(omap.free.ravel())
+        free = np.flatnonzero(omap.free.ravel())
+        self._free_index = free.astype(np.int32) if omap.data.size < 2**31 else free
         if self._free_index.size == 0:
             raise MapError(f"map {omap.source or ''} has no free cell to localize in".strip())
         self.motion = MotionModel(self.config.motion)

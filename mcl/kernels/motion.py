@@ -10,14 +10,15 @@ from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
+def wrap(a: float) -> float:
+    """a wrapped to [-pi, pi) by arithmetic (atan2(sin, cos) costs three libm calls)."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+@njit(cache=True, inline="always")
 def angle_diff(a: float, b: float) -> float:
-    """Smallest signed difference a - b, in [-pi, pi]."""
-    d = math.atan2(math.sin(a), math.cos(a)) - math.atan2(math.sin(b), math.cos(b))
-    if d > math.pi:
-        d -= 2.0 * math.pi
-    elif d < -math.pi:
-        d += 2.0 * math.pi
-    return d
+    """Smallest signed difference a - b, in [-pi, pi) (nav2's angleutils::angle_diff)."""
+    return wrap(wrap(a) - wrap(b))
 
 
 @njit(cache=True)
