@@ -116,6 +116,8 @@ def cmd_localize(args) -> int:
         line += (f"; final pose ({f['x']:.3f}, {f['y']:.3f}, {f['yaw']:.3f})"
                  f"{' converged' if s['final']['converged'] else ' NOT converged'}")
     print(line)
+    if "ate_error" in s:
+        print(f"mcl localize: warning: no ATE: {s['ate_error']}", file=sys.stderr)
     print(f"results in {args.out}/ (trajectory.tum, summary.json, config.yaml, trajectory.png)")
     if result.error is not None:
         raise result.error
