@@ -213,6 +213,9 @@ class RecordingConfig:
     laser_upside_down: bool | None = None  # override of the mount's flip
     carmen_beam_convention: str = "gmapping"  # CARMEN bearings: gmapping | centered
     max_odom_gap: float = 0.5  # seconds: a scan farther than this from odometry is skipped
+    # Seconds by which a scan's stamp is later than its measurement (> 0: odometry is taken at
+    # stamp - scan_latency); the diagnosis's latency.delay_s.
+    scan_latency: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.odom_source in ("auto", "tf", "odometry"),
@@ -225,6 +228,7 @@ class RecordingConfig:
                                         for v in lp), "laser_pose must be [x, y, yaw]")
             object.__setattr__(self, "laser_pose", tuple(float(v) for v in lp))
         _finite("max_odom_gap", self.max_odom_gap, 0.0, lo_open=True)
+        _finite("scan_latency", self.scan_latency, -1.0, 1.0)
 
 
 @dataclass(frozen=True)

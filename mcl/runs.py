@@ -22,6 +22,7 @@ from .config import Config, dump_config
 from .errors import MclError, RecordingError
 from .localizer import Localizer
 from .maps import OccupancyMap, load_map
+from .recording import compensate_latency
 from .types import Pose2D
 
 Progress = Callable[[int, int | None], None]
@@ -108,7 +109,7 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
     t_loop = time.perf_counter()
     with open(out / "trajectory.tum", "w") as fh, rec:
         try:
-            for frame in rec.frames():
+            for frame in compensate_latency(rec.frames(), config.recording.scan_latency):
                 est = loc.update(frame.odom, frame.scan)
                 write_tum_line(fh, frame.scan.stamp, est.pose.x, est.pose.y, est.pose.yaw)
                 stamps.append(frame.scan.stamp)

@@ -3,6 +3,7 @@ hit-ratio classification, a map rebuilt from a simulated drive against the map i
 simulated in, pose files that do not match, and the CLI."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from mcl.mapping import GridMapper, MappingConfig, match_poses
 from mcl.maps import load_map
 from mcl.recording import Frame, compensate_latency
 from mcl.types import Pose2D, Scan
+
+MAP = Path(__file__).resolve().parents[1] / "maps" / "demo_office.yaml"
 
 
 def ref_count_beams(shape, ox, oy, ends, hit):
@@ -144,3 +147,17 @@ def test_evaluate_cli(demo_cli_run, demo, tmp_path, capsys):
     report = json.loads((tmp_path / "e.json").read_text())
     assert report["ate_m"] < 0.06 and report["fail_share"] == 0.0
     assert (tmp_path / "e.png").stat().st_size > 1000
+
+
+def test_scan_latency_config_reaches_the_replay(demo, tmp_path):
+    from mcl.config import Config
+
+    base = runs.localize(demo.recording, MAP, tmp_path / "a",
+                         initial_pose=demo.initial_pose, mirror=False)
+    late = runs.localize(demo.recording, MAP, tmp_path / "b",
+                         config=Config().replace(recording={"scan_latency": 0.3}),
+                         initial_pose=demo.initial_pose, mirror=False)
+    # Odometry taken 0.3 s earlier: the poses between updates lag behind (the robot drives at
+    # 0.5 m/s), so the trajectories differ, and the effective config records the setting.
+    assert np.abs(late.poses[:, :2] - base.poses[:, :2]).max() > 0.05
+    assert "scan_latency: 0.3" in (tmp_path / "b" / "config.yaml").read_text()
