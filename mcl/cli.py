@@ -183,6 +183,62 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_diagnose(args) -> int:
+    from .diagnosis.job import diagnose
+    from .types import Pose2D
+
+    config = _load_config(args)
+    pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+            if args.initial_pose is not None else None)
+    bar = Progress("diagnose", not args.quiet)
+    try:
+        doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
+                       config=config, progress=bar)
+    finally:
+        bar.close()
+    found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
+    print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
+          f"(diagnosis.json, report.md, profile.yaml)")
+    return 0
+
+
+def cmd_ab(args) -> int:
+    from . import ab as ab_job
+
+    config = _load_config(args)
+    pose = _triple(args.initial_pose, "--initial-pose") if args.initial_pose is not None \
+        else None
+    doc = ab_job.run_ab(args.recording, args.map, args.out, gt=args.gt, initial_pose=pose,
+                        config_path=args.config, config=config,
+                        global_localization=pose is None, workers=args.workers)
+    for name in ("with_mirror", "without_mirror"):
+        m = doc[name]
+        line = f"{name.replace('_', ' '):15s}"
+        if m.get("ate_m") is not None:
+            line += (f" ATE {m['ate_m']:.3f} m {m['ate_deg']:.2f} deg, fail "
+                     f"{m['fail_share']:.1%},")
+        line += (f" update {m['update_ms_median'] or 0:.2f} ms median, mirror beams "
+                 f"{m['mirror_beam_share']:.1%}")
+        print(line)
+    d = doc["difference"]
+    if "trajectory_distance_mean_m" in d:
+        print(f"trajectories {d['trajectory_distance_mean_m']:.3f} m apart on average "
+              f"(max {d['trajectory_distance_max_m']:.3f} m)")
+    print(f"results in {args.out}/ (ab.json, report.md, with_mirror/, without_mirror/)")
+    return 0
+
+
+def cmd_map_clean(args) -> int:
+    from .mirror_maps import clean_map_file
+
+    info = clean_map_file(args.map, args.mirrors, args.out, max_range=args.max_range,
+                          clear_free=not args.keep_free, all_tracks=args.all_tracks)
+    print(f"{info['n_mirrors']} mirrors: {info['phantom_occupied']} phantom occupied and "
+          f"{info['phantom_free']} phantom free cells made unknown, {info['mirror_cells']} "
+          f"mirror cells marked occupied -> {info['map']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mcl", description="Monte Carlo localization for 2D lidars (numba), with mirror "
@@ -273,7 +329,58 @@ def build_parser() -> argparse.ArgumentParser:
     mb.add_argument("--laser-pose", metavar="X,Y,YAW", help="laser pose in the base frame")
     mb.add_argument("--quiet", action="store_true", help="no progress bar")
     mb.set_defaults(func=cmd_map_build)
+    mc = msub.add_parser(
+        "clean", help="remove the phantom structure behind mirrors from a map",
+        description="Clean an existing map with tracked mirrors (DIR/mirrors.json of mcl "
+        "localize, confirmed ones): occupied and free cells behind a mirror, in view through "
+        "it and mirror images of the structure in front, become unknown; the mirror surface "
+        "becomes occupied. Writes map_server YAML + PGM.")
+    mc.add_argument("map", metavar="MAP.yaml", help="the map to clean")
+    mc.add_argument("--mirrors", required=True, metavar="mirrors.json",
+                    help="tracked mirrors (mcl localize) or any {p1, p2} list")
+    mc.add_argument("--out", required=True, metavar="CLEAN.yaml", help="map YAML to write")
+    mc.add_argument("--max-range", type=float, default=12.0,
+                    help="how far behind a mirror to look (m, 12)")
+    mc.add_argument("--keep-free", action="store_true",
+                    help="leave phantom free space as it is (only occupied cells go)")
+    mc.add_argument("--all-tracks", action="store_true",
+                    help="use unconfirmed mirrors too")
+    mc.set_defaults(func=cmd_map_clean)
     mp.set_defaults(func=lambda a: (mp.print_help(), EXIT_BAD_INPUT)[1])
+
+    dg = sub.add_parser(
+        "diagnose", help="find what the simulation leaves out of a real recording",
+        description="Simulate every scan of a recording in the map at its pose, locate where "
+        "real and simulated scans disagree, fit candidate sensor effects (held-out block "
+        "cross-validation) and write DIR/diagnosis.json, report.md, figures and profile.yaml "
+        "(replay with mcl simulate --effects).")
+    dg.add_argument("recording", help="the recording (bag, bag folder, CARMEN log)")
+    dg.add_argument("--map", required=True, help="map_server YAML")
+    dg.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    dg.add_argument("--poses", metavar="FILE.tum",
+                    help="reference poses of the base (default: localize the recording)")
+    dg.add_argument("--initial-pose", metavar="X,Y,YAW",
+                    help="initial pose when localizing (default: global)")
+    dg.add_argument("--config", help="YAML config (recording and localizer sections)")
+    dg.add_argument("--quiet", action="store_true", help="no progress bar")
+    dg.set_defaults(func=cmd_diagnose)
+    abp = sub.add_parser(
+        "ab", help="localize with and without the mirror stage, side by side",
+        description="Run the same recording twice, with and without the mirror preprocessing "
+        "stage (same config and seed), in parallel processes; write DIR/with_mirror/ and "
+        "DIR/without_mirror/ (each what mcl localize writes), DIR/ab.json (ATE, failure "
+        "share, update time, mirror-beam share per run) and DIR/report.md with the figures.")
+    abp.add_argument("recording", help="the recording (bag, bag folder, CARMEN log)")
+    abp.add_argument("--map", required=True, help="map_server YAML")
+    abp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    abp.add_argument("--gt", metavar="FILE.tum", help="reference trajectory (ATE, failures)")
+    abp.add_argument("--initial-pose", metavar="X,Y,YAW",
+                     help="initial base pose in the map frame (default: global localization)")
+    abp.add_argument("--config", help="YAML config (the mirror: section configures the stage)")
+    abp.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
+    abp.add_argument("--workers", type=int, default=2,
+                     help="processes (2: both runs at once; 1: one after the other)")
+    abp.set_defaults(func=cmd_ab)
     return p
 
 

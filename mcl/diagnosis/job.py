@@ -1,0 +1,222 @@
+"""The job behind ``mcl diagnose``: read a recording and poses (or localize it first), run the
+diagnosis, write ``diagnosis.json``, ``report.md``, figures and ``profile.yaml``.
+
+Output in ``out_dir``: ``diagnosis.json`` {findings, rejected, fit: {before, after}, locate,
+notes, ...}; ``report.md``; ``residual_image.png`` (scan x beam), ``residual_hist.png``
+(before / after), ``mismatch_map.png``; ``profile.yaml`` (``effects:`` for ``mcl simulate
+--effects``); with self-localization ``localize/`` (the runs of each round).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MapError, RecordingError, TrajectoryError
+from ..maps import OccupancyMap, load_map
+from . import report as rep
+from .fit import Context, Model, fit_sigma, fit_summary, heldout_range, select
+from .locate import locate
+from .residuals import MapCaster, Observations, make_observations, residual_table
+
+MAX_ROUNDS = 3
+
+
+def read_scans(recording, config) -> dict:
+    """All scans of a recording as arrays (and whether every scan has odometry)."""
+    from ..io import open_recording
+
+    rec = open_recording(recording, config.recording)
+    stamps, ranges, odom = [], [], []
+    first = None
+    skipped = 0
+    with rec:
+        for f in rec.frames():
+            s = f.scan
+            if first is None:
+                first = s
+            if s.n_beams != first.n_beams:
+                skipped += 1
+                continue
+            stamps.append(s.stamp)
+            ranges.append(np.asarray(s.ranges, dtype=np.float64))
+            odom.append(f.odom is not None)
+    if first is None or len(stamps) < 10:
+        raise RecordingError(f"{recording}: fewer than 10 scans to diagnose")
+    m = rec.laser_mount
+    return {"stamps": np.asarray(stamps), "ranges": np.vstack(ranges),
+            "bearings": first.bearings(), "range_min": first.range_min,
+            "range_max": first.range_max, "time_increment": first.time_increment,
+            "mount": (m.x, m.y, m.yaw), "upside_down": m.upside_down,
+            "has_odometry": bool(all(odom)) and rec.has_odometry, "skipped": skipped,
+            "source": rec.source}
+
+
+def check_coverage(omap: OccupancyMap, poses: np.ndarray) -> None:
+    """MapError when fewer than 90 % of the poses lie on known, unoccupied map cells."""
+    g = omap.world_to_grid(poses[:, :2])
+    ix, iy = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
+    inside = (ix >= 0) & (iy >= 0) & (ix < omap.width) & (iy < omap.height)
+    ok = np.zeros(len(poses), bool)
+    ok[inside] = omap.data[iy[inside], ix[inside]] == 0
+    if ok.mean() < 0.9:
+        k = int(np.argmax(~ok))
+        raise MapError(f"the map does not cover the trajectory: {100 * (1 - ok.mean()):.0f} % "
+                       f"of the poses are off the map or not in free space (first at "
+                       f"({poses[k, 0]:.2f}, {poses[k, 1]:.2f}))")
+
+
+def diagnose_arrays(obs: Observations, omap: OccupancyMap, nominal_sigma: float = 0.01,
+                    n_folds: int = 5, margin: float = 0.003, progress=None) -> dict:
+    """The diagnosis of observations against a map, in memory. Returns {"doc": the
+    diagnosis.json content (without file names), "table", "r_before", "r_after", "model"}."""
+    caster = MapCaster(omap)
+    ctx = Context(obs, caster, n_folds, nominal_sigma, margin,
+                  skip_motion=not obs.has_odometry, progress=progress)
+    model, accepted, rejected, notes = select(ctx)
+    table = residual_table(obs, ctx.base)
+    table["reliable"] = ctx.reliable.ravel()
+    allidx = np.arange(obs.n_scans)
+    w, s = fit_sigma(ctx, Model(), allidx)
+    loc = locate(table, s)
+    _, r_before = heldout_range(ctx, Model(), (w, s), allidx)
+    ws = fit_sigma(ctx, model, allidx)
+    _, r_after = heldout_range(ctx, model, ws, allidx)
+    findings = [rep.finding_dict(c, loc) for c in accepted]
+    doc = {"findings": findings, "rejected": [rep.rejected_dict(c) for c in rejected],
+           "fit": {"before": fit_summary(ctx, Model()), "after": fit_summary(ctx, model)},
+           "locate": loc, "notes": list(obs.notes) + notes + [
+               "mirror, glass, mixed_pixels and unmapped_objects are not fitted by this "
+               "version; persistent world cells in 'locate.world_cells' point at them"],
+           "folds": len(ctx.folds), "nominal_sigma_m": nominal_sigma, "margin": margin}
+    return {"doc": doc, "table": table, "r_before": r_before, "r_after": r_after,
+            "model": model}
+
+
+def _relocalize(recording, omap, map_path, out: Path, config, initial_pose, delay: float,
+                mount_offset: tuple, declared: tuple, progress) -> tuple[np.ndarray, np.ndarray]:
+    """Localize again with the latency compensated and the mount corrected."""
+    from ..io import open_recording
+    from ..io.tum import write_tum
+    from ..localizer import Localizer
+    from ..recording import compensate_latency
+    from ..runs import make_stage
+    from ..types import LaserMount
+
+    out.mkdir(parents=True, exist_ok=True)
+    rec = open_recording(recording, config.recording)
+    d = rec.laser_mount
+    mount = LaserMount(declared[0] + mount_offset[0], declared[1] + mount_offset[1],
+                       declared[2] + mount_offset[2], d.upside_down)
+    loc = Localizer(omap, config, mount, make_stage(config, False))
+    if initial_pose is not None:
+        loc.set_pose(initial_pose)
+    else:
+        loc.start_global()
+    st, ps = [], []
+    with rec:
+        for k, f in enumerate(compensate_latency(rec.frames(), delay)):
+            est = loc.update(f.odom, f.scan)
+            st.append(f.scan.stamp)
+            ps.append((est.pose.x, est.pose.y, est.pose.yaw))
+            if progress is not None:
+                progress(k + 1, rec.n_scans_hint)
+    st, ps = np.asarray(st), np.asarray(ps).reshape(-1, 3)
+    write_tum(out / "trajectory.tum", st, ps)
+    return st, ps
+
+
+def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config=None,
+             nominal_sigma: float = 0.01, progress=None) -> dict:
+    """Diagnose ``recording`` against the map; see the module docstring for the outputs.
+    ``poses``: a TUM / radish pose file of the base (any reference); without it the
+    recording is localized first (``initial_pose`` or global), and again with the fitted
+    latency / mount offset applied until the fit is stable (at most 3 rounds)."""
+    from ..config import Config
+    from ..io.poses import read_poses
+
+    t0 = time.perf_counter()
+    config = config or Config()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    omap = load_map(map_path)
+    scans = read_scans(recording, config)
+    notes = []
+    if not scans["has_odometry"]:
+        notes.append("the recording has no odometry: motion-dependent effects (latency, "
+                     "motion_distortion) are skipped")
+    if scans["upside_down"]:
+        notes.append("the laser is mounted upside down; bearings are taken as recorded")
+    rounds = []
+    if poses is not None:
+        ref = read_poses(poses, None)
+        traj_t, traj_p = ref.stamps, ref.poses
+        poses_source = f"reference {poses}"
+    else:
+        if not scans["has_odometry"]:
+            raise RecordingError(f"{recording}: no odometry to localize with; give --poses")
+        from ..runs import localize
+
+        res = localize(recording, map_path, out / "localize", config=config,
+                       initial_pose=initial_pose, mirror=False, progress=progress, omap=omap)
+        traj_t, traj_p = res.stamps, res.poses
+        poses_source = f"localized ({out / 'localize' / 'trajectory.tum'})"
+    if len(traj_t) < 2:
+        raise TrajectoryError("no poses to diagnose with")
+    span_ok = (traj_t[-1] >= scans["stamps"][0]) and (traj_t[0] <= scans["stamps"][-1])
+    if not span_ok:
+        raise TrajectoryError(
+            f"the poses ({traj_t[0]:.3f} .. {traj_t[-1]:.3f} s) do not overlap the recording "
+            f"({scans['stamps'][0]:.3f} .. {scans['stamps'][-1]:.3f} s) in time")
+    check_coverage(omap, traj_p)
+
+    def run(tt, tp):
+        obs = make_observations(scans["stamps"], scans["ranges"], scans["bearings"],
+                                scans["mount"], scans["range_min"], scans["range_max"], tt, tp,
+                                scans["has_odometry"], scans["time_increment"])
+        return obs, diagnose_arrays(obs, omap, nominal_sigma, progress=progress)
+
+    obs, result = run(traj_t, traj_p)
+    if poses is None:
+        prev = None
+        for k in range(1, MAX_ROUNDS):
+            g = result["model"].geometric
+            delay = g.get("latency", {}).get("delay_s", 0.0)
+            mo = g.get("mount_offset", {})
+            moff = (mo.get("x_m", 0.0), mo.get("y_m", 0.0), mo.get("yaw_rad", 0.0))
+            rounds.append({"round": k, "delay_s": delay, "mount_offset": list(moff)})
+            cur = np.array([delay, *moff])
+            if not np.any(np.abs(cur) > [0.003, 0.01, 0.01, 0.002]):
+                break
+            if prev is not None and np.all(np.abs(cur - prev) < [0.002, 0.005, 0.005, 0.001]):
+                break
+            prev = cur
+            tt, tp = _relocalize(recording, omap, map_path, out / "localize" / f"round{k}",
+                                 config, initial_pose, delay, moff, scans["mount"], progress)
+            # the re-localized trajectory already holds the fitted effects: diagnose what is
+            # left, report the total
+            obs, result = run(tt, tp)
+            notes.append(f"round {k}: re-localized with latency {1000 * delay:.1f} ms and "
+                         f"mount offset {moff}; findings are relative to that")
+    doc = result["doc"]
+    doc["notes"] = notes + doc["notes"]
+    figs = rep.figures(out, result["table"], result["r_before"], result["r_after"], omap,
+                       doc["locate"], obs.poses_at(obs.stamps), obs.n_scans, obs.n_beams)
+    prof = rep.profile(doc["findings"], str(recording))
+    rep.write_profile(prof, out / "profile.yaml")
+    doc.update({"recording": str(recording), "map": str(map_path), "poses_source": poses_source,
+                "scans": obs.n_scans, "beams_per_scan": obs.n_beams, "rounds": rounds,
+                "profile": str(out / "profile.yaml"), "figures": figs,
+                "wall_s": time.perf_counter() - t0})
+    from ..runs import _jsonable
+
+    (out / "diagnosis.json").write_text(json.dumps(_jsonable(doc), indent=2, allow_nan=False))
+    (out / "report.md").write_text(rep.markdown(doc, figs))
+    doc["wall_s"] = time.perf_counter() - t0
+    return doc
+
+
+__all__ = ["diagnose", "diagnose_arrays", "read_scans", "check_coverage"]
