@@ -206,7 +206,10 @@ class RecordingConfig:
 
     scan_topic: str = ""  # default: the only sensor_msgs/LaserScan topic
     odom_topic: str = ""  # nav_msgs/Odometry topic, used when odom_source is "odometry"
-    odom_source: str = "auto"  # auto | tf | odometry
+    # auto | tf | odometry | none. "none": read the scans only, every frame has odom=None
+    # (for scan-only bags, e.g. ``mcl diagnose --poses``; localizing needs odometry). "auto"
+    # still raises RecordingError when a bag has no odometry.
+    odom_source: str = "auto"
     odom_frame_id: str = "odom"
     base_frame_id: str = "base_link"
     laser_pose: tuple | None = None  # [x, y, yaw] of the laser in base; overrides /tf_static
@@ -218,8 +221,8 @@ class RecordingConfig:
     scan_latency: float = 0.0
 
     def __post_init__(self) -> None:
-        _check(self.odom_source in ("auto", "tf", "odometry"),
-               f"unknown odom_source '{self.odom_source}' (choices: auto, tf, odometry)")
+        _check(self.odom_source in ("auto", "tf", "odometry", "none"),
+               f"unknown odom_source '{self.odom_source}' (choices: auto, tf, odometry, none)")
         _check(self.carmen_beam_convention in ("gmapping", "centered"),
                "carmen_beam_convention must be 'gmapping' or 'centered'")
         if self.laser_pose is not None:

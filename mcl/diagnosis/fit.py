@@ -72,8 +72,11 @@ class Context:
 
     def __init__(self, obs: Observations, caster: MapCaster, n_folds: int = 5,
                  nominal_sigma: float = 0.01, margin: float = 0.003, skip_motion: bool = False,
-                 progress=None) -> None:
+                 progress=None, localized: bool = False) -> None:
         self.obs, self.caster = obs, caster
+        # poses from localizing the recording itself: their error (centimetres) is part of
+        # the residual spread, so the noise effect cannot be told from it
+        self.localized = localized
         self.nominal_sigma = nominal_sigma
         self.margin = margin
         self.skip_motion = skip_motion
@@ -406,6 +409,10 @@ def select(ctx: Context) -> tuple[Model, list[Candidate], list[Candidate], list[
     c.rmse_before = c.rmse_after = _rmse(r_all)
     c.residuals_before = c.residuals_after = r_all
     _accept(ctx, c)
+    if ctx.localized and c.accepted:
+        c.accepted = False
+        c.reason = (f"the residual spread {1000 * s_all:.1f} mm holds the error of the "
+                    f"self-localized poses; give reference poses (--poses) to fit noise")
     (accepted if c.accepted else rejected).append(c)
     # raydrop
     gains, fold_p, n_beams = [], [], 0

@@ -5,6 +5,15 @@ Output in ``out_dir``: ``diagnosis.json`` {findings, rejected, fit: {before, aft
 notes, ...}; ``report.md``; ``residual_image.png`` (scan x beam), ``residual_hist.png``
 (before / after), ``mismatch_map.png``; ``profile.yaml`` (``effects:`` for ``mcl simulate
 --effects``); with self-localization ``localize/`` (the runs of each round).
+
+Without ``--poses`` the recording is localized first. The localizer follows the scans, so it
+absorbs a scan latency (its poses lag the robot by it); each round therefore times the
+localized poses against the odometry (:func:`localization_lag`) and moves them back by that
+lag before the diagnosis, and re-localizes with the fitted latency and mount offset until
+they are stable (at most 3 rounds). Noise is not fitted against self-localized poses (their
+error is part of the residual spread). A recording without odometry needs ``--poses``; with
+them its scans are read alone (``recording.odom_source: none``) and the motion-dependent
+effects are skipped.
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ def read_scans(recording, config) -> dict:
     from ..io import open_recording
 
     rec = open_recording(recording, config.recording)
-    stamps, ranges, odom = [], [], []
+    stamps, ranges, odom, odom_p = [], [], [], []
     first = None
     skipped = 0
     with rec:
@@ -44,15 +53,78 @@ def read_scans(recording, config) -> dict:
             stamps.append(s.stamp)
             ranges.append(np.asarray(s.ranges, dtype=np.float64))
             odom.append(f.odom is not None)
+            odom_p.append((f.odom.x, f.odom.y, f.odom.yaw) if f.odom is not None
+                          else (np.nan, np.nan, np.nan))
     if first is None or len(stamps) < 10:
         raise RecordingError(f"{recording}: fewer than 10 scans to diagnose")
     m = rec.laser_mount
+    has_odom = bool(all(odom)) and rec.has_odometry
     return {"stamps": np.asarray(stamps), "ranges": np.vstack(ranges),
+            "odom": np.asarray(odom_p, dtype=np.float64) if has_odom else None,
             "bearings": first.bearings(), "range_min": first.range_min,
             "range_max": first.range_max, "time_increment": first.time_increment,
             "mount": (m.x, m.y, m.yaw), "upside_down": m.upside_down,
-            "has_odometry": bool(all(odom)) and rec.has_odometry, "skipped": skipped,
+            "has_odometry": has_odom, "skipped": skipped,
             "source": rec.source}
+
+
+def localization_lag(stamps: np.ndarray, odom: np.ndarray, loc_t: np.ndarray,
+                     loc_p: np.ndarray, gap_s: float = 3.0) -> tuple[float, float]:
+    """(lag s, standard error s) of localized poses behind the odometry's clock.
+
+    A localizer follows the scans, so with a scan latency ``d`` its pose stamped ``t`` is the
+    pose at ``t - d``: the latency is absorbed and a diagnosis against these poses cannot see
+    it. The odometry is independent of the scans and stamped on the robot's clock, so the
+    heading difference ``e(t) = yaw_loc(t) - yaw_odom(t)`` holds ``-lag * w(t)`` (w: turn
+    rate) on top of the odometry's heading error. That error is modelled per segment (cut in
+    the middle of straight stretches longer than ``gap_s``) as an offset plus terms in the
+    rotation and the distance driven (rotation scale error, heading drift per metre); the lag
+    is the coefficient of ``-w``, by iteratively re-weighted least squares. (nan, nan) when
+    the trajectory has too little turning to tell."""
+    oy = np.unwrap(odom[:, 2])
+    ly = np.interp(stamps, loc_t, np.unwrap(loc_p[:, 2]))
+    e = ly - oy
+    e -= np.round(np.median(e) / (2 * np.pi)) * 2 * np.pi
+    h = 0.1
+    w = (np.interp(stamps + h, stamps, oy) - np.interp(stamps - h, stamps, oy)) / (2 * h)
+    if float(np.sum(np.abs(w) > 0.2)) < 5:
+        return float("nan"), float("nan")
+    rot = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(oy)))])
+    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(odom[:, 0]),
+                                                     np.diff(odom[:, 1])))])
+    # segments: cut in the middle of straight stretches longer than gap_s
+    turning = np.abs(w) > 0.05
+    cuts, k, n = [], 0, stamps.size
+    while k < n:
+        if not turning[k]:
+            j = k
+            while j < n and not turning[j]:
+                j += 1
+            if k > 0 and j < n and stamps[j - 1] - stamps[k] > gap_s:
+                cuts.append((k + j) // 2)
+            k = j
+        else:
+            k += 1
+    sid = np.zeros(n, dtype=np.int64)
+    for c in cuts:
+        sid[c:] += 1
+    cols = [-w]
+    for k in range(int(sid.max()) + 1):
+        m = sid == k
+        cols += [m * 1.0, m * (rot - rot[m].mean()), m * (dist - dist[m].mean())]
+    a = np.column_stack(cols)
+    a = a[:, np.abs(a).sum(0) > 1e-9]
+    wt = np.ones(n)
+    x = np.zeros(a.shape[1])
+    for _ in range(5):
+        x = np.linalg.lstsq(a * wt[:, None], e * wt, rcond=None)[0]
+        r = e - a @ x
+        s = max(1.4826 * float(np.median(np.abs(r))), 1e-4)
+        wt = (np.abs(r) < 4.0 * s).astype(np.float64)
+    r = (e - a @ x)[wt > 0]
+    dof = max(int(r.size) - a.shape[1], 1)
+    cov = np.linalg.pinv((a * wt[:, None]).T @ (a * wt[:, None])) * float(r @ r) / dof
+    return float(x[0]), float(np.sqrt(max(cov[0, 0], 0.0)))
 
 
 def check_coverage(omap: OccupancyMap, poses: np.ndarray) -> None:
@@ -70,12 +142,14 @@ def check_coverage(omap: OccupancyMap, poses: np.ndarray) -> None:
 
 
 def diagnose_arrays(obs: Observations, omap: OccupancyMap, nominal_sigma: float = 0.01,
-                    n_folds: int = 5, margin: float = 0.003, progress=None) -> dict:
+                    n_folds: int = 5, margin: float = 0.003, progress=None,
+                    localized: bool = False) -> dict:
     """The diagnosis of observations against a map, in memory. Returns {"doc": the
-    diagnosis.json content (without file names), "table", "r_before", "r_after", "model"}."""
+    diagnosis.json content (without file names), "table", "r_before", "r_after", "model"}.
+    ``localized``: the poses come from localizing these scans (noise is then not fitted)."""
     caster = MapCaster(omap)
     ctx = Context(obs, caster, n_folds, nominal_sigma, margin,
-                  skip_motion=not obs.has_odometry, progress=progress)
+                  skip_motion=not obs.has_odometry, progress=progress, localized=localized)
     model, accepted, rejected, notes = select(ctx)
     table = residual_table(obs, ctx.base)
     table["reliable"] = ctx.reliable.ravel()
@@ -143,8 +217,21 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     omap = load_map(map_path)
-    scans = read_scans(recording, config)
     notes = []
+    try:
+        scans = read_scans(recording, config)
+    except RecordingError as e:
+        # a scan-only bag: with reference poses nothing needs the odometry, so read the scans
+        # alone (recording.odom_source "none") instead of failing
+        if config.recording.odom_source != "auto" or "no odometry" not in str(e):
+            raise
+        if poses is None:
+            raise RecordingError(f"{e}; give --poses to diagnose a recording without "
+                                 f"odometry") from None
+        config = config.replace(recording={"odom_source": "none"})
+        scans = read_scans(recording, config)
+        notes.append("the recording has no odometry; its scans were read alone "
+                     "(recording.odom_source 'none')")
     if not scans["has_odometry"]:
         notes.append("the recording has no odometry: motion-dependent effects (latency, "
                      "motion_distortion) are skipped")
@@ -177,30 +264,54 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
         obs = make_observations(scans["stamps"], scans["ranges"], scans["bearings"],
                                 scans["mount"], scans["range_min"], scans["range_max"], tt, tp,
                                 scans["has_odometry"], scans["time_increment"])
-        return obs, diagnose_arrays(obs, omap, nominal_sigma, progress=progress)
+        return obs, diagnose_arrays(obs, omap, nominal_sigma, progress=progress,
+                                    localized=poses is None)
 
-    obs, result = run(traj_t, traj_p)
+    def retimed(k, tt, tp):
+        """The localized poses moved back by their lag behind the odometry's clock, so that
+        the diagnosis sees the scan latency the localizer absorbed (module localization_lag)."""
+        lag, se = localization_lag(scans["stamps"], scans["odom"], tt, tp)
+        if not np.isfinite(lag):
+            notes.append(f"round {k}: too little turning to time the localized poses against "
+                         f"the odometry; latency is relative to the localization")
+            lag, se = 0.0, float("nan")
+        else:
+            notes.append(f"round {k}: the localized poses lag the odometry by "
+                         f"{1000 * lag:.1f} ± {1000 * se:.1f} ms; they were re-timed by it, so"
+                         f" the latency found is against the odometry's clock")
+        rounds.append({"round": k, "localization_lag_s": lag, "localization_lag_std_s": se})
+        return tt - lag, tp
+
     if poses is None:
+        obs, result = run(*retimed(1, traj_t, traj_p))
         prev = None
-        for k in range(1, MAX_ROUNDS):
+        for k in range(2, MAX_ROUNDS + 1):
             g = result["model"].geometric
             delay = g.get("latency", {}).get("delay_s", 0.0)
             mo = g.get("mount_offset", {})
             moff = (mo.get("x_m", 0.0), mo.get("y_m", 0.0), mo.get("yaw_rad", 0.0))
-            rounds.append({"round": k, "delay_s": delay, "mount_offset": list(moff)})
+            rounds[-1].update({"delay_s": delay, "mount_offset": list(moff)})
             cur = np.array([delay, *moff])
             if not np.any(np.abs(cur) > [0.003, 0.01, 0.01, 0.002]):
                 break
-            if prev is not None and np.all(np.abs(cur - prev) < [0.002, 0.005, 0.005, 0.001]):
+            if prev is not None and np.all(np.abs(cur - prev) < [0.003, 0.005, 0.005, 0.001]):
                 break
             prev = cur
             tt, tp = _relocalize(recording, omap, map_path, out / "localize" / f"round{k}",
                                  config, initial_pose, delay, moff, scans["mount"], progress)
-            # the re-localized trajectory already holds the fitted effects: diagnose what is
-            # left, report the total
-            obs, result = run(tt, tp)
             notes.append(f"round {k}: re-localized with latency {1000 * delay:.1f} ms and "
-                         f"mount offset {moff}; findings are relative to that")
+                         f"mount offset ({moff[0]:.3f}, {moff[1]:.3f}, {moff[2]:.4f})")
+            # both effects are measured against the declared mount and the odometry's clock,
+            # so the findings of every round are totals, not what is left
+            obs, result = run(*retimed(k, tt, tp))
+        g = result["model"].geometric
+        if "delay_s" not in rounds[-1]:
+            mo = g.get("mount_offset", {})
+            rounds[-1].update({"delay_s": g.get("latency", {}).get("delay_s", 0.0),
+                               "mount_offset": [mo.get(k, 0.0) for k in ("x_m", "y_m",
+                                                                         "yaw_rad")]})
+    else:
+        obs, result = run(traj_t, traj_p)
     doc = result["doc"]
     doc["notes"] = notes + doc["notes"]
     figs = rep.figures(out, result["table"], result["r_before"], result["r_after"], omap,

@@ -449,7 +449,9 @@ def _resolve_path(path: Path) -> tuple[Path, list[Path], str, bool]:
 class RosbagRecording(Recording):
     """A ROS 1 or ROS 2 bag as a :class:`mcl.recording.Recording`.
 
-    Besides the base attributes: ``odom_source`` ("tf" or "odometry"), ``odom_topic`` (the
+    Besides the base attributes: ``odom_source`` ("tf", "odometry", or "none" when
+    ``recording.odom_source`` is "none": then no odometry is read, ``has_odometry`` is False
+    and every frame has ``odom=None``), ``odom_topic`` (the
     Odometry topic when that is the source), ``odom_chain`` (frames from the odom frame to the
     base frame when /tf is the source), ``scan_frame_id``, ``laser_mount_source``.
     """
@@ -639,6 +641,12 @@ class RosbagRecording(Recording):
         base, odom = self._base, self._odom
         self._chain_steps = None
         self._odom_conns: list = []
+        if cfg.odom_source == "none":
+            self.odom_source = "none"
+            self.has_odometry = False
+            self._open_notes.append("odometry not read (recording.odom_source is 'none'): "
+                                    "frames carry no odometry")
+            return
         if chain_steps is not None:
             self.odom_source = "tf"
             self._chain_steps = chain_steps
@@ -793,8 +801,13 @@ class RosbagRecording(Recording):
             oa.append(pose.yaw)
             st.odom_read += 1
 
+        no_odom = not self.has_odometry  # recording.odom_source "none": scans only
+
         def drain(final: bool) -> Iterator[Frame]:
             nonlocal index
+            while pending and no_odom:
+                yield Frame(index, pending.popleft(), None)
+                index += 1
             while pending:
                 s = pending[0].stamp
                 pose = None

@@ -63,3 +63,30 @@ def test_no_odometry_skips_motion_effects(case):
     doc = diagnose_arrays(obs, load_map(REPO / "maps" / "control.yaml"))["doc"]
     assert any("no odometry" in n for n in doc["notes"])
     assert not {"latency", "motion_distortion"} & {r["effect"] for r in doc["rejected"]}
+
+
+def test_scan_only_bag_with_poses(case, tmp_path):
+    """A bag without odometry: reading it alone still fails clearly; with --poses the
+    diagnosis reads its scans alone and skips the motion-dependent effects."""
+    from mcl.config import Config, RecordingConfig
+    from mcl.errors import RecordingError
+    from mcl.io import open_recording, write_rosbag
+
+    sim = case("control")["sim"]
+    with open_recording(sim / "recording", RecordingConfig()) as rec:
+        scans = [f.scan for f in rec.frames()][:120]
+        mount = rec.laser_mount
+    bag = write_rosbag(tmp_path / "scan_only", scans, [], mount, fmt="mcap", write_tf=False,
+                       write_odometry=False)
+    with pytest.raises(RecordingError, match="no odometry"):
+        open_recording(bag)
+    with pytest.raises(RecordingError, match="give --poses"):
+        diagnose(bag, REPO / "maps" / "control.yaml", tmp_path / "o0")
+    for cfg in (None, Config().replace(recording={"odom_source": "none"})):
+        out = tmp_path / f"o_{cfg is None}"
+        doc = diagnose(bag, REPO / "maps" / "control.yaml", out, poses=sim / "truth.tum",
+                       config=cfg)
+        assert (out / "diagnosis.json").is_file()
+        assert any("motion-dependent effects" in n and "skipped" in n for n in doc["notes"])
+        assert not {"latency", "motion_distortion"} & {f["effect"] for f in doc["findings"]}
+        assert not {"latency", "motion_distortion"} & {r["effect"] for r in doc["rejected"]}

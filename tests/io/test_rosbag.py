@@ -285,6 +285,38 @@ def test_missing_odometry(tmp_path):
     assert "nav_msgs/Odometry" in msg and str(path) in msg
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_odom_source_none_reads_scan_only_bag(tmp_path, fmt):
+    stamps = [10.05, 10.15, 10.25]
+    path = write_rosbag(bag_path(tmp_path, fmt), make_scans(stamps), make_odom(), LaserMount(),
+                        fmt=fmt, write_tf=False, write_odometry=False)
+    with pytest.raises(RecordingError, match="no odometry"):  # "auto" is unchanged
+        open_recording(path)
+    with open_recording(path, RecordingConfig(odom_source="none")) as rec:
+        assert rec.odom_source == "none" and not rec.has_odometry
+        frames = list(rec.frames())
+        assert any("odom_source is 'none'" in n for n in rec.stats.notes)
+    assert [f.scan.stamp for f in frames] == pytest.approx(stamps)
+    assert [f.index for f in frames] == [0, 1, 2]
+    assert all(f.odom is None for f in frames)
+
+
+def test_odom_source_none_ignores_present_odometry(tmp_path):
+    path = write_rosbag(tmp_path / "b", make_scans([10.05, 10.15]), make_odom(), LaserMount(),
+                        fmt="mcap")
+    with open_rosbag(path, RecordingConfig(odom_source="none")) as rec:
+        frames = list(rec.frames())
+        assert rec.stats.odom_read == 0
+    assert len(frames) == 2 and all(f.odom is None for f in frames)
+
+
+def test_odom_source_validated():
+    from mcl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="auto, tf, odometry, none"):
+        RecordingConfig(odom_source="gps")
+
+
 def test_wrong_base_frame_finds_no_odometry(tmp_path):
     path = write_rosbag(tmp_path / "b", make_scans([10.05]), make_odom(), LaserMount(),
                         fmt="mcap", write_odometry=False, base_frame="base_footprint")
