@@ -13,6 +13,8 @@ particle_filter:
   resampler: systematic
   selective_resampling: false
   resample_ess_ratio: 0.5
+  min_ess_ratio: 0.0
+  global_candidates: 200000
   recovery_alpha_slow: 0.0
   recovery_alpha_fast: 0.0
   update_min_d: 0.25
@@ -61,4 +63,5 @@ recording:
   laser_upside_down: null
   carmen_beam_convention: gmapping
   max_odom_gap: 0.5
+  scan_latency: 0.0
 mirror: {}
