@@ -22,3 +22,11 @@ def test_first_commands_are_main_job_and_tests():
     assert "mcl localize" in blocks[0] and "pip install -e ." in blocks[0]
     assert blocks[1].strip() == 'pip install -e ".[test]" && python -m pytest -q'
     assert blocks[1].strip() in (ROOT / ".ci" / "run").read_text()
+
+
+def test_shipped_configs_load():
+    from mcl.config import Config, load_config
+
+    assert load_config(ROOT / "configs" / "default.yaml") == Config()
+    nav2 = load_config(ROOT / "configs" / "nav2_amcl_params.yaml")
+    assert nav2.laser.combination == "nav2" and nav2.motion.kind == "differential"
