@@ -150,7 +150,8 @@ def cmd_map_build(args) -> int:
     try:
         info = runs.build_map(args.recording, args.poses, args.out, config=config,
                               resolution=args.resolution, max_dt=args.max_dt, progress=bar,
-                              max_range=args.max_range, free_cutoff=args.free_cutoff)
+                              max_range=args.max_range, free_cutoff=args.free_cutoff,
+                              mirrors=args.mirrors)
     finally:
         bar.close()
     print(f"{info['width']} x {info['height']} cells at {info['resolution']} m from "
@@ -325,6 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="no-return beams clear free space up to this range (m, 8)")
     mb.add_argument("--max-dt", type=float, default=None,
                     help="pose/scan stamp tolerance in s (TUM 0.005, radish exact)")
+    mb.add_argument("--mirrors", metavar="mirrors.json",
+                    help="tracked mirrors (mcl localize writes them): beams through a mirror "
+                    "end at its surface, so the phantom room behind it is not mapped")
     mb.add_argument("--config", help="config YAML (its recording section is used)")
     mb.add_argument("--laser-pose", metavar="X,Y,YAW", help="laser pose in the base frame")
     mb.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import Config, dump_config
-from .errors import MclError, RecordingError
+from .errors import ConfigError, MclError, RecordingError
 from .localizer import Localizer
 from .maps import OccupancyMap, load_map
 from .recording import compensate_latency
@@ -47,7 +47,10 @@ def make_stage(config: Config, enabled: bool):
         from mirror_pre import make_stage as make_mirror_stage
     except ImportError:
         return NoPreprocessing()
-    return make_mirror_stage(config.mirror)
+    try:
+        return make_mirror_stage(config.mirror)
+    except ValueError as e:
+        raise ConfigError(f"mirror section: {e}") from None
 
 
 def _percentile(values: list[float], q: float) -> float | None:
@@ -278,8 +281,8 @@ def simulate(scene_path: str | Path, out_dir: str | Path, fmt: str = "mcap",
 
 def build_map(recording: str | Path, poses_path: str | Path, out_yaml: str | Path,
               config: Config | None = None, resolution: float = 0.05,
-              max_dt: float | None = None, progress: Progress | None = None, **mapping
-              ) -> dict:
+              max_dt: float | None = None, progress: Progress | None = None,
+              mirrors: str | Path | None = None, **mapping) -> dict:
     """``mcl map build``: occupancy map of ``recording`` along known poses (a TUM file or a
     radish reference-pose file), written as map_server YAML + PGM. Two passes over the
     recording: bounds, then integration. Scans without a pose within ``max_dt`` are skipped
@@ -289,6 +292,7 @@ def build_map(recording: str | Path, poses_path: str | Path, out_yaml: str | Pat
     from .io.poses import pose_file_kind, read_poses
     from .mapping import GridMapper, MappingConfig, match_poses, scan_bounds
     from .maps import save_map
+    from .mirror_maps import add_scan
 
     config = config or Config()
     mcfg = MappingConfig(resolution=resolution, **mapping)
@@ -311,16 +315,28 @@ def build_map(recording: str | Path, poses_path: str | Path, out_yaml: str | Pat
                 if k < len(idx) and idx[k] >= 0:
                     yield f.scan, traj.poses[idx[k]]
 
+    fold = None
+    if mirrors is not None:
+        from .mirror_maps import MirrorFold
+
+        try:
+            fold = MirrorFold(mirrors)
+        except ValueError as e:
+            raise ConfigError(f"--mirrors: {e}") from None
     bounds = [math.inf, -math.inf, math.inf, -math.inf]
     for scan, pose in posed_scans():
-        b = scan_bounds(scan.ranges, base_bearings(scan, mount), laser_xy, pose,
+        r = (fold(scan.ranges, base_bearings(scan, mount), laser_xy, pose) if fold
+             else scan.ranges)
+        b = scan_bounds(r, base_bearings(scan, mount), laser_xy, pose,
                         scan.range_min, scan.range_max, mcfg)
         bounds = [min(bounds[0], b[0]), max(bounds[1], b[1]), min(bounds[2], b[2]),
                   max(bounds[3], b[3])]
+    if fold is not None:
+        fold.folded = 0  # count the integration pass only
     mapper = GridMapper(tuple(bounds), mcfg)
     for k, (scan, pose) in enumerate(posed_scans()):
-        mapper.add(scan.ranges, base_bearings(scan, mount), laser_xy, pose, scan.range_min,
-                   scan.range_max)
+        add_scan(mapper, scan.ranges, base_bearings(scan, mount), laser_xy, pose,
+                 scan.range_min, scan.range_max, fold)
         if progress is not None:
             progress(k + 1, matched)
     omap = mapper.to_map(source=str(out_yaml))
@@ -330,4 +346,5 @@ def build_map(recording: str | Path, poses_path: str | Path, out_yaml: str | Pat
     return {"map": str(out_yaml), "scans_used": mapper.n_scans, "scans": len(frames),
             "poses": len(traj), "width": omap.width, "height": omap.height,
             "resolution": resolution, "origin": list(omap.origin),
+            "mirror_beams_folded": fold.folded if fold else 0,
             "mapping": mcfg.__dict__}

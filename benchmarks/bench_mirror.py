@@ -1,0 +1,203 @@
+#!/usr/bin/env python
+"""Cost of the mirror stage against the sensor update it precedes (2,000 particles x 60
+beams, mcl's LikelihoodFieldModel), side by side, on simulated recordings of the shipped
+scenes.
+
+    python benchmarks/bench_mirror.py [--quick] [--scenes corridor_mirror,mirror_room,control]
+                                      [--out benchmarks/results/mirror.json]
+
+Per scene: the scene is simulated (mcl.simulate, in memory), localized once with the stage to
+record the stage's inputs at every filter update (the scan, the predicted pose and
+covariance), then replayed: for every recorded update, in the same loop, back to back,
+
+* ``stage``: ``MirrorStage.process`` (a fresh stage fed the updates in order, so its tracks
+  evolve as in the run; numba kernels on one thread, as the stage is sequential);
+* ``sensor 1T`` / ``sensor 2T``: ``LikelihoodFieldModel.log_likelihood`` for 2,000 particles
+  drawn around the pose with the filter's spread, on the 60 beams ``mcl.beams.select_beams``
+  picks from the same scan (the stage's output), with numba on 1 and on 2 threads.
+
+Each is repeated ``--reps`` times per update and the minimum kept (the machine is shared: the
+minimum is the cost, the rest is other people's load); figures are medians over the updates,
+and ``ratio`` is the median of the per-update ratios stage / sensor. Writes a markdown report
+next to the JSON. Target: stage < sensor update.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def record_inputs(scene_name: str):
+    from mcl.config import Config
+    from mcl.localizer import Localizer
+    from mcl.simulate import load_scene, scene_map, simulate
+    from mcl.types import Pose2D
+    from mirror_pre import make_stage
+    from mirror_pre import stage as stage_mod
+
+    scene = load_scene(ROOT / "configs" / "scenes" / f"{scene_name}.yaml")
+    omap = scene_map(scene)
+    run = simulate(scene, omap)
+    inputs = []
+    orig = stage_mod.MirrorStage.process
+
+    def spy(self, r, b, lxy, pose, cov, score, stamp):
+        inputs.append((np.array(r), np.array(b), np.array(lxy), np.array(pose),
+                       np.array(cov), float(stamp)))
+        return orig(self, r, b, lxy, pose, cov, score, stamp)
+
+    stage_mod.MirrorStage.process = spy
+    try:
+        stage = make_stage({})
+        loc = Localizer(omap, Config(), run.mount, stage)
+        loc.set_pose(Pose2D(*run.truth_poses[0]))
+        ot = np.array([o.stamp for o in run.odom])
+        for scan in run.scans:
+            i = int(np.argmin(np.abs(ot - scan.stamp)))
+            loc.update(run.odom[i].pose, scan)
+    finally:
+        stage_mod.MirrorStage.process = orig
+    scans = {s.stamp: s for s in run.scans}
+    return omap, run, inputs, scans
+
+
+def bench_scene(name: str, reps: int, n_particles: int = 2000) -> dict:
+    import numba
+
+    from mcl.beams import select_beams
+    from mcl.config import Config
+    from mcl.likelihood import LikelihoodField
+    from mcl.sensor import LikelihoodFieldModel
+    from mirror_pre import make_stage
+
+    t0 = time.perf_counter()
+    omap, run, inputs, scans = record_inputs(name)
+    cfg = Config()
+    field = LikelihoodField(omap, cfg.laser)
+    model = LikelihoodFieldModel(field, cfg.laser)
+    rng = np.random.default_rng(0)
+    stage = make_stage({})
+    st_ms, s1_ms, s2_ms, ratio, ratio2 = [], [], [], [], []
+    beams_per = []
+    for r, b, lxy, pose, cov, stamp in inputs:
+        scan = scans[stamp]
+        # the stage, once (it is stateful); its cost is taken as the min over replays of a
+        # clone is not possible, so time it once and repeat the sensor update
+        numba.set_num_threads(1)
+        t = time.perf_counter()
+        out, _ = stage.process(r, b, lxy, pose, cov, field.score_points, stamp)
+        ts = (time.perf_counter() - t) * 1e3
+        beams = select_beams(scan, out, run.mount, cfg.laser)
+        beams_per.append(beams.size)
+        std = np.sqrt(np.clip(np.diag(cov), 1e-6, None))
+        parts = pose + rng.normal(0.0, 1.0, size=(n_particles, 3)) * std
+        best = {}
+        for threads in (1, 2):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            model.log_likelihood(parts, beams)
+            tm = []
+            for _ in range(reps):
+                t = time.perf_counter()
+                model.log_likelihood(parts, beams)
+                tm.append((time.perf_counter() - t) * 1e3)
+            best[threads] = min(tm)
+        numba.set_num_threads(1)
+        st_ms.append(ts)
+        s1_ms.append(best[1])
+        s2_ms.append(best[2])
+        ratio.append(ts / best[1])
+        ratio2.append(ts / best[2])
+    # the stage again, replayed from scratch several times: min per update
+    replays = [st_ms]
+    for _ in range(max(reps // 3, 1)):
+        stage = make_stage({})
+        times = []
+        for r, b, lxy, pose, cov, stamp in inputs:
+            t = time.perf_counter()
+            stage.process(r, b, lxy, pose, cov, field.score_points, stamp)
+            times.append((time.perf_counter() - t) * 1e3)
+        replays.append(times)
+    st_min = np.min(np.array(replays), axis=0)
+    s1 = np.array(s1_ms)
+    s2 = np.array(s2_ms)
+    summ = stage.summary()
+    return {
+        "scene": name, "updates": len(inputs), "scans": len(run.scans),
+        "beams_per_scan": int(r.size), "beams_used_median": float(np.median(beams_per)),
+        "particles": n_particles,
+        "stage_ms_median": float(np.median(st_min)),
+        "stage_ms_p90": float(np.percentile(st_min, 90)),
+        "stage_ms_max": float(np.max(st_min)),
+        "sensor_1t_ms_median": float(np.median(s1)),
+        "sensor_2t_ms_median": float(np.median(s2)),
+        "ratio_1t_median": float(np.median(st_min / s1)),
+        "ratio_2t_median": float(np.median(st_min / s2)),
+        "ratio_1t_p90": float(np.percentile(st_min / s1, 90)),
+        "stage_below_sensor_share_1t": float(np.mean(st_min < s1)),
+        "mirrors_tracked": summ["n_tracks"], "mirrors_confirmed": summ["n_confirmed"],
+        "candidates_per_scan": summ["candidates"] / max(summ["scans"], 1),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def report(results: list[dict], meta: dict) -> str:
+    lines = ["# Mirror stage cost vs the sensor update", "",
+             f"{meta['when']}; {meta['cpu']}, {meta['cores']} cores; Python "
+             f"{meta['python']}, numpy {meta['numpy']}, numba {meta['numba']}; load average "
+             f"at start {meta['load']}. Sensor update: LikelihoodFieldModel.log_likelihood, "
+             "2,000 particles x 60 beams; stage: MirrorStage.process on the full scan "
+             "(360 beams), one thread. Figures: medians over the filter updates of the "
+             "minimum over repetitions.", "",
+             "| scene | updates | candidates / scan | mirrors | stage ms (p90) | "
+             "sensor ms 1T | sensor ms 2T | stage / sensor 1T | stage / sensor 2T | "
+             "updates with stage < sensor 1T |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(
+            f"| {r['scene']} | {r['updates']} | {r['candidates_per_scan']:.1f} | "
+            f"{r['mirrors_confirmed']} | {r['stage_ms_median']:.3f} "
+            f"({r['stage_ms_p90']:.3f}) | {r['sensor_1t_ms_median']:.3f} | "
+            f"{r['sensor_2t_ms_median']:.3f} | {r['ratio_1t_median']:.2f} | "
+            f"{r['ratio_2t_median']:.2f} | {r['stage_below_sensor_share_1t']:.0%} |")
+    lines += ["", "Target: stage < sensor update (ratio < 1).", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenes", default="corridor_mirror,mirror_room,control")
+    ap.add_argument("--reps", type=int, default=9)
+    ap.add_argument("--quick", action="store_true", help="3 repetitions")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mirror.json"))
+    args = ap.parse_args(argv)
+    reps = 3 if args.quick else args.reps
+    import numba
+
+    meta = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "cpu": platform.processor() or
+            platform.machine(), "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "numba": numba.__version__,
+            "load": [round(v, 2) for v in os.getloadavg()]}
+    results = [bench_scene(s.strip(), reps) for s in args.scenes.split(",") if s.strip()]
+    text = report(results, meta)
+    print(text)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"meta": meta, "results": results}, indent=2))
+    out.with_suffix(".md").write_text(text)
+    return 0 if all(math.isfinite(r["stage_ms_median"]) for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1215 @@
+"""numba kernels of the mirror stage: gap search, reflection (with unfolding through further
+mirrors), crossing tests against mirror segments and a small 2-D ICP.
+
+All geometry is in the robot (base) frame, metres; beams start at the laser position
+(lx, ly) along the unit directions ``u`` (n, 2) = (cos b_k, sin b_k) of their bearings b_k
+(computed once per scan: trigonometry per beam and kernel would dominate the cost);
+``valid[k]`` says whether beam k returned (a no-return beam counts
+as infinitely far). Segments are float64 arrays (m, 4): x1, y1, x2, y2. Nothing here allocates
+per beam in the usual case; nothing returns NaN for degenerate input (degenerate candidates are
+skipped).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+EPS = 1e-9
+
+
+@njit(cache=True)
+def valid_mask(r: np.ndarray, min_range: float, max_range: float) -> np.ndarray:
+    """Returned beams: finite, >= min_range and (max_range > 0) < max_range."""
+    n = r.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        v = r[k]
+        ok = math.isfinite(v) and v >= min_range
+        if ok and max_range > 0.0 and v >= max_range:
+            ok = False
+        out[k] = ok
+    return out
+
+
+@njit(cache=True)
+def _line_through(ax: float, ay: float, bx: float, by: float):
+    """Unit normal (nx, ny) and offset c of the line through a and b (n . x = c); length."""
+    ex = bx - ax
+    ey = by - ay
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < EPS:
+        return 0.0, 0.0, 0.0, 0.0
+    nx = -ey / ln
+    ny = ex / ln
+    return nx, ny, nx * ax + ny * ay, ln
+
+
+@njit(cache=True)
+def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+              d: float, tol: float, min_len: float, cos_max_inc: float, max_span: int,
+              circular: bool, max_checks: int, out: np.ndarray) -> int:
+    """Gap search (method step 1). Writes candidate pairs (i, j) into ``out`` (K, 2) int64 and
+    returns how many: beam i returned, the next beam that returned is more than ``d``
+    farther, beam j returned, the last beam before it that returned (inside the gap) is more
+    than ``d`` farther than j, and every beam between lies behind the segment p_i-p_j (at
+    most ``tol`` in front of it). No-return beams are skipped by the jump tests and lie
+    behind any segment, so they never break a gap (nor make one: a gap needs returns).
+    j is unwrapped (i < j < i + n) when ``circular`` (a full-turn scan), else j < n.
+    Per i, candidates are listed in order of j, at most ``max_checks`` jump-backs examined.
+    Segments shorter than ``min_len``, seen with incidence beyond acos(cos_max_inc) at both
+    ends, or spanning an angle >= 170 deg are skipped.
+    """
+    n = r.shape[0]
+    kmax = out.shape[0]
+    cnt = 0
+    last = n if circular else n - 1
+    for i in range(last):
+        if cnt >= kmax:
+            break
+        if not valid[i]:
+            continue
+        # the jump away: to the first beam after i that returned (no-return beams in
+        # between are skipped; a gap without any return inside is no candidate)
+        k1 = -1
+        for ku in range(i + 1, i + max_span):
+            if not circular and ku >= n:
+                break
+            if valid[ku % n]:
+                k1 = ku % n
+                break
+        if k1 < 0 or not (r[k1] - r[i] > d):
+            continue
+        pix = lx + r[i] * u[i, 0]
+        piy = ly + r[i] * u[i, 1]
+        checks = 0
+        jmax = i + max_span
+        if not circular and jmax > n - 1:
+            jmax = n - 1
+        # the last beam before ju that returned, inside the gap
+        prev = (i + 1) % n if valid[(i + 1) % n] else -1
+        for ju in range(i + 2, jmax + 1):
+            j = ju % n
+            if j == i:
+                break
+            if not valid[j]:
+                continue
+            jm = prev
+            prev = j
+            # the jump back: from the last return inside the gap (no-return beams skipped)
+            if jm < 0 or not (r[jm] - r[j] > d):
+                continue
+            checks += 1
+            if checks > max_checks:
+                break
+            pjx = lx + r[j] * u[j, 0]
+            pjy = ly + r[j] * u[j, 1]
+            nx, ny, c, ln = _line_through(pix, piy, pjx, pjy)
+            if ln < min_len:
+                continue
+            ci = abs(nx * u[i, 0] + ny * u[i, 1])
+            cj = abs(nx * u[j, 0] + ny * u[j, 1])
+            if ci < cos_max_inc and cj < cos_max_inc:
+                continue
+            # angular span of the gap as seen from the laser
+            a1 = math.atan2(piy - ly, pix - lx)
+            a2 = math.atan2(pjy - ly, pjx - lx)
+            span = abs((a2 - a1 + math.pi) % (2.0 * math.pi) - math.pi)
+            if span >= 170.0 * math.pi / 180.0:
+                continue
+            cl = c - (nx * lx + ny * ly)
+            ok = True
+            for ku in range(i + 1, ju):
+                k = ku % n
+                if not valid[k]:
+                    continue
+                den = nx * u[k, 0] + ny * u[k, 1]
+                if abs(den) < EPS:
+                    continue
+                t = cl / den
+                if t <= 0.0:
+                    continue
+                if r[k] < t - tol:
+                    ok = False
+                    break
+            if ok:
+                out[cnt, 0] = i
+                out[cnt, 1] = ju
+                cnt += 1
+                if cnt >= kmax:
+                    break
+    return cnt
+
+
+@njit(cache=True)
+def trace_ray(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.ndarray,
+              skip: int, max_bounces: int):
+    """Follow a ray of ``length`` from (ox, oy) along the unit (dx, dy), reflecting at any of
+    ``segs`` it crosses (not segment ``skip`` first). Returns the end point, the bounces made
+    and the index of the last segment reflected at (-1 none)."""
+    px = ox
+    py = oy
+    remaining = length
+    bounces = 0
+    last = skip
+    for _ in range(max_bounces + 1):
+        tbest = remaining
+        best = -1
+        for s in range(segs.shape[0]):
+            if s == last:
+                continue
+            ax = segs[s, 0]
+            ay = segs[s, 1]
+            ex = segs[s, 2] - ax
+            ey = segs[s, 3] - ay
+            den = dx * ey - dy * ex
+            if abs(den) < EPS:
+                continue
+            wx = ax - px
+            wy = ay - py
+            t = (wx * ey - wy * ex) / den
+            if t <= 1e-6 or t >= tbest:
+                continue
+            v = (wx * dy - wy * dx) / den
+            if v < 0.0 or v > 1.0:
+                continue
+            tbest = t
+            best = s
+        if best < 0 or bounces >= max_bounces:
+            break
+        ax = segs[best, 0]
+        ay = segs[best, 1]
+        ex = segs[best, 2] - ax
+        ey = segs[best, 3] - ay
+        ln = math.sqrt(ex * ex + ey * ey)
+        nx = -ey / ln
+        ny = ex / ln
+        px += tbest * dx
+        py += tbest * dy
+        remaining -= tbest
+        dn = dx * nx + dy * ny
+        dx = dx - 2.0 * dn * nx
+        dy = dy - 2.0 * dn * ny
+        bounces += 1
+        last = best
+    return px + remaining * dx, py + remaining * dy, bounces, last
+
+
+@njit(cache=True)
+def reflect_gap(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
+                ly: float, i: int, ju: int, nx: float, ny: float, c: float, segs: np.ndarray,
+                max_bounces: int, out_pts: np.ndarray, out_direct: np.ndarray,
+                out_idx: np.ndarray) -> int:
+    """Reflect the returns of the beams strictly between i and ju (indices mod n) across the
+    line n . x = c (method step 2; (nx, ny) = (0, 0): the line through p_i and p_j), then
+    unfold the reflected rays through ``segs`` (other mirrors) up to ``max_bounces - 1`` more
+    times. Writes reflected points, the points as measured and the beam indices; returns how
+    many (beams without return are left out; beams whose return lies in front of the line are
+    kept as measured). The points "as measured" are unfolded through ``segs`` too.
+    """
+    n = r.shape[0]
+    if nx == 0.0 and ny == 0.0:
+        j = ju % n
+        pix = lx + r[i] * u[i, 0]
+        piy = ly + r[i] * u[i, 1]
+        pjx = lx + r[j] * u[j, 0]
+        pjy = ly + r[j] * u[j, 1]
+        nx, ny, c, ln = _line_through(pix, piy, pjx, pjy)
+        if ln < EPS:
+            return 0
+    cl = c - (nx * lx + ny * ly)
+    m = 0
+    for ku in range(i + 1, ju):
+        k = ku % n
+        if not valid[k]:
+            continue
+        if m >= out_pts.shape[0]:
+            break
+        ux = u[k, 0]
+        uy = u[k, 1]
+        px = lx + r[k] * ux
+        py = ly + r[k] * uy
+        den = nx * ux + ny * uy
+        t = cl / den if abs(den) > EPS else -1.0
+        if t <= 0.0 or t >= r[k]:
+            qx = px
+            qy = py
+        else:
+            hx = lx + t * ux
+            hy = ly + t * uy
+            rx = ux - 2.0 * den * nx
+            ry = uy - 2.0 * den * ny
+            if max_bounces > 1 and segs.shape[0] > 0:
+                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - t, segs, -1, max_bounces - 1)
+            else:
+                qx = hx + (r[k] - t) * rx
+                qy = hy + (r[k] - t) * ry
+        out_pts[m, 0] = qx
+        out_pts[m, 1] = qy
+        if segs.shape[0] > 0 and max_bounces > 0:
+            # as measured, but through the mirrors already known: a gap whose returns those
+            # explain is not a new mirror
+            px, py, _, _ = trace_ray(lx, ly, ux, uy, r[k], segs, -1, max_bounces)
+        out_direct[m, 0] = px
+        out_direct[m, 1] = py
+        out_idx[m] = k
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
+                   ly: float, segs: np.ndarray, fold_tol: float, max_bounces: int,
+                   want_ends: bool, out_t: np.ndarray, out_seg: np.ndarray,
+                   out_end: np.ndarray) -> int:
+    """Crossing test (method step 6): for every beam, the nearest segment its ray crosses
+    before the return (at least ``fold_tol`` before it; any crossing for a no-return beam).
+    ``out_t`` the range to the crossing (NaN none), ``out_seg`` the segment (-1 none); with
+    ``want_ends`` ``out_end`` the point unfolded through the mirrors (NaN for no return).
+    Returns the number of beams that cross."""
+    n = r.shape[0]
+    cnt = 0
+    for k in range(n):
+        ux = u[k, 0]
+        uy = u[k, 1]
+        lim = r[k] - fold_tol if valid[k] else np.inf
+        tbest = lim
+        best = -1
+        for s in range(segs.shape[0]):
+            ax = segs[s, 0]
+            ay = segs[s, 1]
+            ex = segs[s, 2] - ax
+            ey = segs[s, 3] - ay
+            den = ux * ey - uy * ex
+            if abs(den) < EPS:
+                continue
+            wx = ax - lx
+            wy = ay - ly
+            t = (wx * ey - wy * ex) / den
+            if t <= 0.0 or t >= tbest:
+                continue
+            v = (wx * uy - wy * ux) / den
+            if v < 0.0 or v > 1.0:
+                continue
+            tbest = t
+            best = s
+        out_seg[k] = best
+        if best < 0:
+            out_t[k] = np.nan
+            if want_ends:
+                out_end[k, 0] = np.nan
+                out_end[k, 1] = np.nan
+            continue
+        cnt += 1
+        out_t[k] = tbest
+        if want_ends:
+            if valid[k]:
+                ax = segs[best, 0]
+                ay = segs[best, 1]
+                ex = segs[best, 2] - ax
+                ey = segs[best, 3] - ay
+                ln = math.sqrt(ex * ex + ey * ey)
+                nx = -ey / ln
+                ny = ex / ln
+                dn = ux * nx + uy * ny
+                rx = ux - 2.0 * dn * nx
+                ry = uy - 2.0 * dn * ny
+                hx = lx + tbest * ux
+                hy = ly + tbest * uy
+                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - tbest, segs, best,
+                                         max_bounces - 1)
+                out_end[k, 0] = qx
+                out_end[k, 1] = qy
+            else:
+                out_end[k, 0] = np.nan
+                out_end[k, 1] = np.nan
+    return cnt
+
+
+@njit(cache=True)
+def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.ndarray,
+                  lx: float, ly: float, b0: float, inc: float, circular: bool, window: int,
+                  max_d2: float):
+    """Index of the nearest usable scan point to (px, py) among the beams within ``window``
+    of the point's bearing (all beams when ``window`` < 0); -1 if none within max_d2."""
+    n = sx.shape[0]
+    best = -1
+    bd = max_d2
+    if window < 0:
+        for k in range(n):
+            if not use[k]:
+                continue
+            dd = (sx[k] - px) ** 2 + (sy[k] - py) ** 2
+            if dd < bd:
+                bd = dd
+                best = k
+        return best, bd
+    ang = math.atan2(py - ly, px - lx)
+    if inc > 0.0:
+        rel = (ang - b0) % (2.0 * math.pi)
+        kc = int(round(rel / inc))
+    else:
+        rel = (b0 - ang) % (2.0 * math.pi)
+        kc = int(round(rel / -inc))
+    for dk in range(-window, window + 1):
+        k = kc + dk
+        if circular:
+            k = k % n
+        elif k < 0 or k >= n:
+            continue
+        if k >= n:
+            continue
+        if not use[k]:
+            continue
+        dd = (sx[k] - px) ** 2 + (sy[k] - py) ** 2
+        if dd < bd:
+            bd = dd
+            best = k
+    return best, bd
+
+
+@njit(cache=True)
+def scan_normals(sx: np.ndarray, sy: np.ndarray, valid: np.ndarray, circular: bool,
+                 max_step: float, out: np.ndarray) -> None:
+    """Unit normals (n, 2) of the scan points from their neighbours on the same surface
+    (neighbours within ``max_step``); (0, 0) where there is none."""
+    n = sx.shape[0]
+    m2 = max_step * max_step
+    for k in range(n):
+        out[k, 0] = 0.0
+        out[k, 1] = 0.0
+        if not valid[k]:
+            continue
+        km = k - 1
+        kp = k + 1
+        if circular:
+            km %= n
+            kp %= n
+        ax = sx[k]
+        ay = sy[k]
+        bx = sx[k]
+        by = sy[k]
+        ok = False
+        if 0 <= km < n and valid[km] and (sx[km] - sx[k]) ** 2 + (sy[km] - sy[k]) ** 2 < m2:
+            ax = sx[km]
+            ay = sy[km]
+            ok = True
+        if 0 <= kp < n and valid[kp] and (sx[kp] - sx[k]) ** 2 + (sy[kp] - sy[k]) ** 2 < m2:
+            bx = sx[kp]
+            by = sy[kp]
+            ok = True
+        if not ok:
+            continue
+        tx = bx - ax
+        ty = by - ay
+        ln = math.sqrt(tx * tx + ty * ty)
+        if ln < EPS:
+            continue
+        out[k, 0] = -ty / ln
+        out[k, 1] = tx / ln
+
+
+@njit(cache=True)
+def icp_2d(src: np.ndarray, sx: np.ndarray, sy: np.ndarray, normals: np.ndarray,
+           use: np.ndarray, lx: float, ly: float, b0: float, inc: float, circular: bool,
+           window: int, max_dist: float, iterations: int):
+    """ICP of ``src`` (m, 2) against the scan points (sx, sy)[use]: point-to-line where the
+    scan point has a normal, point-to-point otherwise; nearest neighbours searched by bearing
+    (``window`` beams either side; all beams when < 0); Gauss-Newton with a little damping;
+    the correspondence distance shrinks from 2 max_dist to max_dist. Returns (dx, dy, dtheta,
+    correspondences, rms) of the rigid motion x -> R(dtheta) x + (dx, dy) that moves src onto
+    the scan; (0, 0, 0, k, nan) with fewer than 3 correspondences.
+    """
+    m = src.shape[0]
+    th = 0.0
+    tx = 0.0
+    ty = 0.0
+    n_corr = 0
+    rms = np.nan
+    its = max(iterations, 1)
+    for it in range(its):
+        md = max_dist * (2.0 - it / max(its - 1, 1))
+        c = math.cos(th)
+        s = math.sin(th)
+        a00 = 0.0
+        a01 = 0.0
+        a02 = 0.0
+        a11 = 0.0
+        a12 = 0.0
+        a22 = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        k = 0
+        sse = 0.0
+        for a in range(m):
+            x = c * src[a, 0] - s * src[a, 1] + tx
+            y = s * src[a, 0] + c * src[a, 1] + ty
+            bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular, window,
+                                   md * md)
+            if bi < 0:
+                continue
+            ex = x - sx[bi]
+            ey = y - sy[bi]
+            nx = normals[bi, 0]
+            ny = normals[bi, 1]
+            if nx != 0.0 or ny != 0.0:
+                e = nx * ex + ny * ey
+                j2 = nx * (-y) + ny * x
+                a00 += nx * nx
+                a01 += nx * ny
+                a02 += nx * j2
+                a11 += ny * ny
+                a12 += ny * j2
+                a22 += j2 * j2
+                g0 += nx * e
+                g1 += ny * e
+                g2 += j2 * e
+                sse += e * e
+            else:
+                # x row: J = (1, 0, -y); y row: J = (0, 1, x)
+                a00 += 1.0
+                a02 += -y
+                a11 += 1.0
+                a12 += x
+                a22 += x * x + y * y
+                g0 += ex
+                g1 += ey
+                g2 += -y * ex + x * ey
+                sse += dd
+            k += 1
+        n_corr = k
+        if k < 3:
+            return 0.0, 0.0, 0.0, k, np.nan
+        rms = math.sqrt(sse / k)
+        lam = 1e-6 * k + 1e-9
+        a00 += lam
+        a11 += lam
+        a22 += lam
+        # solve the symmetric 3x3 system A d = -g (Cramer)
+        det = (a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02)
+               + a02 * (a01 * a12 - a11 * a02))
+        if abs(det) < 1e-18:
+            break
+        b0_ = -g0
+        b1_ = -g1
+        b2_ = -g2
+        d0 = (b0_ * (a11 * a22 - a12 * a12) - a01 * (b1_ * a22 - a12 * b2_)
+              + a02 * (b1_ * a12 - a11 * b2_)) / det
+        d1 = (a00 * (b1_ * a22 - a12 * b2_) - b0_ * (a01 * a22 - a12 * a02)
+              + a02 * (a01 * b2_ - b1_ * a02)) / det
+        d2 = (a00 * (a11 * b2_ - b1_ * a12) - a01 * (a01 * b2_ - b1_ * a02)
+              + b0_ * (a01 * a12 - a11 * a02)) / det
+        # compose: T <- Delta o T
+        cd = math.cos(d2)
+        sd = math.sin(d2)
+        ntx = cd * tx - sd * ty + d0
+        nty = sd * tx + cd * ty + d1
+        th += d2
+        tx = ntx
+        ty = nty
+        if abs(d0) < 1e-6 and abs(d1) < 1e-6 and abs(d2) < 1e-7 and it > 0:
+            break
+    return tx, ty, th, n_corr, rms
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the kernels on a tiny input."""
+    n = 16
+    r = np.full(n, 2.0)
+    r[5:9] = 6.0
+    b = np.linspace(-1.0, 1.0, n)
+    u = np.ascontiguousarray(np.column_stack([np.cos(b), np.sin(b)]))
+    v = valid_mask(r, 0.05, 0.0)
+    segs = np.array([[1.0, -1.0, 1.0, 1.0]])
+    t = np.empty(n)
+    sg = np.empty(n, dtype=np.int64)
+    ends = np.empty((n, 2))
+    cross_segments(r, v, u, 0.0, 0.0, segs, 0.05, 3, True, t, sg, ends)
+
+
+@njit(cache=True)
+def surface_hits(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                 segs: np.ndarray, tol: float, cos_min: float, cos_max: float, shrink: float,
+                 out_surface: np.ndarray, out_through: np.ndarray) -> None:
+    """Per segment: beams whose ray meets its inner part (``shrink`` of its length cut at both
+    ends) at an incidence with cos in [cos_min, cos_max] and return there (within ``tol``:
+    the surface reflects diffusely, a wall) or pass it (more than ``tol`` beyond, or no
+    return: consistent with a mirror). Nearest segment per beam only."""
+    n = r.shape[0]
+    for s in range(segs.shape[0]):
+        out_surface[s] = 0
+        out_through[s] = 0
+    for k in range(n):
+        ux = u[k, 0]
+        uy = u[k, 1]
+        tbest = np.inf
+        best = -1
+        bcos = 0.0
+        for s in range(segs.shape[0]):
+            ax = segs[s, 0]
+            ay = segs[s, 1]
+            ex = segs[s, 2] - ax
+            ey = segs[s, 3] - ay
+            den = ux * ey - uy * ex
+            if abs(den) < EPS:
+                continue
+            wx = ax - lx
+            wy = ay - ly
+            t = (wx * ey - wy * ex) / den
+            if t <= 0.0 or t >= tbest:
+                continue
+            v = (wx * uy - wy * ux) / den
+            if v < shrink or v > 1.0 - shrink:
+                continue
+            tbest = t
+            best = s
+            ln = math.sqrt(ex * ex + ey * ey)
+            bcos = abs(ux * (-ey / ln) + uy * (ex / ln))
+        if best < 0 or bcos < cos_min or bcos > cos_max:
+            continue
+        if not valid[k] or r[k] > tbest + tol:
+            out_through[best] += 1
+        elif abs(r[k] - tbest) <= tol:
+            out_surface[best] += 1
+
+
+@njit(cache=True)
+def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                 i: int, ju: int, w: int, tol: float, seg_tol: float, circular: bool):
+    """The mirror line of gap (i, ju) from the returns beside it: among the lines through one
+    return of beams i-w..i and one of j..j+w, the one with the most returns of both sides
+    within ``tol`` (ties: the smaller squared residual), which keeps every return inside the
+    gap behind it (at most seg_tol in front), refined by a least-squares fit of its inliers.
+    Mirrors hang flush in walls or frames, so the wall either side is usually on the line
+    even when the gap's own end beams are not (mirror images of a nearby corner, a frame
+    edge). Returns (nx, ny, c, inliers) of n . x = c; inliers 0 when nothing fits."""
+    n = r.shape[0]
+
+    # candidate points (beam index unwrapped)
+    side = np.empty(2 * (w + 1), dtype=np.int64)
+    px = np.empty(2 * (w + 1))
+    py = np.empty(2 * (w + 1))
+    m = 0
+    for dk in range(w + 1):
+        ku = i - dk
+        if ku < 0:
+            if not circular:
+                break
+            ku += n
+        k = ku % n
+        if valid[k]:
+            px[m] = lx + r[k] * u[k, 0]
+            py[m] = ly + r[k] * u[k, 1]
+            side[m] = 0
+            m += 1
+    for dk in range(w + 1):
+        ku = ju + dk
+        if not circular and ku >= n:
+            break
+        k = ku % n
+        if valid[k]:
+            px[m] = lx + r[k] * u[k, 0]
+            py[m] = ly + r[k] * u[k, 1]
+            side[m] = 1
+            m += 1
+    # every pair's line and inlier count first; the costly check that the gap's returns lie
+    # behind the line only for the best pairs, in order, until one passes
+    npair = 0
+    pa = np.empty(m * m, dtype=np.int64)
+    pb = np.empty(m * m, dtype=np.int64)
+    key = np.empty(m * m)
+    for a in range(m):
+        if side[a] != 0:
+            continue
+        for b in range(m):
+            if side[b] != 1:
+                continue
+            nx, ny, c, ln = _line_through(px[a], py[a], px[b], py[b])
+            if ln < 0.1:
+                continue
+            cnt = 0
+            sse = 0.0
+            for q in range(m):
+                dd = abs(nx * px[q] + ny * py[q] - c)
+                if dd <= tol:
+                    cnt += 1
+                    sse += dd * dd
+            pa[npair] = a
+            pb[npair] = b
+            key[npair] = -cnt + min(sse / (tol * tol * (m + 1)), 0.999)
+            npair += 1
+    best_in = 0
+    bnx = 0.0
+    bny = 0.0
+    bc = 0.0
+    order = np.argsort(key[:npair])
+    for oi in range(npair):
+        q0 = order[oi]
+        nx, ny, c, ln = _line_through(px[pa[q0]], py[pa[q0]], px[pb[q0]], py[pb[q0]])
+        cl = c - (nx * lx + ny * ly)
+        ok = True
+        for ku in range(i + 1, ju):
+            k = ku % n
+            if not valid[k]:
+                continue
+            den = nx * u[k, 0] + ny * u[k, 1]
+            if abs(den) < EPS:
+                continue
+            t = cl / den
+            if t > 0.0 and r[k] < t - seg_tol:
+                ok = False
+                break
+        if ok:
+            best_in = int(-math.floor(key[q0]))
+            bnx = nx
+            bny = ny
+            bc = c
+            break
+    # total least squares over the inliers
+    sx = 0.0
+    sy = 0.0
+    cnt = 0
+    for q in range(m):
+        if abs(bnx * px[q] + bny * py[q] - bc) <= tol:
+            sx += px[q]
+            sy += py[q]
+            cnt += 1
+    mx = sx / cnt
+    my = sy / cnt
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    for q in range(m):
+        if abs(bnx * px[q] + bny * py[q] - bc) <= tol:
+            dx = px[q] - mx
+            dy = py[q] - my
+            sxx += dx * dx
+            sxy += dx * dy
+            syy += dy * dy
+    # direction of the largest spread
+    th = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+    nx = -math.sin(th)
+    ny = math.cos(th)
+    if nx * bnx + ny * bny < 0.0:
+        nx = -nx
+        ny = -ny
+    return nx, ny, nx * mx + ny * my, best_in
+
+
+@njit(cache=True)
+def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+               seg: np.ndarray, grow: float, inner_too: bool, tol: float, cos_min: float,
+               cos_normal: float, unfold: np.ndarray, self_idx: int, max_bounces: int,
+               out_k: np.ndarray,
+               out_s: np.ndarray, out_t: np.ndarray, out_cls: np.ndarray,
+               out_ref: np.ndarray, out_dir: np.ndarray) -> int:
+    """Beams whose ray crosses the line of mirror segment ``seg`` (x1, y1, x2, y2) within
+    ``grow`` beyond its ends (and, with ``inner_too``, on the segment itself), at an incidence
+    with |cos| >= cos_min. Per beam: index, coordinate s along p1->p2 (0 at p1), range t to
+    the crossing, class (0 in front of the line: occluded, 1 passes it by more than ``tol``,
+    2 no return, 3 returns from the line itself: a wall there, 4 the same within
+    acos(cos_normal) of normal incidence, where a mirror too returns its surface), and for
+    class 1 the return
+    reflected across the line (unfolded through ``unfold``, in which this mirror, if present,
+    is row ``self_idx``, -1 none) and as measured."""
+    n = r.shape[0]
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < EPS:
+        return 0
+    dx = ex / ln
+    dy = ey / ln
+    nx = -dy
+    ny = dx
+    c = nx * seg[0] + ny * seg[1]
+    cl = c - (nx * lx + ny * ly)
+    m = 0
+    for k in range(n):
+        if m >= out_k.shape[0]:
+            break
+        ux = u[k, 0]
+        uy = u[k, 1]
+        den = nx * ux + ny * uy
+        if abs(den) < cos_min:
+            continue
+        t = cl / den
+        if t <= 0.0:
+            continue
+        hx = lx + t * ux
+        hy = ly + t * uy
+        s = dx * (hx - seg[0]) + dy * (hy - seg[1])
+        if s < -grow or s > ln + grow:
+            continue
+        if not inner_too and 0.0 <= s <= ln:
+            continue
+        if not valid[k]:
+            cls = 2
+        elif r[k] > t + tol:
+            cls = 1
+        elif r[k] >= t - tol:
+            # from the line itself: a wall, or a mirror seen head-on (it returns its
+            # surface near normal incidence)
+            cls = 4 if abs(den) >= cos_normal else 3
+        else:
+            cls = 0
+        out_k[m] = k
+        out_s[m] = s
+        out_t[m] = t
+        out_cls[m] = cls
+        if cls == 1:
+            px = lx + r[k] * ux
+            py = ly + r[k] * uy
+            rx = ux - 2.0 * den * nx
+            ry = uy - 2.0 * den * ny
+            if max_bounces > 1 and unfold.shape[0] > 0:
+                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - t, unfold, self_idx,
+                                         max_bounces - 1)
+            else:
+                qx = hx + (r[k] - t) * rx
+                qy = hy + (r[k] - t) * ry
+            out_ref[m, 0] = qx
+            out_ref[m, 1] = qy
+            if max_bounces > 0 and unfold.shape[0] > 0:
+                px, py, _, _ = trace_ray(lx, ly, ux, uy, r[k], unfold, -1, max_bounces)
+            out_dir[m, 0] = px
+            out_dir[m, 1] = py
+        else:
+            out_ref[m, 0] = 0.0
+            out_ref[m, 1] = 0.0
+            out_dir[m, 0] = 0.0
+            out_dir[m, 1] = 0.0
+        m += 1
+    return m
+
+
+# -- batched versions: one call per scan instead of one per candidate ---------------------
+@njit(cache=True)
+def trace_ray_masked(ox: float, oy: float, dx: float, dy: float, length: float,
+                     segs: np.ndarray, use: np.ndarray, max_bounces: int, skip: int = -1):
+    """trace_ray over the segments with use[s] only (not ``skip`` for the first leg);
+    returns the end point."""
+    px = ox
+    py = oy
+    remaining = length
+    bounces = 0
+    last = skip
+    for _ in range(max_bounces + 1):
+        tbest = remaining
+        best = -1
+        for s in range(segs.shape[0]):
+            if s == last or not use[s]:
+                continue
+            ax = segs[s, 0]
+            ay = segs[s, 1]
+            ex = segs[s, 2] - ax
+            ey = segs[s, 3] - ay
+            den = dx * ey - dy * ex
+            if abs(den) < EPS:
+                continue
+            wx = ax - px
+            wy = ay - py
+            t = (wx * ey - wy * ex) / den
+            if t <= 1e-6 or t >= tbest:
+                continue
+            v = (wx * dy - wy * dx) / den
+            if v < 0.0 or v > 1.0:
+                continue
+            tbest = t
+            best = s
+        if best < 0 or bounces >= max_bounces:
+            break
+        ax = segs[best, 0]
+        ay = segs[best, 1]
+        ex = segs[best, 2] - ax
+        ey = segs[best, 3] - ay
+        ln = math.sqrt(ex * ex + ey * ey)
+        nx = -ey / ln
+        ny = ex / ln
+        px += tbest * dx
+        py += tbest * dy
+        remaining -= tbest
+        dn = dx * nx + dy * ny
+        dx = dx - 2.0 * dn * nx
+        dy = dy - 2.0 * dn * ny
+        bounces += 1
+        last = best
+    return px + remaining * dx, py + remaining * dy
+
+
+@njit(cache=True)
+def batch_lines(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                cands: np.ndarray, w: int, tol: float, seg_tol: float, circular: bool,
+                out: np.ndarray, fitted: np.ndarray) -> None:
+    """Initial line (nx, ny, c) with c >= 0 of every candidate: fit_gap_line when at least 3
+    returns fit, else the line through p_i and p_j; (0, 0, 0) when degenerate."""
+    n = r.shape[0]
+    for c in range(cands.shape[0]):
+        i = cands[c, 0]
+        ju = cands[c, 1]
+        nx, ny, cc, k = fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
+                                     circular)
+        fitted[c] = k >= 3
+        if k < 3:
+            j = ju % n
+            pix = lx + r[i] * u[i, 0]
+            piy = ly + r[i] * u[i, 1]
+            pjx = lx + r[j] * u[j, 0]
+            pjy = ly + r[j] * u[j, 1]
+            nx, ny, cc, ln = _line_through(pix, piy, pjx, pjy)
+            if ln < EPS:
+                nx = 0.0
+                ny = 0.0
+                cc = 0.0
+        if cc < 0.0:
+            nx = -nx
+            ny = -ny
+            cc = -cc
+        out[c, 0] = nx
+        out[c, 1] = ny
+        out[c, 2] = cc
+
+
+@njit(cache=True)
+def _similar(nx: float, ny: float, c: float, seg: np.ndarray, cos_gate: float,
+             dist_gate: float) -> bool:
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < EPS:
+        return False
+    if abs(nx * (-ey / ln) + ny * (ex / ln)) < cos_gate:
+        return False
+    return (abs(nx * seg[0] + ny * seg[1] - c) < dist_gate
+            and abs(nx * seg[2] + ny * seg[3] - c) < dist_gate)
+
+
+@njit(cache=True)
+def batch_reflect(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
+                  ly: float, cands: np.ndarray, lines: np.ndarray, which: np.ndarray,
+                  tr_segs: np.ndarray, max_bounces: int, cos_gate: float, dist_gate: float,
+                  out_ref: np.ndarray, out_dir: np.ndarray, out_raw: np.ndarray,
+                  out_idx: np.ndarray, out_depth: np.ndarray, offsets: np.ndarray,
+                  max_pts: int = 0) -> int:
+    """reflect_gap for the candidates ``which`` (indices into cands / lines), the tracks in
+    ``tr_segs`` (robot frame) serving as further mirrors except those on the candidate's
+    own line. Points of candidate which[q] are out_*[offsets[q]:offsets[q + 1]]: reflected,
+    as measured but unfolded through the tracks (out_dir), as measured (out_raw);
+    out_depth: how far behind the line the return lies (0 in front of it). With ``max_pts``
+    > 0 a long gap is thinned to about that many returns (evenly spaced)."""
+    n = r.shape[0]
+    nt = tr_segs.shape[0]
+    # row 0: the candidate's own line (a ray may come back to it after another mirror, as
+    # between facing mirrors); rows 1..: the tracks
+    segs = np.empty((nt + 1, 4))
+    use = np.empty(nt + 1, dtype=np.bool_)
+    for s in range(nt):
+        segs[s + 1] = tr_segs[s]
+    m = 0
+    cap = out_ref.shape[0]
+    for q in range(which.shape[0]):
+        offsets[q] = m
+        c = which[q]
+        nx = lines[c, 0]
+        ny = lines[c, 1]
+        cc = lines[c, 2]
+        if nx == 0.0 and ny == 0.0:
+            continue
+        any_use = False
+        use[0] = True
+        for s in range(nt):
+            use[s + 1] = not _similar(nx, ny, cc, tr_segs[s], cos_gate, dist_gate)
+            any_use = any_use or use[s + 1]
+        # the line, long: beyond the mirror's ends a ray meets the wall and returns there
+        segs[0, 0] = cc * nx + 50.0 * ny
+        segs[0, 1] = cc * ny - 50.0 * nx
+        segs[0, 2] = cc * nx - 50.0 * ny
+        segs[0, 3] = cc * ny + 50.0 * nx
+        unfold = max_bounces > 1
+        cl = cc - (nx * lx + ny * ly)
+        i = cands[c, 0]
+        ju = cands[c, 1]
+        stride = 1
+        if max_pts > 0:
+            nv = 0
+            for ku in range(i + 1, ju):
+                if valid[ku % n]:
+                    nv += 1
+            stride = max(1, (nv + max_pts - 1) // max_pts)
+        seen = -1
+        for ku in range(i + 1, ju):
+            k = ku % n
+            if not valid[k]:
+                continue
+            seen += 1
+            if seen % stride:
+                continue
+            if m >= cap:
+                break
+            ux = u[k, 0]
+            uy = u[k, 1]
+            px = lx + r[k] * ux
+            py = ly + r[k] * uy
+            den = nx * ux + ny * uy
+            t = cl / den if abs(den) > EPS else -1.0
+            depth = 0.0
+            if t <= 0.0 or t >= r[k]:
+                qx = px
+                qy = py
+            else:
+                depth = r[k] - t
+                hx = lx + t * ux
+                hy = ly + t * uy
+                rx = ux - 2.0 * den * nx
+                ry = uy - 2.0 * den * ny
+                if unfold:
+                    qx, qy = trace_ray_masked(hx, hy, rx, ry, r[k] - t, segs, use,
+                                              max_bounces - 1, 0)
+                else:
+                    qx = hx + (r[k] - t) * rx
+                    qy = hy + (r[k] - t) * ry
+            out_raw[m, 0] = px
+            out_raw[m, 1] = py
+            if any_use and max_bounces > 0:
+                use[0] = False  # as measured: without this candidate
+                px, py = trace_ray_masked(lx, ly, ux, uy, r[k], segs, use, max_bounces)
+                use[0] = True
+            out_ref[m, 0] = qx
+            out_ref[m, 1] = qy
+            out_dir[m, 0] = px
+            out_dir[m, 1] = py
+            out_idx[m] = k
+            out_depth[m] = depth
+            m += 1
+    offsets[which.shape[0]] = m
+    return m
+
+
+@njit(cache=True)
+def batch_zones(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
+                ly: float, tr_segs: np.ndarray, tr_conf: np.ndarray, grow: float, tol: float,
+                cos_min: float, cos_normal: float, max_bounces: int, out_k: np.ndarray,
+                out_s: np.ndarray,
+                out_t: np.ndarray, out_cls: np.ndarray, out_ref: np.ndarray,
+                out_dir: np.ndarray, offsets: np.ndarray) -> int:
+    """zone_beams for every track (the other confirmed tracks unfold), concatenated; track
+    q's entries are out_*[offsets[q]:offsets[q + 1]]."""
+    nt = tr_segs.shape[0]
+    use = np.empty(nt, dtype=np.bool_)
+    m = 0
+    for q in range(nt):
+        offsets[q] = m
+        # unfold through the confirmed tracks, this one first (a ray may come back to it
+        # after another mirror; it starts on it, so it is skipped for the first leg)
+        cnt = 1
+        for s in range(nt):
+            use[s] = tr_conf[s] and s != q
+            if use[s]:
+                cnt += 1
+        unfold = np.empty((cnt, 4))
+        unfold[0] = tr_segs[q]
+        cnt = 1
+        for s in range(nt):
+            if use[s]:
+                unfold[cnt] = tr_segs[s]
+                cnt += 1
+        if max_bounces <= 1:
+            unfold = np.empty((0, 4))
+        k = zone_beams(r, valid, u, lx, ly, tr_segs[q], grow, not tr_conf[q], tol,
+                       cos_min, cos_normal, unfold, 0, max_bounces, out_k[m:], out_s[m:],
+                       out_t[m:], out_cls[m:], out_ref[m:], out_dir[m:])
+        m += k
+    offsets[nt] = m
+    return m
+
+
+@njit(cache=True)
+def robust_end(q: np.ndarray, p: np.ndarray, tx: float, ty: float, sign: float,
+               fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
+               ) -> float:
+    """One end of a track along sign * (tx, ty) from its inner (q) and outer (p) end
+    observations (x, y, weight); see mirror_pre.tracking.Track.ends."""
+    nq = q.shape[0]
+    if nq == 0:
+        return fallback
+    w_best = 0.0
+    for a in range(nq):
+        w_best = max(w_best, q[a, 2])
+    for a in range(p.shape[0]):
+        w_best = max(w_best, p[a, 2])
+    w_min = min(w_good, w_rel * w_best)
+    qv = np.empty(nq)
+    m = 0
+    for a in range(nq):
+        if q[a, 2] >= w_min:
+            qv[m] = sign * (tx * q[a, 0] + ty * q[a, 1])
+            m += 1
+    if m == 0:
+        return fallback
+    qs = np.sort(qv[:m])
+    kk = min(k, m)
+    bound = qs[m - kk]
+    pv = np.empty(max(p.shape[0], 1))
+    npv = 0
+    for a in range(p.shape[0]):
+        if p[a, 2] >= w_min:
+            v = sign * (tx * p[a, 0] + ty * p[a, 1])
+            if v >= bound - mid_near:
+                pv[npv] = v
+                npv += 1
+    if npv == 0:
+        return bound
+    ps = np.sort(pv[:npv])
+    # candidate values, merged and sorted
+    v = np.sort(np.concatenate((qs, ps)))
+    nv = v.shape[0]
+    # f(e) = #(q > e) - #(p < e) on the gaps: below v[0], between v[g-1] and v[g], above
+    lo_z = -1
+    hi_z = -1
+    first_neg = -1
+    for g in range(nv + 1):
+        if g == 0:
+            e = v[0] - 1.0
+        elif g == nv:
+            e = v[nv - 1] + 1.0
+        else:
+            if v[g] == v[g - 1]:
+                continue
+            e = 0.5 * (v[g - 1] + v[g])
+        f = (m - np.searchsorted(qs, e, side="right")) - np.searchsorted(ps, e)
+        if f == 0:
+            if lo_z < 0:
+                lo_z = g
+            hi_z = g
+        elif f < 0 and first_neg < 0:
+            first_neg = g
+            break
+    if lo_z >= 0:
+        lo = v[lo_z - 1] if lo_z > 0 else v[0]
+        hi = v[hi_z] if hi_z < nv else v[nv - 1]
+        return 0.5 * (lo + hi)
+    if first_neg > 0:
+        return v[first_neg - 1]
+    return v[0]
+
+
+@njit(cache=True)
+def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk: np.ndarray,
+              zs: np.ndarray, zcls: np.ndarray, ok: np.ndarray, neutral: np.ndarray,
+              step: float, min_ok: int, max_fail: int, out_fold: np.ndarray,
+              out_ev: np.ndarray) -> int:
+    """The run logic of MirrorStage._grow for every track and both ends (see there).
+    out_fold (zone entries, bool): beams to fold; out_ev (2 * tracks, 4): per track and side
+    (side +1 first) whether it grew, the zone entry of the last verified beam and of the
+    outer return (-1 none). Returns the number of grow events."""
+    nt = tr_segs.shape[0]
+    m = zs.shape[0]
+    for a in range(m):
+        out_fold[a] = False
+    n_ev = 0
+    for q in range(nt):
+        a0 = offsets[q]
+        a1 = offsets[q + 1]
+        seg = tr_segs[q]
+        ln = math.sqrt((seg[2] - seg[0]) ** 2 + (seg[3] - seg[1]) ** 2)
+        if not tr_conf[q]:
+            for a in range(a0, a1):
+                if ok[a] and 0.0 <= zs[a] <= ln:
+                    out_fold[a] = True
+        for si in range(2):
+            side = 1.0 if si == 0 else -1.0
+            row = 2 * q + si
+            out_ev[row, 0] = 0
+            out_ev[row, 1] = -1
+            out_ev[row, 2] = -1
+            out_ev[row, 3] = 0
+            # entries beyond this end, nearest first
+            cnt = 0
+            for a in range(a0, a1):
+                if (side > 0 and zs[a] > ln) or (side < 0 and zs[a] < 0.0):
+                    cnt += 1
+            if cnt == 0:
+                continue
+            idx = np.empty(cnt, dtype=np.int64)
+            key = np.empty(cnt)
+            cnt = 0
+            for a in range(a0, a1):
+                if (side > 0 and zs[a] > ln) or (side < 0 and zs[a] < 0.0):
+                    idx[cnt] = a
+                    key[cnt] = zs[a] * side
+                    cnt += 1
+            order = idx[np.argsort(key)]
+            prev = ln if side > 0 else 0.0
+            run_end = 0  # entries of order[:run_end] that are committed
+            n_ok = 0
+            fails = 0
+            last_ok = -1
+            outer = -1
+            pend = 0
+            for oi in range(cnt):
+                a = order[oi]
+                if abs(zs[a] - prev) > step:
+                    break
+                c = zcls[a]
+                if c == 0:
+                    continue
+                prev = zs[a]
+                if c == 1 and ok[a]:
+                    run_end = oi + 1
+                    n_ok += 1
+                    fails = 0
+                    last_ok = a
+                    pend = 0
+                elif c == 2 or c == 4 or neutral[a]:
+                    pend += 1
+                elif c == 1:
+                    fails += 1
+                    pend += 1
+                    if fails > max_fail:
+                        break
+                else:
+                    if pend == 0:
+                        outer = a
+                    break
+            if n_ok < min_ok:
+                continue
+            for oi in range(run_end):
+                a = order[oi]
+                if zcls[a] != 0:
+                    out_fold[a] = True
+            out_ev[row, 0] = 1
+            out_ev[row, 1] = last_ok
+            out_ev[row, 2] = outer
+            n_ev += 1
+    return n_ev
+
+
+@njit(cache=True)
+def segs_to_robot(segs: np.ndarray, pose: np.ndarray, margin: float) -> np.ndarray:
+    """Map-frame segments (m, 4) in the robot frame of ``pose``, each extended by
+    ``margin`` at both ends."""
+    m = segs.shape[0]
+    out = np.empty((m, 4))
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    for q in range(m):
+        for e in range(2):
+            dx = segs[q, 2 * e] - pose[0]
+            dy = segs[q, 2 * e + 1] - pose[1]
+            out[q, 2 * e] = c * dx + s * dy
+            out[q, 2 * e + 1] = -s * dx + c * dy
+        if margin > 0.0:
+            ex = out[q, 2] - out[q, 0]
+            ey = out[q, 3] - out[q, 1]
+            ln = math.sqrt(ex * ex + ey * ey)
+            if ln > 0.0:
+                ex /= ln
+                ey /= ln
+                out[q, 0] -= margin * ex
+                out[q, 1] -= margin * ey
+                out[q, 2] += margin * ex
+                out[q, 3] += margin * ey
+    return out

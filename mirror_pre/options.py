@@ -1,0 +1,159 @@
+"""Options of the mirror stage (the ``mirror:`` section of an mcl config), with the paper's
+defaults (Yang & Wang 2011: d = 1.5 m, tau = 0.5, sigma_alpha = 3 deg, sigma_rho = 0.2 m).
+
+Unknown keys and bad values raise :class:`MirrorConfigError` (a ValueError) naming the key and
+listing the valid ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+FOLD_MODES = ("surface", "reflect", "drop")
+SIGNED = ("evidence_min",)
+
+
+class MirrorConfigError(ValueError):
+    """A bad option of the mirror stage or a malformed mirrors file."""
+
+
+@dataclass(frozen=True)
+class MirrorOptions:
+    # -- 1. prediction: gaps --------------------------------------------------------------
+    gap_distance: float = 1.5  # d: the jump into / out of a mirror (m)
+    segment_tol: float = 0.05  # a gap beam may lie this much in front of the segment (m)
+    min_length: float = 0.2  # shortest candidate segment (m)
+    max_incidence_deg: float = 80.0  # candidates seen more edge-on than this are ignored
+    max_gap_beams: int = 0  # longest gap in beams (0: half the scan)
+    max_gap_points: int = 0  # >0: a longer gap's returns are thinned to this many (cost; 0: off)
+    max_refine: int = 8  # ICP for at most this many gaps per scan, the best (cost)
+    line_fit_beams: int = 5  # the line is fitted to the returns this many beams either side
+    line_fit_tol: float = 0.03  # of the gap that lie on one line within this (m)
+    min_range: float = 0.05  # readings below this are "no return" (0 in many drivers)
+    max_range: float = 0.0  # readings at or beyond this are "no return" (0: no limit)
+    # -- 2. verification ------------------------------------------------------------------
+    tau: float = 0.5  # mean likelihood of the reflected points needed
+    verify_trim: float = 0.3  # ... over the best (1 - verify_trim) share of them
+    min_points: int = 3  # reflected returns needed to verify a gap, counting those
+    min_depth: float = 0.5  # at least this far behind the line (m; nearer ones tell nothing)
+    min_return_share: float = 0.3  # and returns from at least this share of the gap's beams
+    direct_max: float = 0.5  # the points as measured may fit the map at most this well
+    direct_margin: float = 0.1  # and the reflected ones must fit better by this much (a
+    #                             doorway or a pane of glass fits as measured, a mirror not)
+    end_support: float = 0.5  # the line must meet mapped structure (score) at both gap ends
+    max_bounces: int = 3  # unfold reflected rays through other mirrors up to this many times
+    normal_return_deg: float = 3.0  # a mirror returns its own surface this close to normal
+    # -- 3. measurement covariance (ICP of the reflected points against the scan) ---------
+    sigma_alpha_deg: float = 3.0
+    sigma_rho: float = 0.2
+    icp_iterations: int = 6
+    icp_max_dist: float = 0.3  # correspondences farther than this are ignored (m)
+    icp_window: int = 6  # beams searched either side of a reflected point's bearing
+    no_icp_factor: float = 2.0  # sigma multiplier when the ICP finds no correspondences
+    refine_line: bool = True  # correct the line by the ICP motion (see stage.py)
+    refine_max_deg: float = 3.0  # largest correction accepted
+    refine_max_rho: float = 0.15
+    # -- 4. tracking -----------------------------------------------------------------------
+    gate_chi2: float = 9.21  # Mahalanobis gate (chi2, 2 dof, 99 %)
+    gate_angle_deg: float = 10.0  # and at most this angle apart
+    gate_distance: float = 0.3  # and measurement ends at most this far from the track line
+    max_end_gap: float = 0.5  # along the line, at most this far beyond the track's ends (m)
+    process_noise_alpha_deg: float = 0.02  # per processed scan (mirrors do not move)
+    process_noise_rho: float = 0.002
+    confirm_scans: int = 5  # scans that must see a track before it is confirmed
+    mature_scans: int = 1000000  # a confirmed track seen this often is measured only
+    measure_every: int = 1  # every measure_every-th scan (cost; 1: every scan)
+    confirm_sigma_alpha_deg: float = 8.0  # and its 1-sigma uncertainty below these
+    confirm_sigma_rho: float = 0.25  # (across the line, at its middle)
+    drop_after_scans: int = 30  # an unconfirmed track not seen for this many scans goes
+    evidence_hit: float = 0.4  # log-odds of existence per scan that sees it
+    evidence_miss: float = 0.6  # per scan whose beams return from its surface (a wall)
+    evidence_min: float = -2.0  # tracks whose existence log-odds falls below are removed
+    evidence_max: float = 6.0
+    max_pose_std_xy: float = 0.5  # no detection while the pose is more uncertain (m)
+    max_pose_std_yaw_deg: float = 20.0
+    # -- 5./6. using the mirrors -----------------------------------------------------------
+    fold: str = "surface"  # surface | reflect | drop
+    fold_tol: float = 0.08  # a beam must pass a mirror by this much to be folded (m)
+    fold_unconfirmed: bool = True  # also fold with the gaps verified in this scan
+    fold_min_scans: int = 0  # and with unconfirmed tracks seen this often, lately (0: no)
+    end_margin: float = 0.03  # mirrors are extended by this much for the crossing test (m)
+    grow_m: float = 1.0  # beams crossing a track's line up to this beyond its ends are
+    #                      verified one by one (0: off); runs of them extend the track
+    grow_tau: float = 0.6  # a single beam's reflection must fit at least this well
+    grow_step: float = 0.3  # a run stops at a gap along the line larger than this (m)
+    grow_min_beams: int = 2  # verified beams a run needs
+    grow_max_fail: int = 2  # unverified beams passing the line a run may skip in a row
+    endpoint_mode: str = "bounded"  # farthest (the paper) | bounded (see tracking.py)
+    known_mirrors: str | None = None  # mirrors.json loaded as confirmed prior tracks
+    known_sigma_alpha_deg: float = 0.5  # their uncertainty
+    known_sigma_rho: float = 0.02
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "fold":
+                if v not in FOLD_MODES:
+                    raise MirrorConfigError(f"mirror option fold must be one of "
+                                            f"{', '.join(FOLD_MODES)}, got {v!r}")
+                continue
+            if f.name == "endpoint_mode":
+                if v not in ("farthest", "bounded"):
+                    raise MirrorConfigError("mirror option endpoint_mode must be 'farthest' or "
+                                            f"'bounded', got {v!r}")
+                continue
+            if f.name == "known_mirrors":
+                if v is not None and not isinstance(v, str):
+                    raise MirrorConfigError(f"mirror option known_mirrors must be a path, "
+                                            f"got {v!r}")
+                continue
+            if isinstance(f.default, bool):
+                if not isinstance(v, bool):
+                    raise MirrorConfigError(f"mirror option {f.name} must be true or false, "
+                                            f"got {v!r}")
+                continue
+            if isinstance(f.default, int):
+                if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                    raise MirrorConfigError(f"mirror option {f.name} must be an integer >= 0, "
+                                            f"got {v!r}")
+                continue
+            signed = f.name in SIGNED
+            if (not isinstance(v, (int, float)) or isinstance(v, bool)
+                    or not math.isfinite(v) or (v < 0 and not signed)):
+                raise MirrorConfigError(f"mirror option {f.name} must be a finite number"
+                                        f"{'' if signed else ' >= 0'}, got {v!r}")
+            object.__setattr__(self, f.name, float(v))
+        if self.gap_distance <= 0:
+            raise MirrorConfigError("mirror option gap_distance must be > 0")
+        if self.tau > 1.0:
+            raise MirrorConfigError(f"mirror option tau is a likelihood in [0, 1], got "
+                                    f"{self.tau}")
+        if self.sigma_alpha_deg <= 0 or self.sigma_rho <= 0:
+            raise MirrorConfigError("mirror options sigma_alpha_deg and sigma_rho must be > 0")
+        if self.known_sigma_alpha_deg <= 0 or self.known_sigma_rho <= 0:
+            raise MirrorConfigError("mirror options known_sigma_* must be > 0")
+        if self.max_incidence_deg >= 90.0:
+            raise MirrorConfigError("mirror option max_incidence_deg must be < 90")
+        if self.min_points < 1:
+            raise MirrorConfigError("mirror option min_points must be >= 1")
+
+    @classmethod
+    def from_dict(cls, options: dict | None) -> MirrorOptions:
+        options = {} if options is None else options
+        if not isinstance(options, dict):
+            raise MirrorConfigError(f"mirror options must be a mapping, got "
+                                    f"{type(options).__name__}")
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(str(k) for k in set(options) - set(valid))
+        if unknown:
+            raise MirrorConfigError(f"unknown mirror option(s) {', '.join(unknown)} "
+                                    f"(valid: {', '.join(valid)})")
+        return cls(**options)
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @staticmethod
+    def valid_keys() -> list[str]:
+        return [f.name for f in fields(MirrorOptions)]

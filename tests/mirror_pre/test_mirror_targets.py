@@ -1,0 +1,115 @@
+"""The targets of the mirror stage on simulated recordings with realistic range noise (2 cm)
+and on the real lab bag: mirror estimates against the simulator's mirrors, the beams folded
+against the per-beam ground truth, the localization with and without the stage."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mirror_pre.evaluation import beam_shares, mirror_errors
+
+
+def _mirror_report(sr):
+    return mirror_errors(sr.with_stage.stage.summary()["mirrors"], sr.truth_mirrors)
+
+
+@pytest.mark.parametrize("name,n_mirrors", [("corridor_mirror", 1), ("mirror_room", 4)])
+def test_mirror_estimates_match_the_true_mirrors(scene_runs, name, n_mirrors):
+    rep = _mirror_report(scene_runs(name))
+    assert rep["matched"] == n_mirrors and rep["missed"] == 0
+    assert rep["false"] == 0, rep["false_estimates"]
+    # the paper: 0.12 m and 0.47 deg; ours on 2 cm noise
+    assert rep["endpoint_rmse_m"] <= 0.05, rep["per_mirror"]
+    assert rep["angle_rmse_deg"] <= 0.3, rep["per_mirror"]
+    for row in rep["per_mirror"]:
+        assert abs(row["normal_offset_m"]) < 0.02  # the line itself lies on the mirror
+        assert max(row["endpoint_errors_m"]) <= 0.12  # no end worse than the paper's RMSE
+
+
+@pytest.mark.parametrize("name", ["corridor_mirror", "mirror_room"])
+def test_mirror_image_beams_are_caught_and_few_others_folded(scene_runs, name):
+    sr = scene_runs(name)
+    w = sr.with_stage
+    b = sr.run.beams
+    shares = beam_shares(w.folded, b["bounces"][w.rows], b["first_material"][w.rows])
+    assert shares["mirror_beams"] > 1000
+    assert shares["caught_share"] >= 0.90, shares
+    assert shares["wrong_share"] <= 0.01, shares
+
+
+def test_mirror_room_localizes_with_half_the_error(scene_runs):
+    sr = scene_runs("mirror_room")
+    w, wo = sr.with_stage, sr.without
+    assert w.fail_share == 0.0
+    assert w.ate_m <= 0.5 * wo.ate_m, (w.ate_m, wo.ate_m)
+    assert w.ate_deg < wo.ate_deg
+    # the stage saw mirror images in most beams of this room
+    folded_share = w.folded.mean()
+    assert folded_share > 0.3
+
+
+def test_corridor_mirror_localization_is_not_worse_by_much(scene_runs):
+    sr = scene_runs("corridor_mirror")
+    w, wo = sr.with_stage, sr.without
+    assert w.fail_share == 0.0 and wo.fail_share == 0.0
+    # one 1.8 m mirror in a 24 m corridor: both runs are at the filter's noise level
+    assert w.ate_m < 0.03 and abs(w.ate_m - wo.ate_m) < 0.01
+
+
+def test_control_scene_no_mirror_no_harm(scene_runs):
+    sr = scene_runs("control")
+    st = sr.with_stage.stage.summary()
+    assert st["n_confirmed"] == 0, st["mirrors"]
+    assert sr.with_stage.folded.sum() == 0
+    assert abs(sr.with_stage.ate_m - sr.without.ate_m) <= 0.05 * sr.without.ate_m
+    assert sr.with_stage.fail_share == 0.0
+
+
+def _lab_runs(bag, lab_map):
+    from mcl.beams import select_beams
+    from mcl.config import Config
+    from mcl.io import open_recording
+    from mcl.likelihood import LikelihoodField
+    from mcl.localizer import Localizer
+    from mcl.maps import load_map
+    from mirror_pre import make_stage
+
+    omap = load_map(lab_map)
+    cfg = Config()
+    field = LikelihoodField(omap, cfg.laser)
+    out = {}
+    for mirror in (True, False):
+        stage = make_stage({}) if mirror else None
+        fits, poses = [], []
+        with open_recording(bag) as rec:
+            loc = Localizer(omap, cfg, rec.laser_mount, stage, field=field)
+            loc.start_global()
+            for k, f in enumerate(rec.frames()):
+                est = loc.update(f.odom, f.scan)
+                poses.append(est.pose.as_array())
+                if k >= 200 and k % 5 == 0:  # after convergence: how well the raw scan fits
+                    beams = select_beams(f.scan, f.scan.ranges.astype(float), rec.laser_mount,
+                                         cfg.laser)
+                    p = est.pose.as_array()
+                    c, s = math.cos(p[2]), math.sin(p[2])
+                    e = beams.endpoints @ np.array([[c, s], [-s, c]]) + p[:2]
+                    fits.append(float(field.score_points(e).mean()))
+        out[mirror] = (np.array(poses), float(np.mean(fits)), stage)
+    return out
+
+
+def test_lab_bag_no_mirror_no_harm(lab):
+    """The real lab has no mirror: the stage confirms none, and the trajectory it gives fits
+    the map as well as the one without it (no ground truth: the mean likelihood of the raw
+    scans at the estimated poses stands in for the error)."""
+    runs = _lab_runs(*lab)
+    (p1, fit1, stage), (p0, fit0, _) = runs[True], runs[False]
+    s = stage.summary()
+    assert s["n_confirmed"] == 0, s["mirrors"]
+    assert s["mirror_beam_share"] < 0.01
+    d = np.hypot(*(p1[:, :2] - p0[:, :2]).T)
+    assert np.median(d[200:]) < 0.05
+    assert fit1 >= 0.95 * fit0, (fit1, fit0)
