@@ -161,3 +161,25 @@ def test_scan_latency_config_reaches_the_replay(demo, tmp_path):
     # 0.5 m/s), so the trajectories differ, and the effective config records the setting.
     assert np.abs(late.poses[:, :2] - base.poses[:, :2]).max() > 0.05
     assert "scan_latency: 0.3" in (tmp_path / "b" / "config.yaml").read_text()
+
+
+def test_map_build_with_mirrors_drops_the_phantom_rooms(tmp_path):
+    import json
+
+    from mcl.errors import ConfigError
+
+    scene = Path(__file__).resolve().parents[1] / "configs" / "scenes" / "mirror_room.yaml"
+    info = runs.simulate(scene, tmp_path / "sim")
+    truth = json.loads((tmp_path / "sim" / "truth.json").read_text())
+    mirrors = [{"p1": m["p1"], "p2": m["p2"], "confirmed": True, "n_scans": 10}
+               for m in truth["mirrors"]]
+    (tmp_path / "mirrors.json").write_text(json.dumps(mirrors))
+    rec, poses = info["recording"], tmp_path / "sim" / "truth.tum"
+    raw = runs.build_map(rec, poses, tmp_path / "raw.yaml")
+    clean = runs.build_map(rec, poses, tmp_path / "clean.yaml", mirrors=tmp_path / "mirrors.json")
+    # Without the mirrors the map holds the virtual rooms behind them and is far larger.
+    assert clean["width"] * clean["height"] < 0.5 * raw["width"] * raw["height"]
+    assert clean["mirror_beams_folded"] > 0 and raw["mirror_beams_folded"] == 0
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(ConfigError, match="mirrors"):
+        runs.build_map(rec, poses, tmp_path / "x.yaml", mirrors=tmp_path / "bad.json")
