@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MclError
+from .runs import _jsonable
 
 RUNS = {"with_mirror": True, "without_mirror": False}
 METRICS = ("ate_m", "ate_deg", "fail_share", "update_ms_median", "mirror_beam_share")
@@ -400,18 +401,3 @@ def _report(ab: dict, figs: dict) -> str:
     lines += ["", "Per run: `with_mirror/` and `without_mirror/` (what `mcl localize` writes; "
               "the tracked mirrors in `with_mirror/mirrors.json`).", ""]
     return "\n".join(lines)
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
