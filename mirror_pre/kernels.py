@@ -143,12 +143,11 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
     return cnt
 
 
-@njit(cache=True)
-def trace_ray(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.ndarray,
-              skip: int, max_bounces: int):
-    """Follow a ray of ``length`` from (ox, oy) along the unit (dx, dy), reflecting at any of
-    ``segs`` it crosses (not segment ``skip`` first). Returns the end point, the bounces made
-    and the index of the last segment reflected at (-1 none)."""
+@njit(cache=True, inline="always")
+def _trace(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.ndarray,
+           use: np.ndarray, masked: bool, skip: int, max_bounces: int):
+    """The reflecting ray walk behind trace_ray / trace_ray_masked: with ``masked`` only the
+    segments with use[s] count. Returns (end x, end y, bounces, last segment)."""
     px = ox
     py = oy
     remaining = length
@@ -158,7 +157,7 @@ def trace_ray(ox: float, oy: float, dx: float, dy: float, length: float, segs: n
         tbest = remaining
         best = -1
         for s in range(segs.shape[0]):
-            if s == last:
+            if s == last or (masked and not use[s]):
                 continue
             ax = segs[s, 0]
             ay = segs[s, 1]
@@ -195,6 +194,16 @@ def trace_ray(ox: float, oy: float, dx: float, dy: float, length: float, segs: n
         bounces += 1
         last = best
     return px + remaining * dx, py + remaining * dy, bounces, last
+
+
+@njit(cache=True)
+def trace_ray(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.ndarray,
+              skip: int, max_bounces: int):
+    """Follow a ray of ``length`` from (ox, oy) along the unit (dx, dy), reflecting at any of
+    ``segs`` it crosses (not segment ``skip`` first). Returns the end point, the bounces made
+    and the index of the last segment reflected at (-1 none)."""
+    return _trace(ox, oy, dx, dy, length, segs, np.empty(0, dtype=np.bool_), False, skip,
+                  max_bounces)
 
 
 @njit(cache=True)
@@ -792,52 +801,8 @@ def trace_ray_masked(ox: float, oy: float, dx: float, dy: float, length: float,
                      segs: np.ndarray, use: np.ndarray, max_bounces: int, skip: int = -1):
     """trace_ray over the segments with use[s] only (not ``skip`` for the first leg);
     returns the end point."""
-    px = ox
-    py = oy
-    remaining = length
-    bounces = 0
-    last = skip
-    for _ in range(max_bounces + 1):
-        tbest = remaining
-        best = -1
-        for s in range(segs.shape[0]):
-            if s == last or not use[s]:
-                continue
-            ax = segs[s, 0]
-            ay = segs[s, 1]
-            ex = segs[s, 2] - ax
-            ey = segs[s, 3] - ay
-            den = dx * ey - dy * ex
-            if abs(den) < EPS:
-                continue
-            wx = ax - px
-            wy = ay - py
-            t = (wx * ey - wy * ex) / den
-            if t <= 1e-6 or t >= tbest:
-                continue
-            v = (wx * dy - wy * dx) / den
-            if v < 0.0 or v > 1.0:
-                continue
-            tbest = t
-            best = s
-        if best < 0 or bounces >= max_bounces:
-            break
-        ax = segs[best, 0]
-        ay = segs[best, 1]
-        ex = segs[best, 2] - ax
-        ey = segs[best, 3] - ay
-        ln = math.sqrt(ex * ex + ey * ey)
-        nx = -ey / ln
-        ny = ex / ln
-        px += tbest * dx
-        py += tbest * dy
-        remaining -= tbest
-        dn = dx * nx + dy * ny
-        dx = dx - 2.0 * dn * nx
-        dy = dy - 2.0 * dn * ny
-        bounces += 1
-        last = best
-    return px + remaining * dx, py + remaining * dy
+    x, y, _, _ = _trace(ox, oy, dx, dy, length, segs, use, True, skip, max_bounces)
+    return x, y
 
 
 @njit(cache=True)
