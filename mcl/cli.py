@@ -65,6 +65,12 @@ class Progress:
         self.last_draw = now
         sys.stderr.flush()
 
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def close(self) -> None:
         if self.enabled and self.tty:
             sys.stderr.write("\n")
@@ -96,14 +102,11 @@ def cmd_localize(args) -> int:
             if args.initial_pose is not None else None)
     if pose is not None and args.global_localization:
         raise CliError("give either --initial-pose or --global, not both")
-    bar = Progress("localize", not args.quiet)
-    try:
+    with Progress("localize", not args.quiet) as bar:
         result = runs.localize(args.recording, args.map, args.out, config=config,
                                initial_pose=pose, global_localization=args.global_localization,
                                gt=args.gt, mirror=not args.no_mirror, config_path=args.config,
                                progress=bar)
-    finally:
-        bar.close()
     s = result.summary
     t = s["timing"]
     line = (f"{s['counts']['frames']} scans, {s['counts']['updates']} updates, "
@@ -127,12 +130,9 @@ def cmd_localize(args) -> int:
 def cmd_simulate(args) -> int:
     from . import runs
 
-    bar = Progress("simulate", not args.quiet)
-    try:
+    with Progress("simulate", not args.quiet) as bar:
         info = runs.simulate(args.scene, args.out, fmt=args.format, progress=bar,
                              overwrite=args.overwrite, seed=args.seed, effects=args.effects)
-    finally:
-        bar.close()
     x, y, yaw = info["initial_pose"]
     print(f"{info['scans']} scans over {info['duration_s']:.1f} s -> {info['recording']}; "
           f"ground truth {args.out}/truth.tum")
@@ -146,14 +146,11 @@ def cmd_map_build(args) -> int:
     from . import runs
 
     config = _load_config(args)
-    bar = Progress("map build", not args.quiet)
-    try:
+    with Progress("map build", not args.quiet) as bar:
         info = runs.build_map(args.recording, args.poses, args.out, config=config,
                               resolution=args.resolution, max_dt=args.max_dt, progress=bar,
                               max_range=args.max_range, free_cutoff=args.free_cutoff,
                               mirrors=args.mirrors)
-    finally:
-        bar.close()
     print(f"{info['width']} x {info['height']} cells at {info['resolution']} m from "
           f"{info['scans_used']} of {info['scans']} scans -> {info['map']}")
     return 0
@@ -191,12 +188,9 @@ def cmd_diagnose(args) -> int:
     config = _load_config(args)
     pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
             if args.initial_pose is not None else None)
-    bar = Progress("diagnose", not args.quiet)
-    try:
+    with Progress("diagnose", not args.quiet) as bar:
         doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
                        config=config, progress=bar)
-    finally:
-        bar.close()
     found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
     print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
           f"(diagnosis.json, report.md, profile.yaml)")
