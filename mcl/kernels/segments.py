@@ -227,6 +227,23 @@ def cast_beam(x0: float, y0: float, a: float, max_cells: float, segs: np.ndarray
     return r, inc, hx, hy, nb, fm, fs, lm
 
 
+@njit(cache=True, inline="always")
+def _cast_into(j, origins, angles, max_cells, segs, circles, blocked, skip, params, uniforms,
+               out_f, out_i):
+    """Ray j of a batch: cast_beam, results into row j of out_f / out_i."""
+    r, inc, hx, hy, nb, fm, fs, lm = cast_beam(
+        origins[j, 0], origins[j, 1], angles[j], max_cells, segs, circles, blocked, skip,
+        params, uniforms[j])
+    out_f[j, 0] = r
+    out_f[j, 1] = inc
+    out_f[j, 2] = hx
+    out_f[j, 3] = hy
+    out_i[j, 0] = nb
+    out_i[j, 1] = fm
+    out_i[j, 2] = fs
+    out_i[j, 3] = lm
+
+
 @njit(cache=True)
 def cast_world_rays(origins: np.ndarray, angles: np.ndarray, max_cells: float,
                     segs: np.ndarray, circles: np.ndarray, blocked: np.ndarray,
@@ -251,17 +268,8 @@ def cast_world_rays(origins: np.ndarray, angles: np.ndarray, max_cells: float,
     and incidence stay those of the centre ray.
     """
     for j in range(origins.shape[0]):
-        r, inc, hx, hy, nb, fm, fs, lm = cast_beam(
-            origins[j, 0], origins[j, 1], angles[j], max_cells, segs, circles, blocked, skip,
-            params, uniforms[j])
-        out_f[j, 0] = r
-        out_f[j, 1] = inc
-        out_f[j, 2] = hx
-        out_f[j, 3] = hy
-        out_i[j, 0] = nb
-        out_i[j, 1] = fm
-        out_i[j, 2] = fs
-        out_i[j, 3] = lm
+        _cast_into(j, origins, angles, max_cells, segs, circles, blocked, skip, params,
+                   uniforms, out_f, out_i)
 
 
 @njit(cache=True, parallel=True)
@@ -271,14 +279,5 @@ def cast_world_rays_parallel(origins: np.ndarray, angles: np.ndarray, max_cells:
                              out_f: np.ndarray, out_i: np.ndarray) -> None:
     """cast_world_rays with the rays spread over threads (large batches)."""
     for j in prange(origins.shape[0]):
-        r, inc, hx, hy, nb, fm, fs, lm = cast_beam(
-            origins[j, 0], origins[j, 1], angles[j], max_cells, segs, circles, blocked, skip,
-            params, uniforms[j])
-        out_f[j, 0] = r
-        out_f[j, 1] = inc
-        out_f[j, 2] = hx
-        out_f[j, 3] = hy
-        out_i[j, 0] = nb
-        out_i[j, 1] = fm
-        out_i[j, 2] = fs
-        out_i[j, 3] = lm
+        _cast_into(j, origins, angles, max_cells, segs, circles, blocked, skip, params,
+                   uniforms, out_f, out_i)
