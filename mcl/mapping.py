@@ -109,26 +109,36 @@ def scan_bounds(ranges: np.ndarray, bearings: np.ndarray, laser_xy: np.ndarray,
             float(pts[:, 1].max()))
 
 
+def nearest_indices(scan_stamps: np.ndarray, pose_stamps: np.ndarray, max_dt: float
+                    ) -> np.ndarray:
+    """Index into the sorted ``pose_stamps`` of the nearest pose for every scan stamp, -1 where
+    none lies within max_dt."""
+    scan_stamps = np.atleast_1d(np.asarray(scan_stamps, dtype=np.float64))
+    pose_stamps = np.asarray(pose_stamps, dtype=np.float64)
+    if len(pose_stamps) == 0 or len(scan_stamps) == 0:
+        return np.full(len(scan_stamps), -1, dtype=np.int64)
+    if len(pose_stamps) == 1:
+        best = np.zeros(len(scan_stamps), dtype=np.int64)
+    else:
+        j = np.clip(np.searchsorted(pose_stamps, scan_stamps), 1, len(pose_stamps) - 1)
+        left = np.abs(scan_stamps - pose_stamps[j - 1]) <= np.abs(pose_stamps[j] - scan_stamps)
+        best = np.where(left, j - 1, j)
+    ok = np.abs(pose_stamps[best] - scan_stamps) <= max_dt
+    return np.where(ok, best, -1)
+
+
 def match_poses(scan_stamps: np.ndarray, pose_stamps: np.ndarray, max_dt: float,
                 what: str = "poses") -> np.ndarray:
-    """Index into ``pose_stamps`` for every scan stamp, -1 where none lies within max_dt.
-    TrajectoryError when nothing matches."""
+    """nearest_indices, with a TrajectoryError when nothing matches."""
     scan_stamps = np.asarray(scan_stamps, dtype=np.float64)
     pose_stamps = np.asarray(pose_stamps, dtype=np.float64)
     if len(pose_stamps) == 0 or len(scan_stamps) == 0:
         raise TrajectoryError(f"{what}: nothing to match ({len(pose_stamps)} poses, "
                               f"{len(scan_stamps)} scans)")
-    j = np.clip(np.searchsorted(pose_stamps, scan_stamps), 1, len(pose_stamps) - 1)
-    if len(pose_stamps) == 1:
-        j = np.zeros(len(scan_stamps), dtype=np.int64)
-        best = j
-    else:
-        left = np.abs(scan_stamps - pose_stamps[j - 1]) <= np.abs(pose_stamps[j] - scan_stamps)
-        best = np.where(left, j - 1, j)
-    ok = np.abs(pose_stamps[best] - scan_stamps) <= max_dt
-    if not ok.any():
+    idx = nearest_indices(scan_stamps, pose_stamps, max_dt)
+    if not (idx >= 0).any():
         raise TrajectoryError(
             f"{what} do not match the recording: no pose within {max_dt} s of any scan "
             f"(scans {scan_stamps.min():.3f}..{scan_stamps.max():.3f}, poses "
             f"{pose_stamps.min():.3f}..{pose_stamps.max():.3f})")
-    return np.where(ok, best, -1)
+    return idx
