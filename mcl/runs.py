@@ -285,8 +285,9 @@ def build_map(recording: str | Path, poses_path: str | Path, out_yaml: str | Pat
               mirrors: str | Path | None = None, **mapping) -> dict:
     """``mcl map build``: occupancy map of ``recording`` along known poses (a TUM file or a
     radish reference-pose file), written as map_server YAML + PGM. Two passes over the
-    recording: matching and bounds, then integration. Scans without a pose within ``max_dt`` are skipped
-    (default: 5 ms for TUM files; radish reference stamps equal the scan stamps exactly)."""
+    recording: matching and bounds, then integration. Scans without a pose within ``max_dt``
+    are skipped (default: 5 ms for TUM files; radish reference stamps equal the scan stamps
+    exactly)."""
     from .beams import base_bearings
     from .io import open_recording
     from .io.poses import pose_file_kind, read_poses
