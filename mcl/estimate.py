@@ -26,14 +26,15 @@ def weighted_stats(p: np.ndarray, w: np.ndarray) -> SetStats:
     return SetStats(mean, cov, float(total))
 
 
-def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
-                 ) -> tuple[SetStats, int]:
+def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float,
+                 whole: SetStats | None = None) -> tuple[SetStats, int]:
     """Stats of the heaviest cluster (its weight as a share of the total) and the number of
-    clusters."""
+    clusters. ``whole``: the whole set's stats if already computed (returned for one
+    cluster)."""
     labels = cluster_labels(p, bin_xy, bin_theta)
     n_clusters = int(labels.max()) + 1
     if n_clusters == 1:
-        st = weighted_stats(p, w)
+        st = whole if whole is not None else weighted_stats(p, w)
         return SetStats(st.mean, st.cov, 1.0), 1
     cw = np.bincount(labels, weights=w, minlength=n_clusters)
     best = int(np.argmax(cw))

@@ -259,7 +259,7 @@ class Localizer:
         p, w = self.particles.poses, self.particles.weights
         pf = self.config.particle_filter
         whole = weighted_stats(p, w)
-        best, n_clusters = best_cluster(p, w, pf.kld_bin_xy, pf.kld_bin_theta)
+        best, n_clusters = best_cluster(p, w, pf.kld_bin_xy, pf.kld_bin_theta, whole)
         cov = best.cov
         std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
         std_yaw = math.sqrt(max(cov[2, 2], 0.0))
