@@ -1,7 +1,12 @@
 # Effective defaults of mcl (nav2_amcl names and defaults where nav2 has the parameter).
 # Every run writes its effective config beside its results (DIR/config.yaml).
 # Differences from nav2 by design: pf_z is a confidence (nav2 uses it as the z-value),
-# combination tempered_log (nav2: 1 + sum pz^3; set combination: nav2 to reproduce it).
+# combination tempered_log (nav2: 1 + sum pz^3; set combination: nav2 to reproduce it);
+# measured on the radish logs and the simulated scenes (benchmarks/results/defaults.md):
+# update_min_d 0.1 / update_min_a 0.05 (nav2 0.25 / 0.2) plus update_min_scan_change 0.05,
+# slip_ratio 0.05 (nav2 has no slip term) and sigma_hit 0.08 (nav2 0.2); random particles
+# (when recovery_alpha_* are set) come from recovery_candidates poses weighed against the
+# scan (nav2: uniform).
 particle_filter:
   min_particles: 500
   max_particles: 2000
@@ -17,8 +22,10 @@ particle_filter:
   global_candidates: 200000
   recovery_alpha_slow: 0.0
   recovery_alpha_fast: 0.0
-  update_min_d: 0.25
-  update_min_a: 0.2
+  recovery_candidates: 20000
+  update_min_d: 0.1
+  update_min_a: 0.05
+  update_min_scan_change: 0.05
   random_seed: 0
   converged_cluster_weight: 0.8
   converged_xy_std: 0.3
@@ -34,13 +41,16 @@ motion:
   alpha3: 0.2
   alpha4: 0.2
   alpha5: 0.2
+  slip_ratio: 0.05
+  slip_yaw: 0.15
+  slip_xy: 0.05
 laser:
   laser_model_type: likelihood_field
   z_hit: 0.5
   z_short: 0.05
   z_max: 0.05
   z_rand: 0.5
-  sigma_hit: 0.2
+  sigma_hit: 0.08
   lambda_short: 0.1
   laser_likelihood_max_dist: 2.0
   max_beams: 60
@@ -62,6 +72,7 @@ recording:
   laser_pose: null
   laser_upside_down: null
   carmen_beam_convention: gmapping
+  carmen_odom_sign: auto
   max_odom_gap: 0.5
   scan_latency: 0.0
 mirror: {}

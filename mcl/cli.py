@@ -150,7 +150,7 @@ def cmd_map_build(args) -> int:
         info = runs.build_map(args.recording, args.poses, args.out, config=config,
                               resolution=args.resolution, max_dt=args.max_dt, progress=bar,
                               max_range=args.max_range, free_cutoff=args.free_cutoff,
-                              mirrors=args.mirrors)
+                              hit_margin=args.hit_margin, mirrors=args.mirrors)
     print(f"{info['width']} x {info['height']} cells at {info['resolution']} m from "
           f"{info['scans_used']} of {info['scans']} scans -> {info['map']}")
     return 0
@@ -318,6 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="returns beyond this count as no return (m, 30)")
     mb.add_argument("--free-cutoff", type=float, default=8.0,
                     help="no-return beams clear free space up to this range (m, 8)")
+    mb.add_argument("--hit-margin", type=float, default=0.2,
+                    help="a return's beam clears no cell within this distance before it (m, "
+                    "0.2): the longer readings of a noisy wall do not erase its near side, "
+                    "which would move the mapped wall away from the sensor")
     mb.add_argument("--max-dt", type=float, default=None,
                     help="pose/scan stamp tolerance in s (TUM 0.005, radish exact)")
     mb.add_argument("--mirrors", metavar="mirrors.json",
@@ -420,6 +424,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mcl {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # stdout closed by the reader (``mcl ... | head``): the results are written already;
+        # point stdout at devnull so the interpreter's final flush does not fail again
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except Exception as e:  # a bug: still one line, the traceback on request
         if os.environ.get("MCL_DEBUG"):
             raise

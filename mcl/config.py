@@ -78,8 +78,16 @@ class ParticleFilterConfig:
     global_candidates: int = 200_000
     recovery_alpha_slow: float = 0.0
     recovery_alpha_fast: float = 0.0
-    update_min_d: float = 0.25
-    update_min_a: float = 0.2
+    # Where Augmented MCL's random particles come from: this many uniform free-space poses
+    # weighed against the current scan, the random particles drawn from them (sensor
+    # resetting, a few ms per injecting update); 0 = uniform, as nav2.
+    recovery_candidates: int = 20_000
+    update_min_d: float = 0.1
+    update_min_a: float = 0.05
+    # Also update when the scan itself changed: the median |range change| of the beams valid
+    # in this scan and the last updated one reaches this (m; 0 = off). Catches turns and pushes
+    # the odometry missed (wheel slip), which the distance/rotation gate cannot see.
+    update_min_scan_change: float = 0.05
     random_seed: int = 0
     # Convergence flag: best cluster weight and compactness.
     converged_cluster_weight: float = 0.8
@@ -93,7 +101,7 @@ class ParticleFilterConfig:
 
     def __post_init__(self) -> None:
         for n in ("min_particles", "max_particles", "resample_interval", "random_seed",
-                  "num_threads", "global_candidates"):
+                  "num_threads", "global_candidates", "recovery_candidates"):
             v = getattr(self, n)
             _check(isinstance(v, int) and not isinstance(v, bool), f"{n} must be an integer")
         _check(self.min_particles >= 1, f"min_particles must be >= 1, got {self.min_particles}")
@@ -103,6 +111,7 @@ class ParticleFilterConfig:
         _check(self.resample_interval >= 1, "resample_interval must be >= 1")
         _check(self.num_threads >= 0, "num_threads must be >= 0")
         _check(self.global_candidates >= 0, "global_candidates must be >= 0")
+        _check(self.recovery_candidates >= 0, "recovery_candidates must be >= 0")
         _finite("pf_err", self.pf_err, 0.0, lo_open=True)
         _finite("pf_z", self.pf_z, 0.0, 1.0, lo_open=True)
         _check(self.pf_z < 1.0, "pf_z is a confidence and must be < 1 (e.g. 0.99)")
@@ -117,6 +126,7 @@ class ParticleFilterConfig:
                "recovery_alpha_slow must be smaller than recovery_alpha_fast")
         _finite("update_min_d", self.update_min_d, 0.0)
         _finite("update_min_a", self.update_min_a, 0.0)
+        _finite("update_min_scan_change", self.update_min_scan_change, 0.0)
         _finite("converged_cluster_weight", self.converged_cluster_weight, 0.0, 1.0)
         _finite("converged_xy_std", self.converged_xy_std, 0.0, lo_open=True)
         _finite("converged_yaw_std", self.converged_yaw_std, 0.0, lo_open=True)
@@ -134,8 +144,17 @@ class MotionConfig:
     alpha3: float = 0.2
     alpha4: float = 0.2
     alpha5: float = 0.2
+    # Wheel slip: each filter update moves this share of the particles with extra noise
+    # (standard deviations slip_yaw rad, slip_xy m), so the filter can follow when odometry
+    # misses a turn or a push (a heavy-tailed motion model; 0 = nav2's model).
+    slip_ratio: float = 0.05
+    slip_yaw: float = 0.15
+    slip_xy: float = 0.05
 
     def __post_init__(self) -> None:
+        _finite("slip_ratio", self.slip_ratio, 0.0, 1.0)
+        _finite("slip_yaw", self.slip_yaw, 0.0)
+        _finite("slip_xy", self.slip_xy, 0.0)
         _check(self.robot_model_type in ROBOT_MODELS,
                f"unknown robot_model_type '{self.robot_model_type}' "
                f"(choices: {', '.join(ROBOT_MODELS)})")
@@ -158,7 +177,7 @@ class LaserConfig:
     z_short: float = 0.05
     z_max: float = 0.05
     z_rand: float = 0.5
-    sigma_hit: float = 0.2
+    sigma_hit: float = 0.08
     lambda_short: float = 0.1
     laser_likelihood_max_dist: float = 2.0
     max_beams: int = 60
@@ -215,6 +234,10 @@ class RecordingConfig:
     laser_pose: tuple | None = None  # [x, y, yaw] of the laser in base; overrides /tf_static
     laser_upside_down: bool | None = None  # override of the mount's flip
     carmen_beam_convention: str = "gmapping"  # CARMEN bearings: gmapping | centered
+    # CARMEN odometry while reversing: "logged" as written; "tv" re-signs every increment the
+    # ODOM records' tv says was driven backwards but the logged pose moved forward (fr079's
+    # odometry integrates |v|); "auto" does that when the log shows the defect.
+    carmen_odom_sign: str = "auto"
     max_odom_gap: float = 0.5  # seconds: a scan farther than this from odometry is skipped
     # Seconds by which a scan's stamp is later than its measurement (> 0: odometry is taken at
     # stamp - scan_latency); the diagnosis's latency.delay_s.
@@ -225,6 +248,9 @@ class RecordingConfig:
                f"unknown odom_source '{self.odom_source}' (choices: auto, tf, odometry, none)")
         _check(self.carmen_beam_convention in ("gmapping", "centered"),
                "carmen_beam_convention must be 'gmapping' or 'centered'")
+        _check(self.carmen_odom_sign in ("auto", "logged", "tv"),
+               f"unknown carmen_odom_sign '{self.carmen_odom_sign}' (choices: auto, logged, "
+               "tv)")
         if self.laser_pose is not None:
             lp = tuple(self.laser_pose)
             _check(len(lp) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v)

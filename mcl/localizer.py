@@ -79,6 +79,7 @@ class Localizer:
         self._last_returned: Estimate | None = None
         self._global_pending = False
         self._force = True
+        self._last_ranges: np.ndarray | None = None  # of the last sensor update's scan
         self.n_updates = 0
 
     # -- initialisation ------------------------------------------------------------------
@@ -116,11 +117,42 @@ class Localizer:
 
     def _seed_from_scan(self, beams: BeamSet) -> None:
         pf = self.config.particle_filter
-        cand = self._uniform_free(pf.global_candidates)
+        self.particles.reset(self._scan_weighted(pf.max_particles, beams, pf.global_candidates))
+
+    def _scan_weighted(self, k: int, beams: BeamSet, n_candidates: int) -> np.ndarray:
+        """k poses drawn from n_candidates uniform free-space poses weighed against the scan,
+        tempered so the draw keeps k effective samples."""
+        cand = self._uniform_free(max(n_candidates, k))
         ll = self.sensor.log_likelihood(cand, beams, False)
-        _, w = ParticleSet._temper(np.zeros(len(cand)), ll, float(pf.max_particles))
-        idx = systematic_indices(w / w.sum(), pf.max_particles, float(self.rng.random()))
-        self.particles.reset(cand[idx])
+        _, w = ParticleSet._temper(np.zeros(len(cand)), ll, float(k))
+        idx = systematic_indices(w / w.sum(), k, float(self.rng.random()))
+        return cand[idx]
+
+    def _recovery_draw(self, beams: BeamSet):
+        """The random particles of Augmented MCL: drawn from recovery_candidates uniform poses
+        weighed against the current scan (sensor resetting), or uniform when that is 0."""
+        n_cand = self.config.particle_filter.recovery_candidates
+
+        def draw(k: int) -> np.ndarray:
+            if n_cand <= 0 or beams.size == 0:
+                return self._uniform_free(k)
+            return self._scan_weighted(k, beams, n_cand)
+
+        return draw
+
+    def _scan_changed(self, scan: Scan | None) -> bool:
+        """True when the scan moved on from the last updated one by update_min_scan_change
+        (median over the beams valid in both)."""
+        thr = self.config.particle_filter.update_min_scan_change
+        last = self._last_ranges
+        if thr <= 0.0 or scan is None or last is None or last.shape != scan.ranges.shape:
+            return False
+        r = scan.ranges
+        ok = (np.isfinite(r) & np.isfinite(last) & (r > scan.range_min) & (r < scan.range_max)
+              & (last > scan.range_min) & (last < scan.range_max))
+        if ok.sum() < 10:
+            return False
+        return bool(np.median(np.abs(r[ok] - last[ok])) >= thr)
 
     def _reset(self, poses: np.ndarray) -> None:
         self.particles.reset(poses)
@@ -130,6 +162,7 @@ class Localizer:
         self._T_map_odom = None
         self._estimate = None
         self._last_returned = None
+        self._last_ranges = None
         if hasattr(self.stage, "reset"):
             self.stage.reset()
 
@@ -185,13 +218,17 @@ class Localizer:
         moved = math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
         turned = abs(wrap_angle(odom.yaw - self._last_odom.yaw))
         pf = self.config.particle_filter
-        run = (self._force or force or moved >= pf.update_min_d or turned >= pf.update_min_a)
+        run = (self._force or force or moved >= pf.update_min_d or turned >= pf.update_min_a
+               or self._scan_changed(scan))
         if not run or scan is None:
             return self._coast(odom, stamp, timing, t0)
 
         # 2. predict: sample the motion model with the odometry increment.
         t = time.perf_counter()
-        if moved > 0.0 or turned > 0.0:
+        # (the slip term also when odometry says "still": a scan-change update means it was
+        # not; not on the first update after (re)initialisation)
+        slip = self.config.motion.slip_ratio > 0.0 and self._estimate is not None
+        if moved > 0.0 or turned > 0.0 or slip:
             self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
         timing["predict"] = _ms(t)
 
@@ -225,13 +262,15 @@ class Localizer:
         # 6. resample: KLD-sized, selective, with Augmented-MCL random particles.
         t = time.perf_counter()
         if weighed and self.particles.should_resample():
-            n_rand = self.particles.resample(self._uniform_free)
+            n_rand = self.particles.resample(self._recovery_draw(beams))
             report = {**report, "random_particles": n_rand}
         timing["resample"] = _ms(t)
         # A scan without one usable beam moved the particles but told nothing: the next scan
         # gets a sensor update whatever the distance travelled.
         self._force = not weighed
         self.n_updates += int(weighed)
+        if weighed:
+            self._last_ranges = np.array(scan.ranges, copy=True)
         timing["total"] = _ms(t0)
         report = {**report, "tempering_beta": self.particles.last_beta} if weighed else report
         est = _with(est, timing_ms=timing, preprocess={**est.preprocess, **report})

@@ -26,6 +26,8 @@ class MappingConfig:
     max_range: float = 30.0  # returns farther than this are treated as no return
     free_cutoff: float = 8.0  # no-return beams clear free space up to this range
     occupied_ratio: float = 0.25  # hits / visits above which a cell is occupied
+    # metres before a return in which its beam counts no misses (0: up to the return's cell)
+    hit_margin: float = 0.2
     min_visits: int = 1  # cells seen fewer times stay unknown
     occupied_thresh: float = 0.65
     free_thresh: float = 0.196
@@ -38,6 +40,8 @@ class MappingConfig:
             raise ConfigError(f"occupied_ratio must be in (0, 1), got {self.occupied_ratio}")
         if self.min_visits < 1:
             raise ConfigError("min_visits must be >= 1")
+        if not (math.isfinite(self.hit_margin) and self.hit_margin >= 0):
+            raise ConfigError(f"hit_margin must be >= 0, got {self.hit_margin}")
         if self.max_range <= 0 or self.free_cutoff < 0:
             raise ConfigError("max_range must be > 0 and free_cutoff >= 0")
 
@@ -86,7 +90,8 @@ class GridMapper:
         inv = 1.0 / self.cfg.resolution
         o = (origin - self.origin) * inv
         e = np.ascontiguousarray((ends - self.origin) * inv)
-        count_beams(self.hits, self.misses, float(o[0]), float(o[1]), e, hit.astype(np.bool_))
+        count_beams(self.hits, self.misses, float(o[0]), float(o[1]), e, hit.astype(np.bool_),
+                    self.cfg.hit_margin * inv)
         self.n_scans += 1
 
     def to_map(self, source: str = "") -> OccupancyMap:

@@ -30,3 +30,11 @@ class MotionModel:
         noise = rng.standard_normal((len(particles), 3))
         self._kernel(particles, odom_delta(old, new), old.yaw, self._alphas, self.cfg.corrected,
                      noise)
+        cfg = self.cfg
+        if cfg.slip_ratio > 0.0:
+            slip = np.flatnonzero(rng.random(len(particles)) < cfg.slip_ratio)
+            if slip.size:
+                jolt = rng.standard_normal((slip.size, 3)) * (cfg.slip_xy, cfg.slip_xy,
+                                                               cfg.slip_yaw)
+                particles[slip] += jolt
+                particles[slip, 2] = (particles[slip, 2] + np.pi) % (2 * np.pi) - np.pi

@@ -188,11 +188,14 @@ def _stamps_of(x, name: str) -> np.ndarray:
 
 def associate(a: Trajectory | np.ndarray, b: Trajectory | np.ndarray,
               max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-    """Pair every stamp of ``a`` with the nearest stamp of ``b`` when they differ by at most
-    ``max_dt`` seconds.
+    """Pair stamps of ``a`` and ``b`` one to one: every stamp of ``a`` with its nearest stamp of
+    ``b`` when they differ by at most ``max_dt`` seconds, and of the stamps of ``a`` that chose
+    the same ``b`` only the nearest (a reference pose scores one estimate: intel.clf logs
+    bursts of scans stamped 1 ms apart, which would otherwise all be scored against the one
+    scan the reference belongs to).
 
-    Returns ``(ia, ib)``: int64 index arrays of equal length, ``ia`` strictly increasing. A pose
-    of ``b`` may be used by several poses of ``a``. On a tie the earlier ``b`` stamp wins.
+    Returns ``(ia, ib)``: int64 index arrays of equal length, both strictly increasing. On a
+    tie the earlier stamp wins.
     ``a`` and ``b`` may be Trajectory objects or sorted 1-D stamp arrays.
     """
     max_dt = float(max_dt)
@@ -213,4 +216,10 @@ def associate(a: Trajectory | np.ndarray, b: Trajectory | np.ndarray,
     d = np.minimum(dl, dr)
     keep = d <= max_dt + 1e-9  # a nanosecond of slack for stamps rounded in files
     ia = np.nonzero(keep)[0].astype(np.int64)
-    return ia, jb[keep].astype(np.int64)
+    jb, d = jb[keep].astype(np.int64), d[keep]
+    # one a per b: sort by (b, distance, a) and keep the first of each b
+    order = np.lexsort((ia, d, jb))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = jb[order][1:] != jb[order][:-1]
+    sel = np.sort(order[first])
+    return ia[sel], jb[sel]

@@ -22,7 +22,7 @@ from mcl.errors import ConfigError
 NAV2_DEFAULTS = {
     "laser": {
         "laser_model_type": "likelihood_field", "z_hit": 0.5, "z_rand": 0.5, "z_short": 0.05,
-        "z_max": 0.05, "sigma_hit": 0.2, "lambda_short": 0.1, "laser_likelihood_max_dist": 2.0,
+        "z_max": 0.05, "lambda_short": 0.1, "laser_likelihood_max_dist": 2.0,
         "max_beams": 60, "laser_min_range": -1.0, "laser_max_range": 100.0,
         "do_beamskip": False, "beam_skip_distance": 0.5, "beam_skip_threshold": 0.3,
         "beam_skip_error_threshold": 0.9,
@@ -30,7 +30,6 @@ NAV2_DEFAULTS = {
     "particle_filter": {
         "min_particles": 500, "max_particles": 2000, "pf_err": 0.05, "pf_z": 0.99,
         "recovery_alpha_slow": 0.0, "recovery_alpha_fast": 0.0, "resample_interval": 1,
-        "update_min_d": 0.25, "update_min_a": 0.2,
     },
     "motion": {"robot_model_type": "differential", "alpha1": 0.2, "alpha2": 0.2,
                "alpha3": 0.2, "alpha4": 0.2, "alpha5": 0.2},
@@ -110,6 +109,17 @@ def test_defaults_equal_nav2s_documented_defaults():
     assert cfg.particle_filter.kld_bin_xy == 0.5
     assert cfg.particle_filter.kld_bin_theta == pytest.approx(math.radians(10.0))
     assert load_config(None) == cfg == from_dict({})
+
+
+def test_defaults_that_differ_from_nav2_by_design():
+    """Measured in benchmarks/results/defaults.md (nav2: sigma_hit 0.2, update_min_d 0.25,
+    update_min_a 0.2, no scan-change trigger, no slip term, uniform random particles)."""
+    cfg = Config()
+    assert cfg.laser.sigma_hit == 0.08
+    pf = cfg.particle_filter
+    assert (pf.update_min_d, pf.update_min_a, pf.update_min_scan_change) == (0.1, 0.05, 0.05)
+    assert pf.recovery_candidates == 20_000
+    assert (cfg.motion.slip_ratio, cfg.motion.slip_yaw, cfg.motion.slip_xy) == (0.05, 0.15, 0.05)
 
 
 def test_unknown_keys_and_sections_list_the_valid_ones():

@@ -4,6 +4,7 @@ schedules, recovery from kidnapping, preprocessing stages and the sensor / motio
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -237,6 +238,40 @@ def test_force_and_request_update(gated):
     assert not loc.update(offset(odom0, dx=0.12), scan).updated  # a request is used once
 
 
+def test_scan_change_gate_updates_when_the_scan_moved_but_odometry_did_not(make_loc, small):
+    """Odometry that misses a turn (wheel slip) still gets a sensor update: the scan changed."""
+    s = small.steps[0]
+    turned = dataclasses.replace(s.scan, ranges=np.roll(s.scan.ranges, 12))
+    for thr, expect in ((0.05, True), (0.0, False)):
+        loc = make_loc(cfg(particle_filter={"update_min_d": 0.25, "update_min_a": 0.2,
+                                            "update_min_scan_change": thr}))
+        loc.set_pose(small.initial_pose)
+        assert loc.update(s.odom, s.scan).updated
+        assert not loc.update(s.odom, s.scan).updated  # same scan, no motion
+        assert loc.update(s.odom, turned).updated is expect
+        if expect:
+            assert not loc.update(s.odom, turned).updated  # compared with the last update's
+
+
+def test_slip_moves_the_configured_share_of_particles_with_the_slip_noise():
+    from mcl.config import MotionConfig
+    from mcl.motion import MotionModel
+
+    still = Pose2D(1.0, 2.0, 0.5)  # no odometry motion: the nominal model adds no noise
+    p = np.tile([1.0, 2.0, 3.1], (40000, 1))
+    MotionModel(MotionConfig(slip_ratio=0.1, slip_yaw=0.2, slip_xy=0.05)).apply(
+        p, still, still, np.random.default_rng(0))
+    moved = np.any(p != [1.0, 2.0, 3.1], axis=1)
+    assert moved.mean() == pytest.approx(0.1, abs=0.006)
+    dyaw = np.remainder(p[moved, 2] - 3.1 + np.pi, 2 * np.pi) - np.pi
+    assert np.all((p[:, 2] >= -np.pi) & (p[:, 2] < np.pi))  # wrapped across +-pi
+    assert dyaw.std() == pytest.approx(0.2, rel=0.05)
+    assert p[moved, 0].std() == pytest.approx(0.05, rel=0.05)
+    q = np.tile([1.0, 2.0, 3.1], (1000, 1))
+    MotionModel(MotionConfig(slip_ratio=0.0)).apply(q, still, still, np.random.default_rng(0))
+    assert np.all(q == [1.0, 2.0, 3.1])
+
+
 # ------------------------------------------------------------------------------- determinism
 
 
@@ -379,6 +414,7 @@ def kidnapped_steps(demo_frames):
 
 def run_kidnapped(make_loc, demo_frames, pf: dict):
     loc = make_loc(cfg(particle_filter=pf), mount=demo_frames.mount)
+    assert loc.config.particle_filter.recovery_candidates > 0  # scan-guided random particles
     seq = kidnapped_steps(demo_frames)
     loc.set_pose(Pose2D.from_array(seq[0][2]))
     errs, injected = [], 0
@@ -390,8 +426,13 @@ def run_kidnapped(make_loc, demo_frames, pf: dict):
     return errs[: KIDNAP_AT + 1], errs[KIDNAP_AT + 1:], injected
 
 
-def test_kidnapped_robot_recovers_with_random_particles(make_loc, demo_frames):
-    before, after, injected = run_kidnapped(make_loc, demo_frames, RECOVERY)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_kidnapped_robot_recovers_with_random_particles(make_loc, demo_frames, seed):
+    """Random particles drawn from 20k uniform poses weighed against the scan (sensor
+    resetting): found again with every seed (uniform random particles, nav2's way, found the
+    robot in 0 of 5 seeds with the default sigma_hit 0.08 while this was measured)."""
+    before, after, injected = run_kidnapped(make_loc, demo_frames,
+                                            {**RECOVERY, "random_seed": seed})
     assert before.max() < 0.15  # tracking fine until the kidnapping
     assert after[:5].min() > 2.0  # the teleport moved the truth away from the estimate
     assert injected > 0

@@ -19,10 +19,11 @@ from mcl.types import Pose2D, Scan
 MAP = Path(__file__).resolve().parents[1] / "maps" / "demo_office.yaml"
 
 
-def ref_count_beams(shape, ox, oy, ends, hit):
+def ref_count_beams(shape, ox, oy, ends, hit, margin=0.0):
     """Cells a segment crosses, from all its crossings of grid lines (exact): the cell of the
     midpoint of each piece between consecutive crossings; misses for all but the end cell, a
-    hit (or a miss) there."""
+    hit (or a miss) there. A return's beam stops counting misses at the first cell it leaves
+    later than ``margin`` before its end."""
     hits = np.zeros(shape, np.int32)
     misses = np.zeros(shape, np.int32)
     h, w = shape
@@ -38,9 +39,12 @@ def ref_count_beams(shape, ox, oy, ends, hit):
         ts = np.unique(ts)
         mids = 0.5 * (ts[:-1] + ts[1:])
         end = (int(math.floor(ex)), int(math.floor(ey)))
-        for t in mids:
+        length = math.hypot(dx, dy)
+        for t, t_exit in zip(mids, ts[1:]):
             c = (int(math.floor(ox + t * dx)), int(math.floor(oy + t * dy)))
             if c == end:
+                break
+            if hk and t_exit * length > length - margin + 1e-9:
                 break
             if 0 <= c[0] < w and 0 <= c[1] < h:
                 misses[c[1], c[0]] += 1
@@ -49,8 +53,8 @@ def ref_count_beams(shape, ox, oy, ends, hit):
     return hits, misses
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_count_beams_matches_reference(seed):
+@pytest.mark.parametrize("seed,margin", [(0, 0.0), (1, 0.0), (2, 0.0), (3, 0.7), (4, 2.5)])
+def test_count_beams_matches_reference(seed, margin):
     rng = np.random.default_rng(seed)
     shape = (23, 31)
     ox, oy = rng.uniform(3.3, 20.7), rng.uniform(3.3, 18.7)
@@ -58,8 +62,8 @@ def test_count_beams_matches_reference(seed):
     hit = rng.random(40) < 0.7
     hits = np.zeros(shape, np.int32)
     misses = np.zeros(shape, np.int32)
-    count_beams(hits, misses, ox, oy, ends, hit)
-    rh, rm = ref_count_beams(shape, ox, oy, ends, hit)
+    count_beams(hits, misses, ox, oy, ends, hit, margin)
+    rh, rm = ref_count_beams(shape, ox, oy, ends, hit, margin)
     np.testing.assert_array_equal(hits, rh)
     np.testing.assert_array_equal(misses, rm)
 
@@ -183,3 +187,27 @@ def test_map_build_with_mirrors_drops_the_phantom_rooms(tmp_path):
     (tmp_path / "bad.json").write_text("{not json")
     with pytest.raises(ConfigError, match="mirrors"):
         runs.build_map(rec, poses, tmp_path / "x.yaml", mirrors=tmp_path / "bad.json")
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.2])
+def test_hit_margin_keeps_noisy_walls_in_place(margin):
+    """A wall at x = 5 m seen head-on with 3 cm range noise: counting misses up to each return
+    erases the wall's near cells with the longer readings, so the mapped wall moves away from
+    the sensor; the hit margin keeps it where it is."""
+    rng = np.random.default_rng(0)
+    cfg = MappingConfig(resolution=0.05, margin=0.0, hit_margin=margin)
+    m = GridMapper((0.0, 6.0, -3.0, 3.0), cfg)
+    bearings = np.radians(np.linspace(-20, 20, 81))
+    for y in np.linspace(-1.0, 1.0, 41):
+        ranges = 5.0 / np.cos(bearings) + rng.normal(0.0, 0.03, bearings.size)
+        m.add(ranges, bearings, np.zeros(2), np.array([0.0, y, 0.0]), 0.01, 30.0)
+    occ = m.to_map().data == 100
+    xs = m.origin[0] + (np.arange(occ.shape[1]) + 0.5) * cfg.resolution
+    ys = m.origin[1] + (np.arange(occ.shape[0]) + 0.5) * cfg.resolution
+    band = occ[np.abs(ys) < 1.0][:, (xs > 4.5) & (xs < 5.5)]
+    centre = (band * xs[(xs > 4.5) & (xs < 5.5)]).sum(1) / band.sum(1)
+    bias = float(np.median(centre) - 5.0)  # centre of the mapped wall band
+    if margin == 0.0:
+        assert bias > 0.01, bias  # the near tail of the noise is erased, the far tail kept
+    else:
+        assert abs(bias) < 0.005, bias  # both tails kept: the band is centred on the wall

@@ -121,14 +121,16 @@ def test_cumulative_distance():
 
 # -- associate -----------------------------------------------------------------------------
 def _brute_associate(ta, tb, max_dt):
-    ia, ib = [], []
+    """Nearest b for every a within max_dt, then per b only its nearest a (one to one)."""
+    best: dict[int, tuple[float, int]] = {}
     for i, t in enumerate(ta):
         d = np.abs(tb - t)
         j = int(np.argmin(d))
-        if d[j] <= max_dt:
-            ia.append(i)
-            ib.append(j)
-    return np.array(ia, dtype=np.int64), np.array(ib, dtype=np.int64)
+        if d[j] <= max_dt and (j not in best or d[j] < best[j][0]):
+            best[j] = (float(d[j]), i)
+    pairs = sorted((i, j) for j, (_, i) in best.items())
+    return (np.array([p[0] for p in pairs], dtype=np.int64),
+            np.array([p[1] for p in pairs], dtype=np.int64))
 
 
 def test_associate_with_jitter():
@@ -149,6 +151,16 @@ def test_associate_with_jitter():
     np.testing.assert_array_equal(ib2, bb)
     assert np.all(np.abs(ta[ia2] - tb2[ib2]) <= 0.02 + 1e-9)
     assert 0 < ia2.size < ta.size
+    assert np.unique(ib2).size == ib2.size  # one to one
+
+
+def test_associate_is_one_to_one_in_stamp_bursts():
+    # intel.clf: bursts of scans stamped 1 ms apart, a reference pose for one of them
+    ta = np.sort(np.concatenate([10.0 + 0.001 * np.arange(8), 11.0 + 0.001 * np.arange(5)]))
+    tb = np.array([10.0031, 11.0])
+    ia, ib = associate(ta, tb, max_dt=0.02)
+    np.testing.assert_array_equal(ib, [0, 1])
+    np.testing.assert_array_equal(ta[ia], [10.003, 11.0])
 
 
 def test_associate_trajectories_and_edges():

@@ -11,7 +11,7 @@ Record formats read (fields separated by white space; ``ipc_timestamp`` is the s
     ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1..r_n
         n_rem rem_1..rem_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
         forward_safety side_safety turn_axis ipc_timestamp host logger_timestamp
-    ODOM x y theta tv rv accel ipc_timestamp host logger_timestamp   (counted only)
+    ODOM x y theta tv rv accel ipc_timestamp host logger_timestamp   (pose and tv: see Odometry)
     PARAM name value [ipc_timestamp host logger_timestamp]
 
 Rules (the choices this reader makes):
@@ -46,6 +46,15 @@ Rules (the choices this reader makes):
   readings themselves are kept as logged.
 * **Odometry.** ``FLASER``/``RLASER``: the record's ``odom_x odom_y odom_theta`` (the base pose in
   the odometry frame at the scan); ``ROBOTLASER1``: ``robot_x robot_y robot_theta``.
+  **Reversing.** Some logs integrate the translation's magnitude only: fr079's poses move
+  forward in all 416 ODOM increments whose ``tv`` says the robot backed up (tv < -0.01 m/s),
+  while their rotation is right; every place it reverses then reads as up to 2 m of forward
+  motion the scans contradict. ``cfg.carmen_odom_sign``: ``"tv"`` re-integrates the odometry
+  with such increments (ODOM to ODOM, and from the last ODOM to each laser record) reversed;
+  ``"logged"`` keeps the poses as written; ``"auto"`` (default) uses ``"tv"`` when the first
+  pass finds at least 5 backing-up increments and none of them moving backwards (a log whose
+  poses do move backwards, or without negative tv, such as intel, is read as logged). The
+  choice and the count are in ``stats.notes``.
 * **Laser mount** (pose of the laser in the base frame), unless ``cfg.laser_pose`` overrides it:
   ``FLASER``: PARAM ``robot_frontlaser_offset`` (forward; ``robot_frontlaser_side_offset`` and
   ``robot_frontlaser_angular_offset`` if present), yaw 0. ``RLASER``: CARMEN puts the rear laser
@@ -127,6 +136,10 @@ _MOUNT_TOL_XY = 0.01
 _MOUNT_TOL_YAW = 0.01
 
 _DECOMPRESS_ERRORS = (EOFError, OSError, zlib.error)
+
+_REVERSE_TV = 0.01  # m/s: an ODOM tv below minus this is driving backwards
+_MIN_STEP = 1e-4  # m: smaller pose increments do not count as evidence
+_MIN_REVERSING = 5  # backing-up increments needed before "auto" decides the poses lose the sign
 
 
 @dataclass
@@ -270,6 +283,49 @@ def _differs(a: Pose2D, b: Pose2D) -> bool:
             or abs(wrap_angle(a.yaw - b.yaw)) > _MOUNT_TOL_YAW)
 
 
+def _parse_odom(parts: list) -> tuple[Pose2D, float] | None:
+    """(pose, tv) of an ODOM line, None if it does not parse (ODOM lines are not required)."""
+    try:
+        x, y, th, tv = (float(v) for v in parts[1:5])
+    except (ValueError, IndexError):
+        return None
+    pose = Pose2D(x, y, th)
+    return (pose, tv) if pose.is_finite() and math.isfinite(tv) else None
+
+
+class _OdomSign:
+    """Re-integrates logged odometry with the translation of backing-up increments reversed
+    (``carmen_odom_sign: tv``): the logged rotation is kept, the increment's translation
+    (forward and sideways, in the frame of its start) changes sign where tv < 0 but the logged
+    pose moved forward."""
+
+    def __init__(self) -> None:
+        self.logged: Pose2D | None = None  # last ODOM pose as logged
+        self.fixed: Pose2D | None = None  # the same pose, re-integrated
+        self.tv = 0.0
+        self.reversed = 0
+
+    def _step(self, pose: Pose2D, tv: float) -> tuple[Pose2D, bool]:
+        d = pose.relative_to(self.logged)
+        if tv < -_REVERSE_TV and d.x > 0.0:
+            return self.fixed.compose(Pose2D(-d.x, -d.y, d.yaw)), True
+        return self.fixed.compose(d), False
+
+    def odom(self, pose: Pose2D, tv: float) -> None:
+        if self.logged is None:
+            self.fixed = pose
+        else:
+            self.fixed, flipped = self._step(pose, tv)
+            self.reversed += flipped
+        self.logged, self.tv = pose, tv
+
+    def at(self, pose: Pose2D) -> Pose2D:
+        """A laser record's logged odometry, re-integrated from the last ODOM record."""
+        if self.logged is None:
+            return pose
+        return self._step(pose, self.tv)[0]
+
+
 # --------------------------------------------------------------------------------------------
 # The recording
 
@@ -301,6 +357,7 @@ class CarmenRecording(Recording):
         self.n_scans_hint = self.laser_counts.get(self.laser_record) or None
         self.has_odometry = True
         self._setup_geometry()
+        self._choose_odom_sign()
         self.stats = self._new_stats()
 
     # ---- first pass ---------------------------------------------------------------------
@@ -311,6 +368,8 @@ class CarmenRecording(Recording):
         laser_tags = {t.encode(): t for t in LASER_TYPES}
         counts = dict.fromkeys(LASER_TYPES, 0)
         changed: dict[str, int] = {}
+        last_odom: Pose2D | None = None
+        self._reversing = self._reversing_backwards = 0
         try:
             for lineno, line in _lines(self._path, binary=True):
                 head = line[:16].split(None, 1)
@@ -318,7 +377,17 @@ class CarmenRecording(Recording):
                     continue
                 tag = head[0]
                 name = laser_tags.get(tag)
-                if name is not None:
+                if tag == b"ODOM":
+                    got = _parse_odom(line.split())
+                    if got is not None:
+                        pose, tv = got
+                        if last_odom is not None and tv < -_REVERSE_TV:
+                            step = pose.relative_to(last_odom).x
+                            if abs(step) > _MIN_STEP:
+                                self._reversing += 1
+                                self._reversing_backwards += step < 0.0
+                        last_odom = pose
+                elif name is not None:
                     counts[name] += 1
                     if name not in self._first:
                         self._first[name] = (lineno, line.decode("latin-1").split())
@@ -440,6 +509,21 @@ class CarmenRecording(Recording):
         self._notes.append(f"laser {tag}, mount ({mount.x:g}, {mount.y:g}, {mount.yaw:g}) from "
                            f"{origin}")
 
+    def _choose_odom_sign(self) -> None:
+        mode = self.cfg.carmen_odom_sign
+        n, back = self._reversing, self._reversing_backwards
+        defect = n >= _MIN_REVERSING and back == 0
+        self.odom_sign_fixed = mode == "tv" or (mode == "auto" and defect)
+        if self.odom_sign_fixed:
+            self._notes.append(
+                f"odometry: the logged poses move forward in {n - back} of {n} ODOM increments "
+                "driven backwards (tv < 0); those increments are reversed "
+                f"(carmen_odom_sign: {mode})")
+        elif defect:
+            self._notes.append(
+                f"odometry: the logged poses move forward in all {n} ODOM increments driven "
+                "backwards (tv < 0); kept as logged (carmen_odom_sign: logged)")
+
     def _new_stats(self) -> CarmenStats:
         return CarmenStats(laser_record=self.laser_record, notes=list(self._notes))
 
@@ -483,6 +567,7 @@ class CarmenRecording(Recording):
         index = 0
         mount_varies = 0
         bad_first: str | None = None
+        sign = _OdomSign() if self.odom_sign_fixed else None
         for lineno, line in _lines(self._path):
             parts = line.split()
             if not parts:
@@ -507,6 +592,8 @@ class CarmenRecording(Recording):
                     stats.skipped_bad_scan += 1
                     bad_first = bad_first or f"line {lineno}: non-finite stamp or pose"
                     continue
+                if sign is not None:
+                    odom = sign.at(odom)
                 try:
                     n = rec.ranges.size
                     scan = Scan(stamp=rec.stamp, ranges=rec.ranges, angle_min=angle_min,
@@ -526,6 +613,10 @@ class CarmenRecording(Recording):
                 index += 1
             elif tag == "ODOM":
                 stats.odom_read += 1
+                if sign is not None:
+                    got = _parse_odom(parts)
+                    if got is not None:
+                        sign.odom(*got)
             elif tag == "PARAM":
                 stats.params_read += 1
             elif tag[0] == "#":
@@ -543,6 +634,9 @@ class CarmenRecording(Recording):
             what = (f"{stats.skipped_non_monotonic} scan(s) skipped" if self.skip_non_monotonic
                     else "scans kept in file order")
             stats.notes.append(f"stamps go backwards (by up to {back_jump:.3f} s): {what}")
+        if sign is not None:
+            stats.notes.append(f"odometry: {sign.reversed} backing-up ODOM increment(s) "
+                               "reversed")
         if mount_varies:
             stats.notes.append(f"{mount_varies} ROBOTLASER1 record(s) have a laser pose relative "
                                "to the robot that differs from the first record's by more than "

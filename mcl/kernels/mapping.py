@@ -13,13 +13,17 @@ from numba import njit
 
 @njit(cache=True)
 def count_beams(hits: np.ndarray, misses: np.ndarray, ox: float, oy: float, ends: np.ndarray,
-                hit: np.ndarray) -> None:
+                hit: np.ndarray, hit_margin: float = 0.0) -> None:
     """Add one scan to the counts (H, W) int32 in place.
 
     ox, oy: the laser position in grid cells; ends (M, 2): beam end points in cells; hit (M,):
     True where the end point is a return (its cell gets a hit), False for a free-space-only
     beam (its end cell gets a miss too). Every cell the segment traverses before the end cell
     gets a miss. Cells outside the grid are ignored.
+
+    hit_margin (cells): a return's beam counts misses only in the cells it leaves at least
+    this far before its end point (the cells around a noisy surface are not crossed out by
+    the longer readings of the same surface); free-space-only beams count to their end.
     """
     h, w = hits.shape
     for k in range(ends.shape[0]):
@@ -28,6 +32,7 @@ def count_beams(hits: np.ndarray, misses: np.ndarray, ox: float, oy: float, ends
         dx = ex - ox
         dy = ey - oy
         length = math.sqrt(dx * dx + dy * dy)
+        stop = length - hit_margin if hit[k] else np.inf
         ix = int(math.floor(ox))
         iy = int(math.floor(oy))
         jx = int(math.floor(ex))
@@ -50,6 +55,8 @@ def count_beams(hits: np.ndarray, misses: np.ndarray, ox: float, oy: float, ends
             n_steps = abs(jx - ix) + abs(jy - iy)
             for _ in range(n_steps):
                 if ix == jx and iy == jy:
+                    break
+                if min(tmx, tmy) > stop:
                     break
                 if 0 <= ix < w and 0 <= iy < h:
                     misses[iy, ix] += 1

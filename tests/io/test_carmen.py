@@ -54,8 +54,8 @@ def robotlaser(ranges, stamp, start=-math.pi / 2, fov=math.pi, res=ONE_DEG,
             f"{stamp:.6f} host {stamp - 100.0:.6f}\n").replace("  ", " ")
 
 
-def odom_line(x, y, th, stamp) -> str:
-    return f"ODOM {x:.6f} {y:.6f} {th:.6f} 0.0 0.0 0.0 {stamp:.6f} host {stamp:.6f}\n"
+def odom_line(x, y, th, stamp, tv=0.0) -> str:
+    return f"ODOM {x:.6f} {y:.6f} {th:.6f} {tv:.4f} 0.0 0.0 {stamp:.6f} host {stamp:.6f}\n"
 
 
 def write(path: Path, text: str) -> Path:
@@ -391,6 +391,55 @@ needs_radish = pytest.mark.skipif(not (RADISH / "fr079.clf.bz2").exists(),
                                   reason="radish logs not available")
 
 
+def _reversing_log(lose_sign: bool, n=8, step=0.1, yaw=0.3) -> tuple[str, np.ndarray]:
+    """A drive forward then backwards along heading ``yaw`` (ODOM at 10 Hz, a FLASER 0.05 s
+    after each); ``lose_sign`` logs the backward half moving forward, as fr079 does. Returns
+    the log and the true x positions along the heading at the scans."""
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    text, truth, logged = HEADER, [], 0.0
+    along = 0.0
+    for k in range(2 * n):
+        back = k >= n
+        tv = -1.0 if back else 1.0
+        if k > 0:
+            along += -step if back else step
+            logged += step if (back and lose_sign) else (-step if back else step)
+        t = 100.0 + 0.1 * k
+        text += odom_line(logged * c, logged * s_, yaw, t, tv=tv)
+        half = (-0.5 if back else 0.5) * step
+        lx = logged + (abs(half) if (back and lose_sign) else half)
+        text += flaser(np.full(10, 2.0), t + 0.05, odom=(lx * c, lx * s_, yaw))
+        truth.append(along + half)
+    return text, np.array(truth)
+
+
+@pytest.mark.parametrize("mode", ["auto", "tv", "logged"])
+def test_odometry_that_loses_the_reversing_sign_is_repaired(tmp_path, mode):
+    text, truth = _reversing_log(lose_sign=True)
+    rec = open_carmen(write(tmp_path / "rev.clf", text), RecordingConfig(carmen_odom_sign=mode))
+    odom = np.array([f.odom.as_array() for f in rec.frames()])
+    along = odom[:, 0] * math.cos(0.3) + odom[:, 1] * math.sin(0.3)
+    notes = " ".join(rec.stats.notes)
+    if mode == "logged":
+        assert np.all(np.diff(along) > 0)  # as logged: never backwards
+        assert "kept as logged" in notes
+    else:
+        np.testing.assert_allclose(along - along[0], truth - truth[0], atol=1e-5)
+        np.testing.assert_allclose(odom[:, 2], 0.3, atol=1e-6)
+        assert "increments are reversed" in notes and "8 backing-up" in notes
+
+
+def test_odometry_that_reverses_correctly_is_kept(tmp_path):
+    text, truth = _reversing_log(lose_sign=False)
+    for mode in ("auto", "tv"):
+        rec = open_carmen(write(tmp_path / f"ok_{mode}.clf", text),
+                          RecordingConfig(carmen_odom_sign=mode))
+        odom = np.array([f.odom.as_array() for f in rec.frames()])
+        along = odom[:, 0] * math.cos(0.3) + odom[:, 1] * math.sin(0.3)
+        np.testing.assert_allclose(along - along[0], truth - truth[0], atol=1e-5)
+        assert not any("reversed (carmen" in n for n in rec.stats.notes) or mode == "tv"
+
+
 def _summarize(path: Path, **kw) -> dict:
     rec = open_carmen(path, **kw)
     idx, stamps, odom, beams, rmax = [], [], [], set(), set()
@@ -451,6 +500,24 @@ def test_radish_fr079(radish):
     # Pins the index convention: raw_flaser_index 0 is the first FLASER record.
     np.testing.assert_array_equal(d["index"], np.arange(4934))
     np.testing.assert_array_equal(d["stamps"][ref.flaser_index], ref.stamps)
+    # fr079's odometry loses the sign of backing up; repaired, its steps agree with the
+    # reference's (forward component in the frame of the step's start)
+    assert any("increments are reversed" in n for n in d["stats"].notes)
+
+    def forward_steps(p):
+        dp = np.diff(p[:, :2], axis=0)
+        return dp[:, 0] * np.cos(p[:-1, 2]) + dp[:, 1] * np.sin(p[:-1, 2])
+
+    consecutive = np.diff(ref.flaser_index) == 1
+    f_ref = forward_steps(ref.poses)[consecutive]
+    moving = np.abs(f_ref) > 0.03
+    f_fixed = forward_steps(d["odom"][ref.flaser_index])[consecutive]
+    f_logged = forward_steps(ref.odom)[consecutive]
+    # odometry distance driven the wrong way (what is left are steps where the odometry
+    # barely moved while the reference moved: missed motion, not a lost sign)
+    wrong_fixed = np.abs(f_fixed[moving & (np.sign(f_fixed) != np.sign(f_ref))]).sum()
+    wrong_logged = np.abs(f_logged[moving & (np.sign(f_logged) != np.sign(f_ref))]).sum()
+    assert wrong_logged > 5.0 and wrong_fixed < 0.2 * wrong_logged, (wrong_logged, wrong_fixed)
 
 
 @needs_radish
