@@ -39,8 +39,10 @@ METRICS = ("ate_m", "ate_deg", "fail_share", "update_ms_median", "mirror_beam_sh
 
 
 def _init_worker(threads: int) -> None:
-    # before numba is imported in the worker: its thread pool size
-    os.environ.setdefault("NUMBA_NUM_THREADS", str(max(1, threads)))
+    # Cap the worker's numba threads through mcl's own variable: changing NUMBA_NUM_THREADS
+    # here is fatal once numba has read it (a kernel compiled later reloads the config and
+    # raises "Cannot set NUMBA_NUM_THREADS to a different value ...").
+    os.environ.setdefault("MCL_MAX_THREADS", str(max(1, threads)))
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -32,9 +33,16 @@ PARALLEL_MIN_WORK = 500_000
 
 
 def _set_threads(n: int) -> None:
+    """numba threads for the next kernels: n, at most NUMBA_NUM_THREADS and the environment's
+    MCL_MAX_THREADS (set by ``mcl ab`` for its two worker processes)."""
     import numba
 
-    numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
+    cap = numba.config.NUMBA_NUM_THREADS
+    try:
+        cap = min(cap, int(os.environ.get("MCL_MAX_THREADS", "0")) or cap)
+    except ValueError:
+        pass
+    numba.set_num_threads(max(1, min(n, cap)))
 
 
 def threads_for(work: int, num_threads: int) -> int:
