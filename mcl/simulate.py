@@ -68,6 +68,8 @@ Scene YAML (configs/scenes/*.yaml; metres, radians unless a name says ``_deg``; 
                                   {position: [x, y], radius: 0.25}],
                          wander_m: 1.0, speed: 0.8}
       noise: {sigma_m: 0.02}
+      mirror: {segments: [[x1, y1, x2, y2], ...]}
+      glass: {segments: [[x1, y1, x2, y2], ...], transmission: 0.7}   # or one per segment
 
 Inside an effect section ``enabled: false`` switches it off, and ``note`` and keys ending in
 ``_std`` or ``_stderr`` (uncertainties a fit may write) are ignored; other unknown keys are an
@@ -104,6 +106,10 @@ mirrors included; the order of application is the order of this list):
 - ``range_bias``: z = scale * z + offset_m (before noise); a biased range >= range_max is no
   return.
 - ``noise``: Gaussian range noise sigma_m instead of sensor.noise_sigma.
+- ``mirror`` / ``glass``: surfaces the scene lacks (what ``mcl diagnose`` fits), added to the
+  world as mirror / glass segments (:func:`effective_world`); wall segments nearly parallel to
+  one and within world.carve_m of it are cut there (grid cells are carved as for the scene's
+  own mirrors), so a mirror fitted onto a mapped wall replaces that part of the wall.
 
 Everything is recorded (with all parameters) in :func:`describe_run` -> truth.json.
 
@@ -377,6 +383,44 @@ class UnmappedObjects:
 
 
 @dataclass(frozen=True)
+class MirrorEffect:
+    """Mirror segments the scene lacks (``effects.mirror``), added to the world as mirrors."""
+
+    segments: tuple = ()  # ((x1, y1, x2, y2), ...) map frame
+
+    def __post_init__(self) -> None:
+        if any(len(s) != 4 for s in self.segments):
+            raise ConfigError("effects.mirror.segments: each is [x1, y1, x2, y2]")
+
+
+@dataclass(frozen=True)
+class GlassEffect:
+    """Glass panes the scene lacks (``effects.glass``); ``transmission``: one probability
+    for all panes or one per pane."""
+
+    segments: tuple = ()  # ((x1, y1, x2, y2), ...) map frame
+    transmission: tuple | float = 0.7
+
+    def __post_init__(self) -> None:
+        if any(len(s) != 4 for s in self.segments):
+            raise ConfigError("effects.glass.segments: each is [x1, y1, x2, y2]")
+        t = self.transmissions()
+        if len(t) != len(self.segments) or not all(0.0 <= v <= 1.0 for v in t):
+            raise ConfigError("effects.glass.transmission: a number in [0, 1] or one per "
+                              "segment")
+
+    def transmissions(self) -> tuple:
+        t = self.transmission
+        if isinstance(t, (int, float)) and not isinstance(t, bool):
+            return (float(t),) * len(self.segments)
+        try:
+            return tuple(float(v) for v in t)
+        except (TypeError, ValueError):
+            raise ConfigError(f"effects.glass.transmission: expected a number or a list of "
+                              f"numbers, got {t!r}") from None
+
+
+@dataclass(frozen=True)
 class Noise:
     sigma_m: float = 0.01
 
@@ -388,7 +432,7 @@ class Noise:
 EFFECT_TYPES = {"range_bias": RangeBias, "mount_offset": MountOffset, "latency": Latency,
                 "motion_distortion": MotionDistortion, "raydrop": RayDrop,
                 "mixed_pixels": MixedPixels, "unmapped_objects": UnmappedObjects,
-                "noise": Noise}
+                "noise": Noise, "mirror": MirrorEffect, "glass": GlassEffect}
 
 
 @dataclass(frozen=True)
@@ -403,6 +447,8 @@ class EffectsSpec:
     mixed_pixels: MixedPixels | None = None
     unmapped_objects: UnmappedObjects | None = None
     noise: Noise | None = None
+    mirror: MirrorEffect | None = None
+    glass: GlassEffect | None = None
 
     def enabled(self) -> dict:
         """{effect name: its parameters} of the effects that are on (JSON-ready)."""
@@ -845,8 +891,68 @@ class SimWorld:
                 "final_material": out_i[:, 3]}
 
 
+def _carve_wall(wall: Segment, seg: tuple, carve_m: float, max_angle_deg: float = 20.0
+                ) -> list[Segment]:
+    """The parts of ``wall`` farther than ``carve_m`` from the interior of ``seg`` (x1, y1,
+    x2, y2) when the two are nearly parallel (the added surface replaces the wall there, as
+    carving does on the grid); a wall crossing it at a larger angle is kept whole."""
+    a, b = np.asarray(wall.p1, float), np.asarray(wall.p2, float)
+    s1, e = np.asarray(seg[0:2], float), np.asarray(seg[2:4], float) - np.asarray(seg[0:2],
+                                                                                  float)
+    d = b - a
+    le, ld = float(np.linalg.norm(e)), float(np.linalg.norm(d))
+    if abs(float(d @ e)) / (le * ld) < math.cos(math.radians(max_angle_deg)):
+        return [wall]
+    n = np.array([-e[1], e[0]]) / le
+    # wall point a + u d is carved when 0 <= v(u) <= 1 (projection on seg) and |h(u)| <= c
+    lo, hi = 0.0, 1.0
+    for c0, c1, vmin, vmax in ((float((a - s1) @ e) / le ** 2, float(d @ e) / le ** 2, 0.0, 1.0),
+                               (float((a - s1) @ n), float(d @ n), -carve_m, carve_m)):
+        if abs(c1) < 1e-15:
+            if not vmin <= c0 <= vmax:
+                return [wall]
+            continue
+        u1, u2 = sorted(((vmin - c0) / c1, (vmax - c0) / c1))
+        lo, hi = max(lo, u1), min(hi, u2)
+    if hi - lo <= 1e-12:
+        return [wall]
+    out = []
+    for u_a, u_b in ((0.0, lo), (hi, 1.0)):
+        if (u_b - u_a) * ld > 1e-6:
+            pa, pb = a + u_a * d, a + u_b * d
+            out.append(Segment((float(pa[0]), float(pa[1])), (float(pb[0]), float(pb[1])),
+                               wall.material, wall.transmission))
+    return out
+
+
+def effective_world(scene: Scene) -> WorldSpec:
+    """The scene's world with the ``mirror`` and ``glass`` effects' segments added (after the
+    scene's own). Wall segments nearly parallel to an added segment and within
+    ``world.carve_m`` of it are cut there, as the grid cells are carved, so an added mirror
+    hung on a wall replaces the wall instead of hiding behind it."""
+    fx = scene.effects
+    extra: list[Segment] = []
+    if fx.mirror is not None:
+        extra += [Segment(_point(s[0:2], "effects.mirror"), _point(s[2:4], "effects.mirror"),
+                          "mirror") for s in fx.mirror.segments]
+    if fx.glass is not None:
+        extra += [Segment(_point(s[0:2], "effects.glass"), _point(s[2:4], "effects.glass"),
+                          "glass", t)
+                  for s, t in zip(fx.glass.segments, fx.glass.transmissions())]
+    if not extra:
+        return scene.world
+    segs = list(scene.world.segments)
+    if scene.world.carve_m > 0:
+        for x in extra:
+            seg = (*x.p1, *x.p2)
+            segs = [piece for w in segs for piece in
+                    (_carve_wall(w, seg, scene.world.carve_m) if w.material == "wall"
+                     else [w])]
+    return replace(scene.world, segments=tuple(segs + extra))
+
+
 def build_world(scene: Scene, omap: OccupancyMap) -> SimWorld:
-    return SimWorld(scene.world, omap)
+    return SimWorld(effective_world(scene), omap)
 
 
 # -- trajectory -----------------------------------------------------------------------------
@@ -1228,7 +1334,7 @@ def simulate(scene: Scene, omap: OccupancyMap, t0: float = 1_700_000_000.0,
 def describe_run(run: SimulatedRun) -> dict:
     """The world and the effects with their parameters, JSON-ready (truth.json)."""
     scene = run.scene
-    w = scene.world
+    w = run.world.spec if run.world is not None else scene.world  # effect segments included
     segs = [{"id": i, **s.as_dict()} for i, s in enumerate(w.segments)]
     dm, tm = run.mount, run.true_mount or run.mount
     sensor = _plain(asdict(scene.sensor))

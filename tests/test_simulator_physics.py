@@ -660,7 +660,8 @@ def test_effects_parse_strictly_and_profiles_lay_over_scenes(tmp_path):
     assert s2.effects.enabled() == {"latency": {"delay_s": 0.02},
                                     "range_bias": {"scale": 1.01, "offset_m": 0.02}}
     assert set(EFFECT_TYPES) == {"range_bias", "mount_offset", "latency", "motion_distortion",
-                                 "raydrop", "mixed_pixels", "unmapped_objects", "noise"}
+                                 "raydrop", "mixed_pixels", "unmapped_objects", "noise",
+                                 "mirror", "glass"}
 
 
 def test_world_parse_errors():

@@ -5,8 +5,9 @@ write a replayable effects profile.
 
 Layers: :mod:`.residuals` (ray casting on the map grid, per-beam table), :mod:`.effects`
 (candidate effects and their fits), :mod:`.fit` (likelihood, cross-validation, greedy
-selection), :mod:`.locate` (where the mismatch concentrates), :mod:`.report` (JSON, Markdown,
-figures, profile), :mod:`.job` (the I/O-level job behind ``mcl diagnose``).
+selection), :mod:`.specular` (mirror and glass segments the map lacks), :mod:`.locate`
+(where the mismatch concentrates), :mod:`.report` (JSON, Markdown, figures, profile),
+:mod:`.job` (the I/O-level job behind ``mcl diagnose``).
 """
 
 from __future__ import annotations

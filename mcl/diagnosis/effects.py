@@ -4,8 +4,9 @@ physics each stands for, and when a fitted value is large enough to matter.
 Geometric effects (``range_bias``, ``latency``, ``mount_offset``, ``motion_distortion``) are
 parameters of :class:`mcl.diagnosis.residuals.SimState` and are fitted jointly by
 Gauss-Newton on the ranges; ``noise`` is the hit-component spread; ``raydrop`` a logistic
-model of the no-return indicator in the incidence angle. ``mirror``, ``glass``,
-``mixed_pixels`` and ``unmapped_objects`` are not fitted yet (see the report's notes).
+model of the no-return indicator in the incidence angle. ``mirror`` and ``glass`` (segments
+the map lacks) are fitted by :mod:`.specular`, ``mixed_pixels`` and ``unmapped_objects`` by
+:mod:`.clutter`.
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ import math
 
 GEOMETRIC = ("range_bias", "latency", "mount_offset", "motion_distortion")
 FITTED = GEOMETRIC + ("noise", "raydrop")
-NOT_FITTED = ("mirror", "glass", "mixed_pixels", "unmapped_objects")
+NOT_FITTED = ()
+SPECULAR = ("mirror", "glass")  # fitted by mcl.diagnosis.specular
 MOTION = ("latency", "motion_distortion")  # need motion (odometry / a moving reference)
+CLUTTER = ("mixed_pixels", "unmapped_objects")  # fitted by mcl.diagnosis.clutter
 
 #: parameter slots of each geometric effect in the Gauss-Newton vector
 SLOTS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
@@ -29,6 +32,12 @@ PRACTICAL = {"range_bias": {"scale": 0.002, "offset_m": 0.005}, "latency": {"del
 
 
 def practically_significant(name: str, params: dict, nominal_sigma: float) -> bool:
+    if name in ("mirror", "glass"):  # a segment long enough to matter (mcl.diagnosis.specular)
+        return params["length_m"] >= 0.2
+    if name in CLUTTER:  # mcl.diagnosis.clutter
+        from .clutter import practically_significant as clutter_significant
+
+        return clutter_significant(name, params)
     if name == "range_bias":
         return (abs(params["scale"] - 1.0) > PRACTICAL[name]["scale"]
                 or abs(params["offset_m"]) > PRACTICAL[name]["offset_m"])
@@ -41,6 +50,14 @@ def practically_significant(name: str, params: dict, nominal_sigma: float) -> bo
 
 def explanation(name: str, p: dict) -> str:
     """One sentence naming the physics of a fitted effect."""
+    if name in ("mirror", "glass"):
+        from .specular import explanation as specular_explanation
+
+        return specular_explanation(name, p)
+    if name in CLUTTER:
+        from .clutter import explanation as clutter_explanation
+
+        return clutter_explanation(name, p)
     if name == "range_bias":
         return (f"The ranges are scaled by {p['scale']:.4f} and offset by "
                 f"{1000 * p['offset_m']:+.1f} mm everywhere, independent of motion: a range "
@@ -71,6 +88,14 @@ def explanation(name: str, p: dict) -> str:
 def profile_section(name: str, p: dict, unc: dict) -> dict:
     """The ``effects:`` section of one finding, as ``mcl simulate --effects`` reads it
     (uncertainties as ``*_std`` keys, which the simulator ignores)."""
+    if name in ("mirror", "glass"):
+        from .specular import profile_section as specular_section
+
+        return specular_section(name, p, unc)
+    if name in CLUTTER:
+        from .clutter import profile_section as clutter_section
+
+        return clutter_section(name, p, unc)
     keys = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
             "mount_offset": ("x_m", "y_m", "yaw_rad"),
             "motion_distortion": ("scan_time_s", "stamp_beam"), "noise": ("sigma_m",),

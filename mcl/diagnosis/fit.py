@@ -40,6 +40,8 @@ class Model:
     geometric: dict = field(default_factory=dict)  # effect -> {param: value}
     stamp_beam: str = "first"
     raydrop: dict | None = None
+    specular: list = field(default_factory=list)  # mirror / glass segments (.specular)
+    clutter: dict = field(default_factory=dict)  # mixed_pixels / unmapped_objects (.clutter)
 
     def state(self) -> SimState:
         g = self.geometric
@@ -113,6 +115,10 @@ def _residuals(ctx: Context, model: Model, idx: np.ndarray, sim: dict | None = N
     if sim is None:
         sim = simulate(ctx.obs, ctx.caster, model.state(), idx)
         ctx.tick()
+        if model.specular:
+            from .specular import apply_to_sim
+
+            sim = apply_to_sim(ctx, model, sim, idx)
     zr = ctx.obs.z[idx]
     mask = ctx.reliable[idx] & np.isfinite(zr)
     r = np.where(np.isfinite(sim["z"]), zr - np.where(np.isfinite(sim["z"]), sim["z"], 0), np.nan)
@@ -390,6 +396,18 @@ def select(ctx: Context) -> tuple[Model, list[Candidate], list[Candidate], list[
         for c in accepted:
             c.params.update({k: v for k, v in model.geometric[c.name].items()})
     rejected = list(last.values())
+    # mirror and glass segments the map lacks, on top of the geometric model (.specular)
+    from .specular import select_specular
+
+    sp_accepted, sp_rejected = select_specular(ctx, model)
+    accepted += sp_accepted
+    rejected += sp_rejected
+    # mixed pixels and unmapped objects, on top of that model (.clutter)
+    from .clutter import select_clutter
+
+    cl_accepted, cl_rejected = select_clutter(ctx, model, accepted)
+    accepted += cl_accepted
+    rejected += cl_rejected
     # noise: fitted sigma vs the nominal one, held out
     bf = _base_fits(ctx, model)
     gains, sig_f, n_beams = [], [], 0
@@ -440,7 +458,7 @@ def select(ctx: Context) -> tuple[Model, list[Candidate], list[Candidate], list[
     else:
         rejected.append(c)
     for c in accepted:
-        if c.name not in ("raydrop",) and c.rmse_before > 0:
+        if c.name not in ("raydrop", "mirror", "glass") and c.rmse_before > 0:
             if c.name == "noise":
                 c.explained_share = 0.0
             else:
@@ -462,8 +480,14 @@ def fit_summary(ctx: Context, model: Model) -> dict:
         p = _drop_p(inc, float(np.clip(y.mean(), 1e-5, 0.5)) if y.size else 1e-3, None, None)
     lld = drop_loglik(y, p)
     n = int(ctx.obs.z.size)
+    ll += sum(v["loglik_gain"] for v in model.clutter.values())  # their beams (.clutter)
+    from .specular import summary as specular_summary
+
     return {"residual_rmse_m": _rmse(r), "sigma_m": s, "hit_weight": w,
             "loglik_per_beam": (ll + lld) / max(n, 1), "range_beams": int(r.size),
             "drop_beams": int(y.size), "real_no_return_share": float(y.mean()) if y.size else 0.0,
             "effects": {**model.geometric, **({"raydrop": model.raydrop} if model.raydrop
-                                               else {})}}
+                                               else {}),
+                        **{k: {q: v for q, v in c.items() if q != "loglik_gain"}
+                           for k, c in model.clutter.items()},
+                        **specular_summary(model)}}

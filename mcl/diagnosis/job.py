@@ -3,8 +3,9 @@ diagnosis, write ``diagnosis.json``, ``report.md``, figures and ``profile.yaml``
 
 Output in ``out_dir``: ``diagnosis.json`` {findings, rejected, fit: {before, after}, locate,
 notes, ...}; ``report.md``; ``residual_image.png`` (scan x beam), ``residual_hist.png``
-(before / after), ``mismatch_map.png``; ``profile.yaml`` (``effects:`` for ``mcl simulate
---effects``); with self-localization ``localize/`` (the runs of each round).
+(before / after), ``mismatch_map.png`` (with fitted mirror / glass segments), with such a
+finding ``specular.png`` (end points before / after); ``profile.yaml`` (``effects:`` for
+``mcl simulate --effects``); with self-localization ``localize/`` (the runs of each round).
 
 Without ``--poses`` the recording is localized first. The localizer follows the scans, so it
 absorbs a scan latency (its poses lag the robot by it); each round therefore times the
@@ -162,12 +163,14 @@ def diagnose_arrays(obs: Observations, omap: OccupancyMap, nominal_sigma: float 
     findings = [rep.finding_dict(c, loc) for c in accepted]
     doc = {"findings": findings, "rejected": [rep.rejected_dict(c) for c in rejected],
            "fit": {"before": fit_summary(ctx, Model()), "after": fit_summary(ctx, model)},
-           "locate": loc, "notes": list(obs.notes) + notes + [
-               "mirror, glass, mixed_pixels and unmapped_objects are not fitted by this "
-               "version; persistent world cells in 'locate.world_cells' point at them"],
+           "locate": loc, "notes": list(obs.notes) + notes,
            "folds": len(ctx.folds), "nominal_sigma_m": nominal_sigma, "margin": margin}
+    from .clutter import plot_data as clutter_plot_data
+    from .specular import plot_data
+
     return {"doc": doc, "table": table, "r_before": r_before, "r_after": r_after,
-            "model": model}
+            "model": model, "specular_plot": plot_data(ctx, model),
+            "clutter_plot": clutter_plot_data(accepted)}
 
 
 def _relocalize(recording, omap, map_path, out: Path, config, initial_pose, delay: float,
@@ -315,7 +318,14 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
     doc = result["doc"]
     doc["notes"] = notes + doc["notes"]
     figs = rep.figures(out, result["table"], result["r_before"], result["r_after"], omap,
-                       doc["locate"], obs.poses_at(obs.stamps), obs.n_scans, obs.n_beams)
+                       doc["locate"], obs.poses_at(obs.stamps), obs.n_scans, obs.n_beams,
+                       findings=doc["findings"])
+    from .specular import figure as specular_figure
+
+    figs += specular_figure(out, result.get("specular_plot"), omap)
+    from .clutter import figure as clutter_figure
+
+    figs += clutter_figure(out, result.get("clutter_plot"), omap)
     prof = rep.profile(doc["findings"], str(recording))
     rep.write_profile(prof, out / "profile.yaml")
     doc.update({"recording": str(recording), "map": str(map_path), "poses_source": poses_source,

@@ -14,7 +14,8 @@ from .locate import where_for
 def finding_dict(c, loc: dict) -> dict:
     params = {k: v for k, v in c.params.items() if k not in ("eps", "nominal_sigma_m")}
     return {"effect": c.name, "parameters": params, "uncertainty": c.uncertainty,
-            "where": where_for(c.name, loc), "heldout_gain_per_beam": c.gain_per_beam,
+            "where": getattr(c, "where", None) or where_for(c.name, loc),
+            "heldout_gain_per_beam": c.gain_per_beam,
             "heldout_gain_per_fold": list(c.gains),
             "residual_rmse_before_m": c.rmse_before, "residual_rmse_after_m": c.rmse_after,
             "explained_share": c.explained_share,
@@ -53,7 +54,7 @@ def write_profile(doc: dict, path: Path) -> None:
 
 
 def figures(out: Path, table: dict, r_before: np.ndarray, r_after: np.ndarray, omap, loc: dict,
-            poses: np.ndarray, n_scans: int, n_beams: int) -> list[str]:
+            poses: np.ndarray, n_scans: int, n_beams: int, findings: list = ()) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,6 +102,12 @@ def figures(out: Path, table: dict, r_before: np.ndarray, r_after: np.ndarray, o
         cx, cy = c["cell_min_xy"]
         s = c["cell_size_m"]
         ax.add_patch(matplotlib.patches.Rectangle((cx, cy), s, s, fill=False, ec="m", lw=1.5))
+    from .specular import draw_segments
+
+    draw_segments(ax, findings)  # fitted mirror (cyan) and glass (green) segments
+    from .clutter import draw_regions
+
+    draw_regions(ax, findings)  # unmapped-object regions (orange: persistent, purple: moving)
     ax.set_title("real end points that disagree (red), worst cells (magenta)")
     ax.set_aspect("equal")
     fig.savefig(out / "mismatch_map.png", dpi=90)
@@ -124,7 +131,8 @@ def markdown(doc: dict, figs: list[str]) -> str:
     for f in doc["findings"]:
         ps = ", ".join(f"{k} = {_fmt(v)} ± {_fmt(f['uncertainty'].get(k, float('nan')))}"
                        if k in f["uncertainty"] else f"{k} = {_fmt(v)}"
-                       for k, v in f["parameters"].items())
+                       for k, v in f["parameters"].items()
+                       if k != "where")  # unmapped-object regions: see where / the figures
         lines += [f"### {f['effect']}", "", f["explanation"], "", f"- parameters: {ps}",
                   f"- held-out gain: {f['heldout_gain_per_beam']:.4f} nats/beam",
                   f"- residual RMSE {f['residual_rmse_before_m']:.4f} -> "

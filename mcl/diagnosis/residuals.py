@@ -68,6 +68,20 @@ class MapCaster:
         max_cells = max_range / self.res
         zc = cast_rays(self.blocked, self.skip, np.ascontiguousarray(og),
                        np.ascontiguousarray(ag), float(max_cells))
+        return self.surface(o, a, zc, max_range)
+
+    def surface(self, origins_xy: np.ndarray, angles: np.ndarray, zc: np.ndarray,
+                max_range) -> dict:
+        """:meth:`cast`'s result from grid ranges ``zc`` (cells to where each ray enters its
+        first blocked cell, ``max_range / res``: none), e.g. those of another caster on the
+        same grid (mcl.diagnosis.specular): the hit refined to the wall line of that cell.
+        ``max_range``: one for all rays or one per ray."""
+        o = np.asarray(origins_xy, dtype=np.float64).reshape(-1, 2)
+        a = np.asarray(angles, dtype=np.float64).reshape(-1)
+        og = self.omap.world_to_grid(o)
+        ag = a - self.oyaw
+        max_cells = max_range / self.res
+        zc = np.asarray(zc, dtype=np.float64).reshape(-1)
         hit = zc < max_cells - 1e-6
         dgx, dgy = np.cos(ag), np.sin(ag)
         h, w = self.blocked.shape

@@ -2,7 +2,8 @@
 corridor simulated the way ``mcl simulate SCENE --effects PROFILE --seed N`` does
 (mcl.runs.simulate), each with one effect concealed, diagnosed once with ``--poses
 truth.tum`` (``case``) or by localizing the recording itself from the first true pose
-(``localized_case``)."""
+(``localized_case``); ``specular_case``: the scene itself holds a mirror or a glass pane that
+the map lacks."""
 
 from __future__ import annotations
 
@@ -28,6 +29,12 @@ PROFILES = {
     "range_bias": {"range_bias": {"scale": 1.008, "offset_m": 0.03}, "noise": {"sigma_m": 0.03}},
     "mount_offset": {"mount_offset": {"x_m": 0.04, "y_m": -0.03, "yaw_rad": 0.02}},
     "raydrop": {"raydrop": {"incidence_deg": 60.0, "width_deg": 4.0}},
+    # mixed pixels under 2 cm noise, masked by a person walking the corridor and a standing
+    # object (a box the map lacks); tests/diagnosis/test_diagnosis_extra.py
+    "clutter": {"mixed_pixels": {"beam_width_rad": 0.007}, "noise": {"sigma_m": 0.02},
+                "unmapped_objects": {"persistent": False, "speed": 0.8, "people": [
+                    {"path": [[11.0, 1.6], [14.0, 1.6]], "radius": 0.25},
+                    {"position": [8.0, 1.8], "radius": 0.3}]}},
 }
 
 
@@ -36,6 +43,31 @@ def short_scene(tmp: Path) -> Path:
     doc["map"] = str(CONTROL_MAP)
     doc["route"]["waypoints"] = SHORT_ROUTE
     path = tmp / "scene.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+#: concealed surfaces the map (maps/control.yaml) lacks: a mirror replacing part of the upper
+#: wall (its image is the lower wall with the column: no gap in the scan) and a glass pane
+#: across the opening of the niche in the lower wall
+MIRROR = [7.0, 2.4, 8.5, 2.4]
+GLASS = [4.0, 0.0, 5.0, 0.0]
+GLASS_TRANSMISSION = 0.6
+
+
+def specular_scene(tmp: Path, kinds=("mirror", "glass")) -> Path:
+    """The short control scene with the MIRROR and / or the GLASS pane."""
+    path = short_scene(tmp)
+    doc = yaml.safe_load(path.read_text())
+    w = doc["world"]
+    if "mirror" in kinds:
+        first = w["walls"][0]
+        assert first[-4:] == [0.0, 2.4, 10.0, 2.4]  # ... the upper wall
+        w["walls"][0] = first[:-2] + MIRROR[:2]
+        w["walls"].append(MIRROR[2:] + first[-2:])
+        w["mirrors"] = [MIRROR]
+    if "glass" in kinds:
+        w["glass"] = [{"p1": GLASS[:2], "p2": GLASS[2:], "transmission": GLASS_TRANSMISSION}]
     path.write_text(yaml.safe_dump(doc))
     return path
 
@@ -79,3 +111,23 @@ def localized_case(tmp_path_factory):
         return cache[name]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def specular_case(tmp_path_factory):
+    """A recording of specular_scene (mirror and glass) diagnosed with --poses truth.tum."""
+    tmp = tmp_path_factory.mktemp("dg_specular")
+    scene = specular_scene(tmp)
+    sim = tmp / "sim"
+    info = runs.simulate(scene, sim)
+    doc = diagnose(sim / "recording", CONTROL_MAP, tmp / "diag", poses=sim / "truth.tum")
+    return {"sim": sim, "info": info, "doc": doc, "out": tmp / "diag", "scene": scene}
+
+
+@pytest.fixture(scope="session")
+def scenes():
+    """The scene builders and the concealed surfaces, for tests that simulate their own."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(short=short_scene, specular=specular_scene, control_map=CONTROL_MAP,
+                           mirror=MIRROR, glass=GLASS, glass_transmission=GLASS_TRANSMISSION)
