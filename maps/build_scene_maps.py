@@ -18,7 +18,7 @@ from mcl.maps import load_map, save_map
 from mcl.simulate import load_scene, rasterize_world
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office")
+SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office")
 
 
 def scene_raster(name: str):
