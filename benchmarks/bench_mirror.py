@@ -4,7 +4,7 @@ beams, mcl's LikelihoodFieldModel), side by side, on simulated recordings of the
 scenes.
 
     python benchmarks/bench_mirror.py [--quick] [--scenes corridor_mirror,mirror_room,control]
-                                      [--out benchmarks/results/mirror.json]
+                                      [--out benchmarks/results/mirror.json] [--baseline DIR]
 
 Per scene: the scene is simulated (mcl.simulate, in memory), localized once with the stage to
 record the stage's inputs at every filter update (the scan, the predicted pose and
@@ -20,6 +20,11 @@ Each is repeated ``--reps`` times per update and the minimum kept (the machine i
 minimum is the cost, the rest is other people's load); figures are medians over the updates,
 and ``ratio`` is the median of the per-update ratios stage / sensor. Writes a markdown report
 next to the JSON. Target: stage < sensor update.
+
+``--baseline DIR``: DIR holds another version of the ``mirror_pre`` package (``DIR/mirror_pre``,
+e.g. ``git archive <commit> mirror_pre | tar -x -C DIR``); it is timed in the same loop on the
+same inputs (a fresh stage of its own, replayed after each replay of the stage), so that
+before / after figures come from one run.
 """
 
 from __future__ import annotations
@@ -73,7 +78,23 @@ def record_inputs(scene_name: str):
     return omap, run, inputs, scans
 
 
-def bench_scene(name: str, reps: int, n_particles: int = 2000) -> dict:
+def load_baseline(path: str):
+    """make_stage of the mirror_pre package in ``path``/mirror_pre, imported under another
+    name (its modules import each other relatively)."""
+    import importlib.util
+
+    init = Path(path) / "mirror_pre" / "__init__.py"
+    if not init.is_file():
+        raise SystemExit(f"bench_mirror: no mirror_pre package in {path}")
+    spec = importlib.util.spec_from_file_location(
+        "mirror_pre_baseline", init, submodule_search_locations=[str(init.parent)])
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["mirror_pre_baseline"] = mod
+    spec.loader.exec_module(mod)
+    return mod.make_stage
+
+
+def bench_scene(name: str, reps: int, n_particles: int = 2000, baseline=None) -> dict:
     import numba
 
     from mcl.beams import select_beams
@@ -119,20 +140,37 @@ def bench_scene(name: str, reps: int, n_particles: int = 2000) -> dict:
         s2_ms.append(best[2])
         ratio.append(ts / best[1])
         ratio2.append(ts / best[2])
-    # the stage again, replayed from scratch several times: min per update
-    replays = [st_ms]
-    for _ in range(max(reps // 3, 1)):
-        stage = make_stage({})
+    # the stage again, replayed from scratch several times: min per update (each round: a
+    # replay of the stage, then one of the baseline on the same inputs)
+    def replay(factory):
+        stage = factory({})
         times = []
         for r, b, lxy, pose, cov, stamp in inputs:
             t = time.perf_counter()
             stage.process(r, b, lxy, pose, cov, field.score_points, stamp)
             times.append((time.perf_counter() - t) * 1e3)
+        return times, stage
+
+    replays = [st_ms]
+    base_replays = []
+    if baseline is not None:  # its first pass compiles or loads its kernels: not timed
+        replay(baseline)
+    for _ in range(max(reps // 3, 1)):
+        times, stage = replay(make_stage)
         replays.append(times)
+        if baseline is not None:
+            base_replays.append(replay(baseline)[0])
     st_min = np.min(np.array(replays), axis=0)
     s1 = np.array(s1_ms)
     s2 = np.array(s2_ms)
     summ = stage.summary()
+    extra = {}
+    if base_replays:
+        b_min = np.min(np.array(base_replays), axis=0)
+        extra = {"baseline_stage_ms_median": float(np.median(b_min)),
+                 "baseline_stage_ms_p90": float(np.percentile(b_min, 90)),
+                 "baseline_ratio_1t_median": float(np.median(b_min / s1)),
+                 "speedup_median": float(np.median(b_min / st_min))}
     return {
         "scene": name, "updates": len(inputs), "scans": len(run.scans),
         "beams_per_scan": int(r.size), "beams_used_median": float(np.median(beams_per)),
@@ -149,6 +187,7 @@ def bench_scene(name: str, reps: int, n_particles: int = 2000) -> dict:
         "mirrors_tracked": summ["n_tracks"], "mirrors_confirmed": summ["n_confirmed"],
         "candidates_per_scan": summ["candidates"] / max(summ["scans"], 1),
         "wall_s": time.perf_counter() - t0,
+        **extra,
     }
 
 
@@ -171,6 +210,19 @@ def report(results: list[dict], meta: dict) -> str:
             f"({r['stage_ms_p90']:.3f}) | {r['sensor_1t_ms_median']:.3f} | "
             f"{r['sensor_2t_ms_median']:.3f} | {r['ratio_1t_median']:.2f} | "
             f"{r['ratio_2t_median']:.2f} | {r['stage_below_sensor_share_1t']:.0%} |")
+    if any("baseline_stage_ms_median" in r for r in results):
+        lines += ["", f"Baseline: {meta.get('baseline_label')}, timed in the same run on the same "
+                  "inputs:", "",
+                  "| scene | baseline stage ms (p90) | stage ms (p90) | baseline / sensor 1T | "
+                  "stage / sensor 1T | speed-up |", "|---|---|---|---|---|---|"]
+        for r in results:
+            if "baseline_stage_ms_median" not in r:
+                continue
+            lines.append(
+                f"| {r['scene']} | {r['baseline_stage_ms_median']:.3f} "
+                f"({r['baseline_stage_ms_p90']:.3f}) | {r['stage_ms_median']:.3f} "
+                f"({r['stage_ms_p90']:.3f}) | {r['baseline_ratio_1t_median']:.2f} | "
+                f"{r['ratio_1t_median']:.2f} | {r['speedup_median']:.1f}x |")
     lines += ["", "Target: stage < sensor update (ratio < 1).", ""]
     return "\n".join(lines)
 
@@ -181,6 +233,10 @@ def main(argv=None) -> int:
     ap.add_argument("--reps", type=int, default=9)
     ap.add_argument("--quick", action="store_true", help="3 repetitions")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mirror.json"))
+    ap.add_argument("--baseline", default=None,
+                    help="a directory holding another mirror_pre package to time alongside")
+    ap.add_argument("--baseline-label", default="the mirror_pre package given by --baseline",
+                    help="what the baseline is, for the report (no machine paths there)")
     args = ap.parse_args(argv)
     reps = 3 if args.quick else args.reps
     import numba
@@ -188,8 +244,11 @@ def main(argv=None) -> int:
     meta = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "cpu": platform.processor() or
             platform.machine(), "cores": os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__, "numba": numba.__version__,
-            "load": [round(v, 2) for v in os.getloadavg()]}
-    results = [bench_scene(s.strip(), reps) for s in args.scenes.split(",") if s.strip()]
+            "load": [round(v, 2) for v in os.getloadavg()],
+            "baseline_label": args.baseline_label}
+    baseline = load_baseline(args.baseline) if args.baseline else None
+    results = [bench_scene(s.strip(), reps, baseline=baseline)
+               for s in args.scenes.split(",") if s.strip()]
     text = report(results, meta)
     print(text)
     out = Path(args.out)

@@ -18,6 +18,8 @@ import numpy as np
 from numba import njit
 
 EPS = 1e-9
+TWO_PI = 2.0 * math.pi
+NO_BG = np.zeros(3)  # beam geometry unknown: every beam is tested (beam_span)
 
 
 @njit(cache=True)
@@ -32,6 +34,43 @@ def valid_mask(r: np.ndarray, min_range: float, max_range: float) -> np.ndarray:
             ok = False
         out[k] = ok
     return out
+
+
+@njit(cache=True)
+def sort_small(a: np.ndarray) -> None:
+    """Sort ``a`` in place: insertion sort for the short arrays of the stage (np.sort costs
+    some 0.3 us of overhead per call there), np.sort's for long ones. The same result."""
+    n = a.shape[0]
+    if n > 48:
+        a.sort()
+        return
+    for i in range(1, n):
+        v = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > v:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = v
+
+
+@njit(cache=True)
+def argsort_small(key: np.ndarray) -> np.ndarray:
+    """A stable argsort of ``key`` (insertion sort; mergesort for long arrays)."""
+    n = key.shape[0]
+    if n > 48:
+        return np.argsort(key, kind="mergesort")
+    idx = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        idx[i] = i
+    for i in range(1, n):
+        o = idx[i]
+        v = key[o]
+        j = i - 1
+        while j >= 0 and key[idx[j]] > v:
+            idx[j + 1] = idx[j]
+            j -= 1
+        idx[j + 1] = o
+    return idx
 
 
 @njit(cache=True)
@@ -62,10 +101,25 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
     Segments shorter than ``min_len``, seen with incidence beyond acos(cos_max_inc) at both
     ends, or spanning an angle >= 170 deg are skipped.
     """
+    return _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
+                      max_checks, out, np.empty(0, dtype=np.int64), np.empty((0, 1), np.int64))
+
+
+@njit(cache=True)
+def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
+               max_checks, out, xq, pref) -> int:
+    """find_gaps; with ``xq`` (n,) given (the track whose mirror each beam crosses, -1 none,
+    pipeline.propose_gaps) only the sightings: gaps with an end beam no track explains and
+    at least 60 % of their returns explained by one track (``pref`` (tracks + 1, 2 n + 1):
+    row q < tracks counts the returns track q explains before each unwrapped beam, the last
+    row all returns), the others are not tested further."""
     n = r.shape[0]
+    sight = xq.shape[0] == n
+    nt = pref.shape[0] - 1
     kmax = out.shape[0]
     cnt = 0
     last = n if circular else n - 1
+    max_span = min(max_span, n)  # a full turn at most (indices below stay under 2 n)
     for i in range(last):
         if cnt >= kmax:
             break
@@ -77,8 +131,9 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
         for ku in range(i + 1, i + max_span):
             if not circular and ku >= n:
                 break
-            if valid[ku % n]:
-                k1 = ku % n
+            k = ku - n if ku >= n else ku
+            if valid[k]:
+                k1 = k
                 break
         if k1 < 0 or not (r[k1] - r[i] > d):
             continue
@@ -89,9 +144,10 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
         if not circular and jmax > n - 1:
             jmax = n - 1
         # the last beam before ju that returned, inside the gap
-        prev = (i + 1) % n if valid[(i + 1) % n] else -1
+        i1 = i + 1 - n if i + 1 >= n else i + 1
+        prev = i1 if valid[i1] else -1
         for ju in range(i + 2, jmax + 1):
-            j = ju % n
+            j = ju - n if ju >= n else ju
             if j == i:
                 break
             if not valid[j]:
@@ -119,10 +175,19 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
             span = abs((a2 - a1 + math.pi) % (2.0 * math.pi) - math.pi)
             if span >= 170.0 * math.pi / 180.0:
                 continue
+            if sight:
+                if xq[i] >= 0 and xq[j] >= 0:
+                    continue
+                m_all = pref[nt, ju] - pref[nt, i + 1]
+                best = 0
+                for q in range(nt):
+                    best = max(best, pref[q, ju] - pref[q, i + 1])
+                if not (m_all > 0 and best >= 0.6 * m_all):
+                    continue
             cl = c - (nx * lx + ny * ly)
             ok = True
             for ku in range(i + 1, ju):
-                k = ku % n
+                k = ku - n if ku >= n else ku
                 if not valid[k]:
                     continue
                 den = nx * u[k, 0] + ny * u[k, 1]
@@ -140,6 +205,113 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
                 cnt += 1
                 if cnt >= kmax:
                     break
+    return cnt
+
+
+@njit(cache=True)
+def beam_span(ax: float, ay: float, bx: float, by: float, lx: float, ly: float,
+              bg: np.ndarray, n: int):
+    """The beams whose rays can cross segment a-b: for a full-turn uniform scan (bg = (b0,
+    inc, 1)) those with bearings within the angle the segment spans from the laser, two
+    beams more either side (the bearings are uniform to 1e-6 of the increment), as two
+    ranges [s0, e0) and [s1, e1) in increasing order of beam; all beams otherwise (and when
+    the segment spans nearly half a turn or more, or passes the laser)."""
+    if bg[2] == 0.0:
+        return 0, n, 0, 0
+    a1 = math.atan2(ay - ly, ax - lx)
+    a2 = math.atan2(by - ly, bx - lx)
+    d = a2 - a1
+    if d >= math.pi:
+        d -= TWO_PI
+    elif d < -math.pi:
+        d += TWO_PI
+    if abs(d) >= math.pi - 1e-3 or ((ax - lx) ** 2 + (ay - ly) ** 2) < 1e-18 \
+            or ((bx - lx) ** 2 + (by - ly) ** 2) < 1e-18:
+        return 0, n, 0, 0
+    start = a1 if d >= 0.0 else a2
+    span = abs(d)
+    b0 = bg[0]
+    inc = bg[1]
+    if inc > 0.0:
+        rel = start - b0
+    else:
+        rel = b0 - (start + span)
+    while rel < 0.0:
+        rel += TWO_PI
+    while rel >= TWO_PI:
+        rel -= TWO_PI
+    lo = rel / abs(inc)
+    k_lo = int(math.floor(lo)) - 2
+    k_hi = int(math.ceil(lo + span / abs(inc))) + 3  # exclusive
+    if k_hi - k_lo >= n:
+        return 0, n, 0, 0
+    if k_lo < 0:
+        return 0, k_hi, k_lo + n, n
+    if k_hi > n:
+        return 0, k_hi - n, k_lo, n
+    return k_lo, k_hi, 0, 0
+
+
+@njit(cache=True)
+def _span_beams(s0: int, e0: int, s1: int, e1: int) -> np.ndarray:
+    """The beams of beam_span's two ranges, in order."""
+    out = np.empty(e0 - s0 + e1 - s1, dtype=np.int64)
+    m = 0
+    for k in range(s0, e0):
+        out[m] = k
+        m += 1
+    for k in range(s1, e1):
+        out[m] = k
+        m += 1
+    return out
+
+
+@njit(cache=True)
+def explain_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                  segs: np.ndarray, use: np.ndarray, tol: float, bg: np.ndarray,
+                  out_q: np.ndarray, out_t: np.ndarray) -> int:
+    """The beams a tracked mirror explains: per beam the nearest of the segments with
+    ``use[s]`` its ray crosses at least ``tol`` before its return (anywhere, for a no-return
+    beam; the first of equals). ``out_q`` the segment (-1 none), ``out_t`` the range to the
+    crossing (the range folded to the mirror surface; r[k] where none). ``bg``: see
+    beam_span. Returns how many beams cross."""
+    n = r.shape[0]
+    tb = np.empty(n)
+    for k in range(n):
+        tb[k] = r[k] - tol if valid[k] else np.inf
+        out_q[k] = -1
+    for s in range(segs.shape[0]):
+        if not use[s]:
+            continue
+        ax = segs[s, 0]
+        ay = segs[s, 1]
+        ex = segs[s, 2] - ax
+        ey = segs[s, 3] - ay
+        wx = ax - lx
+        wy = ay - ly
+        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
+        for part in range(2):
+            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
+                ux = u[k, 0]
+                uy = u[k, 1]
+                den = ux * ey - uy * ex
+                if abs(den) < 1e-12:
+                    continue
+                t = (wx * ey - wy * ex) / den
+                if t <= 0.0 or t >= tb[k]:
+                    continue
+                v = (wx * uy - wy * ux) / den
+                if v < 0.0 or v > 1.0:
+                    continue
+                tb[k] = t
+                out_q[k] = s
+    cnt = 0
+    for k in range(n):
+        if out_q[k] >= 0:
+            out_t[k] = tb[k]
+            cnt += 1
+        else:
+            out_t[k] = r[k]
     return cnt
 
 
@@ -278,33 +450,44 @@ def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
     ``out_t`` the range to the crossing (NaN none), ``out_seg`` the segment (-1 none); with
     ``want_ends`` ``out_end`` the point unfolded through the mirrors (NaN for no return).
     Returns the number of beams that cross."""
+    return _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, NO_BG,
+                  out_t, out_seg, out_end)
+
+
+@njit(cache=True)
+def _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_t, out_seg,
+           out_end) -> int:
+    """cross_segments, testing per segment only the beams beam_span gives (bg)."""
     n = r.shape[0]
+    for k in range(n):
+        out_t[k] = r[k] - fold_tol if valid[k] else np.inf
+        out_seg[k] = -1
+    for s in range(segs.shape[0]):
+        ax = segs[s, 0]
+        ay = segs[s, 1]
+        ex = segs[s, 2] - ax
+        ey = segs[s, 3] - ay
+        wx = ax - lx
+        wy = ay - ly
+        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
+        for part in range(2):
+            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
+                ux = u[k, 0]
+                uy = u[k, 1]
+                den = ux * ey - uy * ex
+                if abs(den) < EPS:
+                    continue
+                t = (wx * ey - wy * ex) / den
+                if t <= 0.0 or t >= out_t[k]:
+                    continue
+                v = (wx * uy - wy * ux) / den
+                if v < 0.0 or v > 1.0:
+                    continue
+                out_t[k] = t
+                out_seg[k] = s
     cnt = 0
     for k in range(n):
-        ux = u[k, 0]
-        uy = u[k, 1]
-        lim = r[k] - fold_tol if valid[k] else np.inf
-        tbest = lim
-        best = -1
-        for s in range(segs.shape[0]):
-            ax = segs[s, 0]
-            ay = segs[s, 1]
-            ex = segs[s, 2] - ax
-            ey = segs[s, 3] - ay
-            den = ux * ey - uy * ex
-            if abs(den) < EPS:
-                continue
-            wx = ax - lx
-            wy = ay - ly
-            t = (wx * ey - wy * ex) / den
-            if t <= 0.0 or t >= tbest:
-                continue
-            v = (wx * uy - wy * ux) / den
-            if v < 0.0 or v > 1.0:
-                continue
-            tbest = t
-            best = s
-        out_seg[k] = best
+        best = out_seg[k]
         if best < 0:
             out_t[k] = np.nan
             if want_ends:
@@ -312,9 +495,11 @@ def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
                 out_end[k, 1] = np.nan
             continue
         cnt += 1
-        out_t[k] = tbest
         if want_ends:
+            tbest = out_t[k]
             if valid[k]:
+                ux = u[k, 0]
+                uy = u[k, 1]
                 ax = segs[best, 0]
                 ay = segs[best, 1]
                 ex = segs[best, 2] - ax
@@ -338,6 +523,109 @@ def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
 
 
 @njit(cache=True)
+def fold_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+               segs: np.ndarray, fold_tol: float, max_bounces: int, want_ends: bool,
+               grow_t: np.ndarray, grow_end: np.ndarray, drop: bool, bg: np.ndarray,
+               out: np.ndarray, folded: np.ndarray, ends: np.ndarray) -> int:
+    """Folding (method step 6) of one scan: the beams crossing one of ``segs`` (the
+    :func:`cross_segments` test) and, where none does, the beams with a finite ``grow_t``
+    (verified one by one beside a track: the range to its line, ``grow_end`` the return
+    unfolded; pass empty arrays for none). ``out`` the ranges: the crossing's range (NaN
+    with ``drop``), else the range as measured; ``folded`` which beams; with ``want_ends``
+    ``ends`` (n, 2) the returns unfolded through the mirrors (NaN for no return); ``bg``: see
+    beam_span. Returns the number of beams folded."""
+    n = r.shape[0]
+    t = np.empty(n)
+    seg = np.empty(n, dtype=np.int64)
+    if segs.shape[0] > 0:
+        _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, t, seg, ends)
+    else:
+        for k in range(n):
+            seg[k] = -1
+            if want_ends:
+                ends[k, 0] = np.nan
+                ends[k, 1] = np.nan
+    grown = grow_t.shape[0] == n
+    nm = 0
+    for k in range(n):
+        f = seg[k] >= 0
+        tk = t[k]
+        if not f and grown and math.isfinite(grow_t[k]):
+            f = True
+            tk = grow_t[k]
+            if want_ends:
+                ends[k, 0] = grow_end[k, 0]
+                ends[k, 1] = grow_end[k, 1]
+        folded[k] = f
+        if f:
+            nm += 1
+            out[k] = np.nan if drop else tk
+        else:
+            out[k] = r[k]
+    return nm
+
+
+@njit(cache=True)
+def scan_inputs(r: np.ndarray, b: np.ndarray, b_prev: np.ndarray, pose: np.ndarray,
+                cov: np.ndarray, lxy: np.ndarray, min_range: float, max_range: float,
+                valid: np.ndarray):
+    """The checks of one scan's inputs: (bearings equal to b_prev, bearings, pose (3,),
+    covariance (3, 3) and laser position (2,) all finite, returned beams); ``valid`` the
+    returned beams (valid_mask)."""
+    n = b.shape[0]
+    same = b_prev.shape[0] == n
+    fin = True
+    for k in range(n):
+        v = b[k]
+        if not math.isfinite(v):
+            fin = False
+        if same and v != b_prev[k]:
+            same = False
+    for k in range(3):
+        fin = fin and math.isfinite(pose[k])
+        for j in range(3):
+            fin = fin and math.isfinite(cov[k, j])
+    fin = fin and math.isfinite(lxy[0]) and math.isfinite(lxy[1])
+    nv = 0
+    for k in range(n):
+        v = r[k]
+        ok = math.isfinite(v) and v >= min_range
+        if ok and max_range > 0.0 and v >= max_range:
+            ok = False
+        valid[k] = ok
+        if ok:
+            nv += 1
+    return same, fin, nv
+
+
+@njit(cache=True)
+def clean_scores(sc: np.ndarray) -> np.ndarray:
+    """Scores clipped to [0, 1], non-finite ones 0 (a new array)."""
+    out = np.empty(sc.shape[0])
+    for k in range(sc.shape[0]):
+        v = sc[k]
+        out[k] = min(max(v, 0.0), 1.0) if math.isfinite(v) else 0.0
+    return out
+
+
+@njit(cache=True)
+def _bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: float) -> int:
+    """The beam (by index, not wrapped) whose bearing is nearest to the point's: round of
+    ((bearing - b0) mod 2 pi) / inc (the modulo by adding or subtracting 2 pi: the same
+    result as Python's % here, where the float % would cost as much as the atan2)."""
+    ang = math.atan2(py - ly, px - lx)
+    rel = ang - b0 if inc > 0.0 else b0 - ang
+    if rel < 0.0:
+        while rel < -TWO_PI:
+            rel += TWO_PI
+        rel += TWO_PI
+    else:
+        while rel >= TWO_PI:
+            rel -= TWO_PI
+    return int(round(rel / abs(inc)))
+
+
+@njit(cache=True)
 def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.ndarray,
                   lx: float, ly: float, b0: float, inc: float, circular: bool, window: int,
                   max_d2: float):
@@ -355,20 +643,15 @@ def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.
                 bd = dd
                 best = k
         return best, bd
-    ang = math.atan2(py - ly, px - lx)
-    if inc > 0.0:
-        rel = (ang - b0) % (2.0 * math.pi)
-        kc = int(round(rel / inc))
-    else:
-        rel = (b0 - ang) % (2.0 * math.pi)
-        kc = int(round(rel / -inc))
+    kc = _bearing_index(px, py, lx, ly, b0, inc)
     for dk in range(-window, window + 1):
         k = kc + dk
-        if circular:
-            k = k % n
+        if circular:  # (no integer modulo: it would dominate this loop)
+            while k >= n:
+                k -= n
+            while k < 0:
+                k += n
         elif k < 0 or k >= n:
-            continue
-        if k >= n:
             continue
         if not use[k]:
             continue
@@ -377,6 +660,38 @@ def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.
             bd = dd
             best = k
     return best, bd
+
+
+@njit(cache=True)
+def _nearest_padded(px: float, py: float, xyp: np.ndarray, n: int, off: int, lx: float,
+                    ly: float, b0: float, inc: float, circular: bool, window: int,
+                    max_d2: float):
+    """_nearest_beam on the padded points of pad_scan (xyp[k + off] is beam k), without
+    branches in the scan over the window (mispredicted branches cost more than the work);
+    -2 when the bearing's window leaves the padding."""
+    kc = _bearing_index(px, py, lx, ly, b0, inc)
+    j0 = kc - window + off
+    if j0 < 0 or j0 + 2 * window >= xyp.shape[0]:
+        if not circular and (kc - window >= n or kc + window < 0):
+            return -1, max_d2
+        return -2, max_d2
+    best = -1
+    bd = max_d2
+    for j in range(j0, j0 + 2 * window + 1):
+        dx = xyp[j, 0] - px
+        dy = xyp[j, 1] - py
+        dd = dx * dx + dy * dy
+        better = dd < bd
+        bd = dd if better else bd
+        best = j if better else best
+    if best < 0:
+        return -1, bd
+    k = best - off
+    while k < 0:
+        k += n
+    while k >= n:
+        k -= n
+    return k, bd
 
 
 @njit(cache=True)
@@ -431,6 +746,62 @@ def icp_2d(src: np.ndarray, sx: np.ndarray, sy: np.ndarray, normals: np.ndarray,
     correspondences, rms) of the rigid motion x -> R(dtheta) x + (dx, dy) that moves src onto
     the scan; (0, 0, 0, k, nan) with fewer than 3 correspondences.
     """
+    n = sx.shape[0]
+    fast = window >= 0 and 2 * window + 1 <= n
+    xyp = np.empty((n + 2 * (window + 2) if fast else 1, 2))
+    if fast:
+        pad_scan(sx, sy, use, circular, window, xyp)
+    return _icp(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
+                iterations)
+
+
+@njit(cache=True)
+def pad_scan(sx: np.ndarray, sy: np.ndarray, use: np.ndarray, circular: bool, window: int,
+             xyp: np.ndarray) -> None:
+    """The scan points for icp_2d's neighbour search, padded by window + 2 beams either
+    side (wrapped for a full turn): xyp (n + 2 (window + 2), 2), beam k at row k + window +
+    2; unusable beams far away (1e30), so that the search is one branch-free run over 2
+    window + 1 rows (same candidates, same order, same result as _nearest_beam)."""
+    n = sx.shape[0]
+    off = window + 2
+    for j in range(xyp.shape[0]):
+        k = j - off
+        inside = 0 <= k < n
+        if circular:
+            while k < 0:
+                k += n
+            while k >= n:
+                k -= n
+            inside = True
+        if inside and use[k]:
+            xyp[j, 0] = sx[k]
+            xyp[j, 1] = sy[k]
+        else:
+            xyp[j, 0] = 1e30
+            xyp[j, 1] = 1e30
+
+
+@njit(cache=True)
+def pad_set(xyp: np.ndarray, n: int, window: int, circular: bool, k: int, x: float,
+            y: float) -> None:
+    """Beam k of a padded scan (pad_scan) to (x, y), in every row that holds it."""
+    off = window + 2
+    j = k + off
+    xyp[j, 0] = x
+    xyp[j, 1] = y
+    if circular:
+        if j + n < xyp.shape[0]:
+            xyp[j + n, 0] = x
+            xyp[j + n, 1] = y
+        if j - n >= 0:
+            xyp[j - n, 0] = x
+            xyp[j - n, 1] = y
+
+
+@njit(cache=True)
+def _icp(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
+         iterations):
+    """icp_2d with the padded scan (pad_scan; one row: none, the plain search) passed in."""
     m = src.shape[0]
     th = 0.0
     tx = 0.0
@@ -438,6 +809,9 @@ def icp_2d(src: np.ndarray, sx: np.ndarray, sy: np.ndarray, normals: np.ndarray,
     n_corr = 0
     rms = np.nan
     its = max(iterations, 1)
+    n = sx.shape[0]
+    fast = xyp.shape[0] > 1
+    off = window + 2
     for it in range(its):
         md = max_dist * (2.0 - it / max(its - 1, 1))
         c = math.cos(th)
@@ -456,8 +830,15 @@ def icp_2d(src: np.ndarray, sx: np.ndarray, sy: np.ndarray, normals: np.ndarray,
         for a in range(m):
             x = c * src[a, 0] - s * src[a, 1] + tx
             y = s * src[a, 0] + c * src[a, 1] + ty
-            bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular, window,
-                                   md * md)
+            if fast:
+                bi, dd = _nearest_padded(x, y, xyp, n, off, lx, ly, b0, inc, circular,
+                                         window, md * md)
+                if bi == -2:  # the bearing lies outside the padding: the plain search
+                    bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular,
+                                           window, md * md)
+            else:
+                bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular, window,
+                                       md * md)
             if bi < 0:
                 continue
             ex = x - sx[bi]
@@ -542,47 +923,56 @@ def warm_up() -> None:
 @njit(cache=True)
 def surface_hits(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
                  segs: np.ndarray, tol: float, cos_min: float, cos_max: float, shrink: float,
-                 out_surface: np.ndarray, out_through: np.ndarray) -> None:
+                 bg: np.ndarray, out_surface: np.ndarray, out_through: np.ndarray) -> None:
     """Per segment: beams whose ray meets its inner part (``shrink`` of its length cut at both
     ends) at an incidence with cos in [cos_min, cos_max] and return there (within ``tol``:
     the surface reflects diffusely, a wall) or pass it (more than ``tol`` beyond, or no
-    return: consistent with a mirror). Nearest segment per beam only."""
+    return: consistent with a mirror). Nearest segment per beam only (the first of equals).
+    ``bg``: see beam_span."""
     n = r.shape[0]
-    for s in range(segs.shape[0]):
+    ns = segs.shape[0]
+    for s in range(ns):
         out_surface[s] = 0
         out_through[s] = 0
+    tb = np.full(n, np.inf)
+    best = np.full(n, -1, dtype=np.int64)
+    for s in range(ns):
+        ax = segs[s, 0]
+        ay = segs[s, 1]
+        ex = segs[s, 2] - ax
+        ey = segs[s, 3] - ay
+        wx = ax - lx
+        wy = ay - ly
+        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
+        for part in range(2):
+            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
+                ux = u[k, 0]
+                uy = u[k, 1]
+                den = ux * ey - uy * ex
+                if abs(den) < EPS:
+                    continue
+                t = (wx * ey - wy * ex) / den
+                if t <= 0.0 or t >= tb[k]:
+                    continue
+                v = (wx * uy - wy * ux) / den
+                if v < shrink or v > 1.0 - shrink:
+                    continue
+                tb[k] = t
+                best[k] = s
     for k in range(n):
-        ux = u[k, 0]
-        uy = u[k, 1]
-        tbest = np.inf
-        best = -1
-        bcos = 0.0
-        for s in range(segs.shape[0]):
-            ax = segs[s, 0]
-            ay = segs[s, 1]
-            ex = segs[s, 2] - ax
-            ey = segs[s, 3] - ay
-            den = ux * ey - uy * ex
-            if abs(den) < EPS:
-                continue
-            wx = ax - lx
-            wy = ay - ly
-            t = (wx * ey - wy * ex) / den
-            if t <= 0.0 or t >= tbest:
-                continue
-            v = (wx * uy - wy * ux) / den
-            if v < shrink or v > 1.0 - shrink:
-                continue
-            tbest = t
-            best = s
-            ln = math.sqrt(ex * ex + ey * ey)
-            bcos = abs(ux * (-ey / ln) + uy * (ex / ln))
-        if best < 0 or bcos < cos_min or bcos > cos_max:
+        s = best[k]
+        if s < 0:
             continue
-        if not valid[k] or r[k] > tbest + tol:
-            out_through[best] += 1
-        elif abs(r[k] - tbest) <= tol:
-            out_surface[best] += 1
+        ex = segs[s, 2] - segs[s, 0]
+        ey = segs[s, 3] - segs[s, 1]
+        ln = math.sqrt(ex * ex + ey * ey)
+        bcos = abs(u[k, 0] * (-ey / ln) + u[k, 1] * (ex / ln))
+        if bcos < cos_min or bcos > cos_max:
+            continue
+        if not valid[k] or r[k] > tb[k] + tol:
+            out_through[s] += 1
+        elif abs(r[k] - tb[k]) <= tol:
+            out_surface[s] += 1
 
 
 @njit(cache=True)
@@ -595,12 +985,19 @@ def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
     Mirrors hang flush in walls or frames, so the wall either side is usually on the line
     even when the gap's own end beams are not (mirror images of a nearby corner, a frame
     edge). Returns (nx, ny, c, inliers) of n . x = c; inliers 0 when nothing fits."""
-    n = r.shape[0]
+    m = 2 * (w + 1)
+    return _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular,
+                         np.empty(m, dtype=np.int64), np.empty(m), np.empty(m),
+                         np.empty((m * m, 4)))
 
+
+@njit(cache=True)
+def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, px, py,
+                  pairs):
+    """fit_gap_line with its scratch passed in: side, px, py (2 (w + 1)), pairs
+    ((2 (w + 1))^2, 4)."""
+    n = r.shape[0]
     # candidate points (beam index unwrapped)
-    side = np.empty(2 * (w + 1), dtype=np.int64)
-    px = np.empty(2 * (w + 1))
-    py = np.empty(2 * (w + 1))
     m = 0
     for dk in range(w + 1):
         ku = i - dk
@@ -627,9 +1024,6 @@ def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
     # every pair's line and inlier count first; the costly check that the gap's returns lie
     # behind the line only for the best pairs, in order, until one passes
     npair = 0
-    pa = np.empty(m * m, dtype=np.int64)
-    pb = np.empty(m * m, dtype=np.int64)
-    key = np.empty(m * m)
     for a in range(m):
         if side[a] != 0:
             continue
@@ -641,27 +1035,38 @@ def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
                 continue
             cnt = 0
             sse = 0.0
-            for q in range(m):
+            for q in range(m):  # branch-free: the inlier test is unpredictable
                 dd = abs(nx * px[q] + ny * py[q] - c)
-                if dd <= tol:
-                    cnt += 1
-                    sse += dd * dd
-            pa[npair] = a
-            pb[npair] = b
-            key[npair] = -cnt + min(sse / (tol * tol * (m + 1)), 0.999)
+                inl = dd <= tol
+                cnt += 1 if inl else 0
+                sse += dd * dd if inl else 0.0
+            pairs[npair, 0] = nx
+            pairs[npair, 1] = ny
+            pairs[npair, 2] = c
+            pairs[npair, 3] = -cnt + min(sse / (tol * tol * (m + 1)), 0.999)
             npair += 1
     best_in = 0
     bnx = 0.0
     bny = 0.0
     bc = 0.0
-    order = np.argsort(key[:npair])
-    for oi in range(npair):
-        q0 = order[oi]
-        nx, ny, c, ln = _line_through(px[pa[q0]], py[pa[q0]], px[pb[q0]], py[pb[q0]])
+    # best first (selection: the first one usually passes)
+    for _ in range(npair):
+        q0 = -1
+        kmin = np.inf
+        for q in range(npair):
+            if pairs[q, 3] < kmin:
+                kmin = pairs[q, 3]
+                q0 = q
+        if q0 < 0:
+            break
+        nx = pairs[q0, 0]
+        ny = pairs[q0, 1]
+        c = pairs[q0, 2]
+        pairs[q0, 3] = np.inf
         cl = c - (nx * lx + ny * ly)
         ok = True
         for ku in range(i + 1, ju):
-            k = ku % n
+            k = ku - n if ku >= n else ku
             if not valid[k]:
                 continue
             den = nx * u[k, 0] + ny * u[k, 1]
@@ -672,7 +1077,7 @@ def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
                 ok = False
                 break
         if ok:
-            best_in = int(-math.floor(key[q0]))
+            best_in = int(-math.floor(kmin))
             bnx = nx
             bny = ny
             bc = c
@@ -712,9 +1117,8 @@ def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
 def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
                seg: np.ndarray, grow: float, inner_too: bool, tol: float, cos_min: float,
                cos_normal: float, unfold: np.ndarray, self_idx: int, max_bounces: int,
-               out_k: np.ndarray,
-               out_s: np.ndarray, out_t: np.ndarray, out_cls: np.ndarray,
-               out_ref: np.ndarray, out_dir: np.ndarray) -> int:
+               bg: np.ndarray, out_k: np.ndarray, out_s: np.ndarray, out_t: np.ndarray,
+               out_cls: np.ndarray, out_ref: np.ndarray, out_dir: np.ndarray) -> int:
     """Beams whose ray crosses the line of mirror segment ``seg`` (x1, y1, x2, y2) within
     ``grow`` beyond its ends (and, with ``inner_too``, on the segment itself), at an incidence
     with |cos| >= cos_min. Per beam: index, coordinate s along p1->p2 (0 at p1), range t to
@@ -723,7 +1127,8 @@ def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: f
     acos(cos_normal) of normal incidence, where a mirror too returns its surface), and for
     class 1 the return
     reflected across the line (unfolded through ``unfold``, in which this mirror, if present,
-    is row ``self_idx``, -1 none) and as measured."""
+    is row ``self_idx``, -1 none) and as measured. In order of beam; only the beams beam_span
+    (``bg``) gives for the line within ``grow`` of the segment are looked at."""
     n = r.shape[0]
     ex = seg[2] - seg[0]
     ey = seg[3] - seg[1]
@@ -737,7 +1142,9 @@ def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: f
     c = nx * seg[0] + ny * seg[1]
     cl = c - (nx * lx + ny * ly)
     m = 0
-    for k in range(n):
+    s0, e0, s1, e1 = beam_span(seg[0] - grow * dx, seg[1] - grow * dy, seg[2] + grow * dx,
+                               seg[3] + grow * dy, lx, ly, bg, n)
+    for k in _span_beams(s0, e0, s1, e1):
         if m >= out_k.shape[0]:
             break
         ux = u[k, 0]
@@ -811,12 +1218,22 @@ def batch_lines(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: 
                 out: np.ndarray, fitted: np.ndarray) -> None:
     """Initial line (nx, ny, c) with c >= 0 of every candidate: fit_gap_line when at least 3
     returns fit, else the line through p_i and p_j; (0, 0, 0) when degenerate."""
+    mp = 2 * (w + 1)
+    _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted,
+               np.empty(mp, dtype=np.int64), np.empty(mp), np.empty(mp),
+               np.empty((mp * mp, 4)))
+
+
+@njit(cache=True)
+def _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted, side, px,
+               py, pairs) -> None:
+    """batch_lines with the scratch of _fit_gap_line passed in."""
     n = r.shape[0]
     for c in range(cands.shape[0]):
         i = cands[c, 0]
         ju = cands[c, 1]
-        nx, ny, cc, k = fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
-                                     circular)
+        nx, ny, cc, k = _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
+                                      circular, side, px, py, pairs)
         fitted[c] = k >= 3
         if k < 3:
             j = ju % n
@@ -956,10 +1373,9 @@ def batch_reflect(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
 @njit(cache=True)
 def batch_zones(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
                 ly: float, tr_segs: np.ndarray, tr_conf: np.ndarray, grow: float, tol: float,
-                cos_min: float, cos_normal: float, max_bounces: int, out_k: np.ndarray,
-                out_s: np.ndarray,
-                out_t: np.ndarray, out_cls: np.ndarray, out_ref: np.ndarray,
-                out_dir: np.ndarray, offsets: np.ndarray) -> int:
+                cos_min: float, cos_normal: float, max_bounces: int, bg: np.ndarray,
+                out_k: np.ndarray, out_s: np.ndarray, out_t: np.ndarray, out_cls: np.ndarray,
+                out_ref: np.ndarray, out_dir: np.ndarray, offsets: np.ndarray) -> int:
     """zone_beams for every track (the other confirmed tracks unfold), concatenated; track
     q's entries are out_*[offsets[q]:offsets[q + 1]]."""
     nt = tr_segs.shape[0]
@@ -984,7 +1400,7 @@ def batch_zones(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
         k = zone_beams(r, valid, u, lx, ly, tr_segs[q], grow, not tr_conf[q], tol,
-                       cos_min, cos_normal, unfold, 0, max_bounces, out_k[m:], out_s[m:],
+                       cos_min, cos_normal, unfold, 0, max_bounces, bg, out_k[m:], out_s[m:],
                        out_t[m:], out_cls[m:], out_ref[m:], out_dir[m:])
         m += k
     offsets[nt] = m
@@ -996,7 +1412,9 @@ def robust_end(q: np.ndarray, p: np.ndarray, tx: float, ty: float, sign: float,
                fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
                ) -> float:
     """One end of a track along sign * (tx, ty) from its inner (q) and outer (p) end
-    observations (x, y, weight); see mirror_pre.tracking.Track.ends."""
+    observations (x, y, weight); see mirror_pre.tracking.Track.ends. f(e) = #(q > e) -
+    #(p < e) is evaluated on the gaps between the distinct sorted values (one merge sweep:
+    f only falls along it)."""
     nq = q.shape[0]
     if nq == 0:
         return fallback
@@ -1014,7 +1432,8 @@ def robust_end(q: np.ndarray, p: np.ndarray, tx: float, ty: float, sign: float,
             m += 1
     if m == 0:
         return fallback
-    qs = np.sort(qv[:m])
+    qs = qv[:m]
+    sort_small(qs)
     kk = min(k, m)
     bound = qs[m - kk]
     pv = np.empty(max(p.shape[0], 1))
@@ -1027,38 +1446,116 @@ def robust_end(q: np.ndarray, p: np.ndarray, tx: float, ty: float, sign: float,
                 npv += 1
     if npv == 0:
         return bound
-    ps = np.sort(pv[:npv])
-    # candidate values, merged and sorted
-    v = np.sort(np.concatenate((qs, ps)))
-    nv = v.shape[0]
-    # f(e) = #(q > e) - #(p < e) on the gaps: below v[0], between v[g-1] and v[g], above
-    lo_z = -1
-    hi_z = -1
-    first_neg = -1
-    for g in range(nv + 1):
-        if g == 0:
-            e = v[0] - 1.0
-        elif g == nv:
-            e = v[nv - 1] + 1.0
+    ps = pv[:npv]
+    sort_small(ps)
+    return _balance(qs, m, ps, npv)
+
+
+@njit(cache=True)
+def _balance(qs: np.ndarray, m: int, ps: np.ndarray, npv: int) -> float:
+    """robust_end's crossing of f(e) = #(q > e) - #(p < e) for sorted qs[:m], ps[:npv]
+    (both non-empty)."""
+    # sweep the merged values; after each run of equal values x (the value below the gap)
+    # f = (m - q's consumed) - p's consumed
+    iq = 0
+    ip = 0
+    have_zero = False
+    lo = 0.0
+    hi = 0.0
+    first = min(qs[0], ps[0])
+    while iq < m or ip < npv:
+        if ip >= npv or (iq < m and qs[iq] <= ps[ip]):
+            x = qs[iq]
         else:
-            if v[g] == v[g - 1]:
-                continue
-            e = 0.5 * (v[g - 1] + v[g])
-        f = (m - np.searchsorted(qs, e, side="right")) - np.searchsorted(ps, e)
+            x = ps[ip]
+        while iq < m and qs[iq] == x:
+            iq += 1
+        while ip < npv and ps[ip] == x:
+            ip += 1
+        f = (m - iq) - ip
         if f == 0:
-            if lo_z < 0:
-                lo_z = g
-            hi_z = g
-        elif f < 0 and first_neg < 0:
-            first_neg = g
-            break
-    if lo_z >= 0:
-        lo = v[lo_z - 1] if lo_z > 0 else v[0]
-        hi = v[hi_z] if hi_z < nv else v[nv - 1]
+            if not have_zero:
+                have_zero = True
+                lo = x
+            # the value above this gap (the last value above the last gap)
+            if iq < m or ip < npv:
+                if ip >= npv or (iq < m and qs[iq] <= ps[ip]):
+                    hi = qs[iq]
+                else:
+                    hi = ps[ip]
+            else:
+                hi = x
+        elif f < 0:
+            if have_zero:
+                break
+            return x
+    if have_zero:
         return 0.5 * (lo + hi)
-    if first_neg > 0:
-        return v[first_neg - 1]
-    return v[0]
+    return first
+
+
+@njit(cache=True)
+def sort_projections(pts: np.ndarray, order: np.ndarray, n_prev: int, tx: float, ty: float,
+                     sign: float, vals: np.ndarray) -> None:
+    """vals[:n] = the sorted sign * (t . pts[a]) of the n = len(pts) points, order[:n] the
+    permutation: the one of the previous call (over its n_prev points; new points at the
+    end) insertion-sorted, which is O(n) when the line moved little since."""
+    n = pts.shape[0]
+    for a in range(min(n_prev, n), n):
+        order[a] = a
+    for i in range(n):
+        a = order[i]
+        vals[i] = sign * (tx * pts[a, 0] + ty * pts[a, 1])
+    for i in range(1, n):
+        v = vals[i]
+        o = order[i]
+        j = i - 1
+        while j >= 0 and vals[j] > v:
+            vals[j + 1] = vals[j]
+            order[j + 1] = order[j]
+            j -= 1
+        vals[j + 1] = v
+        order[j + 1] = o
+
+
+@njit(cache=True)
+def robust_end_ordered(q: np.ndarray, oq: np.ndarray, nq_prev: int, p: np.ndarray,
+                       op: np.ndarray, np_prev: int, tx: float, ty: float, sign: float,
+                       fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
+                       ) -> float:
+    """robust_end with the points kept sorted between calls (sort_projections: oq, op the
+    permutations of q and p as last sorted, over nq_prev / np_prev points). The same
+    result."""
+    nq = q.shape[0]
+    npp = p.shape[0]
+    if nq == 0:
+        return fallback
+    w_best = 0.0
+    for a in range(nq):
+        w_best = max(w_best, q[a, 2])
+    for a in range(npp):
+        w_best = max(w_best, p[a, 2])
+    w_min = min(w_good, w_rel * w_best)
+    vq = np.empty(nq)
+    sort_projections(q, oq, nq_prev, tx, ty, sign, vq)
+    m = 0
+    for i in range(nq):
+        if q[oq[i], 2] >= w_min:
+            vq[m] = vq[i]
+            m += 1
+    if m == 0:
+        return fallback
+    bound = vq[m - min(k, m)]
+    vp = np.empty(max(npp, 1))
+    sort_projections(p, op, np_prev, tx, ty, sign, vp)
+    npv = 0
+    for i in range(npp):
+        if p[op[i], 2] >= w_min and vp[i] >= bound - mid_near:
+            vp[npv] = vp[i]
+            npv += 1
+    if npv == 0:
+        return bound
+    return _balance(vq, m, vp, npv)
 
 
 @njit(cache=True)
@@ -1106,7 +1603,7 @@ def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk:
                     idx[cnt] = a
                     key[cnt] = zs[a] * side
                     cnt += 1
-            order = idx[np.argsort(key)]
+            order = idx[argsort_small(key)]
             prev = ln if side > 0 else 0.0
             run_end = 0  # entries of order[:run_end] that are committed
             n_ok = 0

@@ -1,10 +1,14 @@
 """The mirror preprocessing stage: one scan in, the corrected scan and what was seen out.
 
 Per scan (robot = base frame; docs/mirror-method.md states the method; the numerical work is
-in :mod:`mirror_pre.pipeline`, three numba passes around two calls of the scoring function):
+in :mod:`mirror_pre.pipeline`, two numba passes around one call of the scoring function):
 
 1. gaps (:func:`kernels.find_gaps`, d = gap_distance): no-return beams are skipped by the
-   jump tests and lie behind any segment, so they never break a gap; full-turn scans wrap;
+   jump tests and lie behind any segment, so they never break a gap; full-turn scans wrap.
+   Beams a confirmed mirror explains (they cross it before their return) are what the
+   tracking says: the gaps on such a mirror's line are its new sightings (measured as below),
+   and only the depth edges left once those beams are folded onto their mirrors go the full
+   detection path (:func:`pipeline.propose_gaps`);
 2. the line: fitted to the returns beside the gap that lie on one line (the wall or frame the
    mirror hangs in, :func:`kernels.fit_gap_line`), else the line through p_i and p_j;
 3. verification by mirror symmetry: the gap's returns are reflected across the line (and
@@ -45,13 +49,54 @@ import numpy as np
 
 from . import kernels as K
 from . import pipeline as PL
-from .geometry import line_from_points, to_map
+from . import track_kernels as TK
 from .mirrors_file import load_mirrors
 from .options import MirrorOptions
-from .tracking import Measurement, Tracker, end_weight
+from .tracking import Tracker
 
 MAX_CANDIDATES = 64
 MAX_CHECKS = 8  # jump-backs examined per jump-away
+NO_GROWTH = np.empty(0)
+NO_SEGS = np.empty((0, 4))
+
+
+class Work:
+    """The buffers of one scan's pipeline for n beams and up to nt_cap tracks (allocated
+    again only when n changes or the tracks outgrow them)."""
+
+    def __init__(self, n: int, nt_cap: int) -> None:
+        mc = MAX_CANDIDATES
+        cap = mc * n
+        nt1 = max(nt_cap, 1)
+        zc = n * nt1
+        f2 = lambda m: np.empty((m, 2))  # noqa: E731
+        i64 = lambda m: np.empty(m, np.int64)  # noqa: E731
+        self.n, self.nt_cap = n, nt1
+        self.cands, self.lines, self.fitted = np.empty((mc, 2), np.int64), np.empty((mc, 3)), \
+            np.empty(mc, np.bool_)
+        self.kind, self.pre = i64(mc), np.empty(mc, np.bool_)
+        self.coff, self.cref, self.cidx, self.cdep = i64(mc + 1), f2(cap), i64(cap), \
+            np.empty(cap)
+        self.zk, self.zs, self.zt, self.zcls = i64(zc), np.empty(zc), np.empty(zc), i64(zc)
+        self.zref, self.zdir, self.zoff, self.zthru = f2(zc), f2(zc), i64(nt1 + 1), i64(zc)
+        self.surf, self.thru = i64(nt1), i64(nt1)
+        self.lines2, self.disp, self.ok = np.empty((mc, 3)), np.empty((mc, 3)), \
+            np.empty(mc, np.bool_)
+        self.off2, self.dep2, self.idx2 = i64(mc + 1), np.empty(cap), i64(cap)
+        self.scr_a, self.scr_b, self.pts2 = f2(cap), f2(cap), f2(cap)
+        self.normals = f2(n)
+        self.pts = f2(4 * cap + 2 * zc + 2 * mc)
+        self.t_ref, self.m_dir, self.plaus = np.empty(mc), np.empty(mc), \
+            np.empty(mc, np.bool_)
+        self.fold_e, self.ev = np.empty(zc, np.bool_), np.empty((2 * nt1, 4), np.int64)
+        self.grow_t, self.grow_end = np.empty(n), f2(n)
+        self.grow_rows = np.empty((2 * nt1, 8))
+        self.tr_segs, self.tr_conf, self.tr_skip = np.empty((nt1, 4)), np.empty(nt1, np.bool_), \
+            np.empty(nt1, np.bool_)
+        self.final_lines, self.final_score, self.order = np.empty((mc, 3)), np.empty(mc), \
+            i64(mc)
+        self.meas = np.empty((mc, len(PL.MEAS)))
+        self.ends = f2(n)
 
 
 class MirrorStage:
@@ -72,13 +117,12 @@ class MirrorStage:
             for m in self.known:
                 cov = m.cov if m.cov is not None else ((sa, 0.0), (0.0, sr))
                 self.tracker.add_known(m.p1, m.p2, m.alpha, m.rho, cov)
-        self._cands = np.empty((MAX_CANDIDATES, 2), dtype=np.int64)
-        self._buf: dict = {}
-        self._buf_key: tuple = ()
+        self._work: Work | None = None
         self._par: tuple = ()
         self._par_key: tuple = ()
         self._geom = None
-        self._u = np.empty((0, 2))
+        self._b_prev = np.empty(0)
+        self._bg = np.zeros(3)
         self.record = False  # keep per-scan details in self.records (tests, figures)
         self.records: list[dict] = []
         self.last: dict = {}
@@ -104,90 +148,67 @@ class MirrorStage:
         b = np.ascontiguousarray(bearings, dtype=np.float64)
         if r.ndim != 1 or b.shape != r.shape:
             raise ValueError(f"mirror stage: ranges {r.shape} and bearings {b.shape} differ")
-        out = r.copy()
         report = {"mirror_beams": 0, "candidates": 0, "verified": 0}
-        pose = np.asarray(pose, dtype=np.float64).reshape(-1)
-        cov = np.asarray(covariance, dtype=np.float64)
-        lxy = np.asarray(laser_xy, dtype=np.float64).reshape(-1)
+        pose = np.ascontiguousarray(pose, dtype=np.float64).reshape(-1)
+        cov = np.ascontiguousarray(covariance, dtype=np.float64)
+        lxy = np.ascontiguousarray(laser_xy, dtype=np.float64).reshape(-1)
         n = r.size
-        ok_inputs = (n >= 4 and pose.size == 3 and np.all(np.isfinite(pose))
-                     and cov.shape == (3, 3) and np.all(np.isfinite(cov))
-                     and lxy.size == 2 and np.all(np.isfinite(lxy))
-                     and np.all(np.isfinite(b)))
+        o = self.opts
+        ok_inputs = n >= 4 and pose.size == 3 and cov.shape == (3, 3) and lxy.size == 2
+        if ok_inputs:
+            valid = np.empty(n, dtype=np.bool_)
+            same_b, finite, n_valid = K.scan_inputs(r, b, self._b_prev, pose, cov, lxy,
+                                                    o.min_range, o.max_range, valid)
+            ok_inputs = finite
         if not ok_inputs:
             report.update(self._track_report())
-            return out, report
+            return r.copy(), report
         self.scan_count += 1
         scan = self.scan_count
-        o = self.opts
         lx, ly = float(lxy[0]), float(lxy[1])
-        valid = K.valid_mask(r, o.min_range, o.max_range)
-        uniform, circular, inc, u = self._beam_geometry(b)
-        self._u = u
-        std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
-        std_yaw = math.sqrt(max(cov[2, 2], 0.0))
+        uniform, circular, inc, u = self._beam_geometry(b, same_b)
+        c00, c11, c22 = float(cov[0, 0]), float(cov[1, 1]), float(cov[2, 2])
+        std_xy = math.sqrt(max(c00, c11, 0.0))
+        std_yaw = math.sqrt(max(c22, 0.0))
         detect = (std_xy <= o.max_pose_std_xy
-                  and std_yaw <= math.radians(o.max_pose_std_yaw_deg)
-                  and int(valid.sum()) >= 3)
+                  and std_yaw <= math.radians(o.max_pose_std_yaw_deg) and n_valid >= 3)
         if not detect:
             self.skipped_uncertain += 1
-        cov = 0.5 * (cov + cov.T)
 
-        tracks = list(self.tracker.tracks)
-        tr_segs = _segs_to_robot(self.tracker.segments("all", o.endpoint_mode), pose)
         accepted: list[tuple] = []
         n_cand = 0
-        grown: dict[int, float] = {}
+        grown = False
         if detect:
-            n_cand, accepted, grown = self._detect(r, valid, b, lx, ly, pose, cov, score,
-                                                   stamp, scan, uniform, circular, inc,
-                                                   tracks, tr_segs)
+            n_cand, accepted, grown = self._detect(r, valid, b, u, lx, ly, pose, cov, score,
+                                                   stamp, scan, uniform, circular, inc)
         report["candidates"] = n_cand
         report["verified"] = len(accepted)
 
         self.tracker.maintain(scan)
+        w = self._buffers(n, 0)
 
         # folding: beams crossing a confirmed mirror or a gap verified in this scan, and the
         # beams verified one by one beside or on a tracked mirror
-        rows = []
-        conf = self.tracker.segments("fold", o.endpoint_mode, scan)
-        if conf.shape[0]:
-            rows.append(_segs_to_robot(conf, pose, o.end_margin))
-        if o.fold_unconfirmed and accepted:
-            rows.append(np.array([a[1] for a in accepted], dtype=np.float64).reshape(-1, 4))
-        folded = np.zeros(n, dtype=bool)
-        t_cross = np.full(n, np.nan)
+        extra = (np.array([a[1] for a in accepted], dtype=np.float64).reshape(-1, 4)
+                 if o.fold_unconfirmed and accepted else NO_SEGS)
+        segs = self.tracker.fold_segments(pose, o.end_margin, extra, scan, o.endpoint_mode)
         want_ends = o.fold == "reflect"
-        ends = np.full((n, 2), np.nan) if want_ends else np.empty((1, 2))
-        if rows and (detect or conf.shape[0]):
-            segs = np.ascontiguousarray(np.vstack(rows))
-            seg_idx = np.empty(n, dtype=np.int64)
-            nf = K.cross_segments(r, valid, u, lx, ly, segs, o.fold_tol, o.max_bounces,
-                                  want_ends, t_cross, seg_idx, ends)
-            if nf:
-                folded = seg_idx >= 0
-        for k, (t, end) in grown.items():
-            if not folded[k]:
-                folded[k] = True
-                t_cross[k] = t
-                if want_ends:
-                    ends[k] = end
-        if folded.any():
-            if o.fold == "drop":
-                out[folded] = np.nan
-            else:
-                out[folded] = t_cross[folded]
-                if want_ends:
-                    self._rerender(out, ends, folded & valid, lx, ly, b, uniform, circular,
-                                   inc)
-        nm = int(folded.sum())
+        out = np.empty(n)
+        folded = np.empty(n, dtype=np.bool_)
+        ends = w.ends
+        nm = K.fold_beams(r, valid, u, lx, ly, segs, o.fold_tol,
+                          o.max_bounces, want_ends, w.grow_t if grown else NO_GROWTH,
+                          w.grow_end, o.fold == "drop", self._bg, out, folded, ends)
+        if nm and want_ends:
+            self._rerender(out, ends, folded & valid, lx, ly, b, uniform, circular, inc)
         report["mirror_beams"] = nm
         report.update(self._track_report())
-        self.total["candidates"] += n_cand
-        self.total["verified"] += len(accepted)
-        self.total["mirror_beams"] += nm
-        self.total["beams"] += n
-        self.total["scans_with_mirror"] += int(nm > 0)
+        tot = self.total
+        tot["candidates"] += n_cand
+        tot["verified"] += len(accepted)
+        tot["mirror_beams"] += nm
+        tot["beams"] += n
+        tot["scans_with_mirror"] += int(nm > 0)
         self.last = {"stamp": float(stamp), "pose": pose.copy(), "ranges": r, "out": out,
                      "bearings": b, "laser_xy": (lx, ly), "folded": folded,
                      "accepted": accepted}
@@ -198,21 +219,21 @@ class MirrorStage:
         self.time_ms.append((time.perf_counter() - t0) * 1e3)
         return out, report
 
-    def _beam_geometry(self, b: np.ndarray):
+    def _beam_geometry(self, b: np.ndarray, same: bool):
         """(uniform spacing, full turn, increment, unit directions (n, 2)), cached while the
         bearings stay the same (they do for a recording)."""
-        g = self._geom
-        if g is not None and g[0].shape == b.shape and np.array_equal(g[0], b):
-            return g[1]
+        if same and self._geom is not None:
+            return self._geom
         n = b.size
         d = np.diff(b)
         inc = float(d[0]) if n > 1 else 0.0
         uniform = bool(inc != 0.0 and np.all(np.abs(d - inc) <= 1e-6 * max(1.0, abs(inc))))
         circular = uniform and abs(inc) * n >= 2.0 * math.pi - 1.5 * abs(inc)
         u = np.ascontiguousarray(np.column_stack([np.cos(b), np.sin(b)]))
-        res = (uniform, circular, inc, u)
-        self._geom = (b.copy(), res)
-        return res
+        self._geom = (uniform, circular, inc, u)
+        self._bg = np.array([float(b[0]) if n else 0.0, inc, float(uniform and circular)])
+        self._b_prev = b.copy()
+        return self._geom
 
     def summary(self) -> dict:
         o = self.opts
@@ -242,39 +263,16 @@ class MirrorStage:
 
     # -- internals -----------------------------------------------------------------------
     def _track_report(self) -> dict:
-        tr = self.tracker.tracks
-        return {"tracks": len(tr), "confirmed": sum(1 for t in tr if t.confirmed or t.known)}
+        return {"tracks": len(self.tracker.tracks), "confirmed": self.tracker.n_confirmed()}
 
-    def _buffers(self, n: int, n_tracks: int) -> dict:
-        need = (n, max(n_tracks, 1))
-        if self._buf_key != need:
-            cap = MAX_CANDIDATES * n
-            zc = n * max(n_tracks, 1)
-            nt1 = max(n_tracks, 1)
-            mc = MAX_CANDIDATES
-            f2 = lambda m: np.empty((m, 2))  # noqa: E731
-            self._buf = {
-                "cands": np.empty((mc, 2), np.int64), "lines": np.empty((mc, 3)),
-                "fitted": np.empty(mc, np.bool_), "coff": np.empty(mc + 1, np.int64),
-                "cref": f2(cap), "cdir": f2(cap), "craw": f2(cap),
-                "cidx": np.empty(cap, np.int64), "cdep": np.empty(cap),
-                "pts": f2(3 * cap + 2 * zc + 2 * mc),
-                "zk": np.empty(zc, np.int64), "zs": np.empty(zc), "zt": np.empty(zc),
-                "zcls": np.empty(zc, np.int64), "zref": f2(zc), "zdir": f2(zc),
-                "zoff": np.empty(nt1 + 1, np.int64), "zthru": np.empty(zc, np.int64),
-                "surf": np.empty(nt1, np.int64), "thru": np.empty(nt1, np.int64),
-                "t_ref": np.empty(mc), "m_dir": np.empty(mc), "plaus": np.empty(mc, np.bool_),
-                "lines2": np.empty((mc, 3)), "disp": np.empty((mc, 3)),
-                "ok": np.empty(mc, np.bool_), "off2": np.empty(mc + 1, np.int64),
-                "ref2": f2(cap), "dir2": f2(cap), "raw2": f2(cap),
-                "idx2": np.empty(cap, np.int64), "dep2": np.empty(cap), "pts2": f2(cap),
-                "normals": f2(n), "fold_e": np.empty(zc, np.bool_),
-                "ev": np.empty((2 * nt1, 4), np.int64), "final_lines": np.empty((mc, 3)),
-                "final_score": np.empty(mc), "use_refined": np.empty(mc, np.bool_),
-                "order": np.empty(mc, np.int64),
-            }
-            self._buf_key = need
-        return self._buf
+    def _buffers(self, n: int, n_tracks: int) -> Work:
+        """The work buffers for n beams and at least n_tracks tracks (kept while n stays and
+        the tracks fit: the fold step reuses this scan's)."""
+        w = self._work
+        if w is None or w.n != n or w.nt_cap < n_tracks:
+            cap = max(n_tracks, 2 * w.nt_cap if w is not None and w.n == n else 4)
+            self._work = w = Work(n, cap)
+        return w
 
     def _params(self, n: int, circular: bool, uniform: bool, b0: float, inc: float):
         o = self.opts
@@ -283,181 +281,91 @@ class MirrorStage:
             return self._par
         cos_max_inc = math.cos(math.radians(o.max_incidence_deg))
         cos_gate = math.cos(math.radians(o.gate_angle_deg))
-        p1 = np.array([o.gap_distance, o.segment_tol, o.min_length, cos_max_inc,
-                       o.line_fit_tol, cos_gate, o.gate_distance, o.grow_m, o.fold_tol,
-                       math.cos(math.radians(o.normal_return_deg))])
-        i1 = np.array([o.max_gap_beams if o.max_gap_beams > 0 else n // 2, int(circular),
-                       MAX_CHECKS, o.line_fit_beams, o.max_bounces, int(o.grow_m > 0),
-                       o.max_gap_points], dtype=np.int64)
-        p2 = np.array([o.min_depth, o.verify_trim, o.tau, o.min_return_share, o.icp_max_dist,
-                       math.radians(o.refine_max_deg), o.refine_max_rho, o.grow_tau,
-                       o.direct_max, o.direct_margin, o.grow_step, b0, inc, cos_gate,
-                       o.gate_distance, o.end_support])
-        i2 = np.array([o.min_points, int(uniform), int(circular), o.icp_window,
-                       o.icp_iterations, int(o.refine_line), o.max_bounces, o.grow_min_beams,
-                       o.grow_max_fail, o.max_gap_points, o.max_refine], dtype=np.int64)
-        p3 = np.array([o.min_depth, o.verify_trim, o.tau, o.direct_max, o.direct_margin])
-        i3 = np.array([o.min_points], dtype=np.int64)
-        self._par = (p1, i1, p2, i2, p3, i3)
+        par = {"gap_d": o.gap_distance, "seg_tol": o.segment_tol, "min_len": o.min_length,
+               "cos_max_inc": cos_max_inc, "fit_tol": o.line_fit_tol, "cos_gate": cos_gate,
+               "gate_dist": o.gate_distance, "grow_m": o.grow_m, "fold_tol": o.fold_tol,
+               "cos_normal": math.cos(math.radians(o.normal_return_deg)),
+               "min_depth": o.min_depth, "trim": o.verify_trim, "tau": o.tau,
+               "share": o.min_return_share, "icp_max_dist": o.icp_max_dist,
+               "max_dalpha": math.radians(o.refine_max_deg), "max_drho": o.refine_max_rho,
+               "grow_tau": o.grow_tau, "direct_max": o.direct_max,
+               "direct_margin": o.direct_margin, "grow_step": o.grow_step, "b0": b0,
+               "inc": inc, "end_support": o.end_support,
+               "sigma_alpha": math.radians(o.sigma_alpha_deg), "sigma_rho": o.sigma_rho,
+               "no_icp_factor": o.no_icp_factor}
+        ipar = {"max_span": o.max_gap_beams if o.max_gap_beams > 0 else n // 2,
+                "circular": int(circular), "max_checks": MAX_CHECKS,
+                "fit_w": o.line_fit_beams, "max_bounces": o.max_bounces,
+                "zones": int(o.grow_m > 0), "max_pts": o.max_gap_points,
+                "min_points": o.min_points, "uniform": int(uniform),
+                "icp_window": o.icp_window, "icp_iters": o.icp_iterations,
+                "refine": int(o.refine_line), "grow_min": o.grow_min_beams,
+                "grow_max_fail": o.grow_max_fail, "max_refine": o.max_refine}
+        self._par = (np.array([par[k] for k in PL.PAR], dtype=np.float64),
+                     np.array([ipar[k] for k in PL.IPAR], dtype=np.int64))
         self._par_key = key
         return self._par
 
-    def _detect(self, r, valid, b, lx, ly, pose, cov, score, stamp, scan, uniform, circular,
-                inc, tracks, tr_segs):
+    def _detect(self, r, valid, b, u, lx, ly, pose, cov, score, stamp, scan, uniform,
+                circular, inc):
         """Steps 1-5 for one scan (mirror_pre.pipeline does the numerical work): gaps,
         verification, measurements and track updates, the beam-by-beam growth beside
-        tracks, the surface evidence against them. Returns (candidates, accepted, beams to
-        fold)."""
-        n = r.size
-        nt = len(tracks)
-        buf = self._buffers(n, nt)
-        p1, i1, p2, i2, p3, i3 = self._params(n, circular, uniform, float(b[0]), inc)
-        tr_conf = np.array([t.confirmed or t.known for t in tracks], dtype=np.bool_)
-        # mature tracks need not be measured every scan (the growth beside them goes on)
-        tr_skip = np.array([self._skip_measurement(t, scan) for t in tracks], dtype=np.bool_)
-        u = self._u
-        cnt, m1, mz, nthru = PL.pass1(
-            r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, p1, i1, buf["cands"],
-            buf["lines"],
-            buf["fitted"], buf["coff"], buf["cref"], buf["cdir"], buf["craw"], buf["cidx"],
-            buf["cdep"], buf["pts"], buf["zk"], buf["zs"], buf["zt"], buf["zcls"],
-            buf["zref"], buf["zdir"], buf["zoff"], buf["zthru"], buf["surf"], buf["thru"])
+        tracks, the surface evidence against them. Returns (candidates, accepted, whether
+        the work buffers' grow_t holds beams to fold)."""
+        tracker = self.tracker
+        st = tracker.store
+        act = tracker.act()
+        nt = act.size
+        w = self._buffers(r.size, nt)
+        par, ipar = self._params(r.size, circular, uniform, float(b[0]), inc)
+        tr_segs, tr_conf, tr_skip = w.tr_segs[:nt], w.tr_conf[:nt], w.tr_skip[:nt]
+        if nt:
+            # mature tracks need not be measured every scan (the growth beside them goes on)
+            TK.scan_tracks(st.F, st.I, st.E, st.EC, st.O, act,
+                           self.opts.endpoint_mode == "bounded",
+                           scan, tracker.tp, pose, tr_segs, tr_conf, tr_skip)
+        cnt, m1, mz, nthru, m2 = PL.pass1(
+            r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, par, ipar, w.cands, w.kind,
+            w.lines, w.fitted, w.coff, w.cref, w.cidx, w.cdep, w.zk, w.zs, w.zt, w.zcls,
+            w.zref, w.zdir, w.zoff, w.zthru, w.surf, w.thru, w.lines2, w.disp, w.ok, w.pre,
+            w.off2, w.dep2, w.scr_a, w.scr_b, w.idx2, w.normals, w.pts)
         if nt:  # surface evidence: this scan's beams return from a track's surface
-            for t, sfc, th in zip(tracks, buf["surf"][:nt], buf["thru"][:nt]):
-                if sfc >= 5 and sfc > 2 * th:
-                    self.tracker.surface_evidence(t)
-        npts = 3 * m1 + 2 * nthru + 2 * cnt
+            tracker.surface_rows(act, w.surf[:nt], w.thru[:nt])
+        npts = 3 * m1 + 2 * nthru + 2 * cnt + m2
         if npts == 0:
-            return cnt, [], {}
-        sc = _score_map(score, buf["pts"][:npts])
-        m2 = PL.pass2(
-            r, valid, u, lx, ly, pose, tr_segs, tr_conf, p2, i2, sc, cnt, m1, buf["cands"],
-            buf["lines"], buf["coff"], buf["cref"], buf["cdep"], mz, nthru, buf["zk"],
-            buf["zs"], buf["zt"], buf["zcls"], buf["zoff"], buf["zthru"], buf["t_ref"],
-            buf["m_dir"], buf["plaus"], buf["lines2"], buf["disp"], buf["ok"], buf["off2"],
-            buf["ref2"], buf["dir2"], buf["raw2"], buf["idx2"], buf["dep2"], buf["pts2"],
-            buf["normals"], buf["fold_e"], buf["ev"])
-        grown = self._grow(tracks, tr_segs, buf, mz, pose, lx, ly) if mz else {}
-        if cnt == 0 or not buf["plaus"][:cnt].any():
-            return cnt, [], grown
-        sc2 = _score_map(score, buf["pts2"][:m2]) if m2 else np.zeros(0)
-        na = PL.pass3(n, sc2, cnt, buf["cands"], buf["lines"], buf["lines2"], buf["ok"],
-                      buf["off2"], buf["dep2"], buf["t_ref"], buf["m_dir"], buf["plaus"], p3,
-                      i3, buf["final_lines"], buf["final_score"], buf["use_refined"],
-                      buf["order"])
+            return cnt, [], False
+        sc = _score_map(score, w.pts[:npts])
+        na, m2b, need3 = PL.pass2(
+            r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, m1, mz,
+            nthru, w.cands, w.lines, w.coff, w.cref, w.cdep, w.zk, w.zs, w.zt, w.zcls, w.zref,
+            w.zoff, w.zthru, w.t_ref, w.m_dir, w.plaus, w.lines2, w.disp, w.ok, w.pre,
+            w.off2, w.dep2, w.scr_a, w.scr_b, w.idx2, w.normals, w.pts2, w.fold_e, w.ev,
+            w.grow_t, w.grow_end, w.grow_rows, w.final_lines, w.final_score, w.order,
+            w.meas)
+        if mz:
+            # beam-by-beam verification beside (and on unconfirmed) tracks (the runs are
+            # found in pipeline.pass2 by kernels.grow_runs): a return passing the line is a
+            # mirror image when its reflection fits the map (>= grow_tau) and the point as
+            # measured does not. Runs of such beams next to a track's end extend it (no-return
+            # beams, the mirror's own surface seen head-on and returns just behind the line
+            # are neutral inside a run; up to grow_max_fail unverified passing beams in a row
+            # are skipped, the mirror image of a mirror not yet tracked); the return from the
+            # line that stops a run (the wall or frame beside the mirror) is an outer bound of
+            # the end
+            tracker.grow_rows(act, w.grow_rows)
+        if need3:
+            sc2 = _score_map(score, w.pts2[:m2b]) if m2b else np.zeros(0)
+            na = PL.pass3(r, u, lx, ly, pose, cov, par, ipar, sc2, cnt, w.cands, w.lines,
+                          w.lines2, w.disp, w.ok, w.off2, w.dep2, w.t_ref, w.m_dir, w.plaus,
+                          w.final_lines, w.final_score, w.order, w.meas)
         accepted = []
-        cands, coff = buf["cands"], buf["coff"]
-        for c in buf["order"][:na]:
-            c = int(c)
-            i, ju = int(cands[c, 0]), int(cands[c, 1])
-            nx, ny, cc = buf["final_lines"][c]
-            line = (math.atan2(ny, nx), float(cc))
-            d = buf["disp"][c]
-            sig_disp = (float(d[0]), float(d[1]), float(d[2])) if np.all(np.isfinite(d)) \
-                else None
-            mr = float(buf["final_score"][c])
-            meas = self._measure(r, b, lx, ly, i, ju, line, sig_disp, pose, cov, stamp, mr)
-            if meas is None:
-                continue
-            self.tracker.update(meas, scan)
-            j = ju % n
-            seg = _on_line(line, lx, ly, b[i], b[j],
-                           (lx + r[i] * math.cos(b[i]), ly + r[i] * math.sin(b[i]),
-                            lx + r[j] * math.cos(b[j]), ly + r[j] * math.sin(b[j])))
-            a0, a1 = coff[c], coff[c + 1]
-            accepted.append(((i, j), seg, mr, buf["cref"][a0:a1].copy(),
-                             buf["cidx"][a0:a1].copy()))
-        return cnt, accepted, grown
-
-    def _skip_measurement(self, t, scan: int) -> bool:
-        o = self.opts
-        if o.measure_every <= 1 or not (t.confirmed or t.known):
-            return False
-        if t.n_scans < o.mature_scans:
-            return False
-        return (scan + t.id) % o.measure_every != 0
-
-    def _grow(self, tracks, tr_segs, buf, mz, pose, lx, ly) -> dict:
-        """Beam-by-beam verification beside (and on unconfirmed) tracks (the runs are found
-        in pipeline.pass2 by kernels.grow_runs): a return passing the line is a mirror image
-        when its reflection fits the map (>= grow_tau) and the point as measured does not.
-        Runs of such beams next to a track's end extend it (no-return beams, the mirror's own
-        surface seen head-on and returns just behind the line are neutral inside a run; up to
-        grow_max_fail unverified passing beams in a row are skipped, the mirror image of a
-        mirror not yet tracked); the return from the line that stops a run (the wall or frame
-        beside the mirror) is an outer bound of the end. Returns {beam: (range to the line,
-        unfolded end point)} of the beams to fold."""
-        fold: dict[int, tuple] = {}
-        fe = np.flatnonzero(buf["fold_e"][:mz])
-        if fe.size:
-            zk, zt, zcls, zref = buf["zk"], buf["zt"], buf["zcls"], buf["zref"]
-            for a in fe:
-                end = (zref[a, 0], zref[a, 1]) if zcls[a] == 1 else (math.nan, math.nan)
-                fold[int(zk[a])] = (float(zt[a]), end)
-        ev = buf["ev"][:2 * len(tracks)]
-        for row in np.flatnonzero(ev[:, 0]):
-            q, side = divmod(int(row), 2)
-            side = 1 if side == 0 else -1
-            seg = tr_segs[q]
-            ln = math.hypot(seg[2] - seg[0], seg[3] - seg[1])
-            dx, dy = (seg[2] - seg[0]) / ln, (seg[3] - seg[1]) / ln
-            a = int(ev[row, 1])
-            s_in = float(buf["zs"][a])
-            p_in = (seg[0] + s_in * dx, seg[1] + s_in * dy)
-            w = end_weight(float(buf["zt"][a]), _cos_inc(-dy, dx, p_in, lx, ly))
-            b_out = int(ev[row, 2])
-            rows = [p_in]
-            if b_out >= 0:
-                s_out = float(buf["zs"][b_out])
-                rows.append((seg[0] + s_out * dx, seg[1] + s_out * dy))
-            pts = _to_map_pts(rows, pose)
-            self.tracker.grow(tracks[q], side, pts[0], pts[1] if b_out >= 0 else None, w)
-        return fold
-
-    def _measure(self, r, b, lx, ly, i, ju, line, sig_disp, pose, cov, stamp,
-                 mean_score) -> Measurement | None:
-        o = self.opts
-        n = r.size
-        j = ju % n
-        pix, piy = lx + r[i] * math.cos(b[i]), ly + r[i] * math.sin(b[i])
-        pjx, pjy = lx + r[j] * math.cos(b[j]), ly + r[j] * math.sin(b[j])
-        if line is None:
-            try:
-                alpha, rho = line_from_points(pix, piy, pjx, pjy)
-            except ValueError:
-                return None
-        else:
-            alpha, rho = line
-        nx, ny = math.cos(alpha), math.sin(alpha)
-        cl = rho - (nx * lx + ny * ly)
-
-        def crossing(k):
-            den = nx * math.cos(b[k]) + ny * math.sin(b[k])
-            t = cl / den if abs(den) > 1e-9 else -1.0
-            if not (t > 0.0 and math.isfinite(t)):
-                return None
-            return lx + t * math.cos(b[k]), ly + t * math.sin(b[k])
-
-        qa = crossing((i + 1) % n) or (pix, piy)
-        qb = crossing((ju - 1) % n) or (pjx, pjy)
-        sa = math.radians(o.sigma_alpha_deg)
-        sr = o.sigma_rho
-        if sig_disp is not None:
-            dx, dy, dth = sig_disp
-            sig_r = np.array([[sa * sa + dth * dth, 0.0], [0.0, sr * sr + dx * dx + dy * dy]])
-        else:
-            f = o.no_icp_factor
-            sig_r = np.array([[(f * sa) ** 2, 0.0], [0.0, (f * sr) ** 2]])
-        ag, rg, sg = to_map(alpha, rho, sig_r, pose, cov)
-        pts = _to_map_pts([qa, qb, (pix, piy), (pjx, pjy)], pose)
-        if not (all(math.isfinite(v) for p in pts for v in p) and math.isfinite(ag)
-                and math.isfinite(rg) and np.all(np.isfinite(sg))):
-            return None
-        wa = end_weight(math.hypot(qa[0] - lx, qa[1] - ly), _cos_inc(nx, ny, qa, lx, ly))
-        wb = end_weight(math.hypot(qb[0] - lx, qb[1] - ly), _cos_inc(nx, ny, qb, lx, ly))
-        return Measurement(ag, rg, (float(sg[0, 0]), float(sg[0, 1]), float(sg[1, 1])),
-                           tuple(pts[0]), tuple(pts[1]), tuple(pts[2]), tuple(pts[3]),
-                           float(stamp), mean_score, wa, wb)
+        if na:
+            rows = w.meas[:na]
+            tracker.update_rows(rows, float(stamp), scan)
+            # ((i, j), the gap's segment on its line (robot frame), score)
+            accepted = [((int(row[0]), int(row[1])), row[19:23], row[17])
+                        for row in rows.tolist() if row[18]]
+        return cnt, accepted, mz > 0
 
     def _rerender(self, out, ends, moved, lx, ly, b, uniform, circular, inc) -> None:
         """reflect mode: write moved returns into the beams that point at them."""
@@ -485,43 +393,9 @@ class MirrorStage:
 
 
 def _score_map(score, pts_map: np.ndarray) -> np.ndarray:
-    sc = np.asarray(score(pts_map), dtype=np.float64).reshape(-1)
+    """The scores of map-frame points (K, 2), clipped to [0, 1], NaN as 0."""
+    sc = np.ascontiguousarray(score(pts_map), dtype=np.float64).reshape(-1)
     if sc.size != pts_map.shape[0]:
         raise ValueError(f"mirror stage: score returned {sc.size} values for "
                          f"{pts_map.shape[0]} points")
-    return np.ascontiguousarray(np.where(np.isfinite(sc), np.clip(sc, 0.0, 1.0), 0.0))
-
-
-def _to_map_pts(rows, pose) -> list[tuple[float, float]]:
-    c, s_ = math.cos(pose[2]), math.sin(pose[2])
-    x0, y0 = float(pose[0]), float(pose[1])
-    return [(x0 + c * x - s_ * y, y0 + s_ * x + c * y) for x, y in rows]
-
-
-def _cos_inc(nx: float, ny: float, p, lx: float, ly: float) -> float:
-    d = math.hypot(p[0] - lx, p[1] - ly)
-    return abs(nx * (p[0] - lx) + ny * (p[1] - ly)) / d if d > 0 else 1.0
-
-
-def _on_line(line, lx: float, ly: float, bi: float, bj: float, fallback) -> tuple:
-    """The segment of ``line`` between the rays of beams i and j (fallback: p_i-p_j)."""
-    if line is None:
-        return tuple(float(v) for v in fallback)
-    a, rho = line
-    nx, ny = math.cos(a), math.sin(a)
-    cl = rho - (nx * lx + ny * ly)
-    out = []
-    for bb in (bi, bj):
-        den = nx * math.cos(bb) + ny * math.sin(bb)
-        t = cl / den if abs(den) > 1e-9 else -1.0
-        if not (t > 0.0 and math.isfinite(t) and t < 1e3):
-            return tuple(float(v) for v in fallback)
-        out += [lx + t * math.cos(bb), ly + t * math.sin(bb)]
-    return tuple(out)
-
-
-def _segs_to_robot(segs_map: np.ndarray, pose: np.ndarray, margin: float = 0.0
-                   ) -> np.ndarray:
-    if segs_map.shape[0] == 0:
-        return np.empty((0, 4))
-    return K.segs_to_robot(np.ascontiguousarray(segs_map, dtype=np.float64), pose, margin)
+    return K.clean_scores(sc)

@@ -1,8 +1,9 @@
 """EKF tracking of mirror lines in the map frame (method steps 4 and 5).
 
 A track's state is the line (alpha, rho) in the map frame with its 2x2 covariance; the
-endpoints live outside the state. 2x2 algebra is written out in floats: a few tracks are
-updated per scan and numpy's per-call overhead would dominate.
+endpoints live outside the state. The numbers live in a :class:`TrackStore` (arrays, one slot
+per track) and the work is done by the numba kernels of :mod:`mirror_pre.track_kernels`, so
+that a scan's updates cost a few calls; :class:`Track` is a view of one slot.
 
 Per measurement (already in the map frame, Sigma_G including the pose covariance):
 
@@ -30,12 +31,12 @@ Per measurement (already in the map frame, Sigma_G including the pose covariance
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from . import track_kernels as TK
 from .geometry import wrap
-from .kernels import robust_end
 from .options import MirrorOptions
 
 KEEP = 200  # end observations kept per side
@@ -44,35 +45,6 @@ END_GOOD = 1.0 / (0.02 ** 2 + 0.1 ** 2)  # ... unless they place the end within 
 BRACKET_MAX = 0.3  # an inner/outer bracket wider than this (m) is not used
 ROBUST_K = 3  # the k-th most extreme inner end bounds the mirror
 MID_NEAR = 0.1  # outer points more than this inside that bound are not ends (m)
-
-
-class EndBuf:
-    """The last KEEP end observations (x, y, weight) of one side of a track."""
-
-    __slots__ = ("a", "n", "pos")
-
-    def __init__(self) -> None:
-        self.a = np.empty((KEEP, 3))
-        self.n = 0
-        self.pos = 0
-
-    def append(self, x: float, y: float, w: float) -> None:
-        row = self.a[self.pos]
-        row[0] = x
-        row[1] = y
-        row[2] = w
-        self.pos = (self.pos + 1) % KEEP
-        self.n = min(self.n + 1, KEEP)
-
-    def view(self) -> np.ndarray:
-        return self.a[:self.n]
-
-    def extend(self, other: EndBuf) -> None:
-        for x, y, w in other.view():
-            self.append(x, y, w)
-
-    def __len__(self) -> int:
-        return self.n
 
 
 @dataclass
@@ -91,84 +63,183 @@ class Measurement:
     w_a: float = 1.0  # weights of the end points (see end_weight)
     w_b: float = 1.0
 
+    def row(self) -> np.ndarray:
+        """As a track_kernels measurement row (MCOLS)."""
+        oa, ob = self.outer_a, self.outer_b
+        return np.array([self.alpha, self.rho, *self.cov, *self.a, *self.b,
+                         *(oa if oa is not None else (0.0, 0.0)),
+                         *(ob if ob is not None else (0.0, 0.0)),
+                         float(oa is not None), float(ob is not None), self.stamp,
+                         self.score, self.w_a, self.w_b], dtype=np.float64)
 
-@dataclass
+
+class TrackStore:
+    """The arrays of the tracks (see mirror_pre.track_kernels), one slot per track; slots of
+    removed tracks are reused."""
+
+    def __init__(self, capacity: int = 8) -> None:
+        self.F = np.zeros((capacity, TK.NF))
+        self.I = np.zeros((capacity, TK.NI), dtype=np.int64)
+        self.E = np.zeros((capacity, 4, KEEP, 3))
+        self.EC = np.zeros((capacity, 4, 3), dtype=np.int64)
+        self.O = np.zeros((capacity, 4, KEEP), dtype=np.int64)
+        self.free = list(range(capacity - 1, -1, -1))
+
+    def take(self) -> int:
+        if not self.free:
+            c = self.F.shape[0]
+            self.F = np.concatenate([self.F, np.zeros_like(self.F)])
+            self.I = np.concatenate([self.I, np.zeros_like(self.I)])
+            self.E = np.concatenate([self.E, np.zeros_like(self.E)])
+            self.EC = np.concatenate([self.EC, np.zeros_like(self.EC)])
+            self.O = np.concatenate([self.O, np.zeros_like(self.O)])
+            self.free = list(range(2 * c - 1, c - 1, -1))
+        return self.free.pop()
+
+    def give(self, k: int) -> None:
+        self.free.append(k)
+
+
+class EndBuf:
+    """The end observations (x, y, weight) of one side of a track (a view of the store)."""
+
+    __slots__ = ("_t", "_side")
+
+    def __init__(self, track: Track, side: int) -> None:
+        self._t = track
+        self._side = side
+
+    def view(self) -> np.ndarray:
+        st, k = self._t._st, self._t._k
+        return st.E[k, self._side, :st.EC[k, self._side, 0]]
+
+    def append(self, x: float, y: float, w: float) -> None:
+        st = self._t._st
+        TK.append(st.E, st.EC, self._t._k, self._side, float(x), float(y), float(w))
+
+    def __len__(self) -> int:
+        return int(self._t._st.EC[self._t._k, self._side, 0])
+
+
+def _fcol(c: int, doc: str):
+    def get(self):
+        return float(self._st.F[self._k, c])
+
+    def put(self, v):
+        self._st.F[self._k, c] = v
+        self._st.I[self._k, 7] += 1  # the cached ends are stale
+
+    return property(get, put, doc=doc)
+
+
+def _icol(c: int, doc: str, kind=int):
+    def get(self):
+        return kind(self._st.I[self._k, c])
+
+    def put(self, v):
+        self._st.I[self._k, c] = int(v)
+
+    return property(get, put, doc=doc)
+
+
+def _pcol(c: int, doc: str):
+    def get(self):
+        F = self._st.F
+        return (float(F[self._k, c]), float(F[self._k, c + 1]))
+
+    def put(self, p):
+        self._st.F[self._k, c] = p[0]
+        self._st.F[self._k, c + 1] = p[1]
+        self._st.I[self._k, 7] += 1
+
+    return property(get, put, doc=doc)
+
+
 class Track:
-    id: int
-    alpha: float
-    rho: float
-    p_aa: float
-    p_ar: float
-    p_rr: float
-    lo: tuple  # inner extreme points (x, y) on the line, lo has the smaller s
-    hi: tuple
-    created: int
-    last_seen: int
-    n_scans: int = 1
-    evidence: float = 0.0
-    confirmed: bool = False
-    known: bool = False
-    first_stamp: float = 0.0
-    last_stamp: float = 0.0
-    inner_lo: EndBuf = field(default_factory=EndBuf)  # inner end points per side (map)
-    inner_hi: EndBuf = field(default_factory=EndBuf)
-    mid_lo: EndBuf = field(default_factory=EndBuf)  # outer end points (on the wall) per side
-    mid_hi: EndBuf = field(default_factory=EndBuf)
-    surface_scans: int = 0
-    version: int = 0
-    _ends_key: tuple = (None, -1)
-    _ends: tuple = ((0.0, 0.0), (0.0, 0.0))
+    """One tracked mirror: a view of its slot in the tracker's store (map frame)."""
+
+    __slots__ = ("_st", "_k", "inner_lo", "inner_hi", "mid_lo", "mid_hi")
+
+    alpha = _fcol(0, "angle of the line's normal (rad)")
+    rho = _fcol(1, "offset of the line (m): n . x = rho")
+    p_aa = _fcol(2, "covariance of (alpha, rho)")
+    p_ar = _fcol(3, "")
+    p_rr = _fcol(4, "")
+    lo = _pcol(5, "inner extreme point (x, y) with the smaller s")
+    hi = _pcol(7, "inner extreme point with the larger s")
+    evidence = _fcol(9, "existence log-odds")
+    first_stamp = _fcol(10, "")
+    last_stamp = _fcol(11, "")
+    id = _icol(0, "")
+    created = _icol(1, "scan that made it (-1: known)")
+    last_seen = _icol(2, "")
+    n_scans = _icol(3, "scans that saw it")
+    confirmed = _icol(4, "", bool)
+    known = _icol(5, "a known mirror (mirrors.json)", bool)
+    surface_scans = _icol(6, "scans whose beams returned from its surface")
+    version = _icol(7, "bumped by every change of the line or the ends")
+
+    def __init__(self, store: TrackStore, slot: int) -> None:
+        self._st = store
+        self._k = slot
+        self.inner_lo = EndBuf(self, TK.INNER_LO)  # inner end points per side (map)
+        self.inner_hi = EndBuf(self, TK.INNER_HI)
+        self.mid_lo = EndBuf(self, TK.MID_LO)  # outer end points (on the wall) per side
+        self.mid_hi = EndBuf(self, TK.MID_HI)
+
+    def _detach(self) -> None:
+        """Keep this track's numbers in a store of its own (its slot is given back)."""
+        own = TrackStore(1)
+        st, k = self._st, self._k
+        own.F[0], own.I[0], own.E[0], own.EC[0], own.O[0] = (st.F[k], st.I[k], st.E[k],
+                                                             st.EC[k], st.O[k])
+        own.free = []
+        self._st.give(self._k)
+        self._st, self._k = own, 0
+
+    def __repr__(self) -> str:
+        return (f"Track(id={self.id}, alpha={self.alpha:.4f}, rho={self.rho:.4f}, "
+                f"n_scans={self.n_scans}, confirmed={self.confirmed}, known={self.known})")
 
     # -- geometry ------------------------------------------------------------------------
     def tangent(self) -> tuple[float, float]:
-        return -math.sin(self.alpha), math.cos(self.alpha)
+        a = self.alpha
+        return -math.sin(a), math.cos(a)
 
     def s_of(self, p) -> float:
-        tx, ty = self.tangent()
-        return tx * p[0] + ty * p[1]
+        a = self.alpha
+        return math.cos(a) * p[1] - math.sin(a) * p[0]
 
     def point(self, s: float) -> tuple[float, float]:
-        c, si = math.cos(self.alpha), math.sin(self.alpha)
-        return (self.rho * c - s * si, self.rho * si + s * c)
+        a, r = self.alpha, self.rho
+        c, si = math.cos(a), math.sin(a)
+        return (r * c - s * si, r * si + s * c)
 
     def dist(self, p) -> float:
-        return abs(math.cos(self.alpha) * p[0] + math.sin(self.alpha) * p[1] - self.rho)
+        a = self.alpha
+        return abs(math.cos(a) * p[0] + math.sin(a) * p[1] - self.rho)
 
     def inner_span(self) -> tuple[float, float]:
         return self.s_of(self.lo), self.s_of(self.hi)
 
     def ends(self, mode: str = "bounded") -> tuple[tuple, tuple]:
-        """The endpoint estimates (p1, p2) on the current line (cached until the next
-        update)."""
-        key = (mode, self.version)
-        if self._ends_key == key:
-            return self._ends
-        s_lo, s_hi = self.inner_span()
-        if mode == "bounded":
-            s_lo = -self._robust_end(self.inner_lo, self.mid_lo, -1.0, -s_lo)
-            s_hi = self._robust_end(self.inner_hi, self.mid_hi, 1.0, s_hi)
-        self._ends = (self.point(s_lo), self.point(s_hi))
-        self._ends_key = key
-        return self._ends
-
-    def _robust_end(self, inner: EndBuf, outer: EndBuf, sign: float, fallback: float
-                    ) -> float:
-        """One end, along ``sign`` * s. Every sighting brackets the true end e between its
-        inner point q (the first beam inside the mirror, q <= e) and, where the return beside
-        the gap lies on the line (the wall or frame), that outer point p (p >= e). With noise
-        no e satisfies all brackets; e is where the violations balance: as many inner points
-        beyond e as outer points short of it (a median-like crossing, robust to stray
-        sightings). Outer points well inside the k-th most extreme inner point (k = 3) are
-        surface returns in the middle of the mirror, not ends, and are left out. Without outer
-        points: that inner bound. Only sightings that place an end well count: a yaw error of
-        the pose moves a crossing along the line by range * dyaw / cos(incidence), so those
-        weighing less than END_QUALITY of the best are left out unless they are good anyway
-        (END_GOOD: within ~0.1 m)."""
-        if not len(inner):
-            return fallback
-        tx, ty = self.tangent()
-        return float(robust_end(inner.view(), outer.view(), tx, ty, sign, fallback, ROBUST_K,
-                                MID_NEAR, END_GOOD, END_QUALITY))
+        """The endpoint estimates (p1, p2) on the current line. ``farthest``: the inner
+        extremes (the paper's rule). ``bounded``: every sighting brackets the true end e
+        between its inner point q (the first beam inside the mirror, q <= e) and, where the
+        return beside the gap lies on the line (the wall or frame), that outer point p
+        (p >= e). With noise no e satisfies all brackets; e is where the violations balance:
+        as many inner points beyond e as outer points short of it (a median-like crossing,
+        robust to stray sightings; kernels.robust_end). Outer points well inside the k-th
+        most extreme inner point (k = 3) are surface returns in the middle of the mirror, not
+        ends, and are left out. Without outer points: that inner bound. Only sightings that
+        place an end well count: a yaw error of the pose moves a crossing along the line by
+        range * dyaw / cos(incidence), so those weighing less than END_QUALITY of the best
+        are left out unless they are good anyway (END_GOOD: within ~0.1 m). Cached until the
+        next change."""
+        st = self._st
+        x1, y1, x2, y2 = TK.ends(st.F, st.I, st.E, st.EC, st.O, self._k, mode == "bounded",
+                                 _TP_ENDS)
+        return (x1, y1), (x2, y2)
 
     def normal_sigma(self, s: float | None = None) -> float:
         """1-sigma offset of the line across itself at coordinate s (default: the middle of
@@ -202,19 +273,24 @@ def end_weight(range_m: float, cos_inc: float) -> float:
     return 1.0 / (0.02 ** 2 + a * a)
 
 
-def _flip(m: Measurement, ref_alpha: float) -> tuple[float, float, float, float, float]:
-    a, r = m.alpha, m.rho
-    ca, cb, cd = m.cov
-    if abs(wrap(a - ref_alpha)) > 0.5 * math.pi:
-        return wrap(a + math.pi), -r, ca, -cb, cd
-    return a, r, ca, cb, cd
+def tracker_params(o: MirrorOptions) -> np.ndarray:
+    """The tracker's options as track_kernels.TPAR."""
+    v = {"gate_angle": math.radians(o.gate_angle_deg), "gate_distance": o.gate_distance,
+         "max_end_gap": o.max_end_gap, "gate_chi2": o.gate_chi2,
+         "q_aa": math.radians(o.process_noise_alpha_deg) ** 2,
+         "q_rr": o.process_noise_rho ** 2, "evidence_hit": o.evidence_hit,
+         "evidence_max": o.evidence_max, "segment_tol": o.segment_tol,
+         "confirm_scans": o.confirm_scans,
+         "confirm_sigma_alpha": math.radians(o.confirm_sigma_alpha_deg),
+         "confirm_sigma_rho": o.confirm_sigma_rho, "evidence_miss": o.evidence_miss,
+         "bracket_max": BRACKET_MAX, "robust_k": ROBUST_K, "mid_near": MID_NEAR,
+         "end_good": END_GOOD, "end_quality": END_QUALITY, "measure_every": o.measure_every,
+         "mature_scans": o.mature_scans, "fold_min_scans": o.fold_min_scans,
+         "evidence_min": o.evidence_min, "drop_after_scans": o.drop_after_scans}
+    return np.array([float(v[k]) for k in TK.TPAR])
 
 
-def _inv2(a: float, b: float, d: float) -> tuple[float, float, float] | None:
-    det = a * d - b * b
-    if not det > 1e-300:
-        return None
-    return d / det, -b / det, a / det
+_TP_ENDS = tracker_params(MirrorOptions())  # ends() reads only the fixed constants
 
 
 class Tracker:
@@ -222,263 +298,190 @@ class Tracker:
 
     def __init__(self, opts: MirrorOptions) -> None:
         self.opts = opts
+        self.store = TrackStore()
         self.tracks: list[Track] = []
         self.next_id = 0
         self.n_created = 0
         self.n_removed = 0
         self.removed_confirmed: list[dict] = []
-        self._q_aa = math.radians(opts.process_noise_alpha_deg) ** 2
-        self._q_rr = opts.process_noise_rho ** 2
+        self.tp = tracker_params(opts)
+        self._m = np.zeros(TK.NM)
+        self._act = np.empty(0, dtype=np.int64)
+        self._act_key: tuple = ()
 
     def reset(self) -> None:
-        self.tracks = [t for t in self.tracks if t.known]
+        keep = []
+        for t in self.tracks:
+            if t.known:
+                keep.append(t)
+            else:
+                t._detach()
+        self.tracks = keep
+
+    def act(self) -> np.ndarray:
+        """The slots of the tracks, in order (cached while the list stays)."""
+        tr = self.tracks
+        key = (id(tr), len(tr))
+        if self._act_key != key:
+            self._act = np.array([t._k for t in tr], dtype=np.int64)
+            self._act_key = key
+        return self._act
+
+    def n_confirmed(self) -> int:
+        """Tracks confirmed (or known)."""
+        return int(TK.n_confirmed(self.store.I, self.act())) if self.tracks else 0
+
+    def _own(self, t: Track) -> None:
+        if t._st is not self.store:
+            raise ValueError("track of another tracker")
 
     # -- association ---------------------------------------------------------------------
     def gate(self, t: Track, m: Measurement) -> float | None:
-        o = self.opts
-        a, r, ca, cb, cd = _flip(m, t.alpha)
-        na = wrap(a - t.alpha)
-        nr = r - t.rho
-        if abs(na) > math.radians(o.gate_angle_deg):
-            return None
-        if max(t.dist(m.a), t.dist(m.b)) > o.gate_distance:
-            return None
-        sa, sb = sorted((t.s_of(m.a), t.s_of(m.b)))
-        lo, hi = t.inner_span()
-        if max(0.0, sa - hi, lo - sb) > o.max_end_gap:
-            return None
-        inv = _inv2(t.p_aa + ca, t.p_ar + cb, t.p_rr + cd)
-        if inv is None:
-            return None
-        ia, ib, id_ = inv
-        d2 = na * na * ia + 2.0 * na * nr * ib + nr * nr * id_
-        return d2 if d2 <= o.gate_chi2 else None
+        self._own(t)
+        d2 = TK.gate(self.store.F, t._k, m.row(), self.tp)
+        return None if d2 < 0.0 else float(d2)
 
     def associate(self, m: Measurement) -> Track | None:
-        best, bd = None, math.inf
+        k = TK.associate(self.store.F, self.act(), m.row(), self.tp)
+        return None if k < 0 else self._by_slot(k)
+
+    def _by_slot(self, k: int) -> Track:
         for t in self.tracks:
-            d2 = self.gate(t, m)
-            if d2 is not None and d2 < bd:
-                best, bd = t, d2
-        return best
+            if t._k == k:
+                return t
+        raise KeyError(k)
 
     # -- update --------------------------------------------------------------------------
     def update(self, m: Measurement, scan: int) -> Track:
-        t = self.associate(m)
-        if t is None:
-            t = self._new(m, scan)
-            return t
-        if t.last_seen == scan:  # a second piece of the same mirror in this scan: ends only
-            self._extend(t, m)
-            return t
-        a, r, ca, cb, cd = _flip(m, t.alpha)
-        # predict: static mirror with a little process noise
-        paa = t.p_aa + self._q_aa
-        par = t.p_ar
-        prr = t.p_rr + self._q_rr
-        inv = _inv2(paa + ca, par + cb, prr + cd)
-        if inv is not None:
-            ia, ib, id_ = inv
-            # K = P S^-1
-            k11 = paa * ia + par * ib
-            k12 = paa * ib + par * id_
-            k21 = par * ia + prr * ib
-            k22 = par * ib + prr * id_
-            na = wrap(a - t.alpha)
-            nr = r - t.rho
-            t.alpha = wrap(t.alpha + k11 * na + k12 * nr)
-            t.rho = t.rho + k21 * na + k22 * nr
-            # P = (I - K) P
-            n_aa = (1.0 - k11) * paa - k12 * par
-            n_ar = (1.0 - k11) * par - k12 * prr
-            n_ra = -k21 * paa + (1.0 - k22) * par
-            n_rr = -k21 * par + (1.0 - k22) * prr
-            t.p_aa = max(n_aa, 1e-12)
-            t.p_ar = 0.5 * (n_ar + n_ra)
-            t.p_rr = max(n_rr, 1e-12)
-            t.version += 1
-        t.n_scans += 1
-        t.last_seen = scan
-        t.last_stamp = m.stamp
-        t.evidence = min(t.evidence + self.opts.evidence_hit, self.opts.evidence_max)
-        self._extend(t, m)
-        self._confirm(t)
-        return t
+        """Associate m and apply it (EKF, ends, confirmation), or start a new track."""
+        st = self.store
+        row = m.row()
+        k = TK.associate(st.F, self.act(), row, self.tp)
+        if k < 0:
+            return self._new(row, scan)
+        TK.update_track(st.F, st.I, st.E, st.EC, k, row, scan, self.tp)
+        return self._by_slot(k)
 
-    def _new(self, m: Measurement, scan: int) -> Track:
-        t = Track(self.next_id, m.alpha, m.rho, m.cov[0], m.cov[1], m.cov[2], m.a, m.b,
-                  scan, scan, evidence=self.opts.evidence_hit, first_stamp=m.stamp,
-                  last_stamp=m.stamp)
+    def update_rows(self, rows: np.ndarray, stamp: float, scan: int) -> None:
+        """update() for a scan's measurement rows (pipeline.MEAS; those not finite are
+        skipped), in order."""
+        st = self.store
+        q = 0
+        while q < rows.shape[0]:
+            q = TK.update_rows(st.F, st.I, st.E, st.EC, self.act(), rows, q, stamp, scan,
+                               self.tp, self._m)
+            if q < rows.shape[0]:  # no track takes row q: a new one
+                TK.meas_from_row(rows[q], stamp, self._m)
+                self._new(self._m.copy(), scan)
+                q += 1
+
+    def _new(self, row: np.ndarray, scan: int) -> Track:
+        st = self.store
+        k = st.take()
+        TK.new_track(st.F, st.I, st.E, st.EC, k, row, self.next_id, scan, self.tp)
         self.next_id += 1
         self.n_created += 1
-        self._extend(t, m)
+        t = Track(st, k)
         self.tracks.append(t)
-        self._confirm(t)
+        self._act_key = ()
         return t
-
-    def _extend(self, t: Track, m: Measurement) -> None:
-        """Endpoint update: the farthest pair of the projected ends (the paper's rule); the
-        end observations are kept for the bounded estimate."""
-        t.version += 1
-        pts = (t.lo, t.hi, m.a, m.b)
-        s = [t.s_of(p) for p in pts]
-        i_lo = min(range(4), key=s.__getitem__)
-        i_hi = max(range(4), key=s.__getitem__)
-        t.lo = t.point(s[i_lo])
-        t.hi = t.point(s[i_hi])
-        sa, sb = s[2], s[3]
-        (in_lo, out_lo), (in_hi, out_hi) = (((m.a, m.outer_a), (m.b, m.outer_b)) if sa <= sb
-                                            else ((m.b, m.outer_b), (m.a, m.outer_a)))
-        w_lo, w_hi = (m.w_a, m.w_b) if sa <= sb else (m.w_b, m.w_a)
-        tol = self.opts.segment_tol
-        for sign, q, p, w, inner, mids in ((-1.0, in_lo, out_lo, w_lo, t.inner_lo, t.mid_lo),
-                                           (1.0, in_hi, out_hi, w_hi, t.inner_hi, t.mid_hi)):
-            inner.append(q[0], q[1], w)
-            if p is None or t.dist(p) > tol:
-                continue
-            gap = sign * (t.s_of(p) - t.s_of(q))
-            if 0.0 < gap <= BRACKET_MAX:
-                mids.append(p[0], p[1], w)
 
     def grow(self, t: Track, side: int, inner: tuple, outer: tuple | None,
              weight: float = 1.0) -> None:
         """Beams verified one by one beside end ``side`` (+1: hi, -1: lo): the mirror reaches
         ``inner``; ``outer`` (on the line) is where a wall returned the beam after them."""
-        t.version += 1
-        s_in = t.s_of(inner)
-        lo, hi = t.inner_span()
-        inner = t.point(s_in)
-        if side > 0:
-            t.inner_hi.append(inner[0], inner[1], weight)
-            if s_in > hi:
-                t.hi = inner
-            lst = t.mid_hi
-        else:
-            t.inner_lo.append(inner[0], inner[1], weight)
-            if s_in < lo:
-                t.lo = inner
-            lst = t.mid_lo
-        if outer is not None and t.dist(outer) <= self.opts.segment_tol:
-            gap = side * (t.s_of(outer) - s_in)
-            if 0.0 < gap <= BRACKET_MAX:
-                lst.append(outer[0], outer[1], weight)
+        self._own(t)
+        st = self.store
+        o = outer if outer is not None else (0.0, 0.0)
+        TK.grow(st.F, st.I, st.E, st.EC, t._k, float(side), float(inner[0]),
+                float(inner[1]), outer is not None, float(o[0]), float(o[1]), float(weight),
+                self.tp)
 
-    def _confirm(self, t: Track) -> None:
-        o = self.opts
-        if t.confirmed or t.known:
-            return
-        if (t.n_scans >= o.confirm_scans and t.evidence > 0.0
-                and math.sqrt(t.p_aa) <= math.radians(o.confirm_sigma_alpha_deg)
-                and t.normal_sigma() <= o.confirm_sigma_rho):
-            t.confirmed = True
+    def grow_rows(self, act: np.ndarray, rows: np.ndarray) -> None:
+        """grow() for the rows of pipeline._grow_out (per track of ``act`` and side)."""
+        st = self.store
+        TK.grow_all(st.F, st.I, st.E, st.EC, act, rows, self.tp)
 
     # -- existence -----------------------------------------------------------------------
     def surface_evidence(self, t: Track) -> None:
         """This scan's beams returned from the track's surface: a wall, not a mirror."""
         t.surface_scans += 1
-        t.evidence = max(t.evidence - self.opts.evidence_miss, -1e9)
+        st = self.store
+        st.F[t._k, 9] = max(st.F[t._k, 9] - self.opts.evidence_miss, -1e9)
+
+    def surface_rows(self, act: np.ndarray, surf: np.ndarray, thru: np.ndarray) -> None:
+        """surface_evidence for the tracks of ``act`` whose surface this scan's beams
+        returned from (surf: beams returning from it, thru: passing it)."""
+        TK.surface(self.store.F, self.store.I, act, surf, thru, self.tp)
 
     def maintain(self, scan: int) -> list[Track]:
         """Remove tracks that lost their evidence, unconfirmed ones not seen for long and
         ones that stay uncertain; merge tracks that became the same mirror."""
-        o = self.opts
-        keep, gone = [], []
-        for t in self.tracks:
-            stale = not t.confirmed and not t.known and scan - t.last_seen > o.drop_after_scans
-            uncertain = (not t.confirmed and not t.known
-                         and t.n_scans >= 4 * max(o.confirm_scans, 1))
-            lost = t.evidence < o.evidence_min and not t.known
-            (gone if (stale or uncertain or lost) else keep).append(t)
-        for t in gone:
-            if t.confirmed:
-                self.removed_confirmed.append(t.to_dict(o.endpoint_mode))
-        self.n_removed += len(gone)
-        self.tracks = keep
-        self._merge()
+        if not self.tracks:
+            return []
+        st = self.store
+        act = self.act()
+        out = np.empty(act.size, dtype=np.bool_)
+        gone = []
+        if TK.removable(st.F, st.I, act, scan, self.tp, out):
+            keep = []
+            for t, g in zip(self.tracks, out.tolist()):
+                (gone if g else keep).append(t)
+            for t in gone:
+                if t.confirmed:
+                    self.removed_confirmed.append(t.to_dict(self.opts.endpoint_mode))
+                t._detach()
+            self.n_removed += len(gone)
+            self.tracks = keep
+            act = self.act()
+        if len(self.tracks) > 1:
+            merged = np.empty(act.size, dtype=np.bool_)
+            if TK.merge(st.F, st.I, st.E, st.EC, act, self.tp, merged):
+                keep = []
+                for t, g in zip(self.tracks, merged.tolist()):
+                    if g:
+                        t._detach()
+                        self.n_removed += 1
+                    else:
+                        keep.append(t)
+                self.tracks = keep
         return gone
-
-    def _merge(self) -> None:
-        i = 0
-        while i < len(self.tracks):
-            a = self.tracks[i]
-            j = i + 1
-            merged = False
-            while j < len(self.tracks):
-                b = self.tracks[j]
-                m = Measurement(b.alpha, b.rho, (b.p_aa, b.p_ar, b.p_rr), b.lo, b.hi, None,
-                                None)
-                if self.gate(a, m) is not None:
-                    self._fuse(a, b)
-                    self.tracks.pop(j)
-                    self.n_removed += 1
-                    merged = True
-                    continue
-                j += 1
-            if not merged:
-                i += 1
-
-    def _fuse(self, a: Track, b: Track) -> None:
-        m = Measurement(b.alpha, b.rho, (b.p_aa, b.p_ar, b.p_rr), b.lo, b.hi, None, None)
-        al, r, ca, cb, cd = _flip(m, a.alpha)
-        inv = _inv2(a.p_aa + ca, a.p_ar + cb, a.p_rr + cd)
-        if inv is not None:
-            ia, ib, id_ = inv
-            k11 = a.p_aa * ia + a.p_ar * ib
-            k12 = a.p_aa * ib + a.p_ar * id_
-            k21 = a.p_ar * ia + a.p_rr * ib
-            k22 = a.p_ar * ib + a.p_rr * id_
-            na, nr = wrap(al - a.alpha), r - a.rho
-            a.alpha = wrap(a.alpha + k11 * na + k12 * nr)
-            a.rho += k21 * na + k22 * nr
-            n_aa = (1.0 - k11) * a.p_aa - k12 * a.p_ar
-            n_ar = (1.0 - k11) * a.p_ar - k12 * a.p_rr
-            n_rr = -k21 * a.p_ar + (1.0 - k22) * a.p_rr
-            a.p_aa, a.p_ar, a.p_rr = max(n_aa, 1e-12), n_ar, max(n_rr, 1e-12)
-        self._extend(a, m)
-        # b's sides may be the other way round along a's line
-        same = (a.s_of(b.hi) - a.s_of(b.lo)) >= 0.0
-        b_lo, b_hi = (b.inner_lo, b.inner_hi) if same else (b.inner_hi, b.inner_lo)
-        m_lo, m_hi = (b.mid_lo, b.mid_hi) if same else (b.mid_hi, b.mid_lo)
-        a.inner_lo.extend(b_lo)
-        a.inner_hi.extend(b_hi)
-        a.mid_lo.extend(m_lo)
-        a.mid_hi.extend(m_hi)
-        a.version += 1
-        a.n_scans += b.n_scans
-        a.last_seen = max(a.last_seen, b.last_seen)
-        a.first_stamp = min(a.first_stamp, b.first_stamp)
-        a.last_stamp = max(a.last_stamp, b.last_stamp)
-        a.evidence = min(max(a.evidence, b.evidence), self.opts.evidence_max)
-        a.confirmed = a.confirmed or b.confirmed
-        a.known = a.known or b.known
-        self._confirm(a)
 
     # -- priors --------------------------------------------------------------------------
     def add_known(self, p1, p2, alpha: float, rho: float, cov) -> Track:
-        t = Track(self.next_id, alpha, rho, cov[0][0], cov[0][1], cov[1][1],
-                  tuple(p1), tuple(p2), -1, -1, n_scans=0, evidence=self.opts.evidence_max,
-                  confirmed=True, known=True)
+        st = self.store
+        k = st.take()
+        m = Measurement(alpha, rho, (cov[0][0], cov[0][1], cov[1][1]), tuple(p1), tuple(p2),
+                        None, None).row()
+        TK.init_track(st.F, st.I, st.EC, k, m, self.next_id, -1, True, self.tp)
+        t = Track(st, k)
         if t.s_of(t.lo) > t.s_of(t.hi):
             t.lo, t.hi = t.hi, t.lo
         # snap the ends onto the line
         t.lo, t.hi = t.point(t.s_of(t.lo)), t.point(t.s_of(t.hi))
         self.next_id += 1
         self.tracks.append(t)
+        self._act_key = ()
         return t
+
+    def fold_segments(self, pose: np.ndarray, margin: float, extra: np.ndarray, scan: int,
+                      mode: str = "bounded") -> np.ndarray:
+        """The robot-frame segments (m, 4) to fold with: the tracks to fold (see segments)
+        extended by ``margin``, then the rows of ``extra`` (robot frame)."""
+        out = np.empty((len(self.tracks) + extra.shape[0], 4))
+        st = self.store
+        m = TK.fold_segments(st.F, st.I, st.E, st.EC, st.O, self.act(), mode == "bounded", scan,
+                             self.tp, pose, margin, extra, out)
+        return out[:m]
 
     def segments(self, which: str = "all", mode: str = "bounded", scan: int = 0
                  ) -> np.ndarray:
         """Map-frame segments (m, 4) of the tracks: ``all``, ``confirmed`` or ``fold`` (the
         confirmed ones and those seen in fold_min_scans scans, the last one at most 2 scans
         before ``scan``)."""
-        rows = []
-        k = self.opts.fold_min_scans
-        for t in self.tracks:
-            if which == "confirmed" and not (t.confirmed or t.known):
-                continue
-            if which == "fold" and not (t.confirmed or t.known or (
-                    k > 0 and t.n_scans >= k and scan - t.last_seen <= 2)):
-                continue
-            p1, p2 = t.ends(mode)
-            rows.append((p1[0], p1[1], p2[0], p2[1]))
-        return np.array(rows, dtype=np.float64).reshape(-1, 4)
+        code = {"all": 0, "confirmed": 1, "fold": 2}[which]
+        out = np.empty((len(self.tracks), 4))
+        st = self.store
+        m = TK.segments(st.F, st.I, st.E, st.EC, st.O, self.act(), code, mode == "bounded", scan,
+                        self.tp, out)
+        return out[:m]

@@ -142,3 +142,112 @@ def test_known_mirrors_are_confirmed_and_survive_reset():
     assert tr.tracks == [k]
     seg = tr.segments("confirmed")
     assert seg.shape == (1, 4) and np.allclose(sorted([seg[0, 0], seg[0, 2]]), [-1.0, 1.0])
+
+
+def _random_measurement(rng, lines, stamp):
+    """A sighting of one of ``lines`` ((alpha, rho, s_lo, s_hi) map frame), or now and then
+    of a wall nowhere near them, with noise, ends, outer returns and weights."""
+    from mirror_pre.tracking import Measurement
+
+    if rng.uniform() < 0.1:
+        a, r, lo, hi = rng.uniform(-math.pi, math.pi), rng.uniform(0, 6), -1.0, 1.0
+    else:
+        a, r, lo, hi = lines[rng.integers(len(lines))]
+    a += rng.normal(0, 0.01)
+    r += rng.normal(0, 0.02)
+    if rng.uniform() < 0.5:  # the same line seen with the normal the other way
+        a, r = wrap(a + math.pi), -r
+    c, s = math.cos(a), math.sin(a)
+    s1 = rng.uniform(lo, lo + 0.5 * (hi - lo))
+    s2 = rng.uniform(s1 + 0.1, hi)
+    pt = lambda t: (r * c - t * s, r * s + t * c)  # noqa: E731
+    gap = rng.uniform(0.01, 0.2, 2)
+    oa = pt(s1 - gap[0]) if rng.uniform() < 0.7 else None
+    ob = pt(s2 + gap[1]) if rng.uniform() < 0.7 else None
+    cov = (rng.uniform(1e-4, 3e-3), rng.normal(0, 1e-4), rng.uniform(1e-3, 4e-2))
+    return Measurement(a, r, cov, pt(s1), pt(s2), oa, ob, stamp, 0.9,
+                       float(rng.uniform(10, 2500)), float(rng.uniform(10, 2500)))
+
+
+def _same_tracks(new, ref):
+    assert len(new.tracks) == len(ref.tracks)
+    assert (new.n_created, new.n_removed, new.next_id) == (ref.n_created, ref.n_removed,
+                                                          ref.next_id)
+    for t, u in zip(new.tracks, ref.tracks):
+        for f in ("alpha", "rho", "p_aa", "p_ar", "p_rr", "evidence", "first_stamp",
+                  "last_stamp"):
+            assert getattr(t, f) == pytest.approx(getattr(u, f), rel=1e-9, abs=1e-12), f
+        for f in ("id", "n_scans", "last_seen", "confirmed", "known", "surface_scans"):
+            assert getattr(t, f) == getattr(u, f), f
+        for f in ("lo", "hi"):
+            assert np.allclose(getattr(t, f), getattr(u, f), rtol=0, atol=1e-9), f
+        for mode in ("bounded", "farthest"):
+            assert np.allclose(t.ends(mode), u.ends(mode), rtol=0, atol=1e-9), mode
+        for side in ("inner_lo", "inner_hi", "mid_lo", "mid_hi"):
+            assert np.allclose(getattr(t, side).view(), getattr(u, side).view(), rtol=0,
+                               atol=1e-12), side
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_array_tracker_is_the_reference_tracker(seed):
+    """mirror_pre.tracking (a store of arrays, numba kernels) against the plain-Python
+    tracker of tests/mirror_pre/reference.py on seeded random sightings, growth, surface
+    evidence, removal and merging."""
+    from reference import Tracker as RefTracker
+
+    o = MirrorOptions(drop_after_scans=6)
+    new, ref = Tracker(o), RefTracker(o)
+    for tr in (new, ref):
+        tr.add_known((-2.0, 4.0), (2.0, 4.0), math.pi / 2, 4.0, ((1e-4, 0.0), (0.0, 4e-4)))
+    rng = np.random.default_rng(seed)
+    lines = [(math.pi / 2, 3.0, -1.0, 1.0), (0.0, 2.0, -2.0, 0.5), (math.pi / 2, 3.0, 1.2, 2.5)]
+    for scan in range(1, 120):
+        for _ in range(rng.integers(0, 4)):
+            m = _random_measurement(rng, lines, float(scan))
+            a, b = new.update(m, scan), ref.update(m, scan)
+            assert new.tracks.index(a) == ref.tracks.index(b)
+        if new.tracks and rng.uniform() < 0.5:
+            q = int(rng.integers(len(new.tracks)))
+            t = ref.tracks[q]
+            s_in = t.s_of(t.hi) + rng.uniform(0.0, 0.3)
+            inner = t.point(s_in)
+            outer = t.point(s_in + 0.05) if rng.uniform() < 0.5 else None
+            side = 1 if rng.uniform() < 0.5 else -1
+            new.grow(new.tracks[q], side, inner, outer, 300.0)
+            ref.grow(t, side, inner, outer, 300.0)
+        if new.tracks and rng.uniform() < 0.2:
+            q = int(rng.integers(len(new.tracks)))
+            new.surface_evidence(new.tracks[q])
+            ref.surface_evidence(ref.tracks[q])
+        new.maintain(scan)
+        ref.maintain(scan)
+        _same_tracks(new, ref)
+        assert np.allclose(new.segments("fold", "bounded", scan),
+                           ref.segments("fold", "bounded", scan), rtol=0, atol=1e-9)
+    assert new.n_created > 3 and new.n_removed > 0
+
+
+def test_a_scans_rows_update_like_one_measurement_after_the_other():
+    from mirror_pre import pipeline as PL
+
+    o = MirrorOptions()
+    a, b = Tracker(o), Tracker(o)
+    rng = np.random.default_rng(5)
+    lines = [(math.pi / 2, 3.0, -1.0, 1.0), (0.0, 2.0, -2.0, 0.5)]
+    for scan in range(1, 40):
+        ms = [_random_measurement(rng, lines, float(scan)) for _ in range(3)]
+        ms = [m for m in ms if m.outer_a is not None and m.outer_b is not None]
+        rows = np.zeros((len(ms), len(PL.MEAS)))
+        for row, m in zip(rows, ms):
+            row[2:7] = (m.alpha, m.rho, *m.cov)
+            row[7:15] = (*m.a, *m.b, *m.outer_a, *m.outer_b)
+            row[15:19] = (m.w_a, m.w_b, m.score, 1.0)
+        a.update_rows(rows, float(scan), scan)
+        for m in ms:
+            b.update(m, scan)
+        a.maintain(scan)
+        b.maintain(scan)
+        assert len(a.tracks) == len(b.tracks)
+        for t, u in zip(a.tracks, b.tracks):
+            assert (t.alpha, t.rho, t.n_scans, t.lo, t.hi) == (u.alpha, u.rho, u.n_scans,
+                                                               u.lo, u.hi)

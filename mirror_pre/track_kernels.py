@@ -1,0 +1,630 @@
+"""numba kernels of the tracker (method steps 4 and 5, :mod:`mirror_pre.tracking` says what
+they mean): the tracks live in a store of arrays so that a scan's measurements, growth and
+maintenance cost a few calls instead of many Python attribute accesses per measurement.
+
+Store (capacity C tracks, one slot each):
+
+* ``F`` (C, NF) float64, columns :data:`FCOLS`: the line (alpha, rho) and its covariance, the
+  inner extreme points lo / hi (map frame, lo has the smaller s), existence evidence, first /
+  last stamp, the cached bounded end points;
+* ``I`` (C, NI) int64, columns :data:`ICOLS`: id, created, last seen, scans, confirmed,
+  known, surface scans, version (bumped by every change of the line or the ends) and the
+  version the cached ends belong to;
+* ``E`` (C, 4, KEEP, 3): the last KEEP end observations (x, y, weight) per side (inner lo,
+  inner hi, outer lo, outer hi; a ring), ``EC`` (C, 4, 3) their count, ring position and
+  how many of them ``O`` (C, 4, KEEP) orders (by their position along the line, as last
+  sorted: the ends are computed from sorted positions, and the order barely changes).
+
+A track is addressed by its slot; ``act`` (nt,) lists the slots of the tracks in their order.
+Measurement rows ``m`` (:data:`MCOLS`): the line in the map frame with its covariance (a, b,
+d), the inner ends a and b, the outer ends (with flags), stamp, score, end weights. Tracker
+options travel in ``tp`` (:data:`TPAR`). Lines are n . x = rho, n = (cos alpha, sin alpha);
+s = t . x with the tangent t = (-sin alpha, cos alpha).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .kernels import robust_end_ordered
+
+FCOLS = ("alpha", "rho", "p_aa", "p_ar", "p_rr", "lo_x", "lo_y", "hi_x", "hi_y", "evidence",
+         "first_stamp", "last_stamp", "b1_x", "b1_y", "b2_x", "b2_y")
+ICOLS = ("id", "created", "last_seen", "n_scans", "confirmed", "known", "surface_scans",
+         "version", "ends_version")
+MCOLS = ("alpha", "rho", "c_a", "c_b", "c_d", "a_x", "a_y", "b_x", "b_y", "oa_x", "oa_y",
+         "ob_x", "ob_y", "has_oa", "has_ob", "stamp", "score", "w_a", "w_b")
+TPAR = ("gate_angle", "gate_distance", "max_end_gap", "gate_chi2", "q_aa", "q_rr",
+        "evidence_hit", "evidence_max", "segment_tol", "confirm_scans", "confirm_sigma_alpha",
+        "confirm_sigma_rho", "evidence_miss", "bracket_max", "robust_k", "mid_near",
+        "end_good", "end_quality", "measure_every", "mature_scans", "fold_min_scans",
+        "evidence_min", "drop_after_scans")
+NF = len(FCOLS)
+NI = len(ICOLS)
+NM = len(MCOLS)
+TWO_PI = 2.0 * math.pi
+# sides of E
+INNER_LO, INNER_HI, MID_LO, MID_HI = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _wrap(a: float) -> float:
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+@njit(cache=True)
+def _s_of(F, k, x, y) -> float:
+    a = F[k, 0]
+    return math.cos(a) * y - math.sin(a) * x
+
+
+@njit(cache=True)
+def _point(F, k, s):
+    a = F[k, 0]
+    c = math.cos(a)
+    si = math.sin(a)
+    return F[k, 1] * c - s * si, F[k, 1] * si + s * c
+
+
+@njit(cache=True)
+def _dist(F, k, x, y) -> float:
+    a = F[k, 0]
+    return abs(math.cos(a) * x + math.sin(a) * y - F[k, 1])
+
+
+@njit(cache=True)
+def _span(F, k):
+    return _s_of(F, k, F[k, 5], F[k, 6]), _s_of(F, k, F[k, 7], F[k, 8])
+
+
+@njit(cache=True)
+def _flip(m, ref_alpha):
+    """The measurement's line on the orientation of ref_alpha (normal within 90 deg)."""
+    if abs(_wrap(m[0] - ref_alpha)) > 0.5 * math.pi:
+        return _wrap(m[0] + math.pi), -m[1], m[2], -m[3], m[4]
+    return m[0], m[1], m[2], m[3], m[4]
+
+
+@njit(cache=True)
+def gate(F, k, m, tp) -> float:
+    """Mahalanobis distance^2 of measurement m to track k, -1 when outside the gates (angle,
+    distance of the measurement's ends from the line, gap along it, chi2)."""
+    a, r, ca, cb, cd = _flip(m, F[k, 0])
+    na = _wrap(a - F[k, 0])
+    nr = r - F[k, 1]
+    if abs(na) > tp[0]:
+        return -1.0
+    if max(_dist(F, k, m[5], m[6]), _dist(F, k, m[7], m[8])) > tp[1]:
+        return -1.0
+    sa = _s_of(F, k, m[5], m[6])
+    sb = _s_of(F, k, m[7], m[8])
+    if sa > sb:
+        sa, sb = sb, sa
+    lo, hi = _span(F, k)
+    if max(0.0, sa - hi, lo - sb) > tp[2]:
+        return -1.0
+    s11 = F[k, 2] + ca
+    s12 = F[k, 3] + cb
+    s22 = F[k, 4] + cd
+    det = s11 * s22 - s12 * s12
+    if not det > 1e-300:
+        return -1.0
+    ia = s22 / det
+    ib = -s12 / det
+    id_ = s11 / det
+    d2 = na * na * ia + 2.0 * na * nr * ib + nr * nr * id_
+    return d2 if d2 <= tp[3] else -1.0
+
+
+@njit(cache=True)
+def associate(F, act, m, tp) -> int:
+    """The slot of the nearest track within the gates (the first of equals), -1 none."""
+    best = -1
+    bd = np.inf
+    for q in range(act.shape[0]):
+        k = act[q]
+        d2 = gate(F, k, m, tp)
+        if d2 >= 0.0 and d2 < bd:
+            best = k
+            bd = d2
+    return best
+
+
+@njit(cache=True)
+def append(E, EC, k, side, x, y, w) -> None:
+    pos = EC[k, side, 1]
+    E[k, side, pos, 0] = x
+    E[k, side, pos, 1] = y
+    E[k, side, pos, 2] = w
+    keep = E.shape[2]
+    EC[k, side, 1] = (pos + 1) % keep
+    EC[k, side, 0] = min(EC[k, side, 0] + 1, keep)
+
+
+@njit(cache=True)
+def extend(F, I, E, EC, k, m, tp) -> None:
+    """Endpoint update: the farthest pair of the projected ends (the paper's rule); the end
+    observations are kept for the bounded estimate (inner per side, and the outer one when
+    it lies on the line just beyond the inner one)."""
+    I[k, 7] += 1
+    s = np.empty(4)
+    s[0] = _s_of(F, k, F[k, 5], F[k, 6])
+    s[1] = _s_of(F, k, F[k, 7], F[k, 8])
+    s[2] = _s_of(F, k, m[5], m[6])
+    s[3] = _s_of(F, k, m[7], m[8])
+    i_lo = 0
+    i_hi = 0
+    for q in range(1, 4):
+        if s[q] < s[i_lo]:
+            i_lo = q
+        if s[q] > s[i_hi]:
+            i_hi = q
+    F[k, 5], F[k, 6] = _point(F, k, s[i_lo])
+    F[k, 7], F[k, 8] = _point(F, k, s[i_hi])
+    a_first = s[2] <= s[3]
+    tol = tp[8]
+    for e in range(2):
+        lo_side = e == 0
+        # the measurement's end on this side: a (with outer_a) when a has the smaller s
+        use_a = a_first == lo_side
+        if use_a:
+            qx, qy, px, py, has_p, w = m[5], m[6], m[9], m[10], m[13] != 0.0, m[17]
+        else:
+            qx, qy, px, py, has_p, w = m[7], m[8], m[11], m[12], m[14] != 0.0, m[18]
+        sign = -1.0 if lo_side else 1.0
+        append(E, EC, k, INNER_LO if lo_side else INNER_HI, qx, qy, w)
+        if not has_p or _dist(F, k, px, py) > tol:
+            continue
+        g = sign * (_s_of(F, k, px, py) - _s_of(F, k, qx, qy))
+        if 0.0 < g <= tp[13]:
+            append(E, EC, k, MID_LO if lo_side else MID_HI, px, py, w)
+
+
+@njit(cache=True)
+def normal_sigma(F, k) -> float:
+    lo, hi = _span(F, k)
+    s = 0.5 * (lo + hi)
+    return math.sqrt(max(s * s * F[k, 2] - 2.0 * s * F[k, 3] + F[k, 4], 0.0))
+
+
+@njit(cache=True)
+def confirm(F, I, k, tp) -> None:
+    """Confirmed when seen in confirm_scans scans, with positive evidence and 1-sigma below
+    the confirm thresholds."""
+    if I[k, 4] != 0 or I[k, 5] != 0:
+        return
+    if (I[k, 3] >= tp[9] and F[k, 9] > 0.0 and math.sqrt(F[k, 2]) <= tp[10]
+            and normal_sigma(F, k) <= tp[11]):
+        I[k, 4] = 1
+
+
+@njit(cache=True)
+def init_track(F, I, EC, k, m, tid, scan, known, tp) -> None:
+    """A new track in slot k from measurement m (or a known mirror: confirmed, never
+    seen)."""
+    for c in range(F.shape[1]):
+        F[k, c] = 0.0
+    for c in range(I.shape[1]):
+        I[k, c] = 0
+    for sd in range(4):
+        EC[k, sd, 0] = 0
+        EC[k, sd, 1] = 0
+        EC[k, sd, 2] = 0
+    F[k, 0] = m[0]
+    F[k, 1] = m[1]
+    F[k, 2] = m[2]
+    F[k, 3] = m[3]
+    F[k, 4] = m[4]
+    F[k, 5] = m[5]
+    F[k, 6] = m[6]
+    F[k, 7] = m[7]
+    F[k, 8] = m[8]
+    F[k, 10] = m[15]
+    F[k, 11] = m[15]
+    I[k, 0] = tid
+    I[k, 8] = -1
+    if known:
+        I[k, 1] = -1
+        I[k, 2] = -1
+        I[k, 3] = 0
+        F[k, 9] = tp[7]
+        F[k, 10] = 0.0
+        F[k, 11] = 0.0
+        I[k, 4] = 1
+        I[k, 5] = 1
+    else:
+        I[k, 1] = scan
+        I[k, 2] = scan
+        I[k, 3] = 1
+        F[k, 9] = tp[6]
+
+
+@njit(cache=True)
+def new_track(F, I, E, EC, k, m, tid, scan, tp) -> None:
+    """Tracker._new: init, endpoint update, confirmation."""
+    init_track(F, I, EC, k, m, tid, scan, False, tp)
+    extend(F, I, E, EC, k, m, tp)
+    confirm(F, I, k, tp)
+
+
+@njit(cache=True)
+def update_track(F, I, E, EC, k, m, scan, tp) -> None:
+    """The EKF update (H = I, after a little process noise: mirrors are static) of track k
+    with its associated measurement m, then ends and confirmation; a second piece of the
+    same mirror in the same scan updates the ends only."""
+    if I[k, 2] == scan:
+        extend(F, I, E, EC, k, m, tp)
+        return
+    a, r, ca, cb, cd = _flip(m, F[k, 0])
+    paa = F[k, 2] + tp[4]
+    par = F[k, 3]
+    prr = F[k, 4] + tp[5]
+    s11 = paa + ca
+    s12 = par + cb
+    s22 = prr + cd
+    det = s11 * s22 - s12 * s12
+    if det > 1e-300:
+        ia = s22 / det
+        ib = -s12 / det
+        id_ = s11 / det
+        # K = P S^-1
+        k11 = paa * ia + par * ib
+        k12 = paa * ib + par * id_
+        k21 = par * ia + prr * ib
+        k22 = par * ib + prr * id_
+        na = _wrap(a - F[k, 0])
+        nr = r - F[k, 1]
+        F[k, 0] = _wrap(F[k, 0] + k11 * na + k12 * nr)
+        F[k, 1] = F[k, 1] + k21 * na + k22 * nr
+        # P = (I - K) P
+        n_aa = (1.0 - k11) * paa - k12 * par
+        n_ar = (1.0 - k11) * par - k12 * prr
+        n_ra = -k21 * paa + (1.0 - k22) * par
+        n_rr = -k21 * par + (1.0 - k22) * prr
+        F[k, 2] = max(n_aa, 1e-12)
+        F[k, 3] = 0.5 * (n_ar + n_ra)
+        F[k, 4] = max(n_rr, 1e-12)
+        I[k, 7] += 1
+    I[k, 3] += 1
+    I[k, 2] = scan
+    F[k, 11] = m[15]
+    F[k, 9] = min(F[k, 9] + tp[6], tp[7])
+    extend(F, I, E, EC, k, m, tp)
+    confirm(F, I, k, tp)
+
+
+@njit(cache=True)
+def update_rows(F, I, E, EC, act, rows, first, stamp, scan, tp, m) -> int:
+    """The measurements of a scan (rows of pipeline.MEAS, from row ``first`` on; rows not
+    finite are skipped) associated and applied in order. Stops at a row no track takes
+    (returns its index: the caller makes a new track of it, see :func:`meas_from_row`) and
+    returns len(rows) when all are done. ``m``: scratch measurement (NM,)."""
+    for q in range(first, rows.shape[0]):
+        if rows[q, 18] == 0.0:
+            continue
+        meas_from_row(rows[q], stamp, m)
+        k = associate(F, act, m, tp)
+        if k < 0:
+            return q
+        update_track(F, I, E, EC, k, m, scan, tp)
+    return rows.shape[0]
+
+
+@njit(cache=True)
+def meas_from_row(row, stamp, m) -> None:
+    """A pipeline measurement row (pipeline.MEAS) as a measurement m (MCOLS): inner ends
+    qa, qb, outer ends p_i, p_j."""
+    m[0] = row[2]
+    m[1] = row[3]
+    m[2] = row[4]
+    m[3] = row[5]
+    m[4] = row[6]
+    for c in range(8):
+        m[5 + c] = row[7 + c]
+    m[13] = 1.0
+    m[14] = 1.0
+    m[15] = stamp
+    m[16] = row[17]
+    m[17] = row[15]
+    m[18] = row[16]
+
+
+@njit(cache=True)
+def grow(F, I, E, EC, k, side, ix, iy, has_out, ox, oy, w, tp) -> None:
+    """Beams verified one by one beside end ``side`` (+1: hi, -1: lo) of track k: the mirror
+    reaches the inner point; the outer one (on the line) is where a wall returned the beam
+    after them."""
+    I[k, 7] += 1
+    s_in = _s_of(F, k, ix, iy)
+    lo, hi = _span(F, k)
+    px, py = _point(F, k, s_in)
+    if side > 0:
+        append(E, EC, k, INNER_HI, px, py, w)
+        if s_in > hi:
+            F[k, 7] = px
+            F[k, 8] = py
+        lst = MID_HI
+    else:
+        append(E, EC, k, INNER_LO, px, py, w)
+        if s_in < lo:
+            F[k, 5] = px
+            F[k, 6] = py
+        lst = MID_LO
+    if has_out and _dist(F, k, ox, oy) <= tp[8]:
+        g = side * (_s_of(F, k, ox, oy) - s_in)
+        if 0.0 < g <= tp[13]:
+            append(E, EC, k, lst, ox, oy, w)
+
+
+@njit(cache=True)
+def grow_all(F, I, E, EC, act, rows, tp) -> None:
+    """:func:`grow` for the rows of pipeline._grow_out (per track of act and side)."""
+    for row in range(min(rows.shape[0], 2 * act.shape[0])):
+        if rows[row, 0] == 0.0:
+            continue
+        grow(F, I, E, EC, act[row // 2], rows[row, 1], rows[row, 2], rows[row, 3],
+             rows[row, 5] != 0.0, rows[row, 6], rows[row, 7], rows[row, 4], tp)
+
+
+@njit(cache=True)
+def _end(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
+    nq = EC[k, inner, 0]
+    if nq == 0:
+        return fallback
+    npp = EC[k, outer, 0]
+    v = robust_end_ordered(E[k, inner, :nq], O[k, inner], EC[k, inner, 2], E[k, outer, :npp],
+                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback, int(tp[14]),
+                           tp[15], tp[16], tp[17])
+    EC[k, inner, 2] = nq
+    EC[k, outer, 2] = npp
+    return v
+
+
+@njit(cache=True)
+def ends(F, I, E, EC, O, k, bounded, tp):
+    """The endpoint estimates (x1, y1, x2, y2) on the current line: ``bounded`` where the
+    sightings' brackets balance (kernels.robust_end, on the end observations kept sorted in
+    O between calls; cached in F until the next change), else the farthest pair (the inner
+    extremes)."""
+    s_lo, s_hi = _span(F, k)
+    if not bounded:
+        x1, y1 = _point(F, k, s_lo)
+        x2, y2 = _point(F, k, s_hi)
+        return x1, y1, x2, y2
+    if I[k, 8] != I[k, 7]:
+        a = F[k, 0]
+        tx = -math.sin(a)
+        ty = math.cos(a)
+        lo = -_end(E, EC, O, k, INNER_LO, MID_LO, tx, ty, -1.0, -s_lo, tp)
+        hi = _end(E, EC, O, k, INNER_HI, MID_HI, tx, ty, 1.0, s_hi, tp)
+        F[k, 12], F[k, 13] = _point(F, k, lo)
+        F[k, 14], F[k, 15] = _point(F, k, hi)
+        I[k, 8] = I[k, 7]
+    return F[k, 12], F[k, 13], F[k, 14], F[k, 15]
+
+
+@njit(cache=True)
+def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
+    """Map-frame segments (x1, y1, x2, y2) into ``out`` of the tracks of act: which 0 all, 1
+    confirmed (or known), 2 to fold (those and the unconfirmed ones seen in fold_min_scans
+    scans, the last at most 2 scans before ``scan``). Returns how many."""
+    m = 0
+    kf = tp[20]
+    for q in range(act.shape[0]):
+        k = act[q]
+        conf = I[k, 4] != 0 or I[k, 5] != 0
+        if which == 1 and not conf:
+            continue
+        if which == 2 and not (conf or (kf > 0 and I[k, 3] >= kf and scan - I[k, 2] <= 2)):
+            continue
+        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
+        out[m, 0] = x1
+        out[m, 1] = y1
+        out[m, 2] = x2
+        out[m, 3] = y2
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) -> None:
+    """At the start of a scan: every track's segment in the robot frame of ``pose``, whether
+    it is confirmed (or known) and whether it skips its measurement this scan (mature
+    tracks, measure_every)."""
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    for q in range(act.shape[0]):
+        k = act[q]
+        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
+        for e in range(2):
+            dx = (x1 if e == 0 else x2) - pose[0]
+            dy = (y1 if e == 0 else y2) - pose[1]
+            segs[q, 2 * e] = c * dx + s * dy
+            segs[q, 2 * e + 1] = -s * dx + c * dy
+        cf = I[k, 4] != 0 or I[k, 5] != 0
+        conf[q] = cf
+        every = int(tp[18])
+        skip[q] = (every > 1 and cf and I[k, 3] >= tp[19]
+                   and (scan + I[k, 0]) % every != 0)
+
+
+@njit(cache=True)
+def surface(F, I, act, surf, thru, tp) -> None:
+    """Surface evidence: a track whose surface this scan's beams returned from (at least 5,
+    more than twice those that passed it) loses evidence_miss (a wall, not a mirror)."""
+    for q in range(act.shape[0]):
+        if surf[q] >= 5 and surf[q] > 2 * thru[q]:
+            k = act[q]
+            I[k, 6] += 1
+            F[k, 9] = max(F[k, 9] - tp[12], -1e9)
+
+
+@njit(cache=True)
+def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
+    """Merge track kb into ka: kb's line as a measurement of ka (no process noise), its ends
+    and end observations, counts, stamps, evidence, flags. ``m``: scratch (NM,)."""
+    m[0] = F[kb, 0]
+    m[1] = F[kb, 1]
+    m[2] = F[kb, 2]
+    m[3] = F[kb, 3]
+    m[4] = F[kb, 4]
+    m[5] = F[kb, 5]
+    m[6] = F[kb, 6]
+    m[7] = F[kb, 7]
+    m[8] = F[kb, 8]
+    m[13] = 0.0
+    m[14] = 0.0
+    m[15] = 0.0
+    m[16] = 0.0
+    m[17] = 1.0
+    m[18] = 1.0
+    al, r, ca, cb, cd = _flip(m, F[ka, 0])
+    s11 = F[ka, 2] + ca
+    s12 = F[ka, 3] + cb
+    s22 = F[ka, 4] + cd
+    det = s11 * s22 - s12 * s12
+    if det > 1e-300:
+        ia = s22 / det
+        ib = -s12 / det
+        id_ = s11 / det
+        paa = F[ka, 2]
+        par = F[ka, 3]
+        prr = F[ka, 4]
+        k11 = paa * ia + par * ib
+        k12 = paa * ib + par * id_
+        k21 = par * ia + prr * ib
+        k22 = par * ib + prr * id_
+        na = _wrap(al - F[ka, 0])
+        nr = r - F[ka, 1]
+        F[ka, 0] = _wrap(F[ka, 0] + k11 * na + k12 * nr)
+        F[ka, 1] += k21 * na + k22 * nr
+        n_aa = (1.0 - k11) * paa - k12 * par
+        n_ar = (1.0 - k11) * par - k12 * prr
+        n_rr = -k21 * par + (1.0 - k22) * prr
+        F[ka, 2] = max(n_aa, 1e-12)
+        F[ka, 3] = n_ar
+        F[ka, 4] = max(n_rr, 1e-12)
+    extend(F, I, E, EC, ka, m, tp)
+    # kb's sides may be the other way round along ka's line
+    same = (_s_of(F, ka, F[kb, 7], F[kb, 8]) - _s_of(F, ka, F[kb, 5], F[kb, 6])) >= 0.0
+    for sd in range(4):
+        src = sd
+        if not same:
+            src = sd ^ 1  # lo <-> hi
+        nsrc = EC[kb, src, 0]
+        for a in range(nsrc):
+            append(E, EC, ka, sd, E[kb, src, a, 0], E[kb, src, a, 1], E[kb, src, a, 2])
+    I[ka, 7] += 1
+    I[ka, 3] += I[kb, 3]
+    I[ka, 2] = max(I[ka, 2], I[kb, 2])
+    F[ka, 10] = min(F[ka, 10], F[kb, 10])
+    F[ka, 11] = max(F[ka, 11], F[kb, 11])
+    F[ka, 9] = min(max(F[ka, 9], F[kb, 9]), tp[7])
+    I[ka, 4] = 1 if (I[ka, 4] != 0 or I[kb, 4] != 0) else 0
+    I[ka, 5] = 1 if (I[ka, 5] != 0 or I[kb, 5] != 0) else 0
+    confirm(F, I, ka, tp)
+
+
+@njit(cache=True)
+def merge(F, I, E, EC, act, tp, gone) -> int:
+    """Tracks that became the same mirror are merged, in list order: each track takes the
+    later ones that pass its gate (their line and ends as a measurement) and is checked
+    again after a merge. ``gone[q]``: track act[q] was merged into an earlier one. Returns
+    how many."""
+    nt = act.shape[0]
+    m = np.zeros(NM)
+    for q in range(nt):
+        gone[q] = False
+    ng = 0
+    i = 0
+    while i < nt:
+        if gone[i]:
+            i += 1
+            continue
+        ka = act[i]
+        merged = False
+        for j in range(i + 1, nt):
+            if gone[j]:
+                continue
+            kb = act[j]
+            m[0] = F[kb, 0]
+            m[1] = F[kb, 1]
+            m[2] = F[kb, 2]
+            m[3] = F[kb, 3]
+            m[4] = F[kb, 4]
+            m[5] = F[kb, 5]
+            m[6] = F[kb, 6]
+            m[7] = F[kb, 7]
+            m[8] = F[kb, 8]
+            if gate(F, ka, m, tp) >= 0.0:
+                fuse(F, I, E, EC, ka, kb, tp, m)
+                gone[j] = True
+                ng += 1
+                merged = True
+        if not merged:
+            i += 1
+    return ng
+
+
+@njit(cache=True)
+def removable(F, I, act, scan, tp, out) -> int:
+    """Tracks to remove (out[q]): lost their evidence (not known), unconfirmed and not seen
+    for drop_after_scans, or unconfirmed after 4 x confirm_scans sightings. Returns how
+    many."""
+    cnt = 0
+    for q in range(act.shape[0]):
+        k = act[q]
+        soft = I[k, 4] == 0 and I[k, 5] == 0
+        stale = soft and scan - I[k, 2] > tp[22]
+        uncertain = soft and I[k, 3] >= 4 * max(tp[9], 1.0)
+        lost = F[k, 9] < tp[21] and I[k, 5] == 0
+        out[q] = stale or uncertain or lost
+        if out[q]:
+            cnt += 1
+    return cnt
+
+
+@njit(cache=True)
+def fold_segments(F, I, E, EC, O, act, bounded, scan, tp, pose, margin, extra, out) -> int:
+    """The segments to fold with, robot frame of ``pose``: the tracks to fold (segments
+    which 2), each extended by ``margin`` at both ends, then the rows of ``extra`` (robot
+    frame already: the gaps verified in this scan). Returns how many rows of ``out``."""
+    m = segments(F, I, E, EC, O, act, 2, bounded, scan, tp, out)
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    for q in range(m):
+        for e in range(2):
+            dx = out[q, 2 * e] - pose[0]
+            dy = out[q, 2 * e + 1] - pose[1]
+            out[q, 2 * e] = c * dx + s * dy
+            out[q, 2 * e + 1] = -s * dx + c * dy
+        if margin > 0.0:
+            ex = out[q, 2] - out[q, 0]
+            ey = out[q, 3] - out[q, 1]
+            ln = math.sqrt(ex * ex + ey * ey)
+            if ln > 0.0:
+                ex /= ln
+                ey /= ln
+                out[q, 0] -= margin * ex
+                out[q, 1] -= margin * ey
+                out[q, 2] += margin * ex
+                out[q, 3] += margin * ey
+    for q in range(extra.shape[0]):
+        for e in range(4):
+            out[m, e] = extra[q, e]
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def n_confirmed(I, act) -> int:
+    """Tracks of act that are confirmed or known."""
+    cnt = 0
+    for q in range(act.shape[0]):
+        k = act[q]
+        if I[k, 4] != 0 or I[k, 5] != 0:
+            cnt += 1
+    return cnt
