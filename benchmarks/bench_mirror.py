@@ -11,7 +11,9 @@ record the stage's inputs at every filter update (the scan, the predicted pose a
 covariance), then replayed: for every recorded update, in the same loop, back to back,
 
 * ``stage``: ``MirrorStage.process`` (a fresh stage fed the updates in order, so its tracks
-  evolve as in the run; numba kernels on one thread, as the stage is sequential);
+  evolve as in the run; numba kernels on one thread, as the stage is sequential), handed
+  ``LikelihoodField.score_points`` as the localizer does (it carries its grid: the stage
+  scores inside its kernels);
 * ``sensor 1T`` / ``sensor 2T``: ``LikelihoodFieldModel.log_likelihood`` for 2,000 particles
   drawn around the pose with the filter's spread, on the 60 beams ``mcl.beams.select_beams``
   picks from the same scan (the stage's output), with numba on 1 and on 2 threads.

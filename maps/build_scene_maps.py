@@ -18,7 +18,8 @@ from mcl.maps import load_map, save_map
 from mcl.simulate import load_scene, rasterize_world
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office")
+SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",
+          "corridor_end_mirror")
 
 
 def scene_raster(name: str):

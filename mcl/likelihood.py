@@ -59,6 +59,7 @@ class LikelihoodField:
         self._dist_m: np.ndarray | None = None
         self._skip: np.ndarray | None = None
         self._tables: dict[tuple[str, float], tuple[np.ndarray, float]] = {}
+        self._scorer: GridScore | None = None
 
     @property
     def dist_m(self) -> np.ndarray:
@@ -120,8 +121,51 @@ class LikelihoodField:
             out[unk] = self.max_dist
         return out
 
-    def score_points(self, xy_map: np.ndarray) -> np.ndarray:
-        """Per-point match in [0, 1]: exp(-d^2 / (2 sigma_hit^2)), 1 on an obstacle. This is
-        the scoring function handed to preprocessing stages (mirror verification)."""
+    @property
+    def score_points(self) -> GridScore:
+        """The scoring function handed to preprocessing stages (mirror verification):
+        ``field.score_points(xy_map)`` -> per-point match in [0, 1], exp(-d^2 / (2
+        sigma_hit^2)), 1 on an obstacle. A :class:`GridScore` (built once): callable as
+        before, and carrying the per-cell lookup so a stage can score inside its own kernels."""
+        if self._scorer is None:
+            self._scorer = GridScore(self)
+        return self._scorer
+
+    def _score_points(self, xy_map: np.ndarray) -> np.ndarray:
         d = self.distance_at(xy_map)
         return np.exp(-d * d / (2.0 * self.sigma_hit ** 2))
+
+
+class GridScore:
+    """``LikelihoodField.score_points``: a callable, map-frame points (K, 2) -> float64 (K,)
+    match exp(-d^2 / (2 sigma_hit^2)) with d as in ``LikelihoodField.distance_at``, that also
+    exposes the grid it reads, so that a preprocessing stage (duck-typed, no import of mcl)
+    can do the same lookup inside its own compiled code:
+
+    * ``grid_index``: int32 (H, W), per cell an index into ``grid_lut``;
+    * ``grid_lut``: float64 (L,), the score per index; the last entry is the score of a point
+      off the map (unknown cells, when unknown space is penalized, point at it too);
+    * ``origin``: (x, y, yaw) of the map (``OccupancyMap.origin``), ``resolution``: m / cell.
+
+    A point (x, y) lies in cell (floor(gx), floor(gy)), gx = (cos(yaw) dx + sin(yaw) dy) /
+    resolution, gy = (-sin(yaw) dx + cos(yaw) dy) / resolution, (dx, dy) = (x, y) - origin
+    (``OccupancyMap.world_to_grid``); its score is ``grid_lut[grid_index[iy, ix]]`` on the
+    map, ``grid_lut[-1]`` off it or when not finite: the same numbers as calling it."""
+
+    def __init__(self, field: LikelihoodField) -> None:
+        self._field = field
+        omap = field.map
+        two_s2 = 2.0 * field.sigma_hit ** 2
+        d = field._d_lut.astype(np.float32).astype(np.float64)  # as distance_at reads it
+        off = math.exp(-field.max_dist * field.max_dist / two_s2)
+        self.grid_lut = np.append(np.exp(-d * d / two_s2), off).astype(np.float64)
+        index = field._index
+        if field.penalize_unknown and omap.unknown.any():
+            index = index.copy()
+            index[omap.unknown] = self.grid_lut.size - 1
+        self.grid_index = np.ascontiguousarray(index, dtype=np.int32)
+        self.origin = tuple(float(v) for v in omap.origin)
+        self.resolution = float(omap.resolution)
+
+    def __call__(self, xy_map: np.ndarray) -> np.ndarray:
+        return self._field._score_points(xy_map)

@@ -608,6 +608,53 @@ def clean_scores(sc: np.ndarray) -> np.ndarray:
     return out
 
 
+def score_grid(score):
+    """The lookup a scoring object carries, when it does (duck-typed: attributes
+    ``grid_index`` int (H, W), ``grid_lut`` float (L,), ``origin`` (x, y, yaw), ``resolution``;
+    a point's score is grid_lut[grid_index[iy, ix]] in its cell, grid_lut[-1] off the map, see
+    :func:`grid_scores`), as (index, lut, origin (3,), resolution); None for a plain
+    function."""
+    index = getattr(score, "grid_index", None)
+    lut = getattr(score, "grid_lut", None)
+    if index is None or lut is None:
+        return None
+    index = np.asarray(index)
+    lut = np.asarray(lut, dtype=np.float64)
+    origin = np.asarray(getattr(score, "origin", None), dtype=np.float64).reshape(-1)
+    res = float(getattr(score, "resolution", 0.0))
+    if (index.ndim != 2 or index.dtype != np.int32 or lut.ndim != 1 or lut.size == 0
+            or origin.size != 3 or not res > 0.0):
+        return None
+    return np.ascontiguousarray(index), np.ascontiguousarray(lut), origin, res
+
+
+@njit(cache=True)
+def grid_scores(pts: np.ndarray, index: np.ndarray, lut: np.ndarray, origin: np.ndarray,
+                res: float, out: np.ndarray) -> None:
+    """The scores of map-frame points (K, 2) from a grid lookup (:func:`score_grid`), into
+    ``out`` (K,), as clean_scores leaves them: the cell (floor(gx), floor(gy)) of gx = (c dx + s
+    dy) / res, gy = (-s dx + c dy) / res, (dx, dy) = p - origin[:2], (c, s) of origin[2]; its
+    lut[index] on the map, lut[-1] off it (or for a point that is not finite, or an index out
+    of the table); clipped to [0, 1], non-finite as 0."""
+    h, w = index.shape
+    nl = lut.shape[0]
+    c = math.cos(origin[2])
+    s = math.sin(origin[2])
+    ox = origin[0]
+    oy = origin[1]
+    for k in range(pts.shape[0]):
+        dx = pts[k, 0] - ox
+        dy = pts[k, 1] - oy
+        gx = (c * dx + s * dy) / res
+        gy = (-s * dx + c * dy) / res
+        v = lut[nl - 1]
+        if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h:
+            q = index[int(gy), int(gx)]
+            if 0 <= q < nl:
+                v = lut[q]
+        out[k] = min(max(v, 0.0), 1.0) if math.isfinite(v) else 0.0
+
+
 @njit(cache=True)
 def _bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: float) -> int:
     """The beam (by index, not wrapped) whose bearing is nearest to the point's: round of

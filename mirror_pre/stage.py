@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 
 import numpy as np
 
@@ -393,9 +394,33 @@ class MirrorStage:
 
 
 def _score_map(score, pts_map: np.ndarray) -> np.ndarray:
-    """The scores of map-frame points (K, 2), clipped to [0, 1], NaN as 0."""
+    """The scores of map-frame points (K, 2), clipped to [0, 1], NaN as 0. A score object
+    that carries its grid (kernels.score_grid: mcl's LikelihoodField.score_points does) is
+    looked up in a kernel, the same numbers without the call; otherwise it is called."""
+    grid = _grid_of(score)
+    if grid is not None:
+        out = np.empty(pts_map.shape[0])
+        K.grid_scores(pts_map, grid[0], grid[1], grid[2], grid[3], out)
+        return out
     sc = np.ascontiguousarray(score(pts_map), dtype=np.float64).reshape(-1)
     if sc.size != pts_map.shape[0]:
         raise ValueError(f"mirror stage: score returned {sc.size} values for "
                          f"{pts_map.shape[0]} points")
     return K.clean_scores(sc)
+
+
+_GRID: list = [None, None]  # (weak reference to the last score object, its grid or None)
+
+
+def _grid_of(score):
+    """kernels.score_grid(score), kept for the last score object seen (one per run)."""
+    ref = _GRID[0]
+    if ref is not None and ref() is score:
+        return _GRID[1]
+    grid = K.score_grid(score)
+    try:
+        _GRID[0] = weakref.ref(score)
+        _GRID[1] = grid
+    except TypeError:  # not weakly referable (a builtin): not kept
+        _GRID[0] = _GRID[1] = None
+    return grid

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -149,3 +150,76 @@ def test_map_without_obstacles():
     np.testing.assert_array_equal(lf.skip_cells, 0.0)
     t, off = lf.table(TERM_CUBE, 8.0)
     np.testing.assert_array_equal(t, np.float32(off))
+
+
+@pytest.mark.parametrize("unknown_space", ["free", "penalized"])
+@pytest.mark.parametrize("yaw", [0.0, 0.6])
+def test_score_points_carries_its_grid(unknown_space, yaw):
+    """score_points is callable as before and exposes the lookup it does (grid_index,
+    grid_lut, origin, resolution): mirror_pre's kernel gives the same numbers."""
+    from mirror_pre import kernels as K
+
+    m = _map(seed=4, unknown=0.1, origin=(-1.0, 2.0, yaw))
+    lf = LikelihoodField(m, _laser(unknown_space=unknown_space))
+    sp = lf.score_points
+    assert sp is lf.score_points  # built once
+    assert sp.origin == tuple(m.origin) and sp.resolution == RES
+    assert sp.grid_index.shape == m.occupied.shape and sp.grid_index.dtype == np.int32
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-4.0, 6.0, (5000, 2))
+    pts[::53] = np.nan
+    called = sp(pts)
+    np.testing.assert_array_equal(called, np.exp(-lf.distance_at(pts) ** 2 / (2 * 0.15 ** 2)))
+    g = K.score_grid(sp)
+    assert g is not None
+    out = np.empty(len(pts))
+    K.grid_scores(pts, *g, out)
+    np.testing.assert_array_equal(out, called)
+
+
+def test_mirror_stage_same_with_the_grid_or_the_call():
+    """The stage fed the grid-carrying score_points and a plain function wrapping it: the same
+    outputs, update for update (mirror_room, first 150 scans)."""
+    from mcl.config import Config
+    from mcl.localizer import Localizer
+    from mcl.simulate import load_scene, scene_map, simulate
+    from mcl.types import Pose2D
+    from mirror_pre import make_stage
+
+    root = Path(__file__).resolve().parents[1]
+    scene = load_scene(root / "configs" / "scenes" / "mirror_room.yaml")
+    omap = scene_map(scene)
+    run = simulate(scene, omap)
+
+    class Plain:  # hands the stage a plain function
+        def __init__(self):
+            self.inner = make_stage({})
+            self.outs = []
+
+        def process(self, r, b, lxy, pose, cov, score, stamp):
+            out = self.inner.process(r, b, lxy, pose, cov, lambda p: score(p), stamp)
+            self.outs.append(np.array(out[0]))
+            return out
+
+    class Grid(Plain):
+        def process(self, r, b, lxy, pose, cov, score, stamp):
+            assert hasattr(score, "grid_index")
+            out = self.inner.process(r, b, lxy, pose, cov, score, stamp)
+            self.outs.append(np.array(out[0]))
+            return out
+
+    stages = []
+    for cls in (Plain, Grid):
+        st = cls()
+        loc = Localizer(omap, Config(), run.mount, st)
+        loc.set_pose(Pose2D(*run.truth_poses[0]))
+        ot = np.array([o.stamp for o in run.odom])
+        for scan in run.scans[:150]:
+            loc.update(run.odom[int(np.argmin(np.abs(ot - scan.stamp)))].pose, scan)
+        stages.append(st)
+    a, b = stages
+    assert len(a.outs) == len(b.outs) > 50
+    for x, y in zip(a.outs, b.outs):
+        np.testing.assert_array_equal(x, y)
+    assert a.inner.summary()["mirrors"] == b.inner.summary()["mirrors"]
+    assert a.inner.summary()["candidates"] > 0

@@ -1,10 +1,12 @@
 """Session fixtures of the mirror-stage tests: simulated recordings of the shipped mirror
 scenes with realistic range noise, localized once with and once without the stage.
 
-* ``scene_runs(name)``: (cached per session) the scene ``configs/scenes/NAME.yaml`` with the
-  ``NOISE`` effects profile (2 cm Gaussian range noise, a typical scanner's spec) simulated in
-  memory and replayed through ``mcl.localizer.Localizer`` from the true initial pose with the
-  default config, with the mirror stage (recording every scan it saw) and without;
+* ``scene_runs(name, seed=None)``: (cached per session) the scene
+  ``configs/scenes/NAME.yaml`` with the ``NOISE`` effects profile (2 cm Gaussian range
+  noise, a typical scanner's spec) simulated in memory and replayed through
+  ``mcl.localizer.Localizer`` from the true initial pose with the default config, with the
+  mirror stage (recording every scan it saw) and without (``seed``: another seed than the
+  scene's);
 * ``corridor_bag``: the corridor_mirror scene simulated to disk with ``mcl.runs.simulate``
   (the recording, truth.tum, truth.json), for the CLI / A/B / mapping tests;
 * ``lab``: the real quickmcl lab bag and map from ../shared/data (skipped when absent).
@@ -54,10 +56,14 @@ class SceneRun:
     without: LocRun
 
 
-def simulate_scene(name: str, profile: dict | None = NOISE):
+def simulate_scene(name: str, profile: dict | None = NOISE, seed: int | None = None):
+    import dataclasses
+
     from mcl.simulate import apply_effects, load_scene, scene_map, simulate
 
     scene = load_scene(SCENES / f"{name}.yaml")
+    if seed is not None:  # another draw of the same scene (odometry, noise)
+        scene = dataclasses.replace(scene, seed=seed)
     if profile:
         scene = apply_effects(scene, profile)
     omap = scene_map(scene)
@@ -104,14 +110,15 @@ class _SceneCache:
     def __init__(self) -> None:
         self.cache: dict[str, SceneRun] = {}
 
-    def __call__(self, name: str) -> SceneRun:
-        if name not in self.cache:
-            scene, omap, run = simulate_scene(name)
+    def __call__(self, name: str, seed: int | None = None) -> SceneRun:
+        key = name if seed is None else f"{name}@{seed}"
+        if key not in self.cache:
+            scene, omap, run = simulate_scene(name, seed=seed)
             truth = [{"p1": list(s.p1), "p2": list(s.p2)} for s in scene.world.of("mirror")]
-            self.cache[name] = SceneRun(name, scene, omap, run, truth,
-                                        localize_run(omap, run, True),
-                                        localize_run(omap, run, False))
-        return self.cache[name]
+            self.cache[key] = SceneRun(name, scene, omap, run, truth,
+                                       localize_run(omap, run, True),
+                                       localize_run(omap, run, False))
+        return self.cache[key]
 
 
 @pytest.fixture(scope="session")
