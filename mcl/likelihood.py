@@ -110,9 +110,12 @@ class LikelihoodField:
         """Capped obstacle distance (m) at map-frame points (K, 2); off-map points get the cap
         (and unknown cells too when unknown space is penalized)."""
         g = self.map.world_to_grid(np.asarray(xy_map, dtype=np.float64).reshape(-1, 2))
+        finite = np.isfinite(g).all(axis=1)
+        g = np.where(finite[:, None], g, -1.0)  # NaN / inf points count as off the map
+        g = np.clip(g, -1.0, float(max(self.map.width, self.map.height)))  # no int overflow
         ix = np.floor(g[:, 0]).astype(np.int64)
         iy = np.floor(g[:, 1]).astype(np.int64)
-        ok = (ix >= 0) & (iy >= 0) & (ix < self.map.width) & (iy < self.map.height)
+        ok = finite & (ix >= 0) & (iy >= 0) & (ix < self.map.width) & (iy < self.map.height)
         out = np.full(len(g), self.max_dist, dtype=np.float64)
         out[ok] = self._d_lut.astype(np.float32)[self._index[iy[ok], ix[ok]]]
         if self.penalize_unknown:
