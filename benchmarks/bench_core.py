@@ -1240,7 +1240,10 @@ def bench_replay(d: DemoData, tmp: Path, quick: bool, rep: Report) -> dict:
     results["env"] = section_env(env0)
 
     rep.add("## 5. Replay speed (`mcl.runs.localize`)\n")
-    rep.add(f"Default config (500..2000 particles, update gate 0.25 m / 0.2 rad), median of "
+    pf = Config().particle_filter
+    rep.add(f"Default config ({pf.min_particles}..{pf.max_particles} particles, update gate "
+            f"{pf.update_min_d} m / {pf.update_min_a} rad / scan change "
+            f"{pf.update_min_scan_change} m), median of "
             f"{reps} run(s) per row; the variants (thread count, mirror stage on/off as "
             f"`--no-mirror`) alternate, after one untimed warm-up run of each. scans/s = "
             f"scans / replay loop time (reading + decoding the bag + localizing, from "
