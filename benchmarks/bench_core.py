@@ -1272,7 +1272,8 @@ def bench_coldwarm(d: DemoData, tmp: Path, quick: bool, rep: Report) -> dict:
     x, y, yaw = d.initial_pose
     n_cold = 1 if quick else 2
     n_warm = 1 if quick else 3
-    results = {"command": " ".join(base + ["localize", "<demo recording>", "--map",
+    shown = ["mcl"] if exe else ["python", "-m", "mcl.cli"]  # no machine path in the report
+    results = {"command": " ".join(shown + ["localize", "<demo recording>", "--map",
                                            "maps/demo_office.yaml", "--out", "<dir>",
                                            "--initial-pose", f"{x},{y},{yaw}", "--quiet"]),
                "cold": [], "warm": [], "warm_1t": []}
