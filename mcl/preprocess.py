@@ -12,7 +12,9 @@ A stage is any object with a ``process`` method of this shape (duck-typed, so st
 * ``pose``: float64 (3,) current estimate of the base in the map frame (x, y, yaw);
 * ``covariance``: float64 (3, 3) its covariance;
 * ``score``: callable, map-frame points (k, 2) -> match in [0, 1] per point (the likelihood
-  field, 1 on an obstacle);
+  field, 1 on an obstacle); the localizer passes a :class:`mcl.likelihood.GridScore`, which
+  also carries its per-cell lookup (``grid_index``, ``grid_lut``, ``origin``, ``resolution``)
+  so a stage may score inside its own kernels; a plain function is valid too;
 * ``stamp``: scan time (s);
 * returns the corrected ranges (same shape; NaN marks a dropped beam) and a JSON-ready dict of
   what the stage saw (e.g. ``{"mirror_beams": 12}``).
