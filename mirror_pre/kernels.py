@@ -208,6 +208,18 @@ def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circ
     return cnt
 
 
+@njit(cache=True, inline="always")
+def _ray_segment(ux: float, uy: float, wx: float, wy: float, ex: float, ey: float,
+                 eps: float) -> tuple[float, float]:
+    """Where the ray from the laser along (ux, uy) meets the segment a + v (ex, ey), with
+    w = a - laser: (t along the ray, v along the segment); (inf, -1) when parallel (|det| <
+    eps)."""
+    den = ux * ey - uy * ex
+    if abs(den) < eps:
+        return np.inf, -1.0
+    return (wx * ey - wy * ex) / den, (wx * uy - wy * ux) / den
+
+
 @njit(cache=True)
 def beam_span(ax: float, ay: float, bx: float, by: float, lx: float, ly: float,
               bg: np.ndarray, n: int):
@@ -292,15 +304,9 @@ def explain_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly
         s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
         for part in range(2):
             for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
-                ux = u[k, 0]
-                uy = u[k, 1]
-                den = ux * ey - uy * ex
-                if abs(den) < 1e-12:
-                    continue
-                t = (wx * ey - wy * ex) / den
+                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, 1e-12)
                 if t <= 0.0 or t >= tb[k]:
                     continue
-                v = (wx * uy - wy * ux) / den
                 if v < 0.0 or v > 1.0:
                     continue
                 tb[k] = t
@@ -472,15 +478,9 @@ def _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_
         s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
         for part in range(2):
             for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
-                ux = u[k, 0]
-                uy = u[k, 1]
-                den = ux * ey - uy * ex
-                if abs(den) < EPS:
-                    continue
-                t = (wx * ey - wy * ex) / den
+                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, EPS)
                 if t <= 0.0 or t >= out_t[k]:
                     continue
-                v = (wx * uy - wy * ux) / den
                 if v < 0.0 or v > 1.0:
                     continue
                 out_t[k] = t
@@ -993,15 +993,9 @@ def surface_hits(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
         s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
         for part in range(2):
             for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
-                ux = u[k, 0]
-                uy = u[k, 1]
-                den = ux * ey - uy * ex
-                if abs(den) < EPS:
-                    continue
-                t = (wx * ey - wy * ex) / den
+                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, EPS)
                 if t <= 0.0 or t >= tb[k]:
                     continue
-                v = (wx * uy - wy * ux) / den
                 if v < shrink or v > 1.0 - shrink:
                     continue
                 tb[k] = t
