@@ -86,7 +86,8 @@ class ParticleFilterConfig:
     update_min_a: float = 0.05
     # Also update when the scan itself changed: the median |range change| of the beams valid
     # in this scan and the last updated one reaches this (m; 0 = off). Catches turns and pushes
-    # the odometry missed (wheel slip), which the distance/rotation gate cannot see.
+    # the odometry missed (wheel slip), which the distance/rotation gate cannot see. Keep it
+    # above the range noise: two scans of a still robot differ by a median of ~0.95 sigma.
     update_min_scan_change: float = 0.05
     random_seed: int = 0
     # Convergence flag: best cluster weight and compactness.
