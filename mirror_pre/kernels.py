@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 EPS = 1e-9
+_ALL = np.zeros(0, dtype=np.bool_)  # "every segment" for _nearest_crossings
 TWO_PI = 2.0 * math.pi
 NO_BG = np.zeros(3)  # beam geometry unknown: every beam is tested (beam_span)
 
@@ -265,6 +266,36 @@ def beam_span(ax: float, ay: float, bx: float, by: float, lx: float, ly: float,
 
 
 @njit(cache=True)
+def _nearest_crossings(segs: np.ndarray, use: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                       bg: np.ndarray, v_lo: float, v_hi: float, eps: float, tb: np.ndarray,
+                       best: np.ndarray) -> None:
+    """Per beam the nearest crossing, closer than ``tb[k]``, of the segments (``use[s]``; all
+    when ``use`` is empty) at a segment parameter in [v_lo, v_hi]: updates ``tb`` (range) and
+    ``best`` (segment) in place, testing per segment only the beams beam_span gives."""
+    n = tb.shape[0]
+    for s in range(segs.shape[0]):
+        if use.shape[0] > 0 and not use[s]:
+            continue
+        ax = segs[s, 0]
+        ay = segs[s, 1]
+        ex = segs[s, 2] - ax
+        ey = segs[s, 3] - ay
+        wx = ax - lx
+        wy = ay - ly
+        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
+        for part in range(2):
+            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
+                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, eps)
+                if t <= 0.0 or t >= tb[k]:
+                    continue
+                if v < v_lo or v > v_hi:
+                    continue
+                tb[k] = t
+                best[k] = s
+
+
+
+@njit(cache=True)
 def _span_beams(s0: int, e0: int, s1: int, e1: int) -> np.ndarray:
     """The beams of beam_span's two ranges, in order."""
     out = np.empty(e0 - s0 + e1 - s1, dtype=np.int64)
@@ -292,25 +323,7 @@ def explain_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly
     for k in range(n):
         tb[k] = r[k] - tol if valid[k] else np.inf
         out_q[k] = -1
-    for s in range(segs.shape[0]):
-        if not use[s]:
-            continue
-        ax = segs[s, 0]
-        ay = segs[s, 1]
-        ex = segs[s, 2] - ax
-        ey = segs[s, 3] - ay
-        wx = ax - lx
-        wy = ay - ly
-        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
-        for part in range(2):
-            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
-                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, 1e-12)
-                if t <= 0.0 or t >= tb[k]:
-                    continue
-                if v < 0.0 or v > 1.0:
-                    continue
-                tb[k] = t
-                out_q[k] = s
+    _nearest_crossings(segs, use, u, lx, ly, bg, 0.0, 1.0, 1e-12, tb, out_q)
     cnt = 0
     for k in range(n):
         if out_q[k] >= 0:
@@ -468,23 +481,7 @@ def _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_
     for k in range(n):
         out_t[k] = r[k] - fold_tol if valid[k] else np.inf
         out_seg[k] = -1
-    for s in range(segs.shape[0]):
-        ax = segs[s, 0]
-        ay = segs[s, 1]
-        ex = segs[s, 2] - ax
-        ey = segs[s, 3] - ay
-        wx = ax - lx
-        wy = ay - ly
-        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
-        for part in range(2):
-            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
-                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, EPS)
-                if t <= 0.0 or t >= out_t[k]:
-                    continue
-                if v < 0.0 or v > 1.0:
-                    continue
-                out_t[k] = t
-                out_seg[k] = s
+    _nearest_crossings(segs, _ALL, u, lx, ly, bg, 0.0, 1.0, EPS, out_t, out_seg)
     cnt = 0
     for k in range(n):
         best = out_seg[k]
@@ -983,23 +980,7 @@ def surface_hits(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
         out_through[s] = 0
     tb = np.full(n, np.inf)
     best = np.full(n, -1, dtype=np.int64)
-    for s in range(ns):
-        ax = segs[s, 0]
-        ay = segs[s, 1]
-        ex = segs[s, 2] - ax
-        ey = segs[s, 3] - ay
-        wx = ax - lx
-        wy = ay - ly
-        s0, e0, s1, e1 = beam_span(ax, ay, segs[s, 2], segs[s, 3], lx, ly, bg, n)
-        for part in range(2):
-            for k in range(s0 if part == 0 else s1, e0 if part == 0 else e1):
-                t, v = _ray_segment(u[k, 0], u[k, 1], wx, wy, ex, ey, EPS)
-                if t <= 0.0 or t >= tb[k]:
-                    continue
-                if v < shrink or v > 1.0 - shrink:
-                    continue
-                tb[k] = t
-                best[k] = s
+    _nearest_crossings(segs, _ALL, u, lx, ly, bg, shrink, 1.0 - shrink, EPS, tb, best)
     for k in range(n):
         s = best[k]
         if s < 0:
@@ -1694,8 +1675,15 @@ def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk:
 def segs_to_robot(segs: np.ndarray, pose: np.ndarray, margin: float) -> np.ndarray:
     """Map-frame segments (m, 4) in the robot frame of ``pose``, each extended by
     ``margin`` at both ends."""
-    m = segs.shape[0]
-    out = np.empty((m, 4))
+    out = np.empty((segs.shape[0], 4))
+    segs_to_robot_into(segs, segs.shape[0], pose, margin, out)
+    return out
+
+
+@njit(cache=True)
+def segs_to_robot_into(segs: np.ndarray, m: int, pose: np.ndarray, margin: float,
+                       out: np.ndarray) -> None:
+    """segs_to_robot of the first ``m`` rows into ``out`` (may be ``segs`` itself)."""
     c = math.cos(pose[2])
     s = math.sin(pose[2])
     for q in range(m):
@@ -1715,4 +1703,3 @@ def segs_to_robot(segs: np.ndarray, pose: np.ndarray, margin: float) -> np.ndarr
                 out[q, 1] -= margin * ey
                 out[q, 2] += margin * ex
                 out[q, 3] += margin * ey
-    return out

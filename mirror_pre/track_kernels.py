@@ -29,7 +29,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import robust_end_ordered
+from .kernels import robust_end_ordered, segs_to_robot_into
 
 FCOLS = ("alpha", "rho", "p_aa", "p_ar", "p_rr", "lo_x", "lo_y", "hi_x", "hi_y", "evidence",
          "first_stamp", "last_stamp", "b1_x", "b1_y", "b2_x", "b2_y")
@@ -593,25 +593,7 @@ def fold_segments(F, I, E, EC, O, act, bounded, scan, tp, pose, margin, extra, o
     which 2), each extended by ``margin`` at both ends, then the rows of ``extra`` (robot
     frame already: the gaps verified in this scan). Returns how many rows of ``out``."""
     m = segments(F, I, E, EC, O, act, 2, bounded, scan, tp, out)
-    c = math.cos(pose[2])
-    s = math.sin(pose[2])
-    for q in range(m):
-        for e in range(2):
-            dx = out[q, 2 * e] - pose[0]
-            dy = out[q, 2 * e + 1] - pose[1]
-            out[q, 2 * e] = c * dx + s * dy
-            out[q, 2 * e + 1] = -s * dx + c * dy
-        if margin > 0.0:
-            ex = out[q, 2] - out[q, 0]
-            ey = out[q, 3] - out[q, 1]
-            ln = math.sqrt(ex * ex + ey * ey)
-            if ln > 0.0:
-                ex /= ln
-                ey /= ln
-                out[q, 0] -= margin * ex
-                out[q, 1] -= margin * ey
-                out[q, 2] += margin * ex
-                out[q, 3] += margin * ey
+    segs_to_robot_into(out, m, pose, margin, out)
     for q in range(extra.shape[0]):
         for e in range(4):
             out[m, e] = extra[q, e]
