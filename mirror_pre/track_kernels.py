@@ -251,6 +251,40 @@ def new_track(F, I, E, EC, k, m, tid, scan, tp) -> None:
 
 
 @njit(cache=True)
+def _ekf_step(F, k, a, r, paa, par, prr, ca, cb, cd, symmetric) -> bool:
+    """The (alpha, rho) EKF update of row k (H = I) with prior covariance (paa, par, prr) and
+    measurement (a, r) of covariance (ca, cb, cd); the off-diagonal of the posterior is the
+    mean of both (``symmetric``) or its upper one. False (nothing changed) when S is
+    singular."""
+    s11 = paa + ca
+    s12 = par + cb
+    s22 = prr + cd
+    det = s11 * s22 - s12 * s12
+    if det <= 1e-300:
+        return False
+    ia = s22 / det
+    ib = -s12 / det
+    id_ = s11 / det
+    # K = P S^-1
+    k11 = paa * ia + par * ib
+    k12 = paa * ib + par * id_
+    k21 = par * ia + prr * ib
+    k22 = par * ib + prr * id_
+    na = _wrap(a - F[k, 0])
+    nr = r - F[k, 1]
+    F[k, 0] = _wrap(F[k, 0] + k11 * na + k12 * nr)
+    F[k, 1] = F[k, 1] + k21 * na + k22 * nr
+    # P = (I - K) P
+    n_aa = (1.0 - k11) * paa - k12 * par
+    n_ar = (1.0 - k11) * par - k12 * prr
+    n_rr = -k21 * par + (1.0 - k22) * prr
+    F[k, 2] = max(n_aa, 1e-12)
+    F[k, 3] = 0.5 * (n_ar + (-k21 * paa + (1.0 - k22) * par)) if symmetric else n_ar
+    F[k, 4] = max(n_rr, 1e-12)
+    return True
+
+
+@njit(cache=True)
 def update_track(F, I, E, EC, k, m, scan, tp) -> None:
     """The EKF update (H = I, after a little process noise: mirrors are static) of track k
     with its associated measurement m, then ends and confirmation; a second piece of the
@@ -259,34 +293,7 @@ def update_track(F, I, E, EC, k, m, scan, tp) -> None:
         extend(F, I, E, EC, k, m, tp)
         return
     a, r, ca, cb, cd = _flip(m, F[k, 0])
-    paa = F[k, 2] + tp[4]
-    par = F[k, 3]
-    prr = F[k, 4] + tp[5]
-    s11 = paa + ca
-    s12 = par + cb
-    s22 = prr + cd
-    det = s11 * s22 - s12 * s12
-    if det > 1e-300:
-        ia = s22 / det
-        ib = -s12 / det
-        id_ = s11 / det
-        # K = P S^-1
-        k11 = paa * ia + par * ib
-        k12 = paa * ib + par * id_
-        k21 = par * ia + prr * ib
-        k22 = par * ib + prr * id_
-        na = _wrap(a - F[k, 0])
-        nr = r - F[k, 1]
-        F[k, 0] = _wrap(F[k, 0] + k11 * na + k12 * nr)
-        F[k, 1] = F[k, 1] + k21 * na + k22 * nr
-        # P = (I - K) P
-        n_aa = (1.0 - k11) * paa - k12 * par
-        n_ar = (1.0 - k11) * par - k12 * prr
-        n_ra = -k21 * paa + (1.0 - k22) * par
-        n_rr = -k21 * par + (1.0 - k22) * prr
-        F[k, 2] = max(n_aa, 1e-12)
-        F[k, 3] = 0.5 * (n_ar + n_ra)
-        F[k, 4] = max(n_rr, 1e-12)
+    if _ekf_step(F, k, a, r, F[k, 2] + tp[4], F[k, 3], F[k, 4] + tp[5], ca, cb, cd, True):
         I[k, 7] += 1
     I[k, 3] += 1
     I[k, 2] = scan
@@ -482,31 +489,7 @@ def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
     m[17] = 1.0
     m[18] = 1.0
     al, r, ca, cb, cd = _flip(m, F[ka, 0])
-    s11 = F[ka, 2] + ca
-    s12 = F[ka, 3] + cb
-    s22 = F[ka, 4] + cd
-    det = s11 * s22 - s12 * s12
-    if det > 1e-300:
-        ia = s22 / det
-        ib = -s12 / det
-        id_ = s11 / det
-        paa = F[ka, 2]
-        par = F[ka, 3]
-        prr = F[ka, 4]
-        k11 = paa * ia + par * ib
-        k12 = paa * ib + par * id_
-        k21 = par * ia + prr * ib
-        k22 = par * ib + prr * id_
-        na = _wrap(al - F[ka, 0])
-        nr = r - F[ka, 1]
-        F[ka, 0] = _wrap(F[ka, 0] + k11 * na + k12 * nr)
-        F[ka, 1] += k21 * na + k22 * nr
-        n_aa = (1.0 - k11) * paa - k12 * par
-        n_ar = (1.0 - k11) * par - k12 * prr
-        n_rr = -k21 * par + (1.0 - k22) * prr
-        F[ka, 2] = max(n_aa, 1e-12)
-        F[ka, 3] = n_ar
-        F[ka, 4] = max(n_rr, 1e-12)
+    _ekf_step(F, ka, al, r, F[ka, 2], F[ka, 3], F[ka, 4], ca, cb, cd, False)
     extend(F, I, E, EC, ka, m, tp)
     # kb's sides may be the other way round along ka's line
     same = (_s_of(F, ka, F[kb, 7], F[kb, 8]) - _s_of(F, ka, F[kb, 5], F[kb, 6])) >= 0.0
