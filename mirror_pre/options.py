@@ -41,6 +41,11 @@ class MirrorOptions:
     direct_max: float = 0.5  # the points as measured may fit the map at most this well
     direct_margin: float = 0.1  # and the reflected ones must fit better by this much (a
     #                             doorway or a pane of glass fits as measured, a mirror not)
+    behind_share: float = 0.6  # unless this share of its returns pass mapped structure
+    #                            where they cross the line (a mirror the map has as a wall:
+    #                            no beam goes through a wall, so they are images even where
+    #                            they fit the map; > 1: off; needs a scoring grid)
+    behind_band: float = 0.15  # (m) how far along the beam from the line that is looked for
     end_support: float = 0.5  # the line must meet mapped structure (score) at both gap ends
     max_bounces: int = 3  # unfold reflected rays through other mirrors up to this many times
     normal_return_deg: float = 3.0  # a mirror returns its own surface this close to normal

@@ -43,6 +43,7 @@ from .kernels import (
     sort_small,
     surface_hits,
 )
+from .raycast import band_blocked
 
 # float parameters (slots of ``par``)
 PAR = ("gap_d", "seg_tol", "min_len", "cos_max_inc", "fit_tol", "cos_gate", "gate_dist",
@@ -627,10 +628,39 @@ def _grow_out(r, lx, ly, pose, tr_segs, mz, zk, zs, zt, zcls, zref, fold_e, ev, 
 
 
 @njit(cache=True)
+def _behind_line(r, u, lx, ly, pose, line, cidx, deep, a, b, min_points, gidx, glut,
+                 gpar) -> bool:
+    """Whether at least the share gpar[5] (and min_points) of a candidate's returns well
+    behind its line (deep, beams cidx[a:b]) pass mapped structure where they cross the line
+    (raycast.band_blocked, within gpar[6])."""
+    nx = line[0]
+    ny = line[1]
+    cl = line[2] - (nx * lx + ny * ly)
+    nb = 0
+    m = 0
+    for q in range(a, b):
+        if not deep[q]:
+            continue
+        k = cidx[q]
+        den = nx * u[k, 0] + ny * u[k, 1]
+        if abs(den) < 1e-9:
+            continue
+        t = cl / den
+        if not (t > 0.0 and t < r[k]):
+            continue
+        m += 1
+        if band_blocked(pose, lx, ly, u[k, 0], u[k, 1], t, gpar[6], gidx, glut, gpar[:3],
+                        gpar[3], gpar[4]):
+            nb += 1
+    return m >= min_points and nb >= gpar[5] * m
+
+
+@njit(cache=True)
 def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, m1, mz,
           nthru, cands, lines, coff, cref, cdep, zk, zs, zt, zcls, zref, zoff, zthru, t_ref,
           m_dir, plaus, lines2, disp, ok, pre, off2, dep2, scr_a, scr_b, idx2, normals, pts2,
-          fold_e, ev, grow_t, grow_end, grow_rows, final_lines, final_score, order, meas):
+          fold_e, ev, grow_t, grow_end, grow_rows, final_lines, final_score, order, meas,
+          cidx, gidx, glut, gpar, behind):
     """Everything after the scoring: per-candidate statistics and plausibility, the
     beam-by-beam verification beside the tracks and its growth runs (:func:`_grow_out`),
     the choice of the candidates to refine (the best max_refine plausible ones that do not
@@ -668,6 +698,15 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
         plaus[c] = (nd >= min_points and nret >= par[13] * span
                     and (tr >= tau or tr > m_dir[c]) and sup >= par[23])
         any_plaus = any_plaus or plaus[c]
+    # returns behind mapped structure on the line (the map has a wall where the mirror is
+    # and the beams went through it): for those the fit as measured is no argument against
+    # a mirror (gpar: see MirrorStage._behind_grid)
+    grid = gpar[3] > 0.0 and gpar[5] <= 1.0
+    for c in range(cnt):
+        behind[c] = False
+        if grid and plaus[c] and m_dir[c] > par[18]:
+            behind[c] = _behind_line(r, u, lx, ly, pose, lines[c], cidx, deep, coff[c],
+                                     coff[c + 1], min_points, gidx, glut, gpar)
     # the beam-by-beam verification beside the tracks and the growth runs
     okz = np.zeros(max(mz, 1), dtype=np.bool_)
     neutral = np.zeros(max(mz, 1), dtype=np.bool_)
@@ -679,8 +718,13 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
             zd = sc[base + nthru + q]
             if r[zk[a]] - zt[a] < min_depth:
                 neutral[a] = True
-            elif zr >= par[17] and zd <= par[18] and zr > zd + par[19]:
-                okz[a] = True
+            elif zr >= par[17] and zr > zd + par[19]:
+                if zd <= par[18]:
+                    okz[a] = True
+                elif grid:
+                    k = zk[a]
+                    okz[a] = band_blocked(pose, lx, ly, u[k, 0], u[k, 1], zt[a], gpar[6],
+                                          gidx, glut, gpar[:3], gpar[3], gpar[4])
         grow_runs(tr_segs, tr_conf, zoff, zk[:mz], zs[:mz], zcls[:mz], okz[:mz],
                   neutral[:mz], par[20], ipar[12], ipar[13], fold_e, ev)
     else:
@@ -738,7 +782,7 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
     if not late:  # pass1 refined the chosen ones
         rbase = sbase + 2 * cnt
         na = pass3(r, u, lx, ly, pose, cov, par, ipar, sc[rbase:], cnt, cands, lines,
-                   lines2, disp, ok, off2, dep2, t_ref, m_dir, plaus, final_lines,
+                   lines2, disp, ok, off2, dep2, t_ref, m_dir, plaus, behind, final_lines,
                    final_score, order, meas)
         return na, 0, False
     sx = np.empty(n)
@@ -867,11 +911,13 @@ def _measurement(r, u, lx, ly, pose, cov, par, i, ju, line, d, row) -> None:
 
 @njit(cache=True)
 def pass3(r, u, lx, ly, pose, cov, par, ipar, sc2, cnt, cands, lines, lines2, disp, ok,
-          off2, dep2, t_ref, m_dir, plaus, final_lines, final_score, order_out, meas):
+          off2, dep2, t_ref, m_dir, plaus, behind, final_lines, final_score, order_out,
+          meas):
     """Final scores (the corrected line where it fits at least as well), verification (tau,
-    direct_max, direct_margin), the choice of non-overlapping gaps, best first, and their
-    measurements (:func:`_measurement`) in ``meas`` (columns :data:`MEAS`). Returns the
-    number of accepted candidates, listed in order_out."""
+    direct_max unless the returns lie behind mapped structure on the line (``behind``),
+    direct_margin), the choice of non-overlapping gaps, best first, and their measurements
+    (:func:`_measurement`) in ``meas`` (columns :data:`MEAS`). Returns the number of
+    accepted candidates, listed in order_out."""
     n = r.shape[0]
     min_depth = par[10]
     trim = par[11]
@@ -897,7 +943,8 @@ def pass3(r, u, lx, ly, pose, cov, par, ipar, sc2, cnt, cands, lines, lines2, di
                 final_lines[c, 2] = lines2[c, 2]
                 final_score[c] = t2
         s = final_score[c]
-        good[c] = s >= tau and m_dir[c] <= par[18] and s > m_dir[c] + par[19]
+        good[c] = (s >= tau and (m_dir[c] <= par[18] or behind[c])
+                   and s > m_dir[c] + par[19])
     idx = np.empty(max(cnt, 1), dtype=np.int64)
     key = np.empty(max(cnt, 1))
     ng = 0

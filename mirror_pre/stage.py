@@ -53,12 +53,15 @@ from . import pipeline as PL
 from . import track_kernels as TK
 from .mirrors_file import load_mirrors
 from .options import MirrorOptions
+from .raycast import occupied_level
 from .tracking import Tracker
 
 MAX_CANDIDATES = 64
 MAX_CHECKS = 8  # jump-backs examined per jump-away
 NO_GROWTH = np.empty(0)
 NO_SEGS = np.empty((0, 4))
+NO_INDEX = np.zeros((1, 1), dtype=np.int32)
+NO_LUT = np.zeros(1)
 
 
 class Work:
@@ -87,6 +90,7 @@ class Work:
         self.scr_a, self.scr_b, self.pts2 = f2(cap), f2(cap), f2(cap)
         self.normals = f2(n)
         self.pts = f2(4 * cap + 2 * zc + 2 * mc)
+        self.behind = np.zeros(mc, np.bool_)
         self.t_ref, self.m_dir, self.plaus = np.empty(mc), np.empty(mc), \
             np.empty(mc, np.bool_)
         self.fold_e, self.ev = np.empty(zc, np.bool_), np.empty((2 * nt1, 4), np.int64)
@@ -121,6 +125,8 @@ class MirrorStage:
         self._work: Work | None = None
         self._par: tuple = ()
         self._par_key: tuple = ()
+        self._behind_key = None  # the grid the behind-the-wall test reads (_behind_grid)
+        self._behind = None
         self._geom = None
         self._b_prev = np.empty(0)
         self._bg = np.zeros(3)
@@ -336,13 +342,14 @@ class MirrorStage:
         if npts == 0:
             return cnt, [], False
         sc = _score_map(score, w.pts[:npts])
+        gidx, glut, gpar = self._behind_grid(score)
         na, m2b, need3 = PL.pass2(
             r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, m1, mz,
             nthru, w.cands, w.lines, w.coff, w.cref, w.cdep, w.zk, w.zs, w.zt, w.zcls, w.zref,
             w.zoff, w.zthru, w.t_ref, w.m_dir, w.plaus, w.lines2, w.disp, w.ok, w.pre,
             w.off2, w.dep2, w.scr_a, w.scr_b, w.idx2, w.normals, w.pts2, w.fold_e, w.ev,
             w.grow_t, w.grow_end, w.grow_rows, w.final_lines, w.final_score, w.order,
-            w.meas)
+            w.meas, w.cidx, gidx, glut, gpar, w.behind)
         if mz:
             # beam-by-beam verification beside (and on unconfirmed) tracks (the runs are
             # found in pipeline.pass2 by kernels.grow_runs): a return passing the line is a
@@ -358,7 +365,7 @@ class MirrorStage:
             sc2 = _score_map(score, w.pts2[:m2b]) if m2b else np.zeros(0)
             na = PL.pass3(r, u, lx, ly, pose, cov, par, ipar, sc2, cnt, w.cands, w.lines,
                           w.lines2, w.disp, w.ok, w.off2, w.dep2, w.t_ref, w.m_dir, w.plaus,
-                          w.final_lines, w.final_score, w.order, w.meas)
+                          w.behind, w.final_lines, w.final_score, w.order, w.meas)
         accepted = []
         if na:
             rows = w.meas[:na]
@@ -367,6 +374,23 @@ class MirrorStage:
             accepted = [((int(row[0]), int(row[1])), row[19:23], row[17])
                         for row in rows.tolist() if row[18]]
         return cnt, accepted, mz > 0
+
+    def _behind_grid(self, score):
+        """(index, lut, gpar) for the behind-the-wall test of pipeline.pass2: gpar = (origin
+        x, y, yaw, resolution, occupied score, behind_share, behind_band); resolution 0 (test
+        off) for a scoring function that carries no grid."""
+        grid = _grid_of(score)
+        if self._behind_key is not grid or self._behind is None:
+            if grid is None:
+                self._behind = (NO_INDEX, NO_LUT, np.zeros(7))
+            else:
+                index, lut, origin, res = grid
+                gpar = np.array([origin[0], origin[1], origin[2], res,
+                                 occupied_level(lut), self.opts.behind_share,
+                                 self.opts.behind_band])
+                self._behind = (index, lut, gpar)
+            self._behind_key = grid
+        return self._behind
 
     def _rerender(self, out, ends, moved, lx, ly, b, uniform, circular, inc) -> None:
         """reflect mode: write moved returns into the beams that point at them."""

@@ -52,13 +52,11 @@ def test_mirror_room_no_failures_and_no_harm(scene_runs):
     assert folded_share > 0.3
 
 
-@pytest.mark.xfail(strict=True, reason="needs direct_max 0.9 (measured: caught 87.8 %), which "
-                   "confirms a false mirror on the real lab bag; default stays 0.5")
 def test_mirror_office_image_on_mapped_structure(scene_runs):
     """The left office's mirror wall images the office 15 cm short of the right office's
-    mapped far wall: the image fits the map as measured, yet the reflection fits better (the
-    relative verification), so it is caught, and the error drops (measured 0.57-0.61 of the
-    run without over seeds 7-10)."""
+    mapped far wall: the image fits the map as measured, but the beams pass the mapped
+    mirror wall where they cross the line (behind_share), and the reflection fits better,
+    so it is caught, and the error drops."""
     sr = scene_runs("mirror_office")
     rep = _mirror_report(sr)
     assert rep["matched"] == 1 and rep["false"] == 0, rep
