@@ -44,7 +44,8 @@ class MirrorOptions:
     behind_share: float = 0.6  # unless this share of its returns pass mapped structure
     #                            where they cross the line (a mirror the map has as a wall:
     #                            no beam goes through a wall, so they are images even where
-    #                            they fit the map; > 1: off; needs a scoring grid)
+    #                            they fit the map; beside a track such a beam need only fit
+    #                            reflected as well as measured; > 1: off; needs a grid)
     behind_band: float = 0.15  # (m) how far along the beam from the line that is looked for
     end_support: float = 0.5  # the line must meet mapped structure (score) at both gap ends
     max_bounces: int = 3  # unfold reflected rays through other mirrors up to this many times

@@ -700,7 +700,9 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
         any_plaus = any_plaus or plaus[c]
     # returns behind mapped structure on the line (the map has a wall where the mirror is
     # and the beams went through it): for those the fit as measured is no argument against
-    # a mirror (gpar: see MirrorStage._behind_grid)
+    # a mirror (direct_max is waived; the reflection must still fit better by direct_margin:
+    # through a pane of glass mapped as a wall the points as measured fit; gpar: see
+    # MirrorStage._behind_grid)
     grid = gpar[3] > 0.0 and gpar[5] <= 1.0
     for c in range(cnt):
         behind[c] = False
@@ -712,16 +714,23 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
     neutral = np.zeros(max(mz, 1), dtype=np.bool_)
     if mz > 0:
         base = 3 * m1
+        trk = np.zeros(mz, dtype=np.int64)  # the track of each zone entry
+        for qt in range(tr_segs.shape[0]):
+            for a in range(zoff[qt], min(zoff[qt + 1], mz)):
+                trk[a] = qt
         for q in range(nthru):
             a = zthru[q]
             zr = sc[base + q]
             zd = sc[base + nthru + q]
             if r[zk[a]] - zt[a] < min_depth:
                 neutral[a] = True
-            elif zr >= par[17] and zr > zd + par[19]:
-                if zd <= par[18]:
+            elif zr >= par[17]:
+                if zd <= par[18] and zr > zd + par[19]:
                     okz[a] = True
-                elif grid:
+                elif grid and zr >= zd and (zr > zd + par[19] or tr_conf[trk[a]]):
+                    # beside a confirmed track, a beam through the mapped wall on its line
+                    # whose reflection fits as well as the point as measured continues the
+                    # mirror (an image on a mapped wall behind it fits both ways)
                     k = zk[a]
                     okz[a] = band_blocked(pose, lx, ly, u[k, 0], u[k, 1], zt[a], gpar[6],
                                           gidx, glut, gpar[:3], gpar[3], gpar[4])
