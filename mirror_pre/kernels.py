@@ -140,6 +140,8 @@ def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circ
             continue
         pix = lx + r[i] * u[i, 0]
         piy = ly + r[i] * u[i, 1]
+        a1 = 0.0  # the bearing of p_i, once needed
+        have_a1 = False
         checks = 0
         jmax = i + max_span
         if not circular and jmax > n - 1:
@@ -161,6 +163,16 @@ def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circ
             checks += 1
             if checks > max_checks:
                 break
+            # (the tests below only select: the cheap ones first)
+            if sight:
+                if xq[i] >= 0 and xq[j] >= 0:
+                    continue
+                m_all = pref[nt, ju] - pref[nt, i + 1]
+                best = 0
+                for q in range(nt):
+                    best = max(best, pref[q, ju] - pref[q, i + 1])
+                if not (m_all > 0 and best >= 0.6 * m_all):
+                    continue
             pjx = lx + r[j] * u[j, 0]
             pjy = ly + r[j] * u[j, 1]
             nx, ny, c, ln = _line_through(pix, piy, pjx, pjy)
@@ -171,20 +183,13 @@ def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circ
             if ci < cos_max_inc and cj < cos_max_inc:
                 continue
             # angular span of the gap as seen from the laser
-            a1 = math.atan2(piy - ly, pix - lx)
+            if not have_a1:
+                a1 = math.atan2(piy - ly, pix - lx)
+                have_a1 = True
             a2 = math.atan2(pjy - ly, pjx - lx)
             span = abs((a2 - a1 + math.pi) % (2.0 * math.pi) - math.pi)
             if span >= 170.0 * math.pi / 180.0:
                 continue
-            if sight:
-                if xq[i] >= 0 and xq[j] >= 0:
-                    continue
-                m_all = pref[nt, ju] - pref[nt, i + 1]
-                best = 0
-                for q in range(nt):
-                    best = max(best, pref[q, ju] - pref[q, i + 1])
-                if not (m_all > 0 and best >= 0.6 * m_all):
-                    continue
             cl = c - (nx * lx + ny * ly)
             ok = True
             for ku in range(i + 1, ju):
@@ -359,7 +364,11 @@ def _trace(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.n
                 continue
             wx = ax - px
             wy = ay - py
-            t = (wx * ey - wy * ex) / den
+            tn = wx * ey - wy * ex
+            # t = tn / den <= 0 without the division: behind the ray (NaN goes on to it)
+            if tn == 0.0 or (tn < 0.0 and den > 0.0) or (tn > 0.0 and den < 0.0):
+                continue
+            t = tn / den
             if t <= 1e-6 or t >= tbest:
                 continue
             v = (wx * dy - wy * dx) / den
@@ -652,12 +661,43 @@ def grid_scores(pts: np.ndarray, index: np.ndarray, lut: np.ndarray, origin: np.
         out[k] = min(max(v, 0.0), 1.0) if math.isfinite(v) else 0.0
 
 
-@njit(cache=True)
-def _bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: float) -> int:
-    """The beam (by index, not wrapped) whose bearing is nearest to the point's: round of
-    ((bearing - b0) mod 2 pi) / inc (the modulo by adding or subtracting 2 pi: the same
-    result as Python's % here, where the float % would cost as much as the atan2)."""
-    ang = math.atan2(py - ly, px - lx)
+# atan(t) ~ t P(t^2) on [0, 1] (a minimax fit; |error| < 4e-8 rad, checked on a grid of 2e6
+# points and against math.atan2 in the tests): the beam lookups below use it with a margin
+# ATAN_TOL of 25 times that and fall back to math.atan2 where the margin does not settle the
+# answer
+_ATAN_C = (0.9999993344130964, -0.3332985785880501, 0.19946541692414285,
+           -0.13908537687820555, 0.09642009767155875, -0.055910223981833894,
+           0.021861735227452272, -0.004054278870701194)
+ATAN_TOL = 1e-6
+HALF_PI = 0.5 * math.pi
+
+
+@njit(cache=True, inline="always")
+def atan2_approx(y: float, x: float) -> float:
+    """math.atan2(y, x) to within 4e-8 rad for y != 0 (the sign of the result is that of y,
+    as atan2's; (x, y) = (0, 0) gives 0). About a tenth of the cost of the libm call."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    if mx == 0.0:
+        return 0.0
+    t = min(ax, ay) / mx
+    s = t * t
+    c = _ATAN_C
+    p = t * (c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * (c[5] + s * (
+        c[6] + s * c[7])))))))
+    if ay > ax:
+        p = HALF_PI - p
+    if x < 0.0:
+        p = math.pi - p
+    return -p if y < 0.0 else p
+
+
+@njit(cache=True, inline="always")
+def _rel_angle(ang: float, b0: float, inc: float) -> float:
+    """(ang - b0) mod 2 pi for inc > 0 ((b0 - ang) mod 2 pi otherwise), the modulo by adding
+    or subtracting 2 pi: the same result as Python's % here, where the float % would cost as
+    much as an atan2."""
     rel = ang - b0 if inc > 0.0 else b0 - ang
     if rel < 0.0:
         while rel < -TWO_PI:
@@ -666,7 +706,30 @@ def _bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: f
     else:
         while rel >= TWO_PI:
             rel -= TWO_PI
-    return int(round(rel / abs(inc)))
+    return rel
+
+
+@njit(cache=True, inline="always")
+def _bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: float) -> int:
+    """The beam (by index, not wrapped) whose bearing is nearest to the point's: round of
+    _rel_angle(bearing) / |inc|, bearing = math.atan2(py - ly, px - lx).
+
+    The bearing comes from atan2_approx (within 4e-8 of atan2's) where that settles the
+    answer: when its rel lies at least m = 2 ATAN_TOL (50 times that error) inside (0, 2 pi)
+    and rel / |inc| at least m / |inc| inside a beam, atan2's rel lies on the same side of
+    the modulo's jumps and less than m from it (the float steps add ~1e-15), so it rounds to
+    the same beam. Otherwise (about one point in 10^4) math.atan2 gives it."""
+    dx = px - lx
+    dy = py - ly
+    ainc = abs(inc)
+    m = 2.0 * ATAN_TOL
+    if dy != 0.0:
+        rel = _rel_angle(atan2_approx(dy, dx), b0, inc)
+        x = rel * (1.0 / ainc)
+        k = round(x)
+        if m <= rel <= TWO_PI - m and abs(x - k) * ainc <= 0.5 * ainc - m:
+            return int(k)
+    return int(round(_rel_angle(math.atan2(dy, dx), b0, inc) / ainc))
 
 
 @njit(cache=True)
@@ -706,6 +769,15 @@ def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.
     return best, bd
 
 
+@njit(cache=True, inline="always")
+def _first_min(ja: int, da: float, jb: int, db: float):
+    """Of two running minima (row, distance; row -1: none below the bound, the distance the
+    bound) the smaller, the lower row of equals."""
+    if jb >= 0 and (db < da or (db == da and (ja < 0 or jb < ja))):
+        return jb, db
+    return ja, da
+
+
 @njit(cache=True)
 def _nearest_padded(px: float, py: float, xyp: np.ndarray, n: int, off: int, lx: float,
                     ly: float, b0: float, inc: float, circular: bool, window: int,
@@ -719,15 +791,56 @@ def _nearest_padded(px: float, py: float, xyp: np.ndarray, n: int, off: int, lx:
         if not circular and (kc - window >= n or kc + window < 0):
             return -1, max_d2
         return -2, max_d2
-    best = -1
-    bd = max_d2
-    for j in range(j0, j0 + 2 * window + 1):
+    # four interleaved running minima (rows j0 + 4 q + c), each the first of its smallest
+    # below max_d2, merged at the end (the smallest distance, the first row of equals): the
+    # same as one run over the rows in order, without its chain of dependent compares
+    b0_ = -1
+    b1 = -1
+    b2 = -1
+    b3 = -1
+    d0 = max_d2
+    d1 = max_d2
+    d2 = max_d2
+    d3 = max_d2
+    end = j0 + 2 * window + 1
+    j = j0
+    while j + 3 < end:
         dx = xyp[j, 0] - px
         dy = xyp[j, 1] - py
         dd = dx * dx + dy * dy
-        better = dd < bd
-        bd = dd if better else bd
-        best = j if better else best
+        better = dd < d0
+        d0 = dd if better else d0
+        b0_ = j if better else b0_
+        dx = xyp[j + 1, 0] - px
+        dy = xyp[j + 1, 1] - py
+        dd = dx * dx + dy * dy
+        better = dd < d1
+        d1 = dd if better else d1
+        b1 = j + 1 if better else b1
+        dx = xyp[j + 2, 0] - px
+        dy = xyp[j + 2, 1] - py
+        dd = dx * dx + dy * dy
+        better = dd < d2
+        d2 = dd if better else d2
+        b2 = j + 2 if better else b2
+        dx = xyp[j + 3, 0] - px
+        dy = xyp[j + 3, 1] - py
+        dd = dx * dx + dy * dy
+        better = dd < d3
+        d3 = dd if better else d3
+        b3 = j + 3 if better else b3
+        j += 4
+    while j < end:  # the rest (rows after all of chain 0's so far: still in order)
+        dx = xyp[j, 0] - px
+        dy = xyp[j, 1] - py
+        dd = dx * dx + dy * dy
+        better = dd < d0
+        d0 = dd if better else d0
+        b0_ = j if better else b0_
+        j += 1
+    best, bd = _first_min(b0_, d0, b1, d1)
+    best2, bd2 = _first_min(b2, d2, b3, d3)
+    best, bd = _first_min(best, bd, best2, bd2)
     if best < 0:
         return -1, bd
     k = best - off
@@ -875,8 +988,31 @@ def _icp(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_
             x = c * src[a, 0] - s * src[a, 1] + tx
             y = s * src[a, 0] + c * src[a, 1] + ty
             if fast:
-                bi, dd = _nearest_padded(x, y, xyp, n, off, lx, ly, b0, inc, circular,
-                                         window, md * md)
+                # _nearest_padded, written out: a call per point passing the array costs
+                # two atomic reference-count updates, as much as the search
+                md2 = md * md
+                kc = _bearing_index(x, y, lx, ly, b0, inc)
+                j0 = kc - window + off
+                if j0 < 0 or j0 + 2 * window >= xyp.shape[0]:
+                    bi = -1 if not circular and (kc - window >= n or kc + window < 0) else -2
+                    dd = md2
+                else:
+                    bi = -1
+                    dd = md2
+                    for j in range(j0, j0 + 2 * window + 1):
+                        ju = np.uint64(j)  # (j >= 0: no negative-index wraparound)
+                        dx = xyp[ju, 0] - x
+                        dy = xyp[ju, 1] - y
+                        d2 = dx * dx + dy * dy
+                        better = d2 < dd
+                        dd = d2 if better else dd
+                        bi = j if better else bi
+                    if bi >= 0:
+                        bi -= off
+                        while bi < 0:
+                            bi += n
+                        while bi >= n:
+                            bi -= n
                 if bi == -2:  # the bearing lies outside the padding: the plain search
                     bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular,
                                            window, md * md)
@@ -1043,8 +1179,13 @@ def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, p
             py[m] = ly + r[k] * u[k, 1]
             side[m] = 1
             m += 1
-    # every pair's line and inlier count first; the costly check that the gap's returns lie
-    # behind the line only for the best pairs, in order, until one passes
+    # every pair's line and inlier count first (branch-free: the inlier test is
+    # unpredictable); then the pairs in order of the key -count + min(sse / (tol^2 (m + 1)),
+    # 0.999) (sse: the inliers' squared residuals; the first of equal keys), the costly check
+    # that the gap's returns lie behind the line for each in turn until one passes. The key's
+    # fraction is below 1, so that order is by count first: the keys (their sse) are computed
+    # per count, the highest first, for the pairs of that count only (rows npair.. of
+    # ``pairs`` hold them: at most (w + 1)^2 of its (2 (w + 1))^2 rows are pairs)
     npair = 0
     for a in range(m):
         if side[a] != 0:
@@ -1056,54 +1197,75 @@ def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, p
             if ln < 0.1:
                 continue
             cnt = 0
-            sse = 0.0
-            for q in range(m):  # branch-free: the inlier test is unpredictable
-                dd = abs(nx * px[q] + ny * py[q] - c)
-                inl = dd <= tol
-                cnt += 1 if inl else 0
-                sse += dd * dd if inl else 0.0
+            for q in range(m):
+                cnt += 1 if abs(nx * px[q] + ny * py[q] - c) <= tol else 0
             pairs[npair, 0] = nx
             pairs[npair, 1] = ny
             pairs[npair, 2] = c
-            pairs[npair, 3] = -cnt + min(sse / (tol * tol * (m + 1)), 0.999)
+            pairs[npair, 3] = cnt
             npair += 1
     best_in = 0
     bnx = 0.0
     bny = 0.0
     bc = 0.0
-    # best first (selection: the first one usually passes)
-    for _ in range(npair):
-        q0 = -1
-        kmin = np.inf
+    above = np.inf  # the counts >= this are done
+    found = False
+    while not found:
+        top = -1.0
         for q in range(npair):
-            if pairs[q, 3] < kmin:
-                kmin = pairs[q, 3]
-                q0 = q
-        if q0 < 0:
+            v = pairs[q, 3]
+            if v < above and v > top:
+                top = v
+        if top < 0.0:
             break
-        nx = pairs[q0, 0]
-        ny = pairs[q0, 1]
-        c = pairs[q0, 2]
-        pairs[q0, 3] = np.inf
-        cl = c - (nx * lx + ny * ly)
-        ok = True
-        for ku in range(i + 1, ju):
-            k = ku - n if ku >= n else ku
-            if not valid[k]:
-                continue
-            den = nx * u[k, 0] + ny * u[k, 1]
-            if abs(den) < EPS:
-                continue
-            t = cl / den
-            if t > 0.0 and r[k] < t - seg_tol:
-                ok = False
+        above = top
+        ng = 0
+        for q in range(npair):
+            key = np.inf
+            if pairs[q, 3] == top:
+                nx = pairs[q, 0]
+                ny = pairs[q, 1]
+                c = pairs[q, 2]
+                sse = 0.0
+                for e in range(m):
+                    dd = abs(nx * px[e] + ny * py[e] - c)
+                    sse += dd * dd if dd <= tol else 0.0
+                key = -top + min(sse / (tol * tol * (m + 1)), 0.999)
+                ng += 1
+            pairs[npair + q, 0] = key
+        for _ in range(ng):  # best first (selection: the first one usually passes)
+            q0 = -1
+            kmin = np.inf
+            for q in range(npair):
+                if pairs[npair + q, 0] < kmin:
+                    kmin = pairs[npair + q, 0]
+                    q0 = q
+            if q0 < 0:
                 break
-        if ok:
-            best_in = int(-math.floor(kmin))
-            bnx = nx
-            bny = ny
-            bc = c
-            break
+            nx = pairs[q0, 0]
+            ny = pairs[q0, 1]
+            c = pairs[q0, 2]
+            pairs[npair + q0, 0] = np.inf
+            cl = c - (nx * lx + ny * ly)
+            ok = True
+            for ku in range(i + 1, ju):
+                k = ku - n if ku >= n else ku
+                if not valid[k]:
+                    continue
+                den = nx * u[k, 0] + ny * u[k, 1]
+                if abs(den) < EPS:
+                    continue
+                t = cl / den
+                if t > 0.0 and r[k] < t - seg_tol:
+                    ok = False
+                    break
+            if ok:
+                best_in = int(-math.floor(kmin))
+                bnx = nx
+                bny = ny
+                bc = c
+                found = True
+                break
     # total least squares over the inliers
     sx = 0.0
     sy = 0.0

@@ -262,11 +262,17 @@ def _similar_line(nx, ny, c, seg, cos_gate, dist_gate) -> bool:
             and abs(nx * seg[2] + ny * seg[3] - c) < dist_gate)
 
 
+NSUP = 5  # support samples per gap end: the point and four shifted by the pose uncertainty
+
+
 @njit(cache=True)
-def _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, at) -> None:
+def _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, at, shift) -> None:
     """Where the line meets the rays of the gap's end beams (map frame): a mirror hangs in a
     wall or frame, so both points lie on mapped structure (a line through open space does
-    not)."""
+    not). Per end NSUP points: the point and the point moved by +-shift[0] along the map's x
+    and +-shift[1] along its y (the pose's uncertainty: where the pose is uncertain the
+    structure may lie that much off; pass2 keeps the best), candidate q's end e at
+    pts[at + NSUP * (2 q + e):][:NSUP]."""
     n = r.shape[0]
     for q in range(cnt):
         nx = lines[q, 0]
@@ -280,8 +286,16 @@ def _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, at) -> Non
                 t = r[k]
             x = lx + t * u[k, 0]
             y = ly + t * u[k, 1]
-            pts[at + 2 * q + e, 0] = pose[0] + c * x - s * y
-            pts[at + 2 * q + e, 1] = pose[1] + s * x + c * y
+            mx = pose[0] + c * x - s * y
+            my = pose[1] + s * x + c * y
+            b = at + NSUP * (2 * q + e)
+            for j in range(NSUP):
+                pts[b + j, 0] = mx
+                pts[b + j, 1] = my
+            pts[b + 1, 0] += shift[0]
+            pts[b + 2, 0] -= shift[0]
+            pts[b + 3, 1] += shift[1]
+            pts[b + 4, 1] -= shift[1]
 
 
 @njit(cache=True)
@@ -425,7 +439,8 @@ def _geometric(r, valid, cands, coff, cdep, c, min_depth, min_points, share) -> 
 @njit(cache=True)
 def pass1(r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, par, ipar, cands, kind,
           lines, fitted, coff, cref, cidx, cdep, zk, zs, zt, zcls, zref, zdir, zoff, zthru,
-          surf, thru, lines2, disp, ok, pre, off2, dep2, scr_a, scr_b, idx2, normals, pts):
+          surf, thru, lines2, disp, ok, pre, off2, dep2, scr_a, scr_b, idx2, normals, pts,
+          sup_shift):
     """Everything before the scoring: gaps, lines, the reflections (also as measured, with
     and without unfolding through the tracks), the beams beside the tracks, the surface
     evidence and the ICP and corrected lines of the sightings of confirmed tracks that can
@@ -434,7 +449,7 @@ def pass1(r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, par, ipar, cands
     to ``pts``:
 
         [reflected m1 | as measured, unfolded m1 | as measured m1 | zone beams passing a
-         track, reflected nthru | the same as measured nthru | line support 2 cnt |
+         track, reflected nthru | the same as measured nthru | line support 2 NSUP cnt |
          reflected across the corrected lines m2]
 
     Returns (candidates, m1, zone entries, nthru, m2)."""
@@ -491,7 +506,7 @@ def pass1(r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, par, ipar, cands
         pts[base + nthru + q, 0] = pose[0] + c * x - s * y
         pts[base + nthru + q, 1] = pose[1] + s * x + c * y
     sbase = 3 * m1 + 2 * nthru
-    _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, sbase)
+    _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, sbase, sup_shift)
     # the ICP now for the sightings that can be plausible (they nearly always are)
     for q in range(cnt):
         ok[q] = False
@@ -518,7 +533,7 @@ def pass1(r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, par, ipar, cands
         if pre[q]:
             _refine(q, r, valid, u, lx, ly, par, ipar, cands, lines, coff, cref, sx, sy,
                     normals, use, xyp, lines2, disp, ok)
-    rbase = sbase + 2 * cnt
+    rbase = sbase + 2 * NSUP * cnt
     m2 = _reflect_refined(r, valid, u, lx, ly, par, ipar, cands, lines2, ok, cnt, tr_segs,
                           pts[rbase:rbase + cap], scr_a, scr_b, idx2, dep2, off2)
     for q in range(m2):
@@ -628,11 +643,20 @@ def _grow_out(r, lx, ly, pose, tr_segs, mz, zk, zs, zt, zcls, zref, fold_e, ev, 
 
 
 @njit(cache=True)
+def _best(sc, at) -> float:
+    """The best of the NSUP support scores from sc[at]."""
+    b = sc[at]
+    for j in range(1, NSUP):
+        b = max(b, sc[at + j])
+    return b
+
+
+@njit(cache=True)
 def _behind_line(r, u, lx, ly, pose, line, cidx, deep, a, b, min_points, gidx, glut,
-                 gpar) -> bool:
+                 gpar, band) -> bool:
     """Whether at least the share gpar[5] (and min_points) of a candidate's returns well
     behind its line (deep, beams cidx[a:b]) pass mapped structure where they cross the line
-    (raycast.band_blocked, within gpar[6])."""
+    (raycast.band_blocked, within ``band``)."""
     nx = line[0]
     ny = line[1]
     cl = line[2] - (nx * lx + ny * ly)
@@ -649,7 +673,7 @@ def _behind_line(r, u, lx, ly, pose, line, cidx, deep, a, b, min_points, gidx, g
         if not (t > 0.0 and t < r[k]):
             continue
         m += 1
-        if band_blocked(pose, lx, ly, u[k, 0], u[k, 1], t, gpar[6], gidx, glut, gpar[:3],
+        if band_blocked(pose, lx, ly, u[k, 0], u[k, 1], t, band, gidx, glut, gpar[:3],
                         gpar[3], gpar[4]):
             nb += 1
     return m >= min_points and nb >= gpar[5] * m
@@ -660,7 +684,7 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
           nthru, cands, lines, coff, cref, cdep, zk, zs, zt, zcls, zref, zoff, zthru, t_ref,
           m_dir, plaus, lines2, disp, ok, pre, off2, dep2, scr_a, scr_b, idx2, normals, pts2,
           fold_e, ev, grow_t, grow_end, grow_rows, final_lines, final_score, order, meas,
-          cidx, gidx, glut, gpar, behind):
+          cidx, gidx, glut, gpar, behind, sup_shift):
     """Everything after the scoring: per-candidate statistics and plausibility, the
     beam-by-beam verification beside the tracks and its growth runs (:func:`_grow_out`),
     the choice of the candidates to refine (the best max_refine plausible ones that do not
@@ -679,6 +703,8 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
     for q in range(m1):
         deep[q] = cdep[q] >= min_depth
     any_plaus = False
+    grid = gpar[3] > 0.0 and gpar[5] <= 1.0
+    band = gpar[6] + max(sup_shift[0], sup_shift[1])
     for c in range(cnt):
         a0 = coff[c]
         a1 = coff[c + 1]
@@ -694,21 +720,24 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
         for ku in range(cands[c, 0] + 1, cands[c, 1]):
             if valid[ku % n]:
                 nret += 1
-        sup = min(sc[sbase + 2 * c], sc[sbase + 2 * c + 1])
-        plaus[c] = (nd >= min_points and nret >= par[13] * span
-                    and (tr >= tau or tr > m_dir[c]) and sup >= par[23])
-        any_plaus = any_plaus or plaus[c]
-    # returns behind mapped structure on the line (the map has a wall where the mirror is
-    # and the beams went through it): for those the fit as measured is no argument against
-    # a mirror (direct_max is waived; the reflection must still fit better by direct_margin:
-    # through a pane of glass mapped as a wall the points as measured fit; gpar: see
-    # MirrorStage._behind_grid)
-    grid = gpar[3] > 0.0 and gpar[5] <= 1.0
-    for c in range(cnt):
+        base_ok = (nd >= min_points and nret >= par[13] * span
+                   and (tr >= tau or tr > m_dir[c]))
+        sup = min(sc[sbase + NSUP * 2 * c], sc[sbase + NSUP * (2 * c + 1)])
+        # returns behind mapped structure on the line (the map has a wall where the mirror
+        # is and the beams went through it): for those the fit as measured is no argument
+        # against a mirror (direct_max is waived; the reflection must still fit better by
+        # direct_margin: through a pane of glass mapped as a wall the points as measured
+        # fit), and that structure is the support: the ends may lie within the pose's
+        # uncertainty of mapped structure (sup_shift; the band searched on the beams grows
+        # by as much). gpar: see MirrorStage._behind_grid
         behind[c] = False
-        if grid and plaus[c] and m_dir[c] > par[18]:
+        if grid and base_ok and (m_dir[c] > par[18] or sup < par[23]):
             behind[c] = _behind_line(r, u, lx, ly, pose, lines[c], cidx, deep, coff[c],
-                                     coff[c + 1], min_points, gidx, glut, gpar)
+                                     coff[c + 1], min_points, gidx, glut, gpar, band)
+        if behind[c]:
+            sup = min(_best(sc, sbase + NSUP * 2 * c), _best(sc, sbase + NSUP * (2 * c + 1)))
+        plaus[c] = base_ok and sup >= par[23]
+        any_plaus = any_plaus or plaus[c]
     # the beam-by-beam verification beside the tracks and the growth runs
     okz = np.zeros(max(mz, 1), dtype=np.bool_)
     neutral = np.zeros(max(mz, 1), dtype=np.bool_)
@@ -789,7 +818,7 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
             disp[c, 2] = np.nan
             ok[c] = False
     if not late:  # pass1 refined the chosen ones
-        rbase = sbase + 2 * cnt
+        rbase = sbase + 2 * NSUP * cnt
         na = pass3(r, u, lx, ly, pose, cov, par, ipar, sc[rbase:], cnt, cands, lines,
                    lines2, disp, ok, off2, dep2, t_ref, m_dir, plaus, behind, final_lines,
                    final_score, order, meas)

@@ -58,6 +58,8 @@ from .tracking import Tracker
 
 MAX_CANDIDATES = 64
 MAX_CHECKS = 8  # jump-backs examined per jump-away
+SUPPORT_SIGMAS = 2.0  # the end-support test allows for this many pose standard deviations
+SUPPORT_MAX_SHIFT = 0.5  # (m) and at most this much
 NO_GROWTH = np.empty(0)
 NO_SEGS = np.empty((0, 4))
 NO_INDEX = np.zeros((1, 1), dtype=np.int32)
@@ -89,7 +91,7 @@ class Work:
         self.off2, self.dep2, self.idx2 = i64(mc + 1), np.empty(cap), i64(cap)
         self.scr_a, self.scr_b, self.pts2 = f2(cap), f2(cap), f2(cap)
         self.normals = f2(n)
-        self.pts = f2(4 * cap + 2 * zc + 2 * mc)
+        self.pts = f2(4 * cap + 2 * zc + 2 * PL.NSUP * mc)
         self.behind = np.zeros(mc, np.bool_)
         self.t_ref, self.m_dir, self.plaus = np.empty(mc), np.empty(mc), \
             np.empty(mc, np.bool_)
@@ -331,14 +333,15 @@ class MirrorStage:
             TK.scan_tracks(st.F, st.I, st.E, st.EC, st.O, act,
                            self.opts.endpoint_mode == "bounded",
                            scan, tracker.tp, pose, tr_segs, tr_conf, tr_skip)
+        shift = self._support_shift(cov)
         cnt, m1, mz, nthru, m2 = PL.pass1(
             r, valid, u, lx, ly, pose, tr_segs, tr_conf, tr_skip, par, ipar, w.cands, w.kind,
             w.lines, w.fitted, w.coff, w.cref, w.cidx, w.cdep, w.zk, w.zs, w.zt, w.zcls,
             w.zref, w.zdir, w.zoff, w.zthru, w.surf, w.thru, w.lines2, w.disp, w.ok, w.pre,
-            w.off2, w.dep2, w.scr_a, w.scr_b, w.idx2, w.normals, w.pts)
+            w.off2, w.dep2, w.scr_a, w.scr_b, w.idx2, w.normals, w.pts, shift)
         if nt:  # surface evidence: this scan's beams return from a track's surface
             tracker.surface_rows(act, w.surf[:nt], w.thru[:nt])
-        npts = 3 * m1 + 2 * nthru + 2 * cnt + m2
+        npts = 3 * m1 + 2 * nthru + 2 * PL.NSUP * cnt + m2
         if npts == 0:
             return cnt, [], False
         sc = _score_map(score, w.pts[:npts])
@@ -349,7 +352,7 @@ class MirrorStage:
             w.zoff, w.zthru, w.t_ref, w.m_dir, w.plaus, w.lines2, w.disp, w.ok, w.pre,
             w.off2, w.dep2, w.scr_a, w.scr_b, w.idx2, w.normals, w.pts2, w.fold_e, w.ev,
             w.grow_t, w.grow_end, w.grow_rows, w.final_lines, w.final_score, w.order,
-            w.meas, w.cidx, gidx, glut, gpar, w.behind)
+            w.meas, w.cidx, gidx, glut, gpar, w.behind, shift)
         if mz:
             # beam-by-beam verification beside (and on unconfirmed) tracks (the runs are
             # found in pipeline.pass2 by kernels.grow_runs): a return passing the line is a
@@ -374,6 +377,12 @@ class MirrorStage:
             accepted = [((int(row[0]), int(row[1])), row[19:23], row[17])
                         for row in rows.tolist() if row[18]]
         return cnt, accepted, mz > 0
+
+    def _support_shift(self, cov: np.ndarray) -> np.ndarray:
+        """How far (map x, y) the end-support test looks for mapped structure: SUPPORT_SIGMAS
+        standard deviations of the pose, at most SUPPORT_MAX_SHIFT."""
+        return np.array([min(SUPPORT_SIGMAS * math.sqrt(max(cov[0, 0], 0.0)), SUPPORT_MAX_SHIFT),
+                         min(SUPPORT_SIGMAS * math.sqrt(max(cov[1, 1], 0.0)), SUPPORT_MAX_SHIFT)])
 
     def _behind_grid(self, score):
         """(index, lut, gpar) for the behind-the-wall test of pipeline.pass2: gpar = (origin

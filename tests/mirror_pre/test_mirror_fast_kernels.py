@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 from reference import robust_end_ref
 
 from mirror_pre import kernels as K
@@ -394,3 +395,60 @@ def test_score_grid_only_for_objects_carrying_one():
                 _Grid(np.zeros((3, 4), np.int32), np.ones(2), (0.0, 0.0), 0.1),
                 _Grid(np.zeros((3, 4), np.int32), np.ones(2), (0.0, 0.0, 0.0), 0.0)):
         assert K.score_grid(bad) is None
+
+
+# -- the bearing lookup of the ICP: a polynomial atan2 with a proven fallback -------------
+
+@njit
+def _approx_many(y, x, out):
+    for k in range(y.shape[0]):
+        out[k] = K.atan2_approx(y[k], x[k])
+
+
+@njit
+def _index_many(px, py, lx, ly, b0, inc, out):
+    for k in range(px.shape[0]):
+        out[k] = K._bearing_index(px[k], py[k], lx, ly, b0, inc)
+
+
+def test_atan2_approx_is_within_its_bound_of_atan2():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-math.pi, math.pi, 400_000)
+    rad = 10.0 ** rng.uniform(-6, 3, a.size)
+    y, x = rad * np.sin(a), rad * np.cos(a)
+    # the axes, the diagonals, tiny and huge components
+    y = np.concatenate([y, [1e-300, -1e-300, 1.0, -1.0, 1.0, -1.0, 5e-324, 1e300]])
+    x = np.concatenate([x, [-1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1e-300]])
+    out = np.empty(y.size)
+    _approx_many(y, x, out)
+    assert np.max(np.abs(out - np.arctan2(y, x))) < 4e-8
+    assert K.ATAN_TOL >= 20 * 4e-8
+
+
+def test_bearing_index_is_the_atan2_reference():
+    """_bearing_index against the plain formula: round(((atan2 - b0) mod 2 pi) / inc) as the
+    modulo by adding or subtracting 2 pi, on points at and near the half-beam boundaries."""
+    rng = np.random.default_rng(1)
+    n = 360
+    for b0, inc in ((-math.pi, 2 * math.pi / n), (0.3, -2 * math.pi / n), (-2.0, 0.0061)):
+        k = rng.integers(-2, n + 2, 50_000)
+        off = rng.choice([0.5, -0.5, 0.0, 0.25], k.size) + rng.normal(0, 1e-6, k.size)
+        ang = b0 + (k + off) * inc
+        rad = 10.0 ** rng.uniform(-2, 1.5, k.size)
+        lx, ly = 0.2, -0.1
+        px, py = lx + rad * np.cos(ang), ly + rad * np.sin(ang)
+        got = np.empty(k.size, dtype=np.int64)
+        _index_many(px, py, lx, ly, b0, inc, got)
+        ref = np.empty(k.size, dtype=np.int64)
+        for q in range(k.size):
+            a = math.atan2(py[q] - ly, px[q] - lx)
+            rel = a - b0 if inc > 0 else b0 - a
+            if rel < 0.0:
+                while rel < -K.TWO_PI:
+                    rel += K.TWO_PI
+                rel += K.TWO_PI
+            else:
+                while rel >= K.TWO_PI:
+                    rel -= K.TWO_PI
+            ref[q] = int(round(rel / abs(inc)))
+        assert np.array_equal(got, ref)
