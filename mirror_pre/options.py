@@ -68,8 +68,8 @@ class MirrorOptions:
     process_noise_alpha_deg: float = 0.02  # per processed scan (mirrors do not move)
     process_noise_rho: float = 0.002
     confirm_scans: int = 5  # scans that must see a track before it is confirmed
-    mature_scans: int = 1000000  # a confirmed track seen this often is measured only
-    measure_every: int = 1  # every measure_every-th scan (cost; 1: every scan)
+    mature_scans: int = 30  # a confirmed track seen this often is measured only
+    measure_every: int = 3  # every measure_every-th scan (cost; 1: every scan)
     confirm_sigma_alpha_deg: float = 8.0  # and its 1-sigma uncertainty below these
     confirm_sigma_rho: float = 0.25  # (across the line, at its middle)
     drop_after_scans: int = 30  # an unconfirmed track not seen for this many scans goes
@@ -81,6 +81,9 @@ class MirrorOptions:
     max_pose_std_yaw_deg: float = 20.0
     # -- 5./6. using the mirrors -----------------------------------------------------------
     fold: str = "surface"  # surface | reflect | drop
+    surface_from: str = "scan"  # surface: the surface as this scan measures it, beams
+    #                             crossing a mirror not measured in this scan are dropped |
+    #                             track (the tracked line seen from the predicted pose)
     fold_tol: float = 0.08  # a beam must pass a mirror by this much to be folded (m)
     fold_unconfirmed: bool = True  # also fold with the gaps verified in this scan
     fold_min_scans: int = 0  # and with unconfirmed tracks seen this often, lately (0: no)
@@ -103,6 +106,11 @@ class MirrorOptions:
                 if v not in FOLD_MODES:
                     raise MirrorConfigError(f"mirror option fold must be one of "
                                             f"{', '.join(FOLD_MODES)}, got {v!r}")
+                continue
+            if f.name == "surface_from":
+                if v not in ("scan", "track"):
+                    raise MirrorConfigError("mirror option surface_from must be 'scan' or "
+                                            f"'track', got {v!r}")
                 continue
             if f.name == "endpoint_mode":
                 if v not in ("farthest", "bounded"):

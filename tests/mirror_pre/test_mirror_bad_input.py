@@ -20,8 +20,11 @@ def run(stage, r, b=B360, pose=(0.0, 0.0, 0.0), score=None, cov=COV):
     out, rep = stage.process(r, b, np.zeros(2), np.asarray(pose, float), cov, score, 0.0)
     assert out.shape == r.shape
     new_nan = np.isnan(out) & ~np.isnan(r)
-    if stage.opts.fold != "drop":
+    if stage.opts.fold == "reflect" or (stage.opts.fold == "surface"
+                                        and stage.opts.surface_from == "track"):
         assert not new_nan.any()
+    else:  # drop, and surface from the scan: only mirror beams may be dropped
+        assert new_nan.sum() <= rep["mirror_beams"]
     assert np.all(np.isfinite(out) | np.isnan(out) | np.isinf(r))
     for v in rep.values():
         assert isinstance(v, (int, float)) and math.isfinite(v)

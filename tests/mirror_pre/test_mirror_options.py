@@ -42,7 +42,7 @@ def test_unknown_key_lists_the_valid_ones():
     ("fold", "mirror"), ("tau", 1.5), ("tau", -0.1), ("gap_distance", 0.0),
     ("sigma_rho", float("nan")), ("min_points", 2.5), ("min_points", 0),
     ("refine_line", "yes"), ("known_mirrors", 3), ("max_incidence_deg", 95.0),
-    ("endpoint_mode", "longest"), ("sigma_alpha_deg", True),
+    ("endpoint_mode", "longest"), ("sigma_alpha_deg", True), ("surface_from", "map"),
 ])
 def test_bad_values_are_refused(key, value):
     with pytest.raises(MirrorConfigError, match=key):

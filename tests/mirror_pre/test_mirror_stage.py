@@ -69,6 +69,26 @@ def test_surface_mode_folds_mirror_beams_onto_the_mirror(noisy_room):
         assert np.all(np.isfinite(out[changed]))
 
 
+@pytest.mark.parametrize("source", ["scan", "track"])
+def test_surface_where_this_scan_did_not_measure_the_mirror(noisy_room, source):
+    """Once confirmed, the mirror is measured only every 1000th scan here: the beams that
+    cross it are still folded, to the tracked surface (surface_from track) or dropped
+    (surface_from scan: a surface placed from the track and the predicted pose is no
+    measurement)."""
+    st = make_stage({"surface_from": source, "mature_scans": 1, "measure_every": 1000})
+    res = drive(st, noisy_room, n=12)
+    assert st.summary()["mirrors"][0]["confirmed"]
+    skipped = [x for x in res[6:] if x[2]["verified"] == 0 and x[3].any()]
+    assert skipped
+    for _r, out, rep, mb, pose, b in skipped:
+        assert rep["mirror_beams"] == int(mb.sum())
+        if source == "scan":
+            assert np.all(np.isnan(out[mb]))
+        else:
+            y = pose[1] + out[mb] * np.sin(pose[2] + b[mb])
+            assert np.allclose(y, 3.0, atol=0.03)
+
+
 def test_drop_mode_drops_them(noisy_room):
     st = make_stage({"fold": "drop"})
     res = drive(st, noisy_room)
