@@ -58,8 +58,10 @@ from .tracking import Tracker
 
 MAX_CANDIDATES = 64
 MAX_CHECKS = 8  # jump-backs examined per jump-away
-SURFACE_REACH = 10.0  # (m) a measured mirror line serves this far beyond its gap (the
-#                       beams that cross the rest of the same mirror)
+SURFACE_REACH = 0.5  # (m) a measured mirror line serves this far beyond its gap (farther
+#                      from the returns it was fitted to its angle error grows into the
+#                      ranges; measured: 0.5 m better than 1.5 or 10 m in mirror_room and
+#                      mirror_office)
 SURFACE_MATCH = 0.1  # (m) how near the track's crossing the measured line must lie
 SUPPORT_SIGMAS = 2.0  # the end-support test allows for this many pose standard deviations
 SUPPORT_MAX_SHIFT = 0.5  # (m) and at most this much

@@ -40,13 +40,14 @@ def test_mirror_image_beams_are_caught_and_few_others_folded(scene_runs, name):
     assert shares["wrong_share"] <= 0.01, shares
 
 
-def test_mirror_room_no_failures_and_no_harm(scene_runs):
+def test_mirror_room_no_failures_and_less_error(scene_runs):
     """In a correctly mapped room the mirror images are outliers the robust likelihood
-    already discounts: the filter without the stage is as good (measured 0.0123 m both)."""
+    already discounts (without the stage 0.0123 m, the control scene's level), and the
+    surfaces measured in each scan add to it (measured 0.0102 m with the stage)."""
     sr = scene_runs("mirror_room")
     w, wo = sr.with_stage, sr.without
     assert w.fail_share == 0.0
-    assert w.ate_m <= 1.05 * wo.ate_m, (w.ate_m, wo.ate_m)
+    assert w.ate_m <= 0.9 * wo.ate_m, (w.ate_m, wo.ate_m)
     # the stage saw mirror images in most beams of this room
     folded_share = w.folded.mean()
     assert folded_share > 0.3
@@ -64,10 +65,12 @@ def test_mirror_office_image_on_mapped_structure(scene_runs):
     w, wo = sr.with_stage, sr.without
     b = sr.run.beams
     shares = beam_shares(w.folded, b["bounces"][w.rows], b["first_material"][w.rows])
-    assert shares["caught_share"] >= 0.8, shares
+    assert shares["caught_share"] >= 0.9, shares
     assert shares["wrong_share"] <= 0.01, shares
     assert w.fail_share == 0.0
-    assert w.ate_m <= 0.7 * wo.ate_m, (w.ate_m, wo.ate_m)
+    # issue 4: at most half the error of the run without the stage (measured 0.50 on this
+    # seed, 0.47-0.50 on seeds 7-10)
+    assert w.ate_m <= 0.52 * wo.ate_m, (w.ate_m, wo.ate_m)
 
 
 CORRIDOR_END_SEEDS = (3, 4, 5, 6)
