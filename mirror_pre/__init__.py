@@ -11,11 +11,13 @@ and returns the corrected scan plus what it saw::
     stage.summary()["mirrors"]                      # the tracked mirrors (map frame)
 
 Modules: ``options`` (the options and their defaults), ``kernels`` (numba: gap search,
-reflection, crossing tests, ICP), ``pipeline`` (numba: a scan's detection in two passes around
-one call of the scoring function), ``geometry`` (lines in (alpha, rho), frames), ``tracking``
-(EKF per mirror; the numbers in a store of arrays) and ``track_kernels`` (numba: its work),
-``stage`` (the stage), ``mirrors_file`` (mirrors.json), ``evaluation`` (estimates vs ground
-truth), ``plotting`` (figures; matplotlib imported lazily).
+reflection, crossing tests, ICP; it gathers ``kernels_common``, ``stage_inputs``, ``gaps``,
+``crossings``, ``reflect``, ``zones``, ``icp`` and ``ends``, which hold them), ``pipeline``
+(numba: a scan's detection in two passes around one call of the scoring function), ``geometry``
+(lines in (alpha, rho), frames), ``tracking`` (EKF per mirror; the numbers in a store of
+arrays) and ``track_kernels`` (numba: its work), ``stage`` (the stage), ``mirrors_file``
+(mirrors.json), ``evaluation`` (estimates vs ground truth), ``plotting`` (figures; matplotlib
+imported lazily).
 """
 
 from __future__ import annotations

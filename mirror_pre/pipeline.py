@@ -26,24 +26,13 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import (
-    _find_gaps,
-    _fit_lines,
-    _icp,
-    argsort_small,
-    batch_reflect,
-    batch_zones,
-    explain_beams,
-    find_gaps,
-    grow_runs,
-    icp_2d,
-    pad_scan,
-    pad_set,
-    scan_normals,
-    sort_small,
-    surface_hits,
-)
+from .crossings import explain_beams, surface_hits
+from .gaps import _find_gaps, _fit_lines, find_gaps
+from .icp import _icp, icp_2d, pad_scan, pad_set, scan_normals
+from .kernels_common import argsort_small, sort_small
 from .raycast import band_blocked
+from .reflect import batch_reflect
+from .zones import batch_zones, grow_runs
 
 # float parameters (slots of ``par``)
 PAR = ("gap_d", "seg_tol", "min_len", "cos_max_inc", "fit_tol", "cos_gate", "gate_dist",
@@ -262,17 +251,18 @@ def _similar_line(nx, ny, c, seg, cos_gate, dist_gate) -> bool:
             and abs(nx * seg[2] + ny * seg[3] - c) < dist_gate)
 
 
-NSUP = 5  # support samples per gap end: the point and four shifted by the pose uncertainty
+NSUP_STEPS = 3  # support samples per direction: at 1/3, 2/3 and all of the shift
+NSUP = 1 + 4 * NSUP_STEPS  # per gap end: the point and the shifted ones
 
 
 @njit(cache=True)
 def _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, at, shift) -> None:
     """Where the line meets the rays of the gap's end beams (map frame): a mirror hangs in a
     wall or frame, so both points lie on mapped structure (a line through open space does
-    not). Per end NSUP points: the point and the point moved by +-shift[0] along the map's x
-    and +-shift[1] along its y (the pose's uncertainty: where the pose is uncertain the
-    structure may lie that much off; pass2 keeps the best), candidate q's end e at
-    pts[at + NSUP * (2 q + e):][:NSUP]."""
+    not). Per end NSUP points: the point and the point moved by up to +-shift[0] along the
+    map's x and +-shift[1] along its y in NSUP_STEPS steps (the pose's uncertainty: where the
+    pose is uncertain the structure may lie that much off; pass2 keeps the best), candidate
+    q's end e at pts[at + NSUP * (2 q + e):][:NSUP]."""
     n = r.shape[0]
     for q in range(cnt):
         nx = lines[q, 0]
@@ -289,13 +279,16 @@ def _support_points(r, u, lx, ly, cands, lines, cnt, c, s, pose, pts, at, shift)
             mx = pose[0] + c * x - s * y
             my = pose[1] + s * x + c * y
             b = at + NSUP * (2 * q + e)
-            for j in range(NSUP):
-                pts[b + j, 0] = mx
-                pts[b + j, 1] = my
-            pts[b + 1, 0] += shift[0]
-            pts[b + 2, 0] -= shift[0]
-            pts[b + 3, 1] += shift[1]
-            pts[b + 4, 1] -= shift[1]
+            pts[b, 0] = mx
+            pts[b, 1] = my
+            for st in range(NSUP_STEPS):
+                f = (st + 1.0) / NSUP_STEPS
+                for d in range(4):
+                    j = b + 1 + 4 * st + d
+                    pts[j, 0] = mx + (f * shift[0] if d == 0 else -f * shift[0] if d == 1
+                                      else 0.0)
+                    pts[j, 1] = my + (f * shift[1] if d == 2 else -f * shift[1] if d == 3
+                                      else 0.0)
 
 
 @njit(cache=True)

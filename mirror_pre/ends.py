@@ -1,0 +1,162 @@
+"""numba kernels of a track's robust ends (see mirror_pre.tracking.Track.ends): one end
+from the inner and outer end observations (robust_end, its balance point _balance) and the
+same with the projections kept sorted between calls (sort_projections, robust_end_ordered).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .kernels_common import sort_small
+
+
+@njit(cache=True)
+def robust_end(q: np.ndarray, p: np.ndarray, tx: float, ty: float, sign: float,
+               fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
+               ) -> float:
+    """One end of a track along sign * (tx, ty) from its inner (q) and outer (p) end
+    observations (x, y, weight); see mirror_pre.tracking.Track.ends. f(e) = #(q > e) -
+    #(p < e) is evaluated on the gaps between the distinct sorted values (one merge sweep:
+    f only falls along it)."""
+    nq = q.shape[0]
+    if nq == 0:
+        return fallback
+    w_best = 0.0
+    for a in range(nq):
+        w_best = max(w_best, q[a, 2])
+    for a in range(p.shape[0]):
+        w_best = max(w_best, p[a, 2])
+    w_min = min(w_good, w_rel * w_best)
+    qv = np.empty(nq)
+    m = 0
+    for a in range(nq):
+        if q[a, 2] >= w_min:
+            qv[m] = sign * (tx * q[a, 0] + ty * q[a, 1])
+            m += 1
+    if m == 0:
+        return fallback
+    qs = qv[:m]
+    sort_small(qs)
+    kk = min(k, m)
+    bound = qs[m - kk]
+    pv = np.empty(max(p.shape[0], 1))
+    npv = 0
+    for a in range(p.shape[0]):
+        if p[a, 2] >= w_min:
+            v = sign * (tx * p[a, 0] + ty * p[a, 1])
+            if v >= bound - mid_near:
+                pv[npv] = v
+                npv += 1
+    if npv == 0:
+        return bound
+    ps = pv[:npv]
+    sort_small(ps)
+    return _balance(qs, m, ps, npv)
+
+
+@njit(cache=True)
+def _balance(qs: np.ndarray, m: int, ps: np.ndarray, npv: int) -> float:
+    """robust_end's crossing of f(e) = #(q > e) - #(p < e) for sorted qs[:m], ps[:npv]
+    (both non-empty)."""
+    # sweep the merged values; after each run of equal values x (the value below the gap)
+    # f = (m - q's consumed) - p's consumed
+    iq = 0
+    ip = 0
+    have_zero = False
+    lo = 0.0
+    hi = 0.0
+    first = min(qs[0], ps[0])
+    while iq < m or ip < npv:
+        if ip >= npv or (iq < m and qs[iq] <= ps[ip]):
+            x = qs[iq]
+        else:
+            x = ps[ip]
+        while iq < m and qs[iq] == x:
+            iq += 1
+        while ip < npv and ps[ip] == x:
+            ip += 1
+        f = (m - iq) - ip
+        if f == 0:
+            if not have_zero:
+                have_zero = True
+                lo = x
+            # the value above this gap (the last value above the last gap)
+            if iq < m or ip < npv:
+                if ip >= npv or (iq < m and qs[iq] <= ps[ip]):
+                    hi = qs[iq]
+                else:
+                    hi = ps[ip]
+            else:
+                hi = x
+        elif f < 0:
+            if have_zero:
+                break
+            return x
+    if have_zero:
+        return 0.5 * (lo + hi)
+    return first
+
+
+@njit(cache=True)
+def sort_projections(pts: np.ndarray, order: np.ndarray, n_prev: int, tx: float, ty: float,
+                     sign: float, vals: np.ndarray) -> None:
+    """vals[:n] = the sorted sign * (t . pts[a]) of the n = len(pts) points, order[:n] the
+    permutation: the one of the previous call (over its n_prev points; new points at the
+    end) insertion-sorted, which is O(n) when the line moved little since."""
+    n = pts.shape[0]
+    for a in range(min(n_prev, n), n):
+        order[a] = a
+    for i in range(n):
+        a = order[i]
+        vals[i] = sign * (tx * pts[a, 0] + ty * pts[a, 1])
+    for i in range(1, n):
+        v = vals[i]
+        o = order[i]
+        j = i - 1
+        while j >= 0 and vals[j] > v:
+            vals[j + 1] = vals[j]
+            order[j + 1] = order[j]
+            j -= 1
+        vals[j + 1] = v
+        order[j + 1] = o
+
+
+@njit(cache=True)
+def robust_end_ordered(q: np.ndarray, oq: np.ndarray, nq_prev: int, p: np.ndarray,
+                       op: np.ndarray, np_prev: int, tx: float, ty: float, sign: float,
+                       fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
+                       ) -> float:
+    """robust_end with the points kept sorted between calls (sort_projections: oq, op the
+    permutations of q and p as last sorted, over nq_prev / np_prev points). The same
+    result."""
+    nq = q.shape[0]
+    npp = p.shape[0]
+    if nq == 0:
+        return fallback
+    w_best = 0.0
+    for a in range(nq):
+        w_best = max(w_best, q[a, 2])
+    for a in range(npp):
+        w_best = max(w_best, p[a, 2])
+    w_min = min(w_good, w_rel * w_best)
+    vq = np.empty(nq)
+    sort_projections(q, oq, nq_prev, tx, ty, sign, vq)
+    m = 0
+    for i in range(nq):
+        if q[oq[i], 2] >= w_min:
+            vq[m] = vq[i]
+            m += 1
+    if m == 0:
+        return fallback
+    bound = vq[m - min(k, m)]
+    vp = np.empty(max(npp, 1))
+    sort_projections(p, op, np_prev, tx, ty, sign, vp)
+    npv = 0
+    for i in range(npp):
+        if p[op[i], 2] >= w_min and vp[i] >= bound - mid_near:
+            vp[npv] = vp[i]
+            npv += 1
+    if npv == 0:
+        return bound
+    return _balance(vq, m, vp, npv)

@@ -1,0 +1,348 @@
+"""numba kernels of the gap search (method step 1) and the candidates' initial lines: the
+gaps of a scan (find_gaps, _find_gaps) and the mirror line of a gap from the wall beside it
+(fit_gap_line, _fit_gap_line; batched per scan: batch_lines, _fit_lines). Conventions in
+:mod:`mirror_pre.kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .kernels_common import EPS, _line_through
+
+
+@njit(cache=True)
+def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+              d: float, tol: float, min_len: float, cos_max_inc: float, max_span: int,
+              circular: bool, max_checks: int, out: np.ndarray) -> int:
+    """Gap search (method step 1). Writes candidate pairs (i, j) into ``out`` (K, 2) int64 and
+    returns how many: beam i returned, the next beam that returned is more than ``d``
+    farther, beam j returned, the last beam before it that returned (inside the gap) is more
+    than ``d`` farther than j, and every beam between lies behind the segment p_i-p_j (at
+    most ``tol`` in front of it). No-return beams are skipped by the jump tests and lie
+    behind any segment, so they never break a gap (nor make one: a gap needs returns).
+    j is unwrapped (i < j < i + n) when ``circular`` (a full-turn scan), else j < n.
+    Per i, candidates are listed in order of j, at most ``max_checks`` jump-backs examined.
+    Segments shorter than ``min_len``, seen with incidence beyond acos(cos_max_inc) at both
+    ends, or spanning an angle >= 170 deg are skipped.
+    """
+    return _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
+                      max_checks, out, np.empty(0, dtype=np.int64), np.empty((0, 1), np.int64))
+
+
+@njit(cache=True)
+def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
+               max_checks, out, xq, pref) -> int:
+    """find_gaps; with ``xq`` (n,) given (the track whose mirror each beam crosses, -1 none,
+    pipeline.propose_gaps) only the sightings: gaps with an end beam no track explains and
+    at least 60 % of their returns explained by one track (``pref`` (tracks + 1, 2 n + 1):
+    row q < tracks counts the returns track q explains before each unwrapped beam, the last
+    row all returns), the others are not tested further."""
+    n = r.shape[0]
+    sight = xq.shape[0] == n
+    nt = pref.shape[0] - 1
+    kmax = out.shape[0]
+    cnt = 0
+    last = n if circular else n - 1
+    max_span = min(max_span, n)  # a full turn at most (indices below stay under 2 n)
+    for i in range(last):
+        if cnt >= kmax:
+            break
+        if not valid[i]:
+            continue
+        # the jump away: to the first beam after i that returned (no-return beams in
+        # between are skipped; a gap without any return inside is no candidate)
+        k1 = -1
+        for ku in range(i + 1, i + max_span):
+            if not circular and ku >= n:
+                break
+            k = ku - n if ku >= n else ku
+            if valid[k]:
+                k1 = k
+                break
+        if k1 < 0 or not (r[k1] - r[i] > d):
+            continue
+        pix = lx + r[i] * u[i, 0]
+        piy = ly + r[i] * u[i, 1]
+        a1 = 0.0  # the bearing of p_i, once needed
+        have_a1 = False
+        checks = 0
+        jmax = i + max_span
+        if not circular and jmax > n - 1:
+            jmax = n - 1
+        # the last beam before ju that returned, inside the gap
+        i1 = i + 1 - n if i + 1 >= n else i + 1
+        prev = i1 if valid[i1] else -1
+        for ju in range(i + 2, jmax + 1):
+            j = ju - n if ju >= n else ju
+            if j == i:
+                break
+            if not valid[j]:
+                continue
+            jm = prev
+            prev = j
+            # the jump back: from the last return inside the gap (no-return beams skipped)
+            if jm < 0 or not (r[jm] - r[j] > d):
+                continue
+            checks += 1
+            if checks > max_checks:
+                break
+            # (the tests below only select: the cheap ones first)
+            if sight:
+                if xq[i] >= 0 and xq[j] >= 0:
+                    continue
+                m_all = pref[nt, ju] - pref[nt, i + 1]
+                best = 0
+                for q in range(nt):
+                    best = max(best, pref[q, ju] - pref[q, i + 1])
+                if not (m_all > 0 and best >= 0.6 * m_all):
+                    continue
+            pjx = lx + r[j] * u[j, 0]
+            pjy = ly + r[j] * u[j, 1]
+            nx, ny, c, ln = _line_through(pix, piy, pjx, pjy)
+            if ln < min_len:
+                continue
+            ci = abs(nx * u[i, 0] + ny * u[i, 1])
+            cj = abs(nx * u[j, 0] + ny * u[j, 1])
+            if ci < cos_max_inc and cj < cos_max_inc:
+                continue
+            # angular span of the gap as seen from the laser
+            if not have_a1:
+                a1 = math.atan2(piy - ly, pix - lx)
+                have_a1 = True
+            a2 = math.atan2(pjy - ly, pjx - lx)
+            span = abs((a2 - a1 + math.pi) % (2.0 * math.pi) - math.pi)
+            if span >= 170.0 * math.pi / 180.0:
+                continue
+            cl = c - (nx * lx + ny * ly)
+            ok = True
+            for ku in range(i + 1, ju):
+                k = ku - n if ku >= n else ku
+                if not valid[k]:
+                    continue
+                den = nx * u[k, 0] + ny * u[k, 1]
+                if abs(den) < EPS:
+                    continue
+                t = cl / den
+                if t <= 0.0:
+                    continue
+                if r[k] < t - tol:
+                    ok = False
+                    break
+            if ok:
+                out[cnt, 0] = i
+                out[cnt, 1] = ju
+                cnt += 1
+                if cnt >= kmax:
+                    break
+    return cnt
+
+
+@njit(cache=True)
+def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                 i: int, ju: int, w: int, tol: float, seg_tol: float, circular: bool):
+    """The mirror line of gap (i, ju) from the returns beside it: among the lines through one
+    return of beams i-w..i and one of j..j+w, the one with the most returns of both sides
+    within ``tol`` (ties: the smaller squared residual), which keeps every return inside the
+    gap behind it (at most seg_tol in front), refined by a least-squares fit of its inliers.
+    Mirrors hang flush in walls or frames, so the wall either side is usually on the line
+    even when the gap's own end beams are not (mirror images of a nearby corner, a frame
+    edge). Returns (nx, ny, c, inliers) of n . x = c; inliers 0 when nothing fits."""
+    m = 2 * (w + 1)
+    return _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular,
+                         np.empty(m, dtype=np.int64), np.empty(m), np.empty(m),
+                         np.empty((m * m, 4)))
+
+
+@njit(cache=True)
+def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, px, py,
+                  pairs):
+    """fit_gap_line with its scratch passed in: side, px, py (2 (w + 1)), pairs
+    ((2 (w + 1))^2, 4)."""
+    n = r.shape[0]
+    # candidate points (beam index unwrapped)
+    m = 0
+    for dk in range(w + 1):
+        ku = i - dk
+        if ku < 0:
+            if not circular:
+                break
+            ku += n
+        k = ku % n
+        if valid[k]:
+            px[m] = lx + r[k] * u[k, 0]
+            py[m] = ly + r[k] * u[k, 1]
+            side[m] = 0
+            m += 1
+    for dk in range(w + 1):
+        ku = ju + dk
+        if not circular and ku >= n:
+            break
+        k = ku % n
+        if valid[k]:
+            px[m] = lx + r[k] * u[k, 0]
+            py[m] = ly + r[k] * u[k, 1]
+            side[m] = 1
+            m += 1
+    # every pair's line and inlier count first (branch-free: the inlier test is
+    # unpredictable); then the pairs in order of the key -count + min(sse / (tol^2 (m + 1)),
+    # 0.999) (sse: the inliers' squared residuals; the first of equal keys), the costly check
+    # that the gap's returns lie behind the line for each in turn until one passes. The key's
+    # fraction is below 1, so that order is by count first: the keys (their sse) are computed
+    # per count, the highest first, for the pairs of that count only (rows npair.. of
+    # ``pairs`` hold them: at most (w + 1)^2 of its (2 (w + 1))^2 rows are pairs)
+    npair = 0
+    for a in range(m):
+        if side[a] != 0:
+            continue
+        for b in range(m):
+            if side[b] != 1:
+                continue
+            nx, ny, c, ln = _line_through(px[a], py[a], px[b], py[b])
+            if ln < 0.1:
+                continue
+            cnt = 0
+            for q in range(m):
+                cnt += 1 if abs(nx * px[q] + ny * py[q] - c) <= tol else 0
+            pairs[npair, 0] = nx
+            pairs[npair, 1] = ny
+            pairs[npair, 2] = c
+            pairs[npair, 3] = cnt
+            npair += 1
+    best_in = 0
+    bnx = 0.0
+    bny = 0.0
+    bc = 0.0
+    above = np.inf  # the counts >= this are done
+    found = False
+    while not found:
+        top = -1.0
+        for q in range(npair):
+            v = pairs[q, 3]
+            if v < above and v > top:
+                top = v
+        if top < 0.0:
+            break
+        above = top
+        ng = 0
+        for q in range(npair):
+            key = np.inf
+            if pairs[q, 3] == top:
+                nx = pairs[q, 0]
+                ny = pairs[q, 1]
+                c = pairs[q, 2]
+                sse = 0.0
+                for e in range(m):
+                    dd = abs(nx * px[e] + ny * py[e] - c)
+                    sse += dd * dd if dd <= tol else 0.0
+                key = -top + min(sse / (tol * tol * (m + 1)), 0.999)
+                ng += 1
+            pairs[npair + q, 0] = key
+        for _ in range(ng):  # best first (selection: the first one usually passes)
+            q0 = -1
+            kmin = np.inf
+            for q in range(npair):
+                if pairs[npair + q, 0] < kmin:
+                    kmin = pairs[npair + q, 0]
+                    q0 = q
+            if q0 < 0:
+                break
+            nx = pairs[q0, 0]
+            ny = pairs[q0, 1]
+            c = pairs[q0, 2]
+            pairs[npair + q0, 0] = np.inf
+            cl = c - (nx * lx + ny * ly)
+            ok = True
+            for ku in range(i + 1, ju):
+                k = ku - n if ku >= n else ku
+                if not valid[k]:
+                    continue
+                den = nx * u[k, 0] + ny * u[k, 1]
+                if abs(den) < EPS:
+                    continue
+                t = cl / den
+                if t > 0.0 and r[k] < t - seg_tol:
+                    ok = False
+                    break
+            if ok:
+                best_in = int(-math.floor(kmin))
+                bnx = nx
+                bny = ny
+                bc = c
+                found = True
+                break
+    # total least squares over the inliers
+    sx = 0.0
+    sy = 0.0
+    cnt = 0
+    for q in range(m):
+        if abs(bnx * px[q] + bny * py[q] - bc) <= tol:
+            sx += px[q]
+            sy += py[q]
+            cnt += 1
+    mx = sx / cnt
+    my = sy / cnt
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    for q in range(m):
+        if abs(bnx * px[q] + bny * py[q] - bc) <= tol:
+            dx = px[q] - mx
+            dy = py[q] - my
+            sxx += dx * dx
+            sxy += dx * dy
+            syy += dy * dy
+    # direction of the largest spread
+    th = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+    nx = -math.sin(th)
+    ny = math.cos(th)
+    if nx * bnx + ny * bny < 0.0:
+        nx = -nx
+        ny = -ny
+    return nx, ny, nx * mx + ny * my, best_in
+
+
+@njit(cache=True)
+def batch_lines(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
+                cands: np.ndarray, w: int, tol: float, seg_tol: float, circular: bool,
+                out: np.ndarray, fitted: np.ndarray) -> None:
+    """Initial line (nx, ny, c) with c >= 0 of every candidate: fit_gap_line when at least 3
+    returns fit, else the line through p_i and p_j; (0, 0, 0) when degenerate."""
+    mp = 2 * (w + 1)
+    _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted,
+               np.empty(mp, dtype=np.int64), np.empty(mp), np.empty(mp),
+               np.empty((mp * mp, 4)))
+
+
+@njit(cache=True)
+def _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted, side, px,
+               py, pairs) -> None:
+    """batch_lines with the scratch of _fit_gap_line passed in."""
+    n = r.shape[0]
+    for c in range(cands.shape[0]):
+        i = cands[c, 0]
+        ju = cands[c, 1]
+        nx, ny, cc, k = _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
+                                      circular, side, px, py, pairs)
+        fitted[c] = k >= 3
+        if k < 3:
+            j = ju % n
+            pix = lx + r[i] * u[i, 0]
+            piy = ly + r[i] * u[i, 1]
+            pjx = lx + r[j] * u[j, 0]
+            pjy = ly + r[j] * u[j, 1]
+            nx, ny, cc, ln = _line_through(pix, piy, pjx, pjy)
+            if ln < EPS:
+                nx = 0.0
+                ny = 0.0
+                cc = 0.0
+        if cc < 0.0:
+            nx = -nx
+            ny = -ny
+            cc = -cc
+        out[c, 0] = nx
+        out[c, 1] = ny
+        out[c, 2] = cc
