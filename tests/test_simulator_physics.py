@@ -35,7 +35,8 @@ from mcl.types import LaserMount
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = REPO / "configs" / "scenes"
-SHIPPED = ("corridor_mirror", "control", "mirror_room", "glass_office")
+SHIPPED = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",
+           "corridor_end_mirror", "hall_side_mirror", "corner_mirror")
 MIRROR, GLASS, WALL, OBJECT = (MATERIAL_CODES[k] for k in ("mirror", "glass", "wall", "object"))
 
 

@@ -16,7 +16,8 @@ def _mirror_report(sr):
     return mirror_errors(sr.with_stage.stage.summary()["mirrors"], sr.truth_mirrors)
 
 
-@pytest.mark.parametrize("name,n_mirrors", [("corridor_mirror", 1), ("mirror_room", 4)])
+@pytest.mark.parametrize("name,n_mirrors", [("corridor_mirror", 1), ("mirror_room", 4),
+                                             ("hall_side_mirror", 1), ("corner_mirror", 1)])
 def test_mirror_estimates_match_the_true_mirrors(scene_runs, name, n_mirrors):
     rep = _mirror_report(scene_runs(name))
     assert rep["matched"] == n_mirrors and rep["missed"] == 0
@@ -29,7 +30,8 @@ def test_mirror_estimates_match_the_true_mirrors(scene_runs, name, n_mirrors):
         assert max(row["endpoint_errors_m"]) <= 0.12  # no end worse than the paper's RMSE
 
 
-@pytest.mark.parametrize("name", ["corridor_mirror", "mirror_room"])
+@pytest.mark.parametrize("name", ["corridor_mirror", "mirror_room", "hall_side_mirror",
+                                  "corner_mirror"])
 def test_mirror_image_beams_are_caught_and_few_others_folded(scene_runs, name):
     sr = scene_runs(name)
     w = sr.with_stage
@@ -105,6 +107,18 @@ def test_corridor_mirror_localization_is_not_worse_by_much(scene_runs):
     assert w.fail_share == 0.0 and wo.fail_share == 0.0
     # one 1.8 m mirror in a 24 m corridor: both runs are at the filter's noise level
     assert w.ate_m < 0.03 and abs(w.ate_m - wo.ate_m) < 0.01
+
+
+@pytest.mark.parametrize("name", ["hall_side_mirror", "corner_mirror"])
+def test_images_off_or_near_mapped_walls_no_harm(scene_runs, name):
+    """A hallway mirror whose image lies where the map has nothing, and a 45-degree corner
+    mirror that shows the next corridor, which the map has: no failures, and the error with
+    the stage within 5 % of the run without it (measured 0.0124 / 0.0122 m and
+    0.0107 / 0.0107 m)."""
+    sr = scene_runs(name)
+    w, wo = sr.with_stage, sr.without
+    assert w.fail_share == 0.0
+    assert w.ate_m <= 1.05 * wo.ate_m, (w.ate_m, wo.ate_m)
 
 
 def test_control_scene_no_mirror_no_harm(scene_runs):
