@@ -2,7 +2,8 @@
 (_ray_segment), the beams that can cross one (beam_span, _span_beams), the nearest crossing
 per beam (_nearest_crossings; explain_beams), the ray walk reflecting at segments (_trace,
 trace_ray, trace_ray_masked), the crossing test and folding (method step 6: cross_segments,
-_cross, fold_beams) and the beams meeting a segment's surface or passing it (surface_hits).
+_cross, fold_beams, surface_from_segments) and the beams meeting a segment's surface or
+passing it (surface_hits).
 Conventions in :mod:`mirror_pre.kernels`.
 """
 
@@ -311,6 +312,44 @@ def fold_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: f
         else:
             out[k] = r[k]
     return nm
+
+
+@njit(cache=True)
+def surface_from_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
+                          ly: float, segs: np.ndarray, reach: float, match: float,
+                          bg: np.ndarray, out: np.ndarray, folded: np.ndarray) -> int:
+    """The surface fold from measured mirror lines (MirrorStage, surface_from 'scan'):
+    ``out`` holds, for the ``folded`` beams, the range to their first mirror crossing; each
+    becomes the range to where the beam crosses one of ``segs`` (robot frame, each extended
+    by ``reach`` at both ends) when that lies within ``match`` of the first crossing, else
+    NaN (no return). Returns how many folded beams keep a range."""
+    n = r.shape[0]
+    m = segs.shape[0]
+    ext = np.empty((m, 4))
+    for q in range(m):
+        dx = segs[q, 2] - segs[q, 0]
+        dy = segs[q, 3] - segs[q, 1]
+        ln = math.sqrt(dx * dx + dy * dy)
+        f = reach / ln if ln > 1e-9 else 0.0
+        ext[q, 0] = segs[q, 0] - f * dx
+        ext[q, 1] = segs[q, 1] - f * dy
+        ext[q, 2] = segs[q, 2] + f * dx
+        ext[q, 3] = segs[q, 3] + f * dy
+    t = np.empty(n)
+    seg = np.empty(n, dtype=np.int64)
+    ends = np.empty((1, 2))
+    if m > 0:
+        _cross(r, valid, u, lx, ly, ext, 0.0, 1, False, bg, t, seg, ends)
+    kept = 0
+    for k in range(n):
+        if not folded[k]:
+            continue
+        if m > 0 and seg[k] >= 0 and abs(t[k] - out[k]) <= match:
+            out[k] = t[k]
+            kept += 1
+        else:
+            out[k] = np.nan
+    return kept
 
 
 @njit(cache=True)

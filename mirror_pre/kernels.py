@@ -20,7 +20,7 @@ ones included, is re-exported here) and warms them up (warm_up); they live in:
   _fit_lines;
 * :mod:`mirror_pre.crossings`: NO_BG, _ALL, _ray_segment, beam_span, _span_beams,
   _nearest_crossings, explain_beams, _trace, trace_ray, trace_ray_masked, cross_segments,
-  _cross, fold_beams, surface_hits;
+  _cross, fold_beams, surface_from_segments, surface_hits;
 * :mod:`mirror_pre.reflect`: reflect_gap, _similar, batch_reflect;
 * :mod:`mirror_pre.zones`: zone_beams, batch_zones, grow_runs;
 * :mod:`mirror_pre.icp`: _rel_angle, _bearing_index, _nearest_beam, _first_min,
@@ -46,6 +46,7 @@ from .crossings import (
     cross_segments,
     explain_beams,
     fold_beams,
+    surface_from_segments,
     surface_hits,
     trace_ray,
     trace_ray_masked,
@@ -112,7 +113,8 @@ from .zones import (
 __all__ = ["EPS", "_ALL", "TWO_PI", "NO_BG", "valid_mask", "sort_small", "argsort_small",
            "_line_through", "find_gaps", "_find_gaps", "_ray_segment", "beam_span",
            "_nearest_crossings", "_span_beams", "explain_beams", "_trace", "trace_ray",
-           "reflect_gap", "cross_segments", "_cross", "fold_beams", "scan_inputs", "clean_scores",
+           "reflect_gap", "cross_segments", "_cross", "fold_beams", "surface_from_segments",
+           "scan_inputs", "clean_scores",
            "score_grid", "grid_scores", "_ATAN_C", "ATAN_TOL", "HALF_PI", "atan2_approx",
            "_rel_angle", "_bearing_index", "_nearest_beam", "_first_min", "_nearest_padded",
            "scan_normals", "icp_2d", "pad_scan", "pad_set", "_icp", "warm_up", "surface_hits",

@@ -214,7 +214,7 @@ class MirrorStage:
                           o.max_bounces, want_ends, w.grow_t if grown else NO_GROWTH,
                           w.grow_end, o.fold == "drop", self._bg, out, folded, ends)
         if nm and o.fold == "surface" and o.surface_from == "scan":
-            self._surface_from_scan(r, valid, u, lx, ly, extra, out, folded, w)
+            self._surface_from_scan(r, valid, u, lx, ly, extra, out, folded)
         if nm and want_ends:
             self._rerender(out, ends, folded & valid, lx, ly, b, uniform, circular, inc)
         report["mirror_beams"] = nm
@@ -385,31 +385,15 @@ class MirrorStage:
                         for row in rows.tolist() if row[18]]
         return cnt, accepted, mz > 0
 
-    def _surface_from_scan(self, r, valid, u, lx, ly, extra, out, folded, w) -> None:
+    def _surface_from_scan(self, r, valid, u, lx, ly, extra, out, folded) -> None:
         """surface_from 'scan': a folded beam gets the range to the mirror surface where this
         scan measured that surface: the line of a gap verified in this scan (fitted to this
-        scan's returns beside it), when the beam's first crossing of a mirror lies on it
-        (within SURFACE_MATCH), else no return (NaN). A surface placed from a track and the
-        predicted pose is no measurement: every particle would be pulled towards the
-        prediction."""
-        o = self.opts
-        near = out.copy()  # the first mirror crossing of each folded beam
-        out[folded] = np.nan
-        if not extra.shape[0]:
-            return
-        n = r.size
-        lines = np.array(extra, dtype=np.float64)
-        d = lines[:, 2:] - lines[:, :2]
-        ln = np.hypot(d[:, 0], d[:, 1])[:, None]
-        d = np.where(ln > 1e-9, d / np.maximum(ln, 1e-9), 0.0) * SURFACE_REACH
-        lines = np.ascontiguousarray(np.hstack([lines[:, :2] - d, lines[:, 2:] + d]))
-        out_e = np.empty(n)
-        fold_e = np.empty(n, dtype=np.bool_)
-        K.fold_beams(r, valid, u, lx, ly, lines, 0.0, o.max_bounces, False, NO_GROWTH,
-                     w.grow_end, False, self._bg, out_e, fold_e, w.ends)
-        take = np.flatnonzero(fold_e & folded)
-        take = take[np.abs(out_e[take] - near[take]) <= SURFACE_MATCH]
-        out[take] = out_e[take]
+        scan's returns beside it, used up to SURFACE_REACH beyond the gap), when the beam's
+        first mirror crossing lies on it (within SURFACE_MATCH), else no return (NaN;
+        kernels.surface_from_segments). A surface placed from a track and the predicted pose
+        is no measurement: every particle would be pulled towards the prediction."""
+        K.surface_from_segments(r, valid, u, lx, ly, np.ascontiguousarray(extra),
+                                SURFACE_REACH, SURFACE_MATCH, self._bg, out, folded)
 
     def _support_shift(self, cov: np.ndarray) -> np.ndarray:
         """How far (map x, y) the end-support test looks for mapped structure: SUPPORT_SIGMAS

@@ -452,3 +452,50 @@ def test_bearing_index_is_the_atan2_reference():
                     rel -= K.TWO_PI
             ref[q] = int(round(rel / abs(inc)))
         assert np.array_equal(got, ref)
+
+
+# -- the surface from this scan's measured lines (MirrorStage, surface_from 'scan') ----------
+
+def _surface_from_segments_ref(r, valid, segs, lx, ly, reach, match, out, folded):
+    """NumPy: the folded beams' first crossings ``out`` replaced by the crossing with the
+    extended segments when it lies within ``match``, else NaN."""
+    near = out.copy()
+    res = out.copy()
+    res[folded] = np.nan
+    if not segs.shape[0]:
+        return res
+    d = segs[:, 2:] - segs[:, :2]
+    ln = np.hypot(d[:, 0], d[:, 1])[:, None]
+    d = np.where(ln > 1e-9, d * reach / np.maximum(ln, 1e-9), 0.0)
+    ext = np.ascontiguousarray(np.hstack([segs[:, :2] - d, segs[:, 2:] + d]))
+    s, t = _crossings(r, valid, ext, lx, ly, 0.0)
+    for k in np.flatnonzero(folded):
+        if s[k] >= 0 and abs(t[k] - near[k]) <= match:
+            res[k] = t[k]
+    return res
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_surface_from_segments_matches_reference(seed):
+    r, valid, segs, lx, ly = _scene(seed, n_segs=3)
+    rng = np.random.default_rng(50 + seed)
+    # the first crossings: of the segments themselves, jittered for some beams (another
+    # mirror first), on a random share of the beams
+    s0, t0 = _crossings(r, valid, segs, lx, ly, 0.0)
+    folded = (s0 >= 0) & (rng.uniform(size=N) < 0.8)
+    out = np.where(folded, t0 + rng.choice([0.0, 0.0, 0.05, 0.3], N), r)
+    measured = np.ascontiguousarray(segs[: 1 + seed % 3] * 1.0)
+    measured[:, :2] += rng.normal(0, 0.01, (measured.shape[0], 2))
+    for reach, match in ((0.5, 0.1), (0.0, 0.02), (10.0, 0.1)):
+        got = out.copy()
+        kept = K.surface_from_segments(r, valid, U, lx, ly, measured, reach, match, BG, got,
+                                       folded)
+        ref = _surface_from_segments_ref(r, valid, measured, lx, ly, reach, match, out,
+                                         folded)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+        assert kept == int(np.sum(folded & np.isfinite(ref)))
+        assert np.array_equal(got[~folded], out[~folded])
+    empty = out.copy()
+    assert K.surface_from_segments(r, valid, U, lx, ly, np.empty((0, 4)), 0.5, 0.1, BG, empty,
+                                   folded) == 0
+    assert np.all(np.isnan(empty[folded]))
