@@ -1,6 +1,6 @@
 """numba kernels of the small 2-D ICP: the beam nearest a point's bearing (_rel_angle,
 _bearing_index), nearest-neighbour search among the scan points (_nearest_beam; on the padded
-scan: pad_scan, pad_set, _nearest_padded, _first_min), the scan's normals (scan_normals) and
+scan: pad_scan, pad_set; the ICP searches it inline), the scan's normals (scan_normals) and
 the ICP itself (icp_2d, _icp). Conventions in :mod:`mirror_pre.kernels`.
 """
 
@@ -88,88 +88,6 @@ def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.
             bd = dd
             best = k
     return best, bd
-
-
-@njit(cache=True, inline="always")
-def _first_min(ja: int, da: float, jb: int, db: float):
-    """Of two running minima (row, distance; row -1: none below the bound, the distance the
-    bound) the smaller, the lower row of equals."""
-    if jb >= 0 and (db < da or (db == da and (ja < 0 or jb < ja))):
-        return jb, db
-    return ja, da
-
-
-@njit(cache=True)
-def _nearest_padded(px: float, py: float, xyp: np.ndarray, n: int, off: int, lx: float,
-                    ly: float, b0: float, inc: float, circular: bool, window: int,
-                    max_d2: float):
-    """_nearest_beam on the padded points of pad_scan (xyp[k + off] is beam k), without
-    branches in the scan over the window (mispredicted branches cost more than the work);
-    -2 when the bearing's window leaves the padding."""
-    kc = _bearing_index(px, py, lx, ly, b0, inc)
-    j0 = kc - window + off
-    if j0 < 0 or j0 + 2 * window >= xyp.shape[0]:
-        if not circular and (kc - window >= n or kc + window < 0):
-            return -1, max_d2
-        return -2, max_d2
-    # four interleaved running minima (rows j0 + 4 q + c), each the first of its smallest
-    # below max_d2, merged at the end (the smallest distance, the first row of equals): the
-    # same as one run over the rows in order, without its chain of dependent compares
-    b0_ = -1
-    b1 = -1
-    b2 = -1
-    b3 = -1
-    d0 = max_d2
-    d1 = max_d2
-    d2 = max_d2
-    d3 = max_d2
-    end = j0 + 2 * window + 1
-    j = j0
-    while j + 3 < end:
-        dx = xyp[j, 0] - px
-        dy = xyp[j, 1] - py
-        dd = dx * dx + dy * dy
-        better = dd < d0
-        d0 = dd if better else d0
-        b0_ = j if better else b0_
-        dx = xyp[j + 1, 0] - px
-        dy = xyp[j + 1, 1] - py
-        dd = dx * dx + dy * dy
-        better = dd < d1
-        d1 = dd if better else d1
-        b1 = j + 1 if better else b1
-        dx = xyp[j + 2, 0] - px
-        dy = xyp[j + 2, 1] - py
-        dd = dx * dx + dy * dy
-        better = dd < d2
-        d2 = dd if better else d2
-        b2 = j + 2 if better else b2
-        dx = xyp[j + 3, 0] - px
-        dy = xyp[j + 3, 1] - py
-        dd = dx * dx + dy * dy
-        better = dd < d3
-        d3 = dd if better else d3
-        b3 = j + 3 if better else b3
-        j += 4
-    while j < end:  # the rest (rows after all of chain 0's so far: still in order)
-        dx = xyp[j, 0] - px
-        dy = xyp[j, 1] - py
-        dd = dx * dx + dy * dy
-        better = dd < d0
-        d0 = dd if better else d0
-        b0_ = j if better else b0_
-        j += 1
-    best, bd = _first_min(b0_, d0, b1, d1)
-    best2, bd2 = _first_min(b2, d2, b3, d3)
-    best, bd = _first_min(best, bd, best2, bd2)
-    if best < 0:
-        return -1, bd
-    k = best - off
-    while k < 0:
-        k += n
-    while k >= n:
-        k -= n
-    return k, bd
 
 
 @njit(cache=True)
@@ -309,8 +227,9 @@ def _icp(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_
             x = c * src[a, 0] - s * src[a, 1] + tx
             y = s * src[a, 0] + c * src[a, 1] + ty
             if fast:
-                # _nearest_padded, written out: a call per point passing the array costs
-                # two atomic reference-count updates, as much as the search
+                # the nearest beam on the padded points of pad_scan, written out: a call
+                # per point passing the array costs two atomic reference-count updates, as
+                # much as the search
                 md2 = md * md
                 kc = _bearing_index(x, y, lx, ly, b0, inc)
                 j0 = kc - window + off

@@ -23,8 +23,8 @@ ones included, is re-exported here) and warms them up (warm_up); they live in:
   _cross, fold_beams, surface_from_segments, surface_hits;
 * :mod:`mirror_pre.reflect`: reflect_gap, _similar, batch_reflect;
 * :mod:`mirror_pre.zones`: zone_beams, batch_zones, grow_runs;
-* :mod:`mirror_pre.icp`: _rel_angle, _bearing_index, _nearest_beam, _first_min,
-  _nearest_padded, scan_normals, icp_2d, pad_scan, pad_set, _icp;
+* :mod:`mirror_pre.icp`: _rel_angle, _bearing_index, _nearest_beam,
+  scan_normals, icp_2d, pad_scan, pad_set, _icp;
 * :mod:`mirror_pre.ends`: robust_end, _balance, sort_projections, robust_end_ordered.
 
 They import from kernels_common (and reflect and zones from crossings), never from here.
@@ -67,10 +67,8 @@ from .gaps import (
 )
 from .icp import (
     _bearing_index,
-    _first_min,
     _icp,
     _nearest_beam,
-    _nearest_padded,
     _rel_angle,
     icp_2d,
     pad_scan,
@@ -116,7 +114,7 @@ __all__ = ["EPS", "_ALL", "TWO_PI", "NO_BG", "valid_mask", "sort_small", "argsor
            "reflect_gap", "cross_segments", "_cross", "fold_beams", "surface_from_segments",
            "scan_inputs", "clean_scores",
            "score_grid", "grid_scores", "_ATAN_C", "ATAN_TOL", "HALF_PI", "atan2_approx",
-           "_rel_angle", "_bearing_index", "_nearest_beam", "_first_min", "_nearest_padded",
+           "_rel_angle", "_bearing_index", "_nearest_beam",
            "scan_normals", "icp_2d", "pad_scan", "pad_set", "_icp", "warm_up", "surface_hits",
            "fit_gap_line", "_fit_gap_line", "zone_beams", "trace_ray_masked", "batch_lines",
            "_fit_lines", "_similar", "batch_reflect", "batch_zones", "robust_end", "_balance",
