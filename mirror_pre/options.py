@@ -47,6 +47,8 @@ class MirrorOptions:
     #                            they fit the map; beside a track such a beam need only fit
     #                            reflected as well as measured; > 1: off; needs a grid)
     behind_band: float = 0.15  # (m) how far along the beam from the line that is looked for
+    support_sigmas: float = 2.0  # where they do, the end support may lie this many pose
+    #                              standard deviations off (at most max_pose_std_xy)
     end_support: float = 0.5  # the line must meet mapped structure (score) at both gap ends
     max_bounces: int = 3  # unfold reflected rays through other mirrors up to this many times
     normal_return_deg: float = 3.0  # a mirror returns its own surface this close to normal
@@ -84,6 +86,9 @@ class MirrorOptions:
     surface_from: str = "scan"  # surface: the surface as this scan measures it, beams
     #                             crossing a mirror not measured in this scan are dropped |
     #                             track (the tracked line seen from the predicted pose)
+    surface_reach: float = 0.5  # (m) a measured line serves this far beyond its gap (its
+    #                             angle error grows into the ranges farther out)
+    surface_match: float = 0.1  # (m) and only where it lies this near the first crossing
     fold_tol: float = 0.08  # a beam must pass a mirror by this much to be folded (m)
     fold_unconfirmed: bool = True  # also fold with the gaps verified in this scan
     fold_min_scans: int = 0  # and with unconfirmed tracks seen this often, lately (0: no)

@@ -313,6 +313,18 @@ def _scan_points(r, valid, u, lx, ly, ipar, sx, sy, normals):
     return np.empty((1, 2))
 
 
+@njit(cache=True, inline="always")
+def _unrefined(c, lines, lines2, disp, ok) -> None:
+    """Candidate c keeps its first line: no ICP motion, no corrected line."""
+    lines2[c, 0] = lines[c, 0]
+    lines2[c, 1] = lines[c, 1]
+    lines2[c, 2] = lines[c, 2]
+    disp[c, 0] = np.nan
+    disp[c, 1] = np.nan
+    disp[c, 2] = np.nan
+    ok[c] = False
+
+
 @njit(cache=True)
 def _refine(c, r, valid, u, lx, ly, par, ipar, cands, lines, coff, cref, sx, sy, normals,
             use, xyp, lines2, disp, ok) -> None:
@@ -324,13 +336,7 @@ def _refine(c, r, valid, u, lx, ly, par, ipar, cands, lines, coff, cref, sx, sy,
     n = r.shape[0]
     circular = ipar[1] != 0
     window = ipar[9]
-    lines2[c, 0] = lines[c, 0]
-    lines2[c, 1] = lines[c, 1]
-    lines2[c, 2] = lines[c, 2]
-    disp[c, 0] = np.nan
-    disp[c, 1] = np.nan
-    disp[c, 2] = np.nan
-    ok[c] = False
+    _unrefined(c, lines, lines2, disp, ok)
     a0 = coff[c]
     a1 = coff[c + 1]
     for k in range(n):
@@ -803,13 +809,7 @@ def pass2(r, valid, u, lx, ly, pose, cov, tr_segs, tr_conf, par, ipar, sc, cnt, 
         if sel[c] and not pre[c]:
             late = True
         if not sel[c]:  # the others keep their first line
-            lines2[c, 0] = lines[c, 0]
-            lines2[c, 1] = lines[c, 1]
-            lines2[c, 2] = lines[c, 2]
-            disp[c, 0] = np.nan
-            disp[c, 1] = np.nan
-            disp[c, 2] = np.nan
-            ok[c] = False
+            _unrefined(c, lines, lines2, disp, ok)
     if not late:  # pass1 refined the chosen ones
         rbase = sbase + 2 * NSUP * cnt
         na = pass3(r, u, lx, ly, pose, cov, par, ipar, sc[rbase:], cnt, cands, lines,

@@ -58,13 +58,6 @@ from .tracking import Tracker
 
 MAX_CANDIDATES = 64
 MAX_CHECKS = 8  # jump-backs examined per jump-away
-SURFACE_REACH = 0.5  # (m) a measured mirror line serves this far beyond its gap (farther
-#                      from the returns it was fitted to its angle error grows into the
-#                      ranges; measured: 0.5 m better than 1.5 or 10 m in mirror_room and
-#                      mirror_office)
-SURFACE_MATCH = 0.1  # (m) how near the track's crossing the measured line must lie
-SUPPORT_SIGMAS = 2.0  # the end-support test allows for this many pose standard deviations
-SUPPORT_MAX_SHIFT = 0.5  # (m) and at most this much
 NO_GROWTH = np.empty(0)
 NO_SEGS = np.empty((0, 4))
 NO_INDEX = np.zeros((1, 1), dtype=np.int32)
@@ -388,18 +381,22 @@ class MirrorStage:
     def _surface_from_scan(self, r, valid, u, lx, ly, extra, out, folded) -> None:
         """surface_from 'scan': a folded beam gets the range to the mirror surface where this
         scan measured that surface: the line of a gap verified in this scan (fitted to this
-        scan's returns beside it, used up to SURFACE_REACH beyond the gap), when the beam's
-        first mirror crossing lies on it (within SURFACE_MATCH), else no return (NaN;
+        scan's returns beside it, used up to surface_reach beyond the gap), when the beam's
+        first mirror crossing lies on it (within surface_match), else no return (NaN;
         kernels.surface_from_segments). A surface placed from a track and the predicted pose
         is no measurement: every particle would be pulled towards the prediction."""
+        o = self.opts
         K.surface_from_segments(r, valid, u, lx, ly, np.ascontiguousarray(extra),
-                                SURFACE_REACH, SURFACE_MATCH, self._bg, out, folded)
+                                o.surface_reach, o.surface_match, self._bg, out, folded)
 
     def _support_shift(self, cov: np.ndarray) -> np.ndarray:
-        """How far (map x, y) the end-support test looks for mapped structure: SUPPORT_SIGMAS
-        standard deviations of the pose, at most SUPPORT_MAX_SHIFT."""
-        return np.array([min(SUPPORT_SIGMAS * math.sqrt(max(cov[0, 0], 0.0)), SUPPORT_MAX_SHIFT),
-                         min(SUPPORT_SIGMAS * math.sqrt(max(cov[1, 1], 0.0)), SUPPORT_MAX_SHIFT)])
+        """How far (map x, y) the end-support test looks for mapped structure where the
+        beams pass mapped structure on the line: support_sigmas standard deviations of the
+        pose, at most max_pose_std_xy (beyond that detection pauses)."""
+        o = self.opts
+        f = o.support_sigmas
+        return np.array([min(f * math.sqrt(max(cov[0, 0], 0.0)), o.max_pose_std_xy),
+                         min(f * math.sqrt(max(cov[1, 1], 0.0)), o.max_pose_std_xy)])
 
     def _behind_grid(self, score):
         """(index, lut, gpar) for the behind-the-wall test of pipeline.pass2: gpar = (origin
