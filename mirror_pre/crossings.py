@@ -145,6 +145,18 @@ def explain_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly
 
 
 @njit(cache=True, inline="always")
+def _reflect_dir(segs: np.ndarray, s: int, dx: float, dy: float) -> tuple[float, float]:
+    """The direction (dx, dy) reflected at segment s (mirror symmetry about its line)."""
+    ex = segs[s, 2] - segs[s, 0]
+    ey = segs[s, 3] - segs[s, 1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    nx = -ey / ln
+    ny = ex / ln
+    dn = dx * nx + dy * ny
+    return dx - 2.0 * dn * nx, dy - 2.0 * dn * ny
+
+
+@njit(cache=True, inline="always")
 def _trace(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.ndarray,
            use: np.ndarray, masked: bool, skip: int, max_bounces: int):
     """The reflecting ray walk behind trace_ray / trace_ray_masked: with ``masked`` only the
@@ -183,19 +195,10 @@ def _trace(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.n
             best = s
         if best < 0 or bounces >= max_bounces:
             break
-        ax = segs[best, 0]
-        ay = segs[best, 1]
-        ex = segs[best, 2] - ax
-        ey = segs[best, 3] - ay
-        ln = math.sqrt(ex * ex + ey * ey)
-        nx = -ey / ln
-        ny = ex / ln
         px += tbest * dx
         py += tbest * dy
         remaining -= tbest
-        dn = dx * nx + dy * ny
-        dx = dx - 2.0 * dn * nx
-        dy = dy - 2.0 * dn * ny
+        dx, dy = _reflect_dir(segs, best, dx, dy)
         bounces += 1
         last = best
     return px + remaining * dx, py + remaining * dy, bounces, last
@@ -249,16 +252,7 @@ def _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_
             if valid[k]:
                 ux = u[k, 0]
                 uy = u[k, 1]
-                ax = segs[best, 0]
-                ay = segs[best, 1]
-                ex = segs[best, 2] - ax
-                ey = segs[best, 3] - ay
-                ln = math.sqrt(ex * ex + ey * ey)
-                nx = -ey / ln
-                ny = ex / ln
-                dn = ux * nx + uy * ny
-                rx = ux - 2.0 * dn * nx
-                ry = uy - 2.0 * dn * ny
+                rx, ry = _reflect_dir(segs, best, ux, uy)
                 hx = lx + tbest * ux
                 hy = ly + tbest * uy
                 qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - tbest, segs, best,

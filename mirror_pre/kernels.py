@@ -21,7 +21,7 @@ ones included, is re-exported here) and warms them up (warm_up); they live in:
 * :mod:`mirror_pre.crossings`: NO_BG, _ALL, _ray_segment, beam_span, _span_beams,
   _nearest_crossings, explain_beams, _trace, trace_ray, trace_ray_masked, cross_segments,
   _cross, fold_beams, surface_from_segments, surface_hits;
-* :mod:`mirror_pre.reflect`: reflect_gap, _similar, batch_reflect;
+* :mod:`mirror_pre.reflect`: _similar, batch_reflect;
 * :mod:`mirror_pre.zones`: zone_beams, batch_zones, grow_runs;
 * :mod:`mirror_pre.icp`: _rel_angle, _bearing_index, _nearest_beam,
   scan_normals, icp_2d, pad_scan, pad_set, _icp;
@@ -91,7 +91,6 @@ from .kernels_common import (
 from .reflect import (
     _similar,
     batch_reflect,
-    reflect_gap,
 )
 from .stage_inputs import (
     clean_scores,
@@ -111,7 +110,7 @@ from .zones import (
 __all__ = ["EPS", "_ALL", "TWO_PI", "NO_BG", "valid_mask", "sort_small", "argsort_small",
            "_line_through", "find_gaps", "_find_gaps", "_ray_segment", "beam_span",
            "_nearest_crossings", "_span_beams", "explain_beams", "_trace", "trace_ray",
-           "reflect_gap", "cross_segments", "_cross", "fold_beams", "surface_from_segments",
+           "cross_segments", "_cross", "fold_beams", "surface_from_segments",
            "scan_inputs", "clean_scores",
            "score_grid", "grid_scores", "_ATAN_C", "ATAN_TOL", "HALF_PI", "atan2_approx",
            "_rel_angle", "_bearing_index", "_nearest_beam",

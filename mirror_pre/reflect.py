@@ -1,6 +1,6 @@
-"""numba kernels of the reflection (method step 2): a gap's returns reflected across its
-line and unfolded through further mirrors (reflect_gap; batched per scan, the tracks serving
-as further mirrors: batch_reflect, with _similar telling a track on the candidate's own line).
+"""numba kernels of the reflection (method step 2): the candidate gaps' returns reflected
+across their lines and unfolded through further mirrors, the tracks serving as those
+(batch_reflect, with _similar telling a track on the candidate's own line).
 Conventions in :mod:`mirror_pre.kernels`.
 """
 
@@ -11,70 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .crossings import trace_ray, trace_ray_masked
-from .kernels_common import EPS, _line_through
-
-
-@njit(cache=True)
-def reflect_gap(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
-                ly: float, i: int, ju: int, nx: float, ny: float, c: float, segs: np.ndarray,
-                max_bounces: int, out_pts: np.ndarray, out_direct: np.ndarray,
-                out_idx: np.ndarray) -> int:
-    """Reflect the returns of the beams strictly between i and ju (indices mod n) across the
-    line n . x = c (method step 2; (nx, ny) = (0, 0): the line through p_i and p_j), then
-    unfold the reflected rays through ``segs`` (other mirrors) up to ``max_bounces - 1`` more
-    times. Writes reflected points, the points as measured and the beam indices; returns how
-    many (beams without return are left out; beams whose return lies in front of the line are
-    kept as measured). The points "as measured" are unfolded through ``segs`` too.
-    """
-    n = r.shape[0]
-    if nx == 0.0 and ny == 0.0:
-        j = ju % n
-        pix = lx + r[i] * u[i, 0]
-        piy = ly + r[i] * u[i, 1]
-        pjx = lx + r[j] * u[j, 0]
-        pjy = ly + r[j] * u[j, 1]
-        nx, ny, c, ln = _line_through(pix, piy, pjx, pjy)
-        if ln < EPS:
-            return 0
-    cl = c - (nx * lx + ny * ly)
-    m = 0
-    for ku in range(i + 1, ju):
-        k = ku % n
-        if not valid[k]:
-            continue
-        if m >= out_pts.shape[0]:
-            break
-        ux = u[k, 0]
-        uy = u[k, 1]
-        px = lx + r[k] * ux
-        py = ly + r[k] * uy
-        den = nx * ux + ny * uy
-        t = cl / den if abs(den) > EPS else -1.0
-        if t <= 0.0 or t >= r[k]:
-            qx = px
-            qy = py
-        else:
-            hx = lx + t * ux
-            hy = ly + t * uy
-            rx = ux - 2.0 * den * nx
-            ry = uy - 2.0 * den * ny
-            if max_bounces > 1 and segs.shape[0] > 0:
-                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - t, segs, -1, max_bounces - 1)
-            else:
-                qx = hx + (r[k] - t) * rx
-                qy = hy + (r[k] - t) * ry
-        out_pts[m, 0] = qx
-        out_pts[m, 1] = qy
-        if segs.shape[0] > 0 and max_bounces > 0:
-            # as measured, but through the mirrors already known: a gap whose returns those
-            # explain is not a new mirror
-            px, py, _, _ = trace_ray(lx, ly, ux, uy, r[k], segs, -1, max_bounces)
-        out_direct[m, 0] = px
-        out_direct[m, 1] = py
-        out_idx[m] = k
-        m += 1
-    return m
+from .crossings import trace_ray_masked
+from .kernels_common import EPS
 
 
 @njit(cache=True)
@@ -98,7 +36,11 @@ def batch_reflect(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
                   out_ref: np.ndarray, out_dir: np.ndarray, out_raw: np.ndarray,
                   out_idx: np.ndarray, out_depth: np.ndarray, offsets: np.ndarray,
                   max_pts: int = 0) -> int:
-    """reflect_gap for the candidates ``which`` (indices into cands / lines), the tracks in
+    """The returns of the beams strictly between each candidate's i and ju (indices mod n)
+    reflected across its line n . x = c (method step 2), the reflected rays unfolded through
+    further mirrors up to ``max_bounces - 1`` more times; beams without return are left out,
+    returns in front of the line kept as measured. For the candidates ``which`` (indices into
+    cands / lines; a line (0, 0, 0) gives none), the tracks in
     ``tr_segs`` (robot frame) serving as further mirrors except those on the candidate's
     own line. Points of candidate which[q] are out_*[offsets[q]:offsets[q + 1]]: reflected,
     as measured but unfolded through the tracks (out_dir), as measured (out_raw);

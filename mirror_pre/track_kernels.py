@@ -470,19 +470,18 @@ def surface(F, I, act, surf, thru, tp) -> None:
             F[k, 9] = max(F[k, 9] - tp[12], -1e9)
 
 
+@njit(cache=True, inline="always")
+def _line_as_measurement(F, kb, m) -> None:
+    """Track kb's line, covariance and ends (F[kb, 0:9]) into the measurement row m."""
+    for q in range(9):
+        m[q] = F[kb, q]
+
+
 @njit(cache=True)
 def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
     """Merge track kb into ka: kb's line as a measurement of ka (no process noise), its ends
-    and end observations, counts, stamps, evidence, flags. ``m``: scratch (NM,)."""
-    m[0] = F[kb, 0]
-    m[1] = F[kb, 1]
-    m[2] = F[kb, 2]
-    m[3] = F[kb, 3]
-    m[4] = F[kb, 4]
-    m[5] = F[kb, 5]
-    m[6] = F[kb, 6]
-    m[7] = F[kb, 7]
-    m[8] = F[kb, 8]
+    and end observations, counts, stamps, evidence, flags. ``m``: (NM,) with kb's line in
+    m[0:9] (_line_as_measurement, as merge gated it)."""
     m[13] = 0.0
     m[14] = 0.0
     m[15] = 0.0
@@ -534,15 +533,7 @@ def merge(F, I, E, EC, act, tp, gone) -> int:
             if gone[j]:
                 continue
             kb = act[j]
-            m[0] = F[kb, 0]
-            m[1] = F[kb, 1]
-            m[2] = F[kb, 2]
-            m[3] = F[kb, 3]
-            m[4] = F[kb, 4]
-            m[5] = F[kb, 5]
-            m[6] = F[kb, 6]
-            m[7] = F[kb, 7]
-            m[8] = F[kb, 8]
+            _line_as_measurement(F, kb, m)
             if gate(F, ka, m, tp) >= 0.0:
                 fuse(F, I, E, EC, ka, kb, tp, m)
                 gone[j] = True

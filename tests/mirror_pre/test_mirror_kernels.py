@@ -149,11 +149,11 @@ def test_reflection_lands_on_the_real_room(room):
     r, b, mb = room.scan((0.0, 0.0, 0.0))
     gaps, v = _gaps(r, b)
     (i, ju), _ = _mirror_gap(gaps, mb, r.size)
-    pts = np.empty((360, 2))
-    d = np.empty((360, 2))
-    idx = np.empty(360, dtype=np.int64)
-    m = K.reflect_gap(r, v, _u(b), 0.0, 0.0, i, ju, 0.0, 1.0, 3.0, np.empty((0, 4)), 1, pts,
-                      d, idx)
+    pts, d, raw = np.empty((360, 2)), np.empty((360, 2)), np.empty((360, 2))
+    idx, depth, off = np.empty(360, dtype=np.int64), np.empty(360), np.empty(2, np.int64)
+    m = K.batch_reflect(r, v, _u(b), 0.0, 0.0, np.array([[i, ju]]), np.array([[0.0, 1.0, 3.0]]),
+                        np.array([0]), np.empty((0, 4)), 1, 0.9, 0.1, pts, d, raw, idx, depth,
+                        off)
     assert m >= 10
     # seen through the mirror: the lower wall (y = -3); reflected back across y = 3
     assert np.mean(room.score(pts[:m]) > 0.9) > 0.9
