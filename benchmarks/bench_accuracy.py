@@ -22,8 +22,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mcl import runs  # noqa: E402
 from mcl.config import Config  # noqa: E402
+from mcl.jobs.localize import localize as run_localize  # noqa: E402
+from mcl.jobs.simulate import simulate as simulate_scene  # noqa: E402
 from mcl.types import Pose2D  # noqa: E402
 
 VARIANTS = {
@@ -41,7 +42,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/accuracy.json"))
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="mcl_acc_"))
-    info = runs.simulate(ROOT / "configs/scenes/demo_office.yaml", tmp / "demo")
+    info = simulate_scene(ROOT / "configs/scenes/demo_office.yaml", tmp / "demo")
     rec, gt = info["recording"], str(tmp / "demo" / "truth.tum")
     x0 = Pose2D(*info["initial_pose"])
     rows = []
@@ -50,7 +51,7 @@ def main() -> None:
             cfg = Config().replace(**over, particle_filter={"random_seed": seed})
             for mode in ("tracking", "global"):
                 out = tmp / f"{name}_{seed}_{mode}".replace(" ", "_")
-                r = runs.localize(rec, ROOT / "maps/demo_office.yaml", out, config=cfg,
+                r = run_localize(rec, ROOT / "maps/demo_office.yaml", out, config=cfg,
                                   initial_pose=x0 if mode == "tracking" else None, gt=gt,
                                   mirror=False)
                 a = r.summary["ate"]
@@ -69,7 +70,7 @@ def main() -> None:
     if lab.exists():
         for name, over in VARIANTS.items():
             cfg = Config().replace(**over)
-            r = runs.localize(lab / "test_drive.bag", lab / "lab.yaml", tmp / f"lab_{name}",
+            r = run_localize(lab / "test_drive.bag", lab / "lab.yaml", tmp / f"lab_{name}",
                               config=cfg, mirror=False)
             f = r.summary["final"]
             rows.append({"data": "quickmcl lab (real, global)", "variant": name, "seed": 0,

@@ -299,16 +299,16 @@ class DemoData:
     """The demo recording simulated into a temp dir, its map, field, frames and truth."""
 
     def __init__(self, tmp: Path) -> None:
-        from mcl import runs
         from mcl.config import Config, RecordingConfig
         from mcl.io import open_recording
         from mcl.io.tum import read_tum
+        from mcl.jobs.simulate import simulate as simulate_scene
         from mcl.likelihood import LikelihoodField
         from mcl.maps import load_map
 
         t = time.perf_counter()
         self.dir = tmp / "demo"
-        self.info = runs.simulate(DEMO_SCENE, self.dir, overwrite=True)
+        self.info = simulate_scene(DEMO_SCENE, self.dir, overwrite=True)
         self.sim_s = time.perf_counter() - t
         self.recording = Path(self.info["recording"])
         self.truth_path = self.dir / "truth.tum"
@@ -1193,8 +1193,8 @@ def bench_startup(tmp: Path, quick: bool, rep: Report) -> dict:
 
 # ----------------------------------------------------------------------------- 5. replay
 def bench_replay(d: DemoData, tmp: Path, quick: bool, rep: Report) -> dict:
-    from mcl import runs
     from mcl.config import Config
+    from mcl.jobs.localize import localize as run_localize
     from mcl.types import Pose2D
 
     env0 = env_start()
@@ -1211,13 +1211,13 @@ def bench_replay(d: DemoData, tmp: Path, quick: bool, rep: Report) -> dict:
     for name, rec, mp, kw in jobs:
         summaries = {k: [] for k in variants}
         for nt, mirror in set(variants.values()):  # warm-up (first calls, stage kernels)
-            runs.localize(rec, mp, tmp / "replay_warmup", mirror=mirror,
+            run_localize(rec, mp, tmp / "replay_warmup", mirror=mirror,
                           config=Config().replace(particle_filter={"num_threads": nt}), **kw)
         for k in range(reps):
             for j, (tname, (nt, mirror)) in enumerate(variants.items()):  # alternate variants
                 set_threads(2)
                 cfg = Config().replace(particle_filter={"num_threads": nt})
-                r = runs.localize(rec, mp, tmp / f"replay_{len(results['runs'])}_{j}_{k}",
+                r = run_localize(rec, mp, tmp / f"replay_{len(results['runs'])}_{j}_{k}",
                                   config=cfg, mirror=mirror, **kw)
                 summaries[tname].append(r.summary)
         set_threads(2)
@@ -1239,7 +1239,7 @@ def bench_replay(d: DemoData, tmp: Path, quick: bool, rep: Report) -> dict:
                                                 "update_ms_p99")} for t in tm]})
     results["env"] = section_env(env0)
 
-    rep.add("## 5. Replay speed (`mcl.runs.localize`)\n")
+    rep.add("## 5. Replay speed (`mcl.jobs.localize.localize`)\n")
     pf = Config().particle_filter
     rep.add(f"Default config ({pf.min_particles}..{pf.max_particles} particles, update gate "
             f"{pf.update_min_d} m / {pf.update_min_a} rad / scan change "

@@ -23,10 +23,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mcl import runs  # noqa: E402
 from mcl.config import Config  # noqa: E402
 from mcl.io import open_recording  # noqa: E402
 from mcl.io.poses import read_poses  # noqa: E402
+from mcl.jobs.localize import localize as run_localize  # noqa: E402
+from mcl.jobs.simulate import simulate as simulate_scene  # noqa: E402
 from mcl.types import Pose2D  # noqa: E402
 
 VARIANTS = {
@@ -49,7 +50,7 @@ REAL = {
 def cases(tmp: Path) -> list[tuple]:
     out = []
     for scene in SCENES:
-        info = runs.simulate(ROOT / f"configs/scenes/{scene}.yaml", tmp / scene)
+        info = simulate_scene(ROOT / f"configs/scenes/{scene}.yaml", tmp / scene)
         out.append((scene, info["recording"], ROOT / f"maps/{scene}.yaml",
                     tmp / scene / "truth.tum", Pose2D(*info["initial_pose"])))
     for name, (log, refs, omap) in REAL.items():
@@ -74,7 +75,7 @@ def main() -> None:
                 for seed in range(args.seeds):
                     pf = {**over.get("particle_filter", {}), "random_seed": seed}
                     cfg = Config().replace(**{**over, "particle_filter": pf})
-                    r = runs.localize(rec, omap, tmp / f"{name}_{mode}_{seed}", config=cfg,
+                    r = run_localize(rec, omap, tmp / f"{name}_{mode}_{seed}", config=cfg,
                                       gt=gt, mirror=False,
                                       initial_pose=x0 if mode == "tracking" else None)
                     a = r.summary["ate"]

@@ -20,9 +20,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mcl import runs  # noqa: E402
 from mcl.io import open_recording  # noqa: E402
 from mcl.io.poses import read_poses  # noqa: E402
+from mcl.jobs.localize import localize as run_localize  # noqa: E402
 from mcl.types import Pose2D  # noqa: E402
 
 LOGS = {
@@ -47,7 +47,7 @@ def main() -> None:
             ref = read_poses(refs, rec.laser_mount)
         for mode in ("tracking", "global"):
             out = tmp / f"{name}_{mode}"
-            r = runs.localize(log, omap, out, gt=refs, mirror=False,
+            r = run_localize(log, omap, out, gt=refs, mirror=False,
                               initial_pose=Pose2D(*ref.poses[0]) if mode == "tracking" else None)
             a, t = r.summary["ate"], r.summary["timing"]
             rows.append({"log": name, "mode": mode, "ate_m": a["ate_m"], "ate_deg": a["ate_deg"],

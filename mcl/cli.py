@@ -1,5 +1,5 @@
 """Command line: ``mcl localize | simulate``. Thin: parse, build the config, call one job in
-mcl.runs, report. Heavy imports happen inside the commands so ``--help`` is instant. Library
+mcl.jobs, report. Heavy imports happen inside the commands so ``--help`` is instant. Library
 errors become one line on stderr and exit code 2 (set MCL_DEBUG=1 for a traceback)."""
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ def _load_config(args):
 
 
 def cmd_localize(args) -> int:
-    from . import runs
+    from .jobs.localize import localize
     from .types import Pose2D
 
     config = _load_config(args)
@@ -103,7 +103,7 @@ def cmd_localize(args) -> int:
     if pose is not None and args.global_localization:
         raise CliError("give either --initial-pose or --global, not both")
     with Progress("localize", not args.quiet) as bar:
-        result = runs.localize(args.recording, args.map, args.out, config=config,
+        result = localize(args.recording, args.map, args.out, config=config,
                                initial_pose=pose, global_localization=args.global_localization,
                                gt=args.gt, mirror=not args.no_mirror, config_path=args.config,
                                progress=bar)
@@ -128,10 +128,10 @@ def cmd_localize(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from . import runs
+    from .jobs.simulate import simulate
 
     with Progress("simulate", not args.quiet) as bar:
-        info = runs.simulate(args.scene, args.out, fmt=args.format, progress=bar,
+        info = simulate(args.scene, args.out, fmt=args.format, progress=bar,
                              overwrite=args.overwrite, seed=args.seed, effects=args.effects)
     x, y, yaw = info["initial_pose"]
     print(f"{info['scans']} scans over {info['duration_s']:.1f} s -> {info['recording']}; "
@@ -143,11 +143,11 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_map_build(args) -> int:
-    from . import runs
+    from .jobs.mapping import build_map
 
     config = _load_config(args)
     with Progress("map build", not args.quiet) as bar:
-        info = runs.build_map(args.recording, args.poses, args.out, config=config,
+        info = build_map(args.recording, args.poses, args.out, config=config,
                               resolution=args.resolution, max_dt=args.max_dt, progress=bar,
                               max_range=args.max_range, free_cutoff=args.free_cutoff,
                               hit_margin=args.hit_margin, mirrors=args.mirrors)
@@ -160,12 +160,12 @@ def cmd_evaluate(args) -> int:
     from .evaluation import evaluate, pose_errors
     from .io.poses import read_poses
     from .io.tum import read_tum
-    from .runs import _jsonable
+    from .jsonutil import jsonable
 
     est = read_tum(args.estimate)
     ref = read_poses(args.reference)
     report = evaluate(est, ref, max_dt=args.max_dt)
-    text = json.dumps(_jsonable(report), indent=2, allow_nan=False)
+    text = json.dumps(jsonable(report), indent=2, allow_nan=False)
     if args.out:
         from pathlib import Path
 
@@ -198,7 +198,7 @@ def cmd_diagnose(args) -> int:
 
 
 def cmd_ab(args) -> int:
-    from . import ab as ab_job
+    from .jobs import ab as ab_job
 
     config = _load_config(args)
     pose = _triple(args.initial_pose, "--initial-pose") if args.initial_pose is not None \

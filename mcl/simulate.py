@@ -7,7 +7,7 @@ drives straight legs between waypoints with turns in place (optionally rounded c
 odometry increments get Probabilistic-Robotics noise (Table 5.6, alpha1..alpha4) and a
 systematic scale / heading drift. Effects real sensors have and simple simulators leave out are
 switchable (all off by default), so that the sim-vs-real diagnosis can replay what it found.
-Writing a bag is the I/O layer's job (:func:`mcl.runs.simulate`).
+Writing a bag is the I/O layer's job (:func:`mcl.jobs.simulate.simulate`).
 
 Scene YAML (configs/scenes/*.yaml; metres, radians unless a name says ``_deg``; map frame)::
 

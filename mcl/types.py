@@ -148,6 +148,41 @@ class OdomSample:
     pose: Pose2D
 
 
+HEALTH_STATUSES = ("ok", "uncertain", "lost")
+
+
+@dataclass(frozen=True)
+class Health:
+    """Is the pose right right now? The localizer's per-scan assessment (``Estimate.health``).
+
+    ``status``: ``ok`` | ``uncertain`` | ``lost``; ``reason``: why it is not ``ok`` (empty when
+    it is). The evidence: ``fit`` (how well the scan fits the map at the estimate, 0..1),
+    ``ess`` (effective sample size), ``cluster_weight`` (the best cluster's share of the
+    weight) and the best cluster's variances ``cov_xx``, ``cov_yy`` (m^2), ``cov_aa``
+    (rad^2); ``details`` holds further evidence by name.
+    """
+
+    status: str
+    reason: str = ""
+    fit: float = math.nan
+    ess: float = math.nan
+    cluster_weight: float = math.nan
+    cov_xx: float = math.nan
+    cov_yy: float = math.nan
+    cov_aa: float = math.nan
+    details: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.status not in HEALTH_STATUSES:
+            raise ValueError(f"health status must be one of {HEALTH_STATUSES}, got "
+                             f"{self.status!r}")
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "reason": self.reason, "fit": self.fit,
+                "ess": self.ess, "cluster_weight": self.cluster_weight, "cov_xx": self.cov_xx,
+                "cov_yy": self.cov_yy, "cov_aa": self.cov_aa, **self.details}
+
+
 @dataclass(frozen=True)
 class Estimate:
     """What the localizer reports after each step (all in the map frame).
@@ -159,6 +194,7 @@ class Estimate:
     ``ess``: effective sample size 1 / sum(w^2) before resampling, ``n_particles`` the set size.
     ``updated``: whether this step ran the sensor update (False when gated by update_min_d/a).
     ``timing_ms``: wall time per stage of this step.
+    ``health``: the per-scan health assessment (:class:`Health`); None where none was made.
     """
 
     stamp: float
@@ -174,3 +210,4 @@ class Estimate:
     n_clusters: int = 1
     timing_ms: dict = field(default_factory=dict)
     preprocess: dict = field(default_factory=dict)
+    health: Health | None = None

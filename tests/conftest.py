@@ -4,7 +4,7 @@ CLI tests.
 Expensive artefacts are made once per session:
 
 * ``demo``: the shipped demo recording (configs/scenes/demo_office.yaml simulated with
-  mcl.runs.simulate into a temporary folder), with its ground truth;
+  mcl.jobs.simulate.simulate into a temporary folder), with its ground truth;
 * ``demo_frames``: that recording read back once (scans + odometry at the scan stamps);
 * ``demo_cli_run``: one ``mcl localize`` run of it (subprocess) whose outputs several tests read;
 * ``small``: a short drive through the same map, simulated in memory (cheap library tests), and
@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mcl import runs
 from mcl.config import Config
 from mcl.io import open_recording, write_rosbag
 from mcl.io.tum import read_tum, write_tum
+from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.likelihood import LikelihoodField
 from mcl.maps import OccupancyMap, load_map
 from mcl.simulate import SimulatedRun, scene_from_dict, simulate
@@ -175,7 +175,7 @@ def demo_field(demo_map) -> LikelihoodField:
 @pytest.fixture(scope="session")
 def demo(tmp_path_factory) -> DemoRecording:
     out = tmp_path_factory.mktemp("demo")
-    info = runs.simulate(DEMO_SCENE, out)
+    info = simulate_scene(DEMO_SCENE, out)
     return DemoRecording(out, Path(info["recording"]), out / "truth.tum", info,
                          read_tum(out / "truth.tum"))
 

@@ -1,6 +1,6 @@
 """End to end: the shipped demo recording (simulated once per session from
 configs/scenes/demo_office.yaml) and the real quickmcl lab bag, through the library job
-(mcl.runs.localize) and the command line."""
+(mcl.jobs.localize.localize) and the command line."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from mcl import runs
 from mcl.config import Config, load_config
 from mcl.io import open_recording
+from mcl.jobs.localize import localize as run_localize
 from mcl.localizer import Localizer
 from mcl.maps import load_map
 from mcl.types import Pose2D
@@ -28,7 +28,7 @@ def check_tracking(summary: dict) -> None:
 
 
 def test_library_tracks_the_demo_recording_from_its_initial_pose(demo, tmp_path, helpers):
-    res = runs.localize(demo.recording, helpers.DEMO_MAP, tmp_path / "out",
+    res = run_localize(demo.recording, helpers.DEMO_MAP, tmp_path / "out",
                         initial_pose=demo.initial_pose, gt=demo.truth_tum)
     assert res.error is None
     check_tracking(res.summary)
@@ -53,7 +53,7 @@ GLOBAL_SEEDS = (0, 1, 2)
 def global_runs(demo, tmp_path_factory, helpers):
     out = {}
     for seed in GLOBAL_SEEDS:
-        res = runs.localize(demo.recording, helpers.DEMO_MAP,
+        res = run_localize(demo.recording, helpers.DEMO_MAP,
                             tmp_path_factory.mktemp(f"global{seed}"),
                             config=load_config(None, {"particle_filter": {"random_seed": seed}}),
                             gt=demo.truth_tum)

@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mcl import runs
 from mcl.errors import TrajectoryError
+from mcl.jobs.localize import localize as run_localize
+from mcl.jobs.mapping import build_map
+from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.kernels.mapping import count_beams
 from mcl.mapping import GridMapper, MappingConfig, match_poses
 from mcl.maps import load_map
@@ -80,7 +82,7 @@ def test_hit_ratio_keeps_walls_crossed_at_grazing_incidence():
 
 
 def test_map_rebuilt_from_simulated_drive_matches_the_map(demo, demo_map, tmp_path):
-    info = runs.build_map(demo.recording, demo.truth_tum, tmp_path / "rebuilt.yaml")
+    info = build_map(demo.recording, demo.truth_tum, tmp_path / "rebuilt.yaml")
     assert info["scans_used"] == info["scans"] > 1000
     rebuilt = load_map(tmp_path / "rebuilt.yaml")
     # Every occupied cell of the rebuilt map lies on (or next to) an occupied cell of the map.
@@ -103,7 +105,7 @@ def test_poses_that_do_not_match_the_recording(demo, tmp_path):
     bad = tmp_path / "far.tum"
     bad.write_text("10.0 0 0 0 0 0 0 1\n11.0 1 0 0 0 0 0 1\n")
     with pytest.raises(TrajectoryError, match="do not match the recording"):
-        runs.build_map(demo.recording, bad, tmp_path / "m.yaml")
+        build_map(demo.recording, bad, tmp_path / "m.yaml")
     with pytest.raises(TrajectoryError):
         match_poses(np.array([]), np.array([1.0]), 0.01)
 
@@ -156,9 +158,9 @@ def test_evaluate_cli(demo_cli_run, demo, tmp_path, capsys):
 def test_scan_latency_config_reaches_the_replay(demo, tmp_path):
     from mcl.config import Config
 
-    base = runs.localize(demo.recording, MAP, tmp_path / "a",
+    base = run_localize(demo.recording, MAP, tmp_path / "a",
                          initial_pose=demo.initial_pose, mirror=False)
-    late = runs.localize(demo.recording, MAP, tmp_path / "b",
+    late = run_localize(demo.recording, MAP, tmp_path / "b",
                          config=Config().replace(recording={"scan_latency": 0.3}),
                          initial_pose=demo.initial_pose, mirror=False)
     # Odometry taken 0.3 s earlier: the poses between updates lag behind (the robot drives at
@@ -173,20 +175,20 @@ def test_map_build_with_mirrors_drops_the_phantom_rooms(tmp_path):
     from mcl.errors import ConfigError
 
     scene = Path(__file__).resolve().parents[1] / "configs" / "scenes" / "mirror_room.yaml"
-    info = runs.simulate(scene, tmp_path / "sim")
+    info = simulate_scene(scene, tmp_path / "sim")
     truth = json.loads((tmp_path / "sim" / "truth.json").read_text())
     mirrors = [{"p1": m["p1"], "p2": m["p2"], "confirmed": True, "n_scans": 10}
                for m in truth["mirrors"]]
     (tmp_path / "mirrors.json").write_text(json.dumps(mirrors))
     rec, poses = info["recording"], tmp_path / "sim" / "truth.tum"
-    raw = runs.build_map(rec, poses, tmp_path / "raw.yaml")
-    clean = runs.build_map(rec, poses, tmp_path / "clean.yaml", mirrors=tmp_path / "mirrors.json")
+    raw = build_map(rec, poses, tmp_path / "raw.yaml")
+    clean = build_map(rec, poses, tmp_path / "clean.yaml", mirrors=tmp_path / "mirrors.json")
     # Without the mirrors the map holds the virtual rooms behind them and is far larger.
     assert clean["width"] * clean["height"] < 0.5 * raw["width"] * raw["height"]
     assert clean["mirror_beams_folded"] > 0 and raw["mirror_beams_folded"] == 0
     (tmp_path / "bad.json").write_text("{not json")
     with pytest.raises(ConfigError, match="mirrors"):
-        runs.build_map(rec, poses, tmp_path / "x.yaml", mirrors=tmp_path / "bad.json")
+        build_map(rec, poses, tmp_path / "x.yaml", mirrors=tmp_path / "bad.json")
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.2])

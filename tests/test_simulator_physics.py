@@ -451,8 +451,8 @@ def test_latency_shifts_the_stamps_while_the_geometry_is_at_the_true_time():
 def test_mount_offset_declares_the_nominal_mount_and_casts_from_the_offset_one(tmp_path):
     import yaml
 
-    from mcl import runs
     from mcl.io import open_recording
+    from mcl.jobs.simulate import simulate as simulate_scene
 
     offset = {"x_m": 0.05, "y_m": -0.03, "yaw_rad": 0.02}
     _, off = run_doc(room_doc({"mount_offset": offset}))
@@ -464,7 +464,7 @@ def test_mount_offset_declares_the_nominal_mount_and_casts_from_the_offset_one(t
     # In the bag: /tf_static declares the nominal mount; truth.json has both.
     path = tmp_path / "scene.yaml"
     path.write_text(yaml.safe_dump(room_doc({"mount_offset": offset})))
-    info = runs.simulate(path, tmp_path / "out", fmt="mcap")
+    info = simulate_scene(path, tmp_path / "out", fmt="mcap")
     rec = open_recording(tmp_path / "out" / "recording")
     try:
         m = rec.laser_mount
@@ -684,7 +684,7 @@ def test_truth_json_records_the_world_and_the_effects(tmp_path):
 
     import yaml
 
-    from mcl import runs
+    from mcl.jobs.simulate import simulate as simulate_scene
 
     doc = yaml.safe_load((SCENES / "corridor_mirror.yaml").read_text())
     doc["map"] = str((REPO / "maps" / "corridor_mirror.yaml").resolve())
@@ -693,7 +693,7 @@ def test_truth_json_records_the_world_and_the_effects(tmp_path):
                                                                  "width_deg": 3.0}}
     path = tmp_path / "scene.yaml"
     path.write_text(yaml.safe_dump(doc))
-    info = runs.simulate(path, tmp_path / "out", fmt="sqlite3", seed=99)
+    info = simulate_scene(path, tmp_path / "out", fmt="sqlite3", seed=99)
     truth = json.loads((tmp_path / "out" / "truth.json").read_text())
     assert truth["seed"] == 99 == info["seed"]
     assert truth["mirrors"] == [{"p1": [10.0, 2.4], "p2": [11.8, 2.4]}]
@@ -710,11 +710,11 @@ def test_truth_json_records_the_world_and_the_effects(tmp_path):
 def test_segment_only_scene_without_a_map_file_writes_its_map(tmp_path):
     import yaml
 
-    from mcl import runs
+    from mcl.jobs.simulate import simulate as simulate_scene
 
     path = tmp_path / "room.yaml"
     path.write_text(yaml.safe_dump(room_doc()))
-    info = runs.simulate(path, tmp_path / "out", fmt="ros1")
+    info = simulate_scene(path, tmp_path / "out", fmt="ros1")
     m = load_map(info["map"])
     assert Path(info["map"]).parent == tmp_path / "out" and m.occupied.any()
     assert (tmp_path / "out" / "recording.bag").exists()

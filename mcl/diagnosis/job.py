@@ -178,9 +178,9 @@ def _relocalize(recording, omap, map_path, out: Path, config, initial_pose, dela
     """Localize again with the latency compensated and the mount corrected."""
     from ..io import open_recording
     from ..io.tum import write_tum
+    from ..jobs.localize import make_stage
     from ..localizer import Localizer
     from ..recording import compensate_latency
-    from ..runs import make_stage
     from ..types import LaserMount
 
     out.mkdir(parents=True, exist_ok=True)
@@ -248,7 +248,7 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
     else:
         if not scans["has_odometry"]:
             raise RecordingError(f"{recording}: no odometry to localize with; give --poses")
-        from ..runs import localize
+        from ..jobs.localize import localize
 
         res = localize(recording, map_path, out / "localize", config=config,
                        initial_pose=initial_pose, mirror=False, progress=progress, omap=omap)
@@ -332,9 +332,9 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
                 "scans": obs.n_scans, "beams_per_scan": obs.n_beams, "rounds": rounds,
                 "profile": str(out / "profile.yaml"), "figures": figs,
                 "wall_s": time.perf_counter() - t0})
-    from ..runs import _jsonable
+    from ..jsonutil import jsonable
 
-    (out / "diagnosis.json").write_text(json.dumps(_jsonable(doc), indent=2, allow_nan=False))
+    (out / "diagnosis.json").write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False))
     (out / "report.md").write_text(rep.markdown(doc, figs))
     doc["wall_s"] = time.perf_counter() - t0
     return doc

@@ -1,6 +1,6 @@
 """Session fixtures of the diagnosis tests: short recordings (about 25 s) of the control
 corridor simulated the way ``mcl simulate SCENE --effects PROFILE --seed N`` does
-(mcl.runs.simulate), each with one effect concealed, diagnosed once with ``--poses
+(mcl.jobs.simulate.simulate), each with one effect concealed, diagnosed once with ``--poses
 truth.tum`` (``case``) or by localizing the recording itself from the first true pose
 (``localized_case``); ``specular_case``: the scene itself holds a mirror or a glass pane that
 the map lacks."""
@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mcl import runs
 from mcl.diagnosis.job import diagnose
 from mcl.io.tum import read_tum
+from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.types import Pose2D
 
 REPO = Path(__file__).resolve().parents[2]
@@ -77,7 +77,7 @@ def make_case(tmp: Path, name: str, seed: int | None = None, localized: bool = F
     prof = tmp / "profile_in.yaml"
     prof.write_text(yaml.safe_dump({"effects": PROFILES[name]}))
     sim = tmp / "sim"
-    info = runs.simulate(scene, sim, effects=prof, seed=seed)
+    info = simulate_scene(scene, sim, effects=prof, seed=seed)
     if localized:
         first = read_tum(sim / "truth.tum").poses[0]
         doc = diagnose(sim / "recording", CONTROL_MAP, tmp / "diag",
@@ -119,7 +119,7 @@ def specular_case(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("dg_specular")
     scene = specular_scene(tmp)
     sim = tmp / "sim"
-    info = runs.simulate(scene, sim)
+    info = simulate_scene(scene, sim)
     doc = diagnose(sim / "recording", CONTROL_MAP, tmp / "diag", poses=sim / "truth.tum")
     return {"sim": sim, "info": info, "doc": doc, "out": tmp / "diag", "scene": scene}
 

@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 import yaml
 
-from mcl import runs
 from mcl.config import Config
 from mcl.diagnosis import clutter
 from mcl.diagnosis.fit import Context, Model
 from mcl.diagnosis.job import read_scans
 from mcl.diagnosis.residuals import MapCaster, make_observations
 from mcl.io.poses import read_poses
+from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.kernels.segments import cast_world_rays
 from mcl.maps import load_map
 from mcl.simulate import apply_effects, load_scene
@@ -60,7 +60,7 @@ def clutter_of(tmp, caster, effects: dict, seed=None):
     scene = short_scene(tmp)
     prof = tmp / "profile_in.yaml"
     prof.write_text(yaml.safe_dump({"effects": effects}))
-    runs.simulate(scene, tmp / "sim", effects=prof, seed=seed)
+    simulate_scene(scene, tmp / "sim", effects=prof, seed=seed)
     sc = read_scans(tmp / "sim" / "recording", Config())
     ref = read_poses(tmp / "sim" / "truth.tum", None)
     obs = make_observations(sc["stamps"], sc["ranges"], sc["bearings"], sc["mount"],
@@ -175,7 +175,7 @@ def test_people_box_and_mixed_pixels_together(case):
     real = read_scans(c["sim"] / "recording", Config())["ranges"]
     far = {}
     for name, eff in (("plain", None), ("profile", out / "profile.yaml")):
-        runs.simulate(c["sim"].parent / "scene.yaml", out / f"replay_{name}", effects=eff)
+        simulate_scene(c["sim"].parent / "scene.yaml", out / f"replay_{name}", effects=eff)
         z = read_scans(out / f"replay_{name}" / "recording", Config())["ranges"]
         d = np.abs(np.where(np.isfinite(real), real, 0.0) - np.where(np.isfinite(z), z, 0.0))
         far[name] = float((d > 0.1).mean())

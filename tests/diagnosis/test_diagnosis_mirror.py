@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import yaml
 
-from mcl import runs
 from mcl.config import Config
 from mcl.diagnosis import specular as sp
 from mcl.diagnosis.fit import Context, Model
@@ -19,6 +18,7 @@ from mcl.diagnosis.job import read_scans
 from mcl.diagnosis.residuals import MapCaster, make_observations
 from mcl.errors import ConfigError
 from mcl.io.tum import read_tum
+from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.maps import load_map
 from mcl.simulate import Segment, apply_effects, build_world, effective_world, load_scene, scene_map
 
@@ -80,8 +80,8 @@ def test_profile_replays(specular_case, scenes, tmp_path):
     prof = yaml.safe_load((c["out"] / "profile.yaml").read_text())
     assert set(prof["effects"]) == {"mirror", "glass"}
     scene = scenes.short(tmp_path)
-    runs.simulate(scene, tmp_path / "plain")
-    runs.simulate(scene, tmp_path / "replay", effects=c["out"] / "profile.yaml")
+    simulate_scene(scene, tmp_path / "plain")
+    simulate_scene(scene, tmp_path / "replay", effects=c["out"] / "profile.yaml")
     real, plain, replay = (read_scans(d / "recording", Config())["ranges"]
                            for d in (c["sim"], tmp_path / "plain", tmp_path / "replay"))
     b_real, b_rep = np.load(c["sim"] / "beams.npz"), np.load(tmp_path / "replay" / "beams.npz")
@@ -111,7 +111,7 @@ def test_profile_replays(specular_case, scenes, tmp_path):
 def test_controls_have_no_specular_candidate(scenes, tmp_path, seed):
     """Controls (no mirror, no glass, other seeds than the full control diagnoses): nothing
     is proposed, so nothing is found."""
-    runs.simulate(scenes.short(tmp_path), tmp_path / "sim", seed=seed)
+    simulate_scene(scenes.short(tmp_path), tmp_path / "sim", seed=seed)
     sc = read_scans(tmp_path / "sim" / "recording", Config())
     ref = read_tum(tmp_path / "sim" / "truth.tum")
     obs = make_observations(sc["stamps"], sc["ranges"], sc["bearings"], sc["mount"],

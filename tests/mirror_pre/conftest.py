@@ -7,7 +7,7 @@ scenes with realistic range noise, localized once with and once without the stag
   ``mcl.localizer.Localizer`` from the true initial pose with the default config, with the
   mirror stage (recording every scan it saw) and without (``seed``: another seed than the
   scene's);
-* ``corridor_bag``: the corridor_mirror scene simulated to disk with ``mcl.runs.simulate``
+* ``corridor_bag``: the corridor_mirror scene simulated to disk with ``mcl.jobs.simulate.simulate``
   (the recording, truth.tum, truth.json), for the CLI / A/B / mapping tests;
 * ``lab``: the real quickmcl lab bag and map from ../shared/data (skipped when absent).
 
@@ -143,10 +143,10 @@ class Bag:
 
 @pytest.fixture(scope="session")
 def corridor_bag(tmp_path_factory) -> Bag:
-    from mcl import runs
+    from mcl.jobs.simulate import simulate as simulate_scene
 
     out = tmp_path_factory.mktemp("corridor_mirror")
-    info = runs.simulate(SCENES / "corridor_mirror.yaml", out, effects=NOISE)
+    info = simulate_scene(SCENES / "corridor_mirror.yaml", out, effects=NOISE)
     return Bag(out, Path(info["recording"]), out / "truth.tum", out / "truth.json",
                REPO / "maps" / "corridor_mirror.yaml", info)
 
@@ -257,12 +257,12 @@ def room():
 
 @pytest.fixture(scope="session")
 def corridor_localized(corridor_bag, tmp_path_factory):
-    """``mcl.runs.localize`` of the corridor recording with the stage (its outputs)."""
-    from mcl import runs
+    """``mcl.jobs.localize.localize`` of the corridor recording with the stage (its outputs)."""
+    from mcl.jobs.localize import localize as run_localize
     from mcl.types import Pose2D
 
     out = tmp_path_factory.mktemp("corridor_loc")
-    res = runs.localize(corridor_bag.recording, corridor_bag.map_yaml, out,
+    res = run_localize(corridor_bag.recording, corridor_bag.map_yaml, out,
                         initial_pose=Pose2D(*corridor_bag.info["initial_pose"]),
                         gt=corridor_bag.truth_tum, mirror=True)
     return out, res
@@ -272,8 +272,8 @@ def corridor_localized(corridor_bag, tmp_path_factory):
 def corridor_dirty_map(corridor_bag, tmp_path_factory):
     """A map built from the corridor recording along the true poses without knowing the
     mirror: it has the phantom corridor behind it."""
-    from mcl import runs
+    from mcl.jobs.mapping import build_map
 
     out = tmp_path_factory.mktemp("dirty") / "dirty.yaml"
-    runs.build_map(corridor_bag.recording, corridor_bag.truth_tum, out)
+    build_map(corridor_bag.recording, corridor_bag.truth_tum, out)
     return out

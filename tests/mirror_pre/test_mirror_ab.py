@@ -78,7 +78,7 @@ def test_ab_bad_mirror_section_is_a_config_error(cli, corridor_bag, tmp_path):
 
 def test_ab_library_one_worker(corridor_bag, tmp_path):
     """run_ab without parallel processes gives the same numbers as with them."""
-    from mcl.ab import run_ab
+    from mcl.jobs.ab import run_ab
 
     doc = run_ab(corridor_bag.recording, corridor_bag.map_yaml, tmp_path / "o",
                  gt=corridor_bag.truth_tum, initial_pose=corridor_bag.info["initial_pose"],

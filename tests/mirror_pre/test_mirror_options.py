@@ -56,7 +56,7 @@ def test_options_must_be_a_mapping():
 
 def test_config_mirror_section_reaches_the_stage(tmp_path):
     from mcl.config import load_config
-    from mcl.runs import make_stage as runs_make_stage
+    from mcl.jobs.localize import make_stage as runs_make_stage
 
     p = tmp_path / "c.yaml"
     p.write_text("mirror:\n  fold: reflect\n  tau: 0.55\n")

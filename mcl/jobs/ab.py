@@ -3,9 +3,9 @@
     run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path=None)
 
 Both runs use the same config and seed; the only difference is the preprocessing stage
-(``mcl.runs.localize(..., mirror=True / False)``). They run in parallel, in two processes of a
-``ProcessPoolExecutor`` with the ``spawn`` context (numba and OpenBLAS are not fork-safe), each
-with half the cores for numba. Output in ``out_dir``:
+(``mcl.jobs.localize.localize(..., mirror=True / False)``). They run in parallel, in two
+processes of a ``ProcessPoolExecutor`` with the ``spawn`` context (numba and OpenBLAS are
+not fork-safe), each with half the cores for numba. Output in ``out_dir``:
 
 * ``with_mirror/`` and ``without_mirror/``: what ``mcl localize`` writes (trajectory.tum,
   summary.json, config.yaml, trajectory.png; mirrors.json in the first);
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MclError
-from .runs import _jsonable
+from ..errors import MclError
+from ..jsonutil import jsonable
 
 RUNS = {"with_mirror": True, "without_mirror": False}
 METRICS = ("ate_m", "ate_deg", "fail_share", "update_ms_median", "mirror_beam_share")
@@ -72,9 +72,9 @@ def _localize_job(recording: str, map_path: str, out_dir: str, config_doc: dict 
                   config_path: str | None, initial_pose, gt: str | None, mirror: bool,
                   global_localization: bool) -> dict:
     """One run in a worker process: returns {"summary": ..., "error": str | None}."""
-    from .config import from_dict, load_config
-    from .runs import localize
-    from .types import Pose2D
+    from ..config import from_dict, load_config
+    from ..types import Pose2D
+    from .localize import localize
 
     try:
         config = from_dict(config_doc) if config_doc is not None else load_config(config_path)
@@ -120,7 +120,7 @@ def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path
     """Run both variants (see the module docstring) and write the A/B outputs. ``config``: a
     Config (else ``config_path`` is loaded, else the defaults). Returns the ab.json content.
     Raises MclError when either run cannot start."""
-    from .config import Config, load_config
+    from ..config import Config, load_config
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -129,8 +129,8 @@ def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path
         config = load_config(config_path) if config_path else Config()
     config_doc = config.to_dict()
     # fail early (here, not in a worker) on a bad mirror section
-    from .errors import ConfigError
-    from .runs import make_stage
+    from ..errors import ConfigError
+    from .localize import make_stage
 
     try:
         make_stage(config, True)
@@ -176,14 +176,14 @@ def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path
     figures = _figures(out, recording, map_path, gt, config, ab)
     ab["figures"] = figures
     ab["wall_s"] = time.perf_counter() - t0
-    (out / "ab.json").write_text(json.dumps(_jsonable(ab), indent=2, allow_nan=False))
+    (out / "ab.json").write_text(json.dumps(jsonable(ab), indent=2, allow_nan=False))
     (out / "report.md").write_text(_report(ab, figures))
-    return _jsonable(ab)
+    return jsonable(ab)
 
 
 def _difference(out: Path, ab: dict) -> dict:
-    from .io.tum import read_tum
-    from .trajectory import associate
+    from ..io.tum import read_tum
+    from ..trajectory import associate
 
     d: dict = {}
     w, wo = ab["with_mirror"], ab["without_mirror"]
@@ -209,9 +209,9 @@ def _difference(out: Path, ab: dict) -> dict:
 
 def _figures(out: Path, recording, map_path, gt, config, ab) -> dict:
     """The A/B figures; a figure that cannot be made is left out (with the reason)."""
-    from .io.tum import read_tum
-    from .maps import load_map
-    from .plotting import map_rgb
+    from ..io.tum import read_tum
+    from ..maps import load_map
+    from ..plotting import map_rgb
 
     figs: dict = {}
     omap = load_map(map_path)
@@ -294,10 +294,10 @@ def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext
     from mirror_pre import make_stage
     from mirror_pre.plotting import plot_scan
 
-    from .beams import base_bearings
-    from .io import open_recording
-    from .likelihood import LikelihoodField
-    from .maps import load_map
+    from ..beams import base_bearings
+    from ..io import open_recording
+    from ..likelihood import LikelihoodField
+    from ..maps import load_map
 
     confirmed = [m for m in mirrors if m.get("confirmed")]
     if not confirmed:
@@ -334,7 +334,7 @@ def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext
 def _error_figure(out: Path, paths: dict, ref) -> dict:
     from mirror_pre.plotting import _figure
 
-    from .evaluation import pose_errors
+    from ..evaluation import pose_errors
 
     fig = _figure(8.0, 4.5)
     ax_t, ax_y = fig.subplots(2, 1, sharex=True)
