@@ -32,9 +32,10 @@ def _triple(text: str, what: str) -> tuple[float, float, float]:
 class Progress:
     """A progress bar on stderr: redrawn in place on a terminal, a line per 10% otherwise."""
 
-    def __init__(self, label: str, enabled: bool = True) -> None:
+    def __init__(self, label: str, enabled: bool = True, eta: bool = False) -> None:
         self.label = label
         self.enabled = enabled
+        self.eta = eta  # append the time left (from the rate so far)
         self.tty = sys.stderr.isatty()
         self.t0 = time.perf_counter()
         self.last_draw = 0.0
@@ -44,22 +45,28 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
+        if self.eta and done == 0:  # the work starts now (after e.g. a cluster start)
+            self.t0 = now
         rate = done / max(now - self.t0, 1e-9)
         if total:
             frac = min(done / total, 1.0)
+            left = ""
+            if self.eta and 0 < done < total:
+                s = (total - done) / max(rate, 1e-9)
+                left = f" ETA {int(s // 3600)}:{int(s % 3600 // 60):02d}:{int(s % 60):02d}"
             if self.tty:
                 if now - self.last_draw < 0.1 and done < total:
                     return
                 bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
                 sys.stderr.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}% {done}/{total} "
-                                 f"{rate:7.0f}/s")
+                                 f"{rate:7.{2 if self.eta else 0}f}/s{left}")
             else:
                 decile = int(10 * frac)
                 if decile == self.last_decile:
                     return
                 self.last_decile = decile
                 sys.stderr.write(f"{self.label}: {100 * frac:3.0f}% ({done}/{total}, "
-                                 f"{rate:.0f}/s)\n")
+                                 f"{rate:.{2 if self.eta else 0}f}/s{left})\n")
         elif self.tty and now - self.last_draw >= 0.1:
             sys.stderr.write(f"\r{self.label}: {done} ({rate:.0f}/s)")
         self.last_draw = now
@@ -223,6 +230,32 @@ def cmd_ab(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    from .jobs.batch import batch
+
+    if args.retries < 0:
+        raise CliError(f"--retries must be >= 0, got {args.retries}")
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"--workers must be >= 1, got {args.workers}")
+    with Progress("batch", not args.quiet, eta=True) as bar:
+        res = batch(args.manifest, args.out, scheduler=args.scheduler, workers=args.workers,
+                    retries=args.retries, progress=bar)
+    line = f"{res.n_cells} cells: {res.n_ok} ok, {res.n_failed} failed"
+    if res.n_skipped:
+        line += f" ({res.n_skipped} complete from an earlier run)"
+    if res.workers:
+        line += f"; {res.workers} worker(s) on {res.hosts} host(s)"
+    print(f"{line}; {res.wall_s:.1f} s")
+    for note in res.notes:
+        print(f"mcl batch: note: {note}", file=sys.stderr)
+    for r in res.rows:
+        if r.get("status") != "ok":
+            print(f"mcl batch: failed: {r['name']}/{r['config']}/seed{r['seed']}/{r['job']}: "
+                  f"{r.get('error')}", file=sys.stderr)
+    print(f"results in {args.out}/ (results.csv, report.md, <name>/<config>/seed<seed>/<job>/)")
+    return 0 if res.n_failed == 0 else 1
+
+
 def cmd_map_clean(args) -> int:
     from .mirror_maps import clean_map_file
 
@@ -383,6 +416,26 @@ def build_parser() -> argparse.ArgumentParser:
     abp.add_argument("--workers", type=int, default=2,
                      help="processes (2: both runs at once; 1: one after the other)")
     abp.set_defaults(func=cmd_ab)
+    ba = sub.add_parser(
+        "batch", help="recordings x configs x seeds x jobs on Dask, one table at the end",
+        description="Run every cell of a manifest (runs: recordings with map, optional gt and "
+        "initial_pose; configs; seeds; jobs: localize, ab, diagnose) on Dask distributed: an "
+        "embedded LocalCluster, or an existing scheduler. Each cell writes what the single "
+        "command writes into DIR/<name>/<config>/seed<seed>/<job>/; DIR/results.csv has one "
+        "row per cell, DIR/report.md the figures. A rerun skips complete cells. Exit 0: all "
+        "ok, 1: some cells failed, 2: usage error.")
+    ba.add_argument("manifest", metavar="MANIFEST.yaml", help="the batch manifest")
+    ba.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    ba.add_argument("--scheduler", metavar="ADDRESS",
+                    help="an existing Dask scheduler (tcp://HOST:PORT or a scheduler JSON "
+                    "file); default: a LocalCluster on this machine")
+    ba.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the LocalCluster (default: the CPU count); with "
+                    "--scheduler: wait for N workers before starting")
+    ba.add_argument("--retries", type=int, default=2, metavar="K",
+                    help="re-runs of a cell whose worker died or raised (default 2)")
+    ba.add_argument("--quiet", action="store_true", help="no progress bar")
+    ba.set_defaults(func=cmd_batch)
     return p
 
 

@@ -159,7 +159,7 @@ def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path
                 results[name] = f.result()
     for name, res in results.items():
         if res["summary"] is None:
-            from . import errors
+            from .. import errors
 
             cls = getattr(errors, res.get("kind") or "", None)
             cls = cls if isinstance(cls, type) and issubclass(cls, MclError) else MclError
