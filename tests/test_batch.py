@@ -316,3 +316,48 @@ def test_external_scheduler_worker_killed_mid_run(data, procs, tmp_path, helpers
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows), rows
     assert any(int(r["attempts"]) >= 2 for r in rows)  # the killed worker's cell, again
     assert "4 cells: 4 ok, 0 failed" in stdout
+
+
+# ------------------------------------------------------------------------------ cells
+
+
+def test_ab_cell_row_and_report(data, tmp_path):
+    """An ab cell run in this process (the function a worker runs): its headline figures,
+    the single command's files, and the A/B section of the report."""
+    from types import SimpleNamespace
+
+    from mcl.batch.cells import expand
+    from mcl.batch.report import bootstrap_mean, write_report
+    from mcl.jobs.batch import run_cell
+
+    m = parse_manifest(_manifest(data, [3], jobs=["ab"], broken=False,
+                                 configs={"fast": FAST}), data["dir"] / "m_ab.yaml")
+    (cell,) = expand(m)
+    row = run_cell(cell.payload(tmp_path))
+    assert row["status"] == "ok", row
+    folder = tmp_path / "small" / "fast" / "seed3" / "ab"
+    ab = json.loads((folder / "ab.json").read_text())
+    assert row["ab_ate_m_with"] == ab["with_mirror"]["ate_m"] == row["ate_m"]
+    assert row["ab_ate_m_without"] == ab["without_mirror"]["ate_m"]
+    assert row["ab_ate_delta_m"] == pytest.approx(row["ab_ate_m_with"] - row["ab_ate_m_without"])
+    assert (folder / "with_mirror" / "trajectory.tum").is_file()
+    rows = [{**row, "name": "small", "config": "fast", "seed": 3, "job": "ab"},
+            {**row, "name": "small", "config": "fast", "seed": 4, "job": "ab",
+             "ab_ate_delta_m": row["ab_ate_delta_m"] + 0.01}]
+    res = SimpleNamespace(n_skipped=0, workers=0, notes=[])
+    files = write_report(tmp_path, rows, m, res)
+    text = (tmp_path / "report.md").read_text()
+    assert "## A/B: the mirror stage" in text and "ab_deltas" in files
+    mean, lo, hi = bootstrap_mean([r["ab_ate_delta_m"] for r in rows])
+    assert lo <= mean <= hi and f"{mean:+.4f} m [{lo:+.4f}, {hi:+.4f}], n = 2" in text
+
+
+def test_bootstrap_interval():
+    from mcl.batch.report import bootstrap_mean
+
+    rng = __import__("numpy").random.default_rng(1)
+    x = rng.normal(0.2, 0.1, 200)
+    m, lo, hi = bootstrap_mean(x)
+    assert lo < 0.2 < hi and hi - lo == pytest.approx(2 * 1.96 * 0.1 / 200 ** 0.5, rel=0.25)
+    assert bootstrap_mean(x) == (m, lo, hi)  # seeded
+    assert bootstrap_mean([0.5])[1:] == (None, None)

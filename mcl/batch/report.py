@@ -33,7 +33,7 @@ COLUMNS = ("name", "config", "seed", "job", "status", "error", "ate_m", "ate_deg
            "ab_ate_m_with", "ab_ate_m_without", "ab_ate_delta_m", "ab_ate_ratio",
            "ab_fail_share_with", "ab_fail_share_without", "ab_trajectory_distance_mean_m",
            "ab_mirror_beam_share", "diag_findings", "diag_n_findings", "diag_scans",
-           "attempts", "worker", "cached", "out_dir")
+           "cpu_s", "attempts", "worker", "cached", "out_dir")
 N_BOOT = 4000
 
 

@@ -154,12 +154,14 @@ def execute(tasks: list[dict], fn: Callable[[dict], dict],
         try:
             if scheduler:
                 out.embedded = False
+                kw = ({"scheduler_file": scheduler} if scheduler.endswith(".json")
+                      and Path(scheduler).is_file() else {"address": scheduler})
                 try:
-                    client = Client(scheduler, timeout="20s", set_as_default=False)
+                    client = Client(**kw, timeout="20s", set_as_default=False)
                 except (OSError, TimeoutError, ValueError) as e:
+                    why = str(e).splitlines()[0].strip("'\"") if str(e) else repr(e)
                     raise SchedulerError(f"cannot connect to the Dask scheduler {scheduler}: "
-                                         f"{str(e).splitlines()[0] if str(e) else e!r}") \
-                        from None
+                                         f"{why}") from None
             else:
                 n = max(1, int(workers or os.cpu_count() or 1))
                 # the worker processes inherit these before they import numba

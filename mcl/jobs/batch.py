@@ -124,7 +124,7 @@ def run_cell(payload: dict) -> dict:
     (``status`` ok or failed with the one-line ``error``)."""
     with _CELL_LOCK:
         os.environ["MCL_MAX_THREADS"] = os.environ.get("MCL_MAX_THREADS") or "1"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = Path(payload["out_dir"])
         row = {"status": "ok", "error": None,
                "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -143,6 +143,7 @@ def run_cell(payload: dict) -> dict:
         except OSError as e:  # e.g. the output folder cannot be written
             row.update(status="failed", error=f"{type(e).__name__}: {_one_line(e)}")
         row["wall_s"] = time.perf_counter() - t0
+        row["cpu_s"] = time.process_time() - c0  # this process's CPU time (all its threads)
         return row
 
 
