@@ -89,7 +89,18 @@ def one(manifest: Path, out: Path, workers: int) -> dict:
     cells = [float(r["wall_s"]) for r in res.rows]
     cpu = [float(r["cpu_s"]) for r in res.rows]
     n = len(cells)
+    # the gap between one cell's end and the next one's start on the same worker: the
+    # scheduling and result handling between cells, as the worker saw it
+    gaps = []
+    by_worker: dict[str, list] = {}
+    for r in res.rows:
+        by_worker.setdefault(r["worker"], []).append((r["started"], r["finished"]))
+    for spans in by_worker.values():
+        spans.sort()
+        gaps += [b[0] - a[1] for a, b in zip(spans, spans[1:])]
     return {"workers": workers, "cells": n, "ok": res.n_ok, "wall_s": wall,
+            "gap_median_s": statistics.median(gaps) if gaps else None,
+            "gap_max_s": max(gaps) if gaps else None,
             "startup_s": res.startup_s, "run_s": res.run_s, "cell_sum_s": sum(cells),
             "cell_median_s": statistics.median(cells),
             "cell_median_later_s": statistics.median(sorted(cells)[:max(1, n - workers)]),
@@ -126,20 +137,22 @@ def report(res: dict) -> str:
              f"{res['manifest']['scans']} scans x 2 configs x {res['manifest']['seeds']} seeds)."
              f" Command: `{m['command']}`.", "",
              "| repeat | workers | wall s | startup s | run s | cell median s | cell CPU median s"
-             " | cell sum s | overhead / cell s | CPU share |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             " | cell sum s | overhead / cell s | gap between cells median / max s | CPU share |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for k, rep in enumerate(res["repeats"]):
         for r in rep:
             lines.append(f"| {k} | {r['workers']} | {r['wall_s']:.1f} | {r['startup_s']:.1f} | "
                          f"{r['run_s']:.1f} | {r['cell_median_s']:.2f} | "
                          f"{r['cell_cpu_median_s']:.2f} | {r['cell_sum_s']:.1f} | "
-                         f"{r['overhead_per_cell_s']:.3f} | {r['cpu_share']:.0%} |")
+                         f"{r['overhead_per_cell_s']:.3f} | {r['gap_median_s']:.3f} / "
+                         f"{r['gap_max_s']:.3f} | {r['cpu_share']:.0%} |")
     s = res["summary"]
     lines += ["", f"Speed-up 2 workers / 1 (median over repeats): run **{s['speedup_run']:.2f}x**"
               f", whole call {s['speedup_wall']:.2f}x (target >= 1.7x). Overhead per cell: "
               f"{s['overhead_1_s']:.3f} s with 1 worker, {s['overhead_2_s']:.3f} s with 2 "
-              f"(target < 0.5 s; with 2 workers it includes the idle tail). Per-cell time: "
-              f"median {s['cell_median_s']:.2f} s.", "",
+              f"(target < 0.5 s; with 2 workers it includes the idle tail). Between two cells a"
+              f" worker waits {s['gap_median_s']:.3f} s (median). Per-cell time: median "
+              f"{s['cell_median_s']:.2f} s.", "",
               f"Dask itself: {res['dask']['tasks']} no-op tasks in {res['dask']['seconds']:.2f}"
               f" s = {res['dask']['tasks_per_s']:.0f} tasks/s "
               f"({res['dask']['ms_per_task']:.2f} ms per task) through a 2-worker LocalCluster "
@@ -181,7 +194,8 @@ def main() -> int:
                 print(f"repeat {k}, {w} worker(s): wall {r['wall_s']:.1f} s, run "
                       f"{r['run_s']:.1f} s, cell median {r['cell_median_s']:.2f} s (CPU "
                       f"{r['cell_cpu_median_s']:.2f} s), overhead "
-                      f"{r['overhead_per_cell_s']:.3f} s/cell, CPU share {r['cpu_share']:.0%}, "
+                      f"{r['overhead_per_cell_s']:.3f} s/cell (gap {r['gap_median_s']:.3f} s), "
+                      f"CPU share {r['cpu_share']:.0%}, "
                       f"load {r['loadavg']}", flush=True)
                 rep.append(r)
             rep.sort(key=lambda r: r["workers"])
@@ -196,6 +210,7 @@ def main() -> int:
                                           for a, b in zip(one_w, two_w)),
         "overhead_1_s": statistics.median(a["overhead_per_cell_s"] for a in one_w),
         "overhead_2_s": statistics.median(b["overhead_per_cell_s"] for b in two_w),
+        "gap_median_s": statistics.median(r["gap_median_s"] for r in one_w + two_w),
         "cell_median_s": statistics.median(a["cell_median_s"] for a in one_w + two_w)}
     res["meta"]["loadavg_end"] = loadavg()
     out = Path(args.out)

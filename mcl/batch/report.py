@@ -8,7 +8,8 @@ For an ``ab`` cell the common columns are those of its run with the mirror stage
 ``report.md``:
 
 * ``error_by_config.png``: the distribution of the translation ATE per config (every
-  localize cell with ground truth, one dot per recording x seed, box = quartiles);
+  localize cell with ground truth, else every ab cell's run with the mirror stage; one dot
+  per recording x seed, box = quartiles);
 * ``config_deltas.png``: each config against the first, paired by recording and seed
   (localize ATE), mean difference with a 95 % bootstrap confidence interval;
 * ``ab_deltas.png``: the mirror stage's A/B difference (ATE with - without) per config, mean
@@ -95,8 +96,16 @@ def _figure(w: float, h: float):
     return Figure(figsize=(w, h), layout="constrained")
 
 
+def _ate_job(rows) -> str:
+    """The job whose ATE the distribution shows: localize, else ab (its with-mirror run)."""
+    if any(_num(r.get("ate_m")) is not None for r in _ok(rows, "localize")):
+        return "localize"
+    return "ab"
+
+
 def _error_figure(out: Path, rows, configs) -> str | None:
-    data = {c: [_num(r.get("ate_m")) for r in _ok(rows, "localize") if r["config"] == c]
+    job = _ate_job(rows)
+    data = {c: [_num(r.get("ate_m")) for r in _ok(rows, job) if r["config"] == c]
             for c in configs}
     data = {c: [v for v in vs if v is not None] for c, vs in data.items()}
     data = {c: vs for c, vs in data.items() if vs}
@@ -112,7 +121,7 @@ def _error_figure(out: Path, rows, configs) -> str | None:
         ax.plot(x, data[c], "o", ms=3.5, alpha=0.7, color="tab:blue")
     ax.set_xticks(range(1, len(names) + 1), names)
     ax.set_ylabel("translation ATE [m]")
-    ax.set_title("localize: ATE per config (one dot per recording x seed)", fontsize=9)
+    ax.set_title(f"{job}: ATE per config (one dot per recording x seed)", fontsize=9)
     ax.grid(True, axis="y", lw=0.4, alpha=0.5)
     fig.savefig(out / "error_by_config.png", dpi=130)
     return "error_by_config.png"
@@ -209,8 +218,11 @@ def markdown(rows, manifest, res, figs: dict) -> str:
     lines += ["## Error distribution per config", ""]
     if figs.get("error_by_config"):
         lines += [f"![ATE per config]({figs['error_by_config']})", ""]
+        job = _ate_job(rows)
+        if job == "ab":
+            lines += ["(No localize cell: the ab cells' runs with the mirror stage.)", ""]
         for c in configs:
-            v = [_num(r.get("ate_m")) for r in _ok(rows, "localize") if r["config"] == c]
+            v = [_num(r.get("ate_m")) for r in _ok(rows, job) if r["config"] == c]
             v = [x for x in v if x is not None]
             if v:
                 q = np.percentile(v, [25, 50, 75])

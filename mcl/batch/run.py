@@ -275,11 +275,16 @@ def _drive(client, tasks, fn, on_result, scheduler, workers, retries, progress, 
 
 
 def _reconnected(client) -> bool:
-    """Wait (bounded) until the client is connected to a scheduler again."""
+    """Wait (bounded) until the client is connected to a scheduler again and the scheduler
+    has a worker (workers of a restarted scheduler may have to be started anew)."""
     deadline = time.monotonic() + RECONNECT_WAIT_S
     while time.monotonic() < deadline:
         status = getattr(client, "status", "running")
         if status == "running":
+            try:
+                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+            except (TimeoutError, OSError):
+                return False
             return True
         if status in ("closed", "closing"):
             return False

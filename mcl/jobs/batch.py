@@ -125,6 +125,7 @@ def run_cell(payload: dict) -> dict:
     with _CELL_LOCK:
         os.environ["MCL_MAX_THREADS"] = os.environ.get("MCL_MAX_THREADS") or "1"
         t0, c0 = time.perf_counter(), time.process_time()
+        started = time.time()
         out = Path(payload["out_dir"])
         row = {"status": "ok", "error": None,
                "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -144,6 +145,7 @@ def run_cell(payload: dict) -> dict:
             row.update(status="failed", error=f"{type(e).__name__}: {_one_line(e)}")
         row["wall_s"] = time.perf_counter() - t0
         row["cpu_s"] = time.process_time() - c0  # this process's CPU time (all its threads)
+        row["started"], row["finished"] = started, time.time()  # epoch s, the worker's clock
         return row
 
 
