@@ -375,18 +375,14 @@ def from_nav2(doc: dict) -> Config:
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
     """Read a YAML config (ours or nav2's). ``None`` gives the defaults."""
-    import yaml
+    from .textfiles import load_yaml
 
     doc: dict = {}
     if path is not None:
         path = Path(path)
-        try:
-            doc = yaml.safe_load(path.read_text()) or {}
-        except OSError as e:
-            raise ConfigError(f"cannot read config {path}: {e.strerror or e}") from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"config {path} is not valid YAML: "
-                              f"{str(e).splitlines()[0]}") from None
+        doc = load_yaml(path, "config", ConfigError) or {}
+        _check(isinstance(doc, dict), f"config {path} must be a YAML mapping of sections, "
+               f"got {type(doc).__name__}")
     cfg = from_dict(doc)
     if overrides:
         cfg = cfg.replace(**overrides)

@@ -150,16 +150,9 @@ class OccupancyMap:
 
 # -- loading ------------------------------------------------------------------------------
 def _parse_yaml(path: Path) -> dict:
-    import yaml
+    from .textfiles import load_yaml
 
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise MapError(f"cannot read map YAML {path}: {e.strerror or e}") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise MapError(f"map YAML {path} is not valid YAML: {str(e).splitlines()[0]}") from None
+    doc = load_yaml(path, "map YAML", MapError)
     if not isinstance(doc, dict):
         raise MapError(f"map YAML {path} must be a mapping with image/resolution/origin keys")
     return doc

@@ -646,16 +646,9 @@ def apply_effects(scene: Scene, profile: dict | str | Path) -> Scene:
     ``profile``: a mapping, or a YAML file, with an ``effects:`` section or the effect sections
     at its top level."""
     if not isinstance(profile, dict):
-        import yaml
+        from .textfiles import load_yaml
 
-        try:
-            profile = yaml.safe_load(Path(profile).read_text()) or {}
-        except OSError as e:
-            raise ConfigError(f"cannot read effects profile {profile}: {e.strerror or e}"
-                              ) from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"effects profile is not valid YAML: "
-                              f"{str(e).splitlines()[0]}") from None
+        profile = load_yaml(profile, "effects profile", ConfigError) or {}
     if isinstance(profile, dict) and "effects" in profile:
         profile = profile["effects"]  # other keys (provenance, fit statistics) are ignored
     profile = profile or {}
@@ -703,15 +696,10 @@ def scene_from_dict(doc: dict, base_dir: str | Path = ".") -> Scene:
 
 
 def load_scene(path: str | Path) -> Scene:
-    import yaml
+    from .textfiles import load_yaml
 
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise ConfigError(f"cannot read scene {path}: {e.strerror or e}") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"scene {path} is not valid YAML: {str(e).splitlines()[0]}") from None
+    doc = load_yaml(path, "scene", ConfigError)
     return scene_from_dict(doc, path.parent)
 
 
