@@ -514,9 +514,12 @@ def test_truncated_mcap_bag(tmp_path):
     storage = next(path.glob("*.mcap"))
     data = storage.read_bytes()
     storage.write_bytes(data[: int(0.6 * len(data))])
-    with pytest.raises(RecordingError, match=str(path)):
-        with open_recording(path) as rec:
-            list(rec.frames())
+    # issue 11: what is before the cut is read, and the loss is said (stats notes -> summary)
+    with open_recording(path) as rec:
+        frames = list(rec.frames())
+    assert frames
+    notes = " ".join(rec.stats.notes)
+    assert "ends early" in notes and "lost" in notes, notes
 
 
 def test_garbage_bag(tmp_path):
