@@ -388,6 +388,119 @@ def build_parser() -> argparse.ArgumentParser:
 
 POSE_OPTIONS = ("--initial-pose", "--laser-pose")
 
+# Paths each command reads and writes, by argparse dest: checked before the command runs, so
+# a bad path is one line naming it (exit 2), not a failure minutes into a run.
+# kinds: "in" an input file; "out_dir" an output folder; "out_file" an output file.
+PATH_ARGS: dict[str, dict[str, tuple[str, str]]] = {
+    "localize": {"map": ("in", "--map"), "config": ("in", "--config"), "gt": ("in", "--gt"),
+                 "out": ("out_dir", "--out")},
+    "simulate": {"scene": ("in", "scene"), "effects": ("in", "--effects"),
+                 "out": ("out_dir", "--out")},
+    "evaluate": {"estimate": ("in", "estimate"), "reference": ("in", "--ref"),
+                 "out": ("out_file", "--out"), "plot": ("out_file", "--plot")},
+    "map build": {"poses": ("in", "--poses"), "mirrors": ("in", "--mirrors"),
+                  "config": ("in", "--config"), "out": ("out_file", "--out")},
+    "map clean": {"map": ("in", "MAP.yaml"), "mirrors": ("in", "--mirrors"),
+                  "out": ("out_file", "--out")},
+    "diagnose": {"map": ("in", "--map"), "poses": ("in", "--poses"),
+                 "config": ("in", "--config"), "out": ("out_dir", "--out")},
+    "ab": {"map": ("in", "--map"), "gt": ("in", "--gt"), "config": ("in", "--config"),
+           "out": ("out_dir", "--out")},
+}
+
+
+def _existing_ancestor(path):
+    p = path
+    while not os.path.lexists(p):
+        parent = p.parent
+        if parent == p:
+            break
+        p = parent
+    return p
+
+
+def _check_input(path, opt: str) -> None:
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.exists():
+        raise CliError(f"{opt} {p} does not exist")
+    if p.is_dir():
+        raise CliError(f"{opt} {p} is a directory, not a file")
+    if not p.is_file():
+        raise CliError(f"{opt} {p} is not a regular file")
+    if not os.access(p, os.R_OK):
+        raise CliError(f"{opt} {p} is not readable (permission denied)")
+
+
+def _make_dir(p, opt: str, what: str) -> None:
+    """Create folder ``p`` (and its parents) or raise CliError saying why it cannot be."""
+    if os.path.lexists(p) and not p.is_dir():
+        raise CliError(f"{opt} {what} {p} exists and is not a directory")
+    anc = _existing_ancestor(p)
+    if anc != p and not anc.is_dir():
+        raise CliError(f"{opt} {p}: cannot create a directory under {anc}, which is a file")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"{opt} {p}: cannot create the directory ({e.strerror or e})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise CliError(f"{opt} {p}: the directory is not writable (permission denied)")
+
+
+def _check_output_dir(path, opt: str) -> None:
+    from pathlib import Path
+
+    p = Path(path)
+    if os.path.lexists(p) and not p.is_dir():
+        kind = "a file" if p.is_file() else "not a directory"
+        raise CliError(f"{opt} {p} is {kind}; give a directory for the results")
+    _make_dir(p, opt, "")
+
+
+def _check_output_file(path, opt: str) -> None:
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir():
+        raise CliError(f"{opt} {p} is a directory; give a file name")
+    if os.path.lexists(p) and not p.is_file():
+        raise CliError(f"{opt} {p} exists and is not a regular file")
+    parent = p.parent if str(p.parent) else Path(".")
+    _make_dir(parent, opt, "parent")
+    if os.path.exists(p) and not os.access(p, os.W_OK):
+        raise CliError(f"{opt} {p} is not writable (permission denied)")
+
+
+def check_paths(args) -> None:
+    """Check the paths of a parsed command line (PATH_ARGS) before the command runs."""
+    name = args.command + (f" {args.map_command}" if getattr(args, "map_command", None)
+                           else "")
+    checks = {"in": _check_input, "out_dir": _check_output_dir,
+              "out_file": _check_output_file}
+    spec = PATH_ARGS.get(name, {})
+    # inputs first: a bad input must not leave a new empty output folder behind
+    for kind_first in (True, False):
+        for dest, (kind, opt) in spec.items():
+            value = getattr(args, dest, None)
+            if value is None or (kind == "in") != kind_first:
+                continue
+            checks[kind](value, opt)
+
+
+def _resolve_seed_arg(args) -> None:
+    """``--seed``: negative means "draw one" (nav2's random_seed -1); resolved here so the
+    seed used is the one recorded."""
+    if getattr(args, "seed", None) is not None and args.command == "simulate":
+        from .config import seed_value
+
+        args.seed = seed_value(args.seed, "--seed")
+
+
+def _os_error_line(e: OSError) -> str:
+    where = f" {e.filename}" if getattr(e, "filename", None) else ""
+    return f"cannot access{where}: {e.strerror or e}"
+
 
 def _join_negative_values(argv: list[str]) -> list[str]:
     """argparse takes "-1.0,2,0" for an option: glue such values to their option."""
@@ -405,6 +518,11 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return text or type(e).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -415,11 +533,26 @@ def main(argv: list[str] | None = None) -> int:
     from .errors import MclError
 
     try:
+        check_paths(args)
+        _resolve_seed_arg(args)
         return int(args.func(args) or 0)
     except (MclError, CliError) as e:
         if os.environ.get("MCL_DEBUG"):
             raise
-        print(f"mcl {args.command}: error: {e}", file=sys.stderr)
+        print(f"mcl {args.command}: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        if os.environ.get("MCL_DEBUG"):
+            raise
+        print(f"mcl {args.command}: error: out of memory (fewer particles or candidates, a "
+              f"smaller map?)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (UnicodeDecodeError, RecursionError) as e:  # an input file (e.g. mirrors.json)
+        if os.environ.get("MCL_DEBUG"):
+            raise
+        why = ("an input file is not UTF-8 text" if isinstance(e, UnicodeDecodeError)
+               else "an input file is nested too deeply to read")
+        print(f"mcl {args.command}: error: {why} ({_one_line(e)})", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"mcl {args.command}: interrupted", file=sys.stderr)
@@ -430,6 +563,11 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as e:  # a file the user named, a full disk, a permission, mid-run
+        if os.environ.get("MCL_DEBUG"):
+            raise
+        print(f"mcl {args.command}: error: {_os_error_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except Exception as e:  # a bug: still one line, the traceback on request
         if os.environ.get("MCL_DEBUG"):
             raise

@@ -57,6 +57,61 @@ def _finite(name: str, v: float, lo: float | None = None, hi: float | None = Non
         _check(v <= hi, f"{name} must be <= {hi}, got {v}")
 
 
+TWO_PI = 2.0 * math.pi
+# Hard upper bounds of the size settings (below them the memory check decides): far beyond any
+# useful filter, and within the kernels' 32-bit particle indices.
+MAX_PARTICLES = 100_000_000
+MAX_CANDIDATES = 100_000_000
+# Memory per particle / per candidate pose: peak RSS growth measured at 2M particles was 81 B
+# per particle tracking and 136 B per particle + candidate in global localization (poses,
+# weights, log weights, resampling copies, motion noise draws, sensor outputs); twice that here.
+BYTES_PER_PARTICLE = 160
+BYTES_PER_CANDIDATE = 160
+
+
+def _int_range(name: str, v: int, lo: int, hi: int, bytes_each: int = 0) -> None:
+    if lo <= v <= hi:
+        return
+    from .memory import human
+
+    need = f" (it would need about {human(v * bytes_each)} of memory)" if bytes_each and v > hi \
+        else ""
+    raise ConfigError(f"{name} must be in [{lo}, {hi:,}], got {v:,}{need}")
+
+
+def resolve_seed(seed: int) -> int:
+    """nav2's random_seed: >= 0 is the seed; negative means "seed from entropy", drawn here
+    once so the run can be reproduced with the seed recorded."""
+    if seed >= 0:
+        return seed
+    import secrets
+
+    return secrets.randbits(63)
+
+
+def seed_value(value: Any, what: str = "seed") -> int:
+    """A seed given in a file or on the command line: an integer; negative draws one from
+    entropy (see resolve_seed)."""
+    _check(isinstance(value, int) and not isinstance(value, bool),
+           f"{what} must be an integer (negative: draw one), got {value!r}")
+    return resolve_seed(value)
+
+
+def check_memory(pf: ParticleFilterConfig, available: int | None = None) -> None:
+    """ConfigError when the particle set and candidate draws of ``pf`` (alive at the same
+    time) need more memory than the machine has available, saying how much they would need."""
+    from .memory import check_fits
+
+    parts = [(name, n, per) for name, n, per in (
+        ("max_particles", pf.max_particles, BYTES_PER_PARTICLE),
+        ("global_candidates", pf.global_candidates, BYTES_PER_CANDIDATE),
+        ("recovery_candidates", pf.recovery_candidates, BYTES_PER_CANDIDATE)) if n]
+    total = sum(n * per for _, n, per in parts)
+    what = ", ".join(f"{name} = {n:,}" for name, n, _ in parts)
+    check_fits(total, f"particle_filter {what} (about {BYTES_PER_PARTICLE} bytes each)",
+               ConfigError, available)
+
+
 @dataclass(frozen=True)
 class ParticleFilterConfig:
     min_particles: int = 500
@@ -89,6 +144,9 @@ class ParticleFilterConfig:
     # the odometry missed (wheel slip), which the distance/rotation gate cannot see. Keep it
     # above the range noise: two scans of a still robot differ by a median of ~0.95 sigma.
     update_min_scan_change: float = 0.05
+    # Seed of the filter's random numbers; negative (nav2's -1): drawn from entropy when the
+    # config is built, so the effective config (config.yaml, summary.json seed_used) holds the
+    # seed that was used.
     random_seed: int = 0
     # Convergence flag: best cluster weight and compactness.
     converged_cluster_weight: float = 0.8
@@ -106,6 +164,13 @@ class ParticleFilterConfig:
             v = getattr(self, n)
             _check(isinstance(v, int) and not isinstance(v, bool), f"{n} must be an integer")
         _check(self.min_particles >= 1, f"min_particles must be >= 1, got {self.min_particles}")
+        _int_range("max_particles", self.max_particles, 1, MAX_PARTICLES, BYTES_PER_PARTICLE)
+        _int_range("global_candidates", self.global_candidates, 0, MAX_CANDIDATES,
+                   BYTES_PER_CANDIDATE)
+        _int_range("recovery_candidates", self.recovery_candidates, 0, MAX_CANDIDATES,
+                   BYTES_PER_CANDIDATE)
+        _int_range("resample_interval", self.resample_interval, 1, 1_000_000)
+        _int_range("num_threads", self.num_threads, 0, 4096)
         _check(self.max_particles >= self.min_particles,
                f"max_particles ({self.max_particles}) must be >= min_particles "
                f"({self.min_particles})")
@@ -113,11 +178,11 @@ class ParticleFilterConfig:
         _check(self.num_threads >= 0, "num_threads must be >= 0")
         _check(self.global_candidates >= 0, "global_candidates must be >= 0")
         _check(self.recovery_candidates >= 0, "recovery_candidates must be >= 0")
-        _finite("pf_err", self.pf_err, 0.0, lo_open=True)
+        _finite("pf_err", self.pf_err, 0.0, 1.0, lo_open=True)
         _finite("pf_z", self.pf_z, 0.0, 1.0, lo_open=True)
         _check(self.pf_z < 1.0, "pf_z is a confidence and must be < 1 (e.g. 0.99)")
-        _finite("kld_bin_xy", self.kld_bin_xy, 0.0, lo_open=True)
-        _finite("kld_bin_theta", self.kld_bin_theta, 0.0, lo_open=True)
+        _finite("kld_bin_xy", self.kld_bin_xy, 1e-3, 100.0)
+        _finite("kld_bin_theta", self.kld_bin_theta, 1e-3, TWO_PI)
         _finite("resample_ess_ratio", self.resample_ess_ratio, 0.0, 1.0)
         _finite("min_ess_ratio", self.min_ess_ratio, 0.0, 1.0)
         _finite("recovery_alpha_slow", self.recovery_alpha_slow, 0.0, 1.0)
@@ -125,16 +190,19 @@ class ParticleFilterConfig:
         _check(self.recovery_alpha_slow <= self.recovery_alpha_fast
                or self.recovery_alpha_fast == 0.0,
                "recovery_alpha_slow must be smaller than recovery_alpha_fast")
-        _finite("update_min_d", self.update_min_d, 0.0)
-        _finite("update_min_a", self.update_min_a, 0.0)
-        _finite("update_min_scan_change", self.update_min_scan_change, 0.0)
+        _finite("update_min_d", self.update_min_d, 0.0, 1000.0)
+        _finite("update_min_a", self.update_min_a, 0.0, 100.0)
+        _finite("update_min_scan_change", self.update_min_scan_change, 0.0, 100.0)
         _finite("converged_cluster_weight", self.converged_cluster_weight, 0.0, 1.0)
-        _finite("converged_xy_std", self.converged_xy_std, 0.0, lo_open=True)
-        _finite("converged_yaw_std", self.converged_yaw_std, 0.0, lo_open=True)
-        for n in ("initial_cov_xx", "initial_cov_yy", "initial_cov_aa"):
-            _finite(n, getattr(self, n), 0.0)
+        _finite("converged_xy_std", self.converged_xy_std, 0.0, 1000.0, lo_open=True)
+        _finite("converged_yaw_std", self.converged_yaw_std, 0.0, TWO_PI, lo_open=True)
+        for n in ("initial_cov_xx", "initial_cov_yy"):  # m^2: up to a 1 km standard deviation
+            _finite(n, getattr(self, n), 0.0, 1e6)
+        _finite("initial_cov_aa", self.initial_cov_aa, 0.0, 100.0)  # rad^2 (pi^2: uniform)
         _check(self.resampler in RESAMPLERS,
                f"unknown resampler '{self.resampler}' (choices: {', '.join(RESAMPLERS)})")
+        check_memory(self)
+        object.__setattr__(self, "random_seed", resolve_seed(self.random_seed))
 
 
 @dataclass(frozen=True)
@@ -154,13 +222,13 @@ class MotionConfig:
 
     def __post_init__(self) -> None:
         _finite("slip_ratio", self.slip_ratio, 0.0, 1.0)
-        _finite("slip_yaw", self.slip_yaw, 0.0)
-        _finite("slip_xy", self.slip_xy, 0.0)
+        _finite("slip_yaw", self.slip_yaw, 0.0, TWO_PI)
+        _finite("slip_xy", self.slip_xy, 0.0, 10.0)
         _check(self.robot_model_type in ROBOT_MODELS,
                f"unknown robot_model_type '{self.robot_model_type}' "
                f"(choices: {', '.join(ROBOT_MODELS)})")
         for i in range(1, 6):
-            _finite(f"alpha{i}", getattr(self, f"alpha{i}"), 0.0)
+            _finite(f"alpha{i}", getattr(self, f"alpha{i}"), 0.0, 100.0)
 
     @property
     def kind(self) -> str:
@@ -204,17 +272,19 @@ class LaserConfig:
                f"unknown unknown_space '{self.unknown_space}' "
                f"(choices: {', '.join(UNKNOWN_SPACE)})")
         for n in ("z_hit", "z_short", "z_max", "z_rand"):
-            _finite(n, getattr(self, n), 0.0)
+            _finite(n, getattr(self, n), 0.0, 1.0)
         _check(self.z_hit + self.z_rand > 0.0, "z_hit + z_rand must be > 0")
-        _finite("sigma_hit", self.sigma_hit, 0.0, lo_open=True)
-        _finite("lambda_short", self.lambda_short, 0.0, lo_open=True)
-        _finite("laser_likelihood_max_dist", self.laser_likelihood_max_dist, 0.0, lo_open=True)
+        _finite("sigma_hit", self.sigma_hit, 1e-4, 10.0)
+        _finite("lambda_short", self.lambda_short, 1e-3, 1000.0)
+        _finite("laser_likelihood_max_dist", self.laser_likelihood_max_dist, 0.0, 100.0,
+                lo_open=True)
         _check(isinstance(self.max_beams, int) and not isinstance(self.max_beams, bool)
-               and self.max_beams >= 1, f"max_beams must be an integer >= 1, "
-               f"got {self.max_beams!r}")
-        _finite("laser_min_range", self.laser_min_range)
-        _finite("laser_max_range", self.laser_max_range)
-        _finite("beam_skip_distance", self.beam_skip_distance, 0.0, lo_open=True)
+               and 1 <= self.max_beams <= 100_000, f"max_beams must be an integer in "
+               f"[1, 100000], got {self.max_beams!r}")
+        # <= 0: the scan's own range_min / range_max
+        _finite("laser_min_range", self.laser_min_range, -1e4, 1e4)
+        _finite("laser_max_range", self.laser_max_range, -1e4, 1e4)
+        _finite("beam_skip_distance", self.beam_skip_distance, 0.0, 100.0, lo_open=True)
         _finite("beam_skip_threshold", self.beam_skip_threshold, 0.0, 1.0)
         _finite("beam_skip_error_threshold", self.beam_skip_error_threshold, 0.0, 1.0)
         _finite("laser_tempering", self.laser_tempering, 0.0, 1.0, lo_open=True)
@@ -254,10 +324,13 @@ class RecordingConfig:
                "tv)")
         if self.laser_pose is not None:
             lp = tuple(self.laser_pose)
-            _check(len(lp) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v)
-                                        for v in lp), "laser_pose must be [x, y, yaw]")
+            _check(len(lp) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                        and math.isfinite(v) and abs(v) <= 100.0
+                                        for v in lp),
+                   f"laser_pose must be [x, y, yaw] (m, m, rad, each within +-100), got "
+                   f"{self.laser_pose!r}")
             object.__setattr__(self, "laser_pose", tuple(float(v) for v in lp))
-        _finite("max_odom_gap", self.max_odom_gap, 0.0, lo_open=True)
+        _finite("max_odom_gap", self.max_odom_gap, 0.0, 3600.0, lo_open=True)
         _finite("scan_latency", self.scan_latency, -1.0, 1.0)
 
 
@@ -314,7 +387,10 @@ def _coerce(cls, key: str, value: Any) -> Any:
     if isinstance(default, bool):
         _check(isinstance(value, bool), f"{key} must be true or false, got {value!r}")
     elif isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise ConfigError(f"{key} = {str(value)[:24]}... is out of range") from None
     elif isinstance(default, str):
         _check(isinstance(value, str), f"{key} must be a string, got {value!r}")
     return value
@@ -325,7 +401,7 @@ def _build_section(cls, name: str, values: Any):
         values = {}
     _check(isinstance(values, dict), f"config section '{name}' must be a mapping")
     valid = [f.name for f in fields(cls)]
-    unknown = sorted(set(values) - set(valid))
+    unknown = sorted(map(str, set(values) - set(valid)))
     _check(not unknown, f"unknown key(s) {', '.join(unknown)} in section '{name}' "
            f"(valid: {', '.join(valid)})")
     try:
@@ -339,7 +415,7 @@ def from_dict(doc: dict) -> Config:
     _check(isinstance(doc, dict), "a config must be a mapping")
     if "amcl" in doc or "ros__parameters" in doc:
         return from_nav2(doc)
-    unknown = sorted(set(doc) - set(SECTIONS) - {"mirror"})
+    unknown = sorted(map(str, set(doc) - set(SECTIONS) - {"mirror"}))
     _check(not unknown, f"unknown config section(s) {', '.join(unknown)} "
            f"(valid: {', '.join([*SECTIONS, 'mirror'])})")
     kwargs = {name: _build_section(cls, name, doc.get(name)) for name, cls in SECTIONS.items()}
@@ -367,7 +443,8 @@ def from_nav2(doc: dict) -> Config:
             sections[owner[key]][key] = value
         else:
             unknown.append(key)
-    _check(not unknown, f"unknown nav2 amcl parameter(s): {', '.join(sorted(unknown))}")
+    _check(not unknown, f"unknown nav2 amcl parameter(s): "
+           f"{', '.join(sorted(map(str, unknown)))}")
     # nav2 semantics where they differ from our defaults.
     sections["laser"].setdefault("combination", "nav2")
     return from_dict(sections)
@@ -383,7 +460,12 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
         doc = load_yaml(path, "config", ConfigError) or {}
         _check(isinstance(doc, dict), f"config {path} must be a YAML mapping of sections, "
                f"got {type(doc).__name__}")
-    cfg = from_dict(doc)
+    try:
+        cfg = from_dict(doc)
+    except ConfigError as e:
+        if path is None:
+            raise
+        raise ConfigError(f"config {path}: {e}") from None
     if overrides:
         cfg = cfg.replace(**overrides)
     return cfg

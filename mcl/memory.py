@@ -44,4 +44,5 @@ def check_fits(nbytes: float, what: str, error: type[MclError] = MclError,
         return
     if nbytes > USABLE_SHARE * avail:
         raise error(f"{what} needs about {human(nbytes)} of memory; {human(avail)} is "
-                    f"available")
+                    f"available, of which {USABLE_SHARE:.0%} ({human(USABLE_SHARE * avail)}) "
+                    f"may be planned")

@@ -133,6 +133,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import seed_value
 from .errors import ConfigError
 from .kernels.edt import distance_transform
 from .kernels.segments import cast_world_rays, cast_world_rays_parallel
@@ -692,7 +693,7 @@ def scene_from_dict(doc: dict, base_dir: str | Path = ".") -> Scene:
     odom = _make(OdometrySpec, _section(doc, "odometry"), "scene section 'odometry'")
     effects = parse_effects(doc.get("effects"))
     return Scene(str(doc.get("map") or ""), route, _parse_sensor(_section(doc, "sensor")),
-                 odom, int(doc.get("seed", 0)), str(base_dir), world, effects)
+                 odom, seed_value(doc.get("seed", 0)), str(base_dir), world, effects)
 
 
 def load_scene(path: str | Path) -> Scene:

@@ -8,9 +8,10 @@ typed error naming the file.
   Latin-1. ``TextFile.encoding`` says which one was used.
 * Size: text inputs are small; one larger than ``MAX_TEXT_BYTES`` (a wrong file given as a
   config) is an error before it is read.
-* YAML: parsed with ``yaml.safe_load`` after an event scan that rejects nesting deeper than
-  ``MAX_YAML_DEPTH`` (PyYAML's recursive constructor would raise RecursionError) and more than
-  ``MAX_YAML_ALIASES`` aliases (the "billion laughs" expansion).
+* YAML: parsed with ``yaml.SafeLoader`` (plus YAML 1.2 floats like ``1e-3``) after an event scan that rejects nesting deeper than
+  ``MAX_YAML_DEPTH`` (PyYAML's recursive constructor would raise RecursionError) and aliases
+  that expand to more than ``MAX_YAML_NODES`` nodes (the "billion laughs": harmless to load,
+  but anything that walks the result, e.g. writing the effective config, would not end).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from .errors import MclError
 
 MAX_TEXT_BYTES = 16 * 1024 * 1024
 MAX_YAML_DEPTH = 64
-MAX_YAML_ALIASES = 10_000
+MAX_YAML_NODES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -58,11 +59,14 @@ def read_text(path: str | Path, what: str, error: type[MclError] = MclError,
 
 
 def _check_yaml_shape(text: str, where: str, error: type[MclError]) -> None:
-    """Reject nesting deeper than MAX_YAML_DEPTH and alias bombs, before constructing."""
+    """Reject nesting deeper than MAX_YAML_DEPTH and alias bombs (documents whose aliases
+    expand to more than MAX_YAML_NODES nodes), before constructing anything."""
     import yaml
 
     depth = 0
-    aliases = 0
+    expanded = 0  # nodes of the document with every alias expanded
+    sizes: dict[str, int] = {}  # anchor -> expanded size of its node
+    stack: list[list] = [[None, 0]]
     for ev in yaml.parse(text, Loader=yaml.SafeLoader):
         if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
             depth += 1
@@ -70,12 +74,50 @@ def _check_yaml_shape(text: str, where: str, error: type[MclError]) -> None:
                 mark = ev.start_mark
                 raise error(f"{where} is nested deeper than {MAX_YAML_DEPTH} levels (line "
                             f"{mark.line + 1}): not a config/map file?")
-        elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            stack.append([ev.anchor, 1])
+            continue
+        if isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
             depth -= 1
+            anchor, n = stack.pop()
+            if anchor:
+                sizes[anchor] = n
+        elif isinstance(ev, yaml.ScalarEvent):
+            n = 1
+            if ev.anchor:
+                sizes[ev.anchor] = 1
+            expanded += 1
         elif isinstance(ev, yaml.AliasEvent):
-            aliases += 1
-            if aliases > MAX_YAML_ALIASES:
-                raise error(f"{where} has more than {MAX_YAML_ALIASES} YAML aliases")
+            n = sizes.get(ev.anchor, 1)
+            expanded += n
+            if expanded > MAX_YAML_NODES:
+                raise error(f"{where}: its YAML aliases expand to more than "
+                            f"{MAX_YAML_NODES:,} nodes (an alias bomb?)")
+        else:
+            continue
+        stack[-1][1] += n
+
+
+_LOADER = None
+
+
+def _loader():
+    """yaml.SafeLoader that also reads YAML 1.2 / yaml-cpp floats such as ``1e-3`` and
+    ``1.0e300`` as numbers (PyYAML's YAML 1.1 rules make them strings; ROS files use them)."""
+    global _LOADER
+    if _LOADER is None:
+        import re
+
+        import yaml
+
+        class Loader(yaml.SafeLoader):
+            pass
+
+        Loader.add_implicit_resolver(
+            "tag:yaml.org,2002:float",
+            re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+            list("-+0123456789."))
+        _LOADER = Loader
+    return _LOADER
 
 
 def parse_yaml(text: str, where: str, error: type[MclError] = MclError):
@@ -85,7 +127,7 @@ def parse_yaml(text: str, where: str, error: type[MclError] = MclError):
 
     try:
         _check_yaml_shape(text, where, error)
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_loader())  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
         raise error(f"{where} is not valid YAML: {str(e).splitlines()[0]}"
                     f"{_mark(e)}") from None

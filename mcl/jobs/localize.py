@@ -141,6 +141,7 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
         "config_path": str(out / "config.yaml"),
         "config_source": config_path,
         "init": init,
+        "seed_used": loc.config.particle_filter.random_seed,  # resolved (negative: entropy)
         "preprocessing": getattr(stage, "name", type(stage).__name__),
         "counts": {"frames": n_frames, "updates": n_updates, **rec.stats.to_dict()},
         "timing": {
