@@ -170,5 +170,5 @@ def write_corpus(root: str | Path) -> list[tuple[str, str, Path, str]]:
 
 
 if __name__ == "__main__":
-    for name, kind, path, exp in write_corpus(sys.argv[1] if len(sys.argv) > 1 else "corpus"):
+    for name, kind, _path, exp in write_corpus(sys.argv[1] if len(sys.argv) > 1 else "corpus"):
         print(f"{kind:9s} {name:32s} {exp}")
