@@ -9,7 +9,8 @@ typed error naming the file.
 * Size: text inputs are small; one larger than ``MAX_TEXT_BYTES`` (a wrong file given as a
   config) is an error before it is read.
 * YAML: parsed with ``yaml.SafeLoader`` (plus YAML 1.2 floats like ``1e-3``) after an event
-  scan that rejects nesting deeper than ``MAX_YAML_DEPTH`` (PyYAML's recursive constructor would raise RecursionError) and aliases
+  scan that rejects nesting deeper than ``MAX_YAML_DEPTH`` (PyYAML's recursive constructor
+  would raise RecursionError) and aliases
   that expand to more than ``MAX_YAML_NODES`` nodes (the "billion laughs": harmless to load,
   but anything that walks the result, e.g. writing the effective config, would not end).
 """
