@@ -433,19 +433,21 @@ def _check_input(path, opt: str) -> None:
         raise CliError(f"{opt} {p} is not readable (permission denied)")
 
 
-def _make_dir(p, opt: str, what: str) -> None:
-    """Create folder ``p`` (and its parents) or raise CliError saying why it cannot be."""
+def _make_dir(p, opt: str, shown) -> None:
+    """Create folder ``p`` (and its parents) or raise CliError naming ``opt shown`` and why."""
+    where = f"{opt} {shown}"
     if os.path.lexists(p) and not p.is_dir():
-        raise CliError(f"{opt} {what} {p} exists and is not a directory")
+        raise CliError(f"{where}: {p} exists and is not a directory")
     anc = _existing_ancestor(p)
     if anc != p and not anc.is_dir():
-        raise CliError(f"{opt} {p}: cannot create a directory under {anc}, which is a file")
+        raise CliError(f"{where}: cannot create a directory under {anc}, which is a file")
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise CliError(f"{opt} {p}: cannot create the directory ({e.strerror or e})") from None
+        raise CliError(f"{where}: cannot create the directory {p} ({e.strerror or e})") \
+            from None
     if not os.access(p, os.W_OK | os.X_OK):
-        raise CliError(f"{opt} {p}: the directory is not writable (permission denied)")
+        raise CliError(f"{where}: the directory {p} is not writable (permission denied)")
 
 
 def _check_output_dir(path, opt: str) -> None:
@@ -455,7 +457,7 @@ def _check_output_dir(path, opt: str) -> None:
     if os.path.lexists(p) and not p.is_dir():
         kind = "a file" if p.is_file() else "not a directory"
         raise CliError(f"{opt} {p} is {kind}; give a directory for the results")
-    _make_dir(p, opt, "")
+    _make_dir(p, opt, p)
 
 
 def _check_output_file(path, opt: str) -> None:
@@ -467,7 +469,7 @@ def _check_output_file(path, opt: str) -> None:
     if os.path.lexists(p) and not p.is_file():
         raise CliError(f"{opt} {p} exists and is not a regular file")
     parent = p.parent if str(p.parent) else Path(".")
-    _make_dir(parent, opt, "parent")
+    _make_dir(parent, opt, p)
     if os.path.exists(p) and not os.access(p, os.W_OK):
         raise CliError(f"{opt} {p} is not writable (permission denied)")
 
