@@ -70,7 +70,7 @@ def commands(p, out) -> dict[str, list]:
 @pytest.mark.parametrize("case", range(4))
 def test_bad_output_dirs(capsys, paths, case):
     what, out = bad_outputs(paths)[case]
-    for name, args in commands(paths, out).items():
+    for _name, args in commands(paths, out).items():
         code, err = run(capsys, args)
         assert_bad_input(code, err, out)
 
