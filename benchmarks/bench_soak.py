@@ -99,7 +99,7 @@ def main() -> int:
     t_start = time.perf_counter()
     i = 0
     n_blocks = args.calls // args.block
-    for b in range(n_blocks):
+    for _block in range(n_blocks):
         for k in range(args.block):
             t = i * dt
             a = w * t
