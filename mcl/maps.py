@@ -188,8 +188,8 @@ def read_map_meta(path: str | Path) -> MapMeta:
     resolution = _number(doc, "resolution", path)
     lo, hi = RESOLUTION_RANGE
     if not lo <= resolution <= hi:
-        raise MapError(f"map YAML {path}: resolution must be in [{lo:g}, {hi:g}] m per cell, "
-                       f"got {resolution}")
+        raise MapError(f"map YAML {path}: resolution must be positive, in [{lo:g}, {hi:g}] m "
+                       f"per cell, got {resolution}")
     raw_origin = doc["origin"]
     if not isinstance(raw_origin, (list, tuple)) or len(raw_origin) != 3:
         raise MapError(f"map YAML {path}: origin must be [x, y, yaw], got {raw_origin!r}")
