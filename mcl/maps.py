@@ -344,7 +344,7 @@ def _read_pgm_levels(path: Path) -> tuple[np.ndarray, int]:
     try:
         size = path.stat().st_size
         with open(path, "rb") as fh:
-            head = fh.read(4096)
+            head = fh.read(1 << 16)  # header and comments (a long comment is legal)
     except OSError as e:
         raise MapError(f"cannot read map image {path}: {e.strerror or e}") from None
     tokens: list[bytes] = []

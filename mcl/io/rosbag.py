@@ -40,7 +40,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from ..config import RecordingConfig
 from ..errors import RecordingError, ScanError
 from ..recording import Frame, Recording, RecordingStats
-from ..textfiles import read_text
+from ..textfiles import parse_yaml, read_text
 from ..types import LaserMount, OdomSample, Pose2D, Scan, wrap_angle
 
 __all__ = ["RosbagRecording", "open_rosbag", "write_rosbag"]
@@ -422,8 +422,6 @@ def _metadata_counts(folder: Path | None) -> dict[str, int]:
     it cannot be read)."""
     if folder is None or not (folder / "metadata.yaml").is_file():
         return {}
-    from ..textfiles import parse_yaml
-
     try:
         doc = parse_yaml(read_text(folder / "metadata.yaml", "ROS 2 bag metadata",
                                    RecordingError).text, "metadata.yaml", RecordingError)
@@ -437,7 +435,8 @@ def _metadata_counts(folder: Path | None) -> dict[str, int]:
 def _lost_note(read: dict[str, int], listed: dict[str, int]) -> str:
     lost = {t: n - read.get(t, 0) for t, n in listed.items() if n > read.get(t, 0)}
     if not lost:
-        return ""
+        return f"; metadata.yaml lists {sum(listed.values())} messages, all read" \
+            if listed else ""
     total = sum(listed.values())
     return (f"; metadata.yaml lists {total} messages, {total - sum(lost.values())} were read "
             f"({', '.join(f'{t}: {n} lost' for t, n in sorted(lost.items()))})")
@@ -627,14 +626,21 @@ def _resolve_path(path: Path) -> tuple[Path, list[Path], str, bool]:
     if path.is_dir():
         meta = path / "metadata.yaml"
         storage = ""
-        if meta.exists():
-            m = re.search(r"storage_identifier:\s*['\"]?(\w+)",
-                          read_text(meta, "ROS 2 bag metadata", RecordingError).text)
-            storage = m.group(1) if m else ""
-            if not storage:
-                raise RecordingError(f"{meta} has no storage_identifier: not a ROS 2 bag?")
-            return path, [path], f"ros2-{storage}", False
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".db3", ".mcap"))
+        if meta.exists():
+            try:
+                text = read_text(meta, "ROS 2 bag metadata", RecordingError).text
+                parse_yaml(text, f"ROS 2 bag metadata {meta}", RecordingError)  # the guards
+                m = re.search(r"storage_identifier:\s*['\"]?(\w+)", text)
+            except RecordingError:
+                if not files:
+                    raise
+                m = None  # unreadable metadata.yaml: the storage files are read directly
+            storage = m.group(1) if m else ""
+            if storage:
+                return path, [path], f"ros2-{storage}", False
+            if not files:
+                raise RecordingError(f"{meta} has no storage_identifier: not a ROS 2 bag?")
         if files:  # a bag folder without metadata.yaml (e.g. an interrupted recording)
             kinds = {p.suffix.lower() for p in files}
             if len(kinds) > 1:
@@ -670,6 +676,9 @@ class RosbagRecording(Recording):
         self.odom_topic = ""
         self.odom_chain: list[str] = []
         self.laser_mount_source = ""
+        if bag.is_dir() and (bag / "metadata.yaml").exists() and paths != [bag]:
+            self._open_notes.append(f"{bag / 'metadata.yaml'} is unreadable or has no "
+                                    f"storage_identifier; read the storage files directly")
         self._open(paths, sequential)
         try:
             self._setup()
