@@ -59,11 +59,51 @@ def read_text(path: str | Path, what: str, error: type[MclError] = MclError,
         return TextFile(path, raw.decode("latin-1"), "latin-1")
 
 
+def _flow_depth_exceeds(text: str, limit: int) -> int | None:
+    """Line number (1-based) where flow brackets (``[``/``{``, outside quotes and comments)
+    nest deeper than ``limit``, else None. A cheap lexical pass: PyYAML's scanner needs
+    quadratic time on thousands of nested flow brackets before any event comes out."""
+    if text.count("[") + text.count("{") <= limit:
+        return None
+    depth = 0
+    quote = ""
+    line = 1
+    prev = "\n"
+    comment = False
+    for ch in text:
+        if ch == "\n":
+            line += 1
+            comment = False
+            if quote == "'" or quote == '"':
+                pass  # quoted scalars may span lines
+        elif comment:
+            pass
+        elif quote:
+            if ch == quote:
+                quote = ""
+        elif ch in "'\"" and prev in " \t\n[{,:":
+            quote = ch
+        elif ch == "#" and prev in " \t\n":
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            if depth > limit:
+                return line
+        elif ch in "]}":
+            depth = max(depth - 1, 0)
+        prev = ch
+    return None
+
+
 def _check_yaml_shape(text: str, where: str, error: type[MclError]) -> None:
     """Reject nesting deeper than MAX_YAML_DEPTH and alias bombs (documents whose aliases
     expand to more than MAX_YAML_NODES nodes), before constructing anything."""
     import yaml
 
+    line = _flow_depth_exceeds(text, MAX_YAML_DEPTH)
+    if line is not None:
+        raise error(f"{where} is nested deeper than {MAX_YAML_DEPTH} levels (line {line}): "
+                    f"not a config/map file?")
     depth = 0
     expanded = 0  # nodes of the document with every alias expanded
     sizes: dict[str, int] = {}  # anchor -> expanded size of its node

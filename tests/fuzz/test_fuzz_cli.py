@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from mcl.cli import main
+from mcl.errors import MclError
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "corpus"))
 from make_corpus import write_corpus  # noqa: E402
@@ -150,16 +151,13 @@ def test_negative_seed_is_recorded(capsys, paths, small_bag, tmp_path):
                              "--seed", str(seed)])
     assert code == 0, err
     assert (again / "trajectory.tum").read_text() == (out / "trajectory.tum").read_text()
-    import yaml
-    from conftest import small_scene_doc
+    from mcl.config import seed_value
+    from mcl.simulate import scene_from_dict
 
-    doc = small_scene_doc()
-    doc["map"] = str(MAP)
-    doc["route"]["waypoints"] = [[2.0, 9.5], [4.0, 9.5]]
-    scene = tmp_path / "scene.yaml"
-    scene.write_text(yaml.safe_dump(doc))
-    code, err = run(capsys, ["simulate", scene, "--out", tmp_path / "sim", "--quiet",
-                             "--seed", "-3", "--format", "ros1"])
-    assert code == 0, err
-    truth = json.loads((tmp_path / "sim" / "truth.json").read_text())
-    assert truth["seed"] >= 0
+    # mcl simulate --seed -3 and a scene's seed: -1 resolve the same way (truth.json records
+    # scene.seed); a seed that is not an integer is a ConfigError
+    doc = {"map": str(MAP), "seed": -1, "route": {"waypoints": [[2.0, 9.5], [4.0, 9.5]]}}
+    assert scene_from_dict(doc).seed >= 0
+    assert seed_value(-3) >= 0 and seed_value(7) == 7
+    with pytest.raises(MclError, match="seed"):
+        scene_from_dict({**doc, "seed": "abc"})

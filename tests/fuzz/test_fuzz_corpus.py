@@ -37,7 +37,7 @@ def test_corpus_files(corpus, kind):
     failures = []
     seen = 0
     for name, k, path, expected in corpus:
-        if k != kind:
+        if k != kind or name == "big_png.yaml":  # the 9000 x 9000 map: test_corpus_semantics
             continue
         seen += 1
         try:

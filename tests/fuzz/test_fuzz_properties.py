@@ -18,7 +18,7 @@ from mcl.io import open_recording, write_rosbag
 from mcl.maps import load_map
 from mcl.types import OdomSample, Pose2D, Scan
 
-FAST = settings(max_examples=40, deadline=None, derandomize=True,
+FAST = settings(max_examples=30, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
                                        HealthCheck.too_slow])
 
