@@ -7,7 +7,7 @@ reader walks the records from the start, reads every complete chunk, decodes wha
 chunk that the cut runs through (an uncompressed chunk up to its last whole record, a
 compressed one as far as its stream decodes), and stops at the first record that runs past the
 end of the file or is damaged. It only parses; messages stay raw CDR bytes, deserialized by the
-caller with rosbags' typestore (mcl.io.rosbag). It does not import rosbags.
+caller with rosbags' typestore (mcl.io.rosbag.ros2_salvage). It does not import rosbags.
 """
 
 from __future__ import annotations
