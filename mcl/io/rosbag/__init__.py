@@ -11,7 +11,8 @@ file, a truncated copy) are read record by record from the start; the stream the
 
 Modules: :mod:`.reader` (RosbagRecording, open_rosbag), :mod:`.writer` (write_rosbag),
 :mod:`.tf` (transforms and the /tf graph), :mod:`.ros1_raw` (ROS 1 bags without an index),
-:mod:`.ros2_salvage` and :mod:`.mcap_raw` (truncated mcap / sqlite3 bags), :mod:`.common`.
+:mod:`.ros2_salvage` and :mod:`.mcap_raw` (truncated mcap / sqlite3 bags), :mod:`.storage`
+(which bag a path names; the rosbags reader), :mod:`.common` (names shared by them).
 """
 
 from __future__ import annotations

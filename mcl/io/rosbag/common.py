@@ -12,11 +12,11 @@ TF_TOPICS = ("/tf", "tf")
 TF_STATIC_TOPICS = ("/tf_static", "tf_static")
 WRITE_FORMATS = ("ros1", "sqlite3", "mcap")
 
-_TFMESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms"
-_NS = 1_000_000_000
+TFMESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms"
+NS = 1_000_000_000
 
 
-class _SeqConnection(NamedTuple):
+class SeqConnection(NamedTuple):
     id: int
     topic: str
     msgtype: str
@@ -25,19 +25,19 @@ class _SeqConnection(NamedTuple):
     msgcount: int
 
 
-def _normalize_msgtype(name: str) -> str:
+def normalize_msgtype(name: str) -> str:
     parts = name.split("/")
     if len(parts) == 2:
         return f"{parts[0]}/msg/{parts[1]}"
     return name
 
 
-def _normalize_topic(name: str) -> str:
+def normalize_topic(name: str) -> str:
     lead = "/" if name.startswith("/") else ""
     return lead + "/".join(x for x in name.split("/") if x)
 
 
 
-def _first_line(e: BaseException) -> str:
+def first_line(e: BaseException) -> str:
     text = str(e).strip() or type(e).__name__
     return text.splitlines()[0]

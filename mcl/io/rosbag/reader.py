@@ -4,20 +4,16 @@ from __future__ import annotations
 
 import bisect
 import math
-import re
 from collections import deque
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 from ...config import RecordingConfig
 from ...errors import RecordingError, ScanError
 from ...recording import Frame, Recording, RecordingStats
-from ...textfiles import parse_yaml, read_text
 from ...types import LaserMount, Pose2D, Scan, wrap_angle
 from .common import (
     LASERSCAN_TYPES,
@@ -25,85 +21,23 @@ from .common import (
     TF_STATIC_TOPICS,
     TF_TOPICS,
     TF_TYPES,
-    _first_line,
+    first_line,
 )
-from .ros1_raw import _Ros1Sequential, _Truncated
-from .ros2_salvage import _McapSequential, _SqliteSalvage
+from .ros1_raw import Ros1Sequential, Truncated
+from .ros2_salvage import McapSequential, SqliteSalvage
+from .storage import AnyBackend, resolve_bag
 from .tf import (
-    _ancestry,
-    _chain,
-    _compose,
-    _evaluate,
-    _frame,
-    _planar,
-    _stamp,
-    _tf_from_parts,
-    _TfGraph,
-    _z_axis_z,
+    TfGraph,
+    ancestry,
+    compose,
+    evaluate_chain,
+    frame_name,
+    header_stamp,
+    planar,
+    tf_chain,
+    tf_from_parts,
+    z_axis_z,
 )
-
-
-class _AnyBackend:
-    def __init__(self, paths: list[Path], is2: bool) -> None:
-        default = get_typestore(Stores.ROS2_HUMBLE) if is2 else None
-        self.reader = AnyReader(paths, default_typestore=default)
-        self.reader.open()
-        self.connections = list(self.reader.connections)
-
-    def messages(self, connections):
-        return self.reader.messages(connections=connections)
-
-    def deserialize(self, raw: bytes, msgtype: str):
-        return self.reader.deserialize(raw, msgtype)
-
-    def close(self) -> None:
-        if self.reader.stack is not None:
-            self.reader.close()
-
-
-
-def _resolve_path(path: Path) -> tuple[Path, list[Path], str, bool]:
-    """(the bag, paths for the reader, source name, ros1_sequential)."""
-    if not path.exists():
-        raise RecordingError(f"recording {path} does not exist")
-    name = path.name.lower()
-    if path.is_file() and name.endswith(".bag"):
-        return path, [path], "ros1", False
-    if path.is_file() and name.endswith(".bag.active"):
-        return path, [path], "ros1", True
-    if path.is_file() and path.suffix.lower() in (".db3", ".mcap"):
-        if (path.parent / "metadata.yaml").exists():
-            return _resolve_path(path.parent)
-        return path, [path], "ros2-sqlite3" if path.suffix.lower() == ".db3" else "ros2-mcap", False
-    if path.is_dir():
-        meta = path / "metadata.yaml"
-        storage = ""
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".db3", ".mcap"))
-        if meta.exists():
-            try:
-                text = read_text(meta, "ROS 2 bag metadata", RecordingError).text
-                parse_yaml(text, f"ROS 2 bag metadata {meta}", RecordingError)  # the guards
-                m = re.search(r"storage_identifier:\s*['\"]?(\w+)", text)
-            except RecordingError:
-                if not files:
-                    raise
-                m = None  # unreadable metadata.yaml: the storage files are read directly
-            storage = m.group(1) if m else ""
-            if storage:
-                return path, [path], f"ros2-{storage}", False
-            if not files:
-                raise RecordingError(f"{meta} has no storage_identifier: not a ROS 2 bag?")
-        if files:  # a bag folder without metadata.yaml (e.g. an interrupted recording)
-            kinds = {p.suffix.lower() for p in files}
-            if len(kinds) > 1:
-                raise RecordingError(f"bag folder {path} mixes .db3 and .mcap files and has no "
-                                     f"metadata.yaml")
-            return path, files, "ros2-sqlite3" if ".db3" in kinds else "ros2-mcap", False
-        raise RecordingError(f"{path} is a folder without metadata.yaml, .db3 or .mcap files: "
-                             f"not a ROS 2 bag")
-    raise RecordingError(f"{path} is not a ROS bag (expected a .bag file, a ROS 2 bag folder, "
-                         f"or a .db3 / .mcap file)")
-
 
 # --------------------------------------------------------------------------- the reader
 
@@ -121,7 +55,7 @@ class RosbagRecording(Recording):
     def __init__(self, path: str | Path, cfg: RecordingConfig | None = None) -> None:
         super().__init__()
         self.cfg = cfg = cfg if cfg is not None else RecordingConfig()
-        bag, paths, self.source, sequential = _resolve_path(Path(path))
+        bag, paths, self.source, sequential = resolve_bag(Path(path))
         self.path = str(bag)
         self._open_notes: list[str] = []
         self._backend: Any = None
@@ -144,21 +78,21 @@ class RosbagRecording(Recording):
     def _open(self, paths: list[Path], sequential: bool) -> None:
         if not sequential:
             try:
-                self._backend = _AnyBackend(paths, is2=self.source != "ros1")
+                self._backend = AnyBackend(paths, is2=self.source != "ros1")
                 return
             except Exception as e:
                 if self.source != "ros1":
-                    self._open_ros2_fallback(paths, _first_line(e))
+                    self._open_ros2_fallback(paths, first_line(e))
                     return
-                reason = _first_line(e)
+                reason = first_line(e)
         else:
             reason = "an unfinished .bag.active recording"
         try:
-            self._backend = _Ros1Sequential(paths[0])
+            self._backend = Ros1Sequential(paths[0])
         except RecordingError:
             raise
         except Exception as e:
-            raise RecordingError(f"cannot open ROS 1 bag {self.path}: {_first_line(e)} "
+            raise RecordingError(f"cannot open ROS 1 bag {self.path}: {first_line(e)} "
                                  f"(index: {reason})") from None
         self._open_notes.append(f"bag index unusable ({reason}); read the records in file order")
         if self._backend.truncated:
@@ -173,19 +107,19 @@ class RosbagRecording(Recording):
                  if folder is not None else list(paths))
         if folder is not None and files:
             try:  # e.g. a metadata.yaml rosbags cannot parse (not UTF-8, hand-edited)
-                self._backend = _AnyBackend(files, is2=True)
+                self._backend = AnyBackend(files, is2=True)
                 self._open_notes.append(f"rosbags cannot use {folder / 'metadata.yaml'} "
                                         f"({reason}); read the {suffix} files directly")
                 return
             except Exception:
                 pass
-        backend = _McapSequential if suffix == ".mcap" else _SqliteSalvage
+        backend = McapSequential if suffix == ".mcap" else SqliteSalvage
         try:
             if not files:
                 raise RecordingError("no storage files")
             self._backend = backend(files, folder)
         except Exception as e:
-            why = f"{reason}; reading it record by record failed too: {_first_line(e)}" \
+            why = f"{reason}; reading it record by record failed too: {first_line(e)}" \
                 if files else reason
             raise RecordingError(f"cannot open ROS 2 bag {self.path}: {why}") from None
         self._open_notes.append(f"rosbags cannot open the bag ({reason}); read its records "
@@ -204,18 +138,18 @@ class RosbagRecording(Recording):
                 conn, t, raw = next(it)
             except StopIteration:
                 return
-            except _Truncated:
+            except Truncated:
                 if tolerate_truncation:
                     return
                 raise
             except Exception as e:
                 raise RecordingError(f"{self.path}: cannot read {what} (after message {idx}): "
-                                     f"{_first_line(e)}") from None
+                                     f"{first_line(e)}") from None
             try:
                 msg = self._backend.deserialize(raw, conn.msgtype)
             except Exception as e:
                 raise RecordingError(f"{self.path}: cannot decode {conn.msgtype} message {idx} "
-                                     f"on {conn.topic}: {_first_line(e)}") from None
+                                     f"on {conn.topic}: {first_line(e)}") from None
             idx += 1
             yield conn, t, msg
 
@@ -265,63 +199,63 @@ class RosbagRecording(Recording):
         static_conns = [c for v in by_type["tf_static"].values() for c in v]
 
         # --- static transforms
-        static = _TfGraph()
+        static = TfGraph()
         for _c, _t, msg in self._read(static_conns, "/tf_static"):
             for tr in msg.transforms:
                 try:
-                    tf = _tf_from_parts(tr.transform.translation, tr.transform.rotation)
+                    tf = tf_from_parts(tr.transform.translation, tr.transform.rotation)
                 except ValueError as e:
                     self._open_notes.append(f"ignored a /tf_static transform "
                                             f"{tr.header.frame_id}->{tr.child_frame_id}: {e}")
                     continue
-                static.set(_frame(tr.header.frame_id), _frame(tr.child_frame_id), tf)
+                static.set(frame_name(tr.header.frame_id), frame_name(tr.child_frame_id), tf)
         self._static = static
 
         # --- the scan frame, from the first scan
         self.scan_frame_id = ""
         first_scan_seen = False
         for _c, _t, msg in self._read(self._scan_conns, self.scan_topic):
-            self.scan_frame_id = _frame(msg.header.frame_id)
+            self.scan_frame_id = frame_name(msg.header.frame_id)
             first_scan_seen = True
             break
         if not first_scan_seen:
             raise RecordingError(f"{self.path}: scan topic {self.scan_topic} has no messages")
 
-        base, odom = _frame(cfg.base_frame_id), _frame(cfg.odom_frame_id)
+        base, odom = frame_name(cfg.base_frame_id), frame_name(cfg.odom_frame_id)
         self._base, self._odom = base, odom
         laser = self.scan_frame_id
         static_parents = {c: p for c, (p, _) in static.edges.items()}
 
         need_mount = (cfg.laser_pose is None and laser not in ("", base)
-                      and _chain(static_parents, base, laser) is None)
+                      and tf_chain(static_parents, base, laser) is None)
         need_chain = cfg.odom_source in ("auto", "tf") and bool(self._tf_conns)
 
         # --- discovery pass over /tf: the odom chain and (fallback) the laser mount
-        dynamic = _TfGraph()
+        dynamic = TfGraph()
         chain_steps = None
         mount_steps = None
         if need_chain or need_mount:
             for _c, _t, msg in self._read(self._tf_conns, "/tf"):
                 new = False
                 for tr in msg.transforms:
-                    child = _frame(tr.child_frame_id)
+                    child = frame_name(tr.child_frame_id)
                     if child in dynamic.edges:
                         continue
                     try:
-                        tf = _tf_from_parts(tr.transform.translation, tr.transform.rotation)
+                        tf = tf_from_parts(tr.transform.translation, tr.transform.rotation)
                     except ValueError:
                         continue
-                    dynamic.set(_frame(tr.header.frame_id), child, tf)
+                    dynamic.set(frame_name(tr.header.frame_id), child, tf)
                     new = True
                 if not new:
                     continue
                 parents = {**static_parents, **{c: p for c, (p, _) in dynamic.edges.items()}}
                 if need_chain and chain_steps is None:
-                    steps = _chain(parents, odom, base)
+                    steps = tf_chain(parents, odom, base)
                     if steps is not None and any(c in dynamic.edges for c, _ in steps):
                         chain_steps = steps
                 if need_mount and mount_steps is None:
-                    mount_steps = _chain(parents, base, laser)
+                    mount_steps = tf_chain(parents, base, laser)
                 if (chain_steps is not None or not need_chain) and \
                         (mount_steps is not None or not need_mount):
                     break
@@ -350,7 +284,7 @@ class RosbagRecording(Recording):
                                   if c not in self._dynamic.edges}
             parents = {**{c: p for c, (p, _) in self._static.edges.items()},
                        **{c: p for c, (p, _) in self._dynamic.edges.items()}}
-            self.odom_chain = list(reversed(_ancestry(parents, base)))
+            self.odom_chain = list(reversed(ancestry(parents, base)))
             if odom in self.odom_chain:
                 self.odom_chain = self.odom_chain[self.odom_chain.index(odom):]
             return
@@ -405,7 +339,7 @@ class RosbagRecording(Recording):
                                         "base frame")
             return
         static_parents = {c: p for c, (p, _) in self._static.edges.items()}
-        steps = _chain(static_parents, base, laser)
+        steps = tf_chain(static_parents, base, laser)
         values = {c: tf for c, (_p, tf) in self._static.edges.items()}
         self.laser_mount_source = "/tf_static"
         if steps is None and mount_steps is not None:
@@ -421,8 +355,8 @@ class RosbagRecording(Recording):
                 f"{self._static.describe()}); set the recording.laser_pose config key "
                 f"([x, y, yaw] of the laser in the base frame) or pass --laser-pose x,y,yaw "
                 f"(or fix recording.base_frame_id)")
-        tf = _evaluate(steps, values)
-        zz = _z_axis_z(tf)
+        tf = evaluate_chain(steps, values)
+        zz = z_axis_z(tf)
         if abs(zz) < 0.5:
             raise RecordingError(
                 f"{self.path}: the laser frame '{laser}' is tilted more than 60 degrees from "
@@ -432,14 +366,14 @@ class RosbagRecording(Recording):
             self._open_notes.append(f"laser frame '{laser}' is tilted "
                                     f"{math.degrees(math.acos(min(1.0, abs(zz)))):.1f} deg; "
                                     f"projected to the base plane")
-        p = _planar(tf)
+        p = planar(tf)
         upside = zz < 0.0 if flip is None else bool(flip)
         self.laser_mount = LaserMount(p.x, p.y, p.yaw, upside)
 
     # -- streaming -----------------------------------------------------------------------
 
     def _make_scan(self, msg, t_ns: int) -> Scan:
-        stamp = _stamp(msg.header.stamp)
+        stamp = header_stamp(msg.header.stamp)
         if stamp == 0.0:
             stamp = t_ns * 1e-9
             if not self._zero_stamp_noted:
@@ -562,9 +496,9 @@ class RosbagRecording(Recording):
                 finish()
                 where = (f"after message {n_msg} (the last one read: {last_topic})" if n_msg
                          else "before its first message")
-                kind = "truncated" if isinstance(e, _Truncated) else "corrupt"
+                kind = "truncated" if isinstance(e, Truncated) else "corrupt"
                 raise RecordingError(f"{self.path}: bag is {kind} or unreadable {where}: "
-                                     f"{_first_line(e)}") from None
+                                     f"{first_line(e)}") from None
             n_msg += 1
             last_topic = conn.topic
             read[conn.topic] = read.get(conn.topic, 0) + 1
@@ -575,7 +509,7 @@ class RosbagRecording(Recording):
                 finish()
                 raise RecordingError(f"{self.path}: cannot decode message {n_msg - 1} "
                                      f"({conn.msgtype} on {conn.topic}): "
-                                     f"{_first_line(e)}") from None
+                                     f"{first_line(e)}") from None
 
             if conn.topic == scan_topic:
                 st.scans_read += 1
@@ -598,34 +532,34 @@ class RosbagRecording(Recording):
                 updated = False
                 stamp = -math.inf
                 for tr in msg.transforms:
-                    child = _frame(tr.child_frame_id)
+                    child = frame_name(tr.child_frame_id)
                     parent = chain_dyn.get(child)
-                    if parent is None or _frame(tr.header.frame_id) != parent:
+                    if parent is None or frame_name(tr.header.frame_id) != parent:
                         continue
                     try:
-                        chain_values[child] = _tf_from_parts(tr.transform.translation,
+                        chain_values[child] = tf_from_parts(tr.transform.translation,
                                                              tr.transform.rotation)
                     except ValueError:
                         continue
                     updated = True
-                    s = _stamp(tr.header.stamp)
+                    s = header_stamp(tr.header.stamp)
                     stamp = max(stamp, s if s > 0.0 else t_ns * 1e-9)
                 if updated and len(chain_values) == len(steps):
-                    add_odom(stamp, _planar(_evaluate(steps, chain_values)))
+                    add_odom(stamp, planar(evaluate_chain(steps, chain_values)))
                     yield from drain(final=False)
             else:
                 p = msg.pose.pose
                 try:
-                    tf = _tf_from_parts(p.position, p.orientation)
+                    tf = tf_from_parts(p.position, p.orientation)
                 except ValueError:
                     odom_rejected += 1
                     continue
                 if not odom_fix:
                     odom_fix.append(self._odometry_child_fix(msg))
                 if odom_fix[0] is not None:
-                    tf = _compose(tf, odom_fix[0])
-                s = _stamp(msg.header.stamp)
-                add_odom(s if s > 0.0 else t_ns * 1e-9, _planar(tf))
+                    tf = compose(tf, odom_fix[0])
+                s = header_stamp(msg.header.stamp)
+                add_odom(s if s > 0.0 else t_ns * 1e-9, planar(tf))
                 yield from drain(final=False)
 
         yield from drain(final=True)
@@ -637,21 +571,21 @@ class RosbagRecording(Recording):
 
     def _odometry_child_fix(self, msg) -> tuple | None:
         """Transform from the Odometry child frame to the base frame, when they differ."""
-        child = _frame(msg.child_frame_id)
-        parent = _frame(msg.header.frame_id)
+        child = frame_name(msg.child_frame_id)
+        parent = frame_name(msg.header.frame_id)
         if parent and parent != self._odom:
             self.stats.notes.append(f"{self.odom_topic} poses are in frame '{parent}', not "
                                     f"'{self._odom}' (recording.odom_frame_id); used as is")
         if not child or child == self._base:
             return None
         parents = {c: p for c, (p, _) in self._static.edges.items()}
-        steps = _chain(parents, child, self._base)
+        steps = tf_chain(parents, child, self._base)
         if steps is None:
             self.stats.notes.append(f"{self.odom_topic} child_frame_id is '{child}', not "
                                     f"'{self._base}', and /tf_static does not connect them; "
                                     f"used as the base pose")
             return None
-        return _evaluate(steps, {c: tf for c, (_p, tf) in self._static.edges.items()})
+        return evaluate_chain(steps, {c: tf for c, (_p, tf) in self._static.edges.items()})
 
     def close(self) -> None:
         backend, self._backend = self._backend, None

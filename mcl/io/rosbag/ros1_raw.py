@@ -12,12 +12,12 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from ...errors import RecordingError
-from .common import _NS, _normalize_msgtype, _normalize_topic, _SeqConnection
+from .common import NS, SeqConnection, normalize_msgtype, normalize_topic
 
 # --------------------------------------------------------------------------- bag backends
 
 
-class _Truncated(Exception):
+class Truncated(Exception):
     """The bag's data ends (or is damaged) before its records do."""
 
 
@@ -28,12 +28,12 @@ def _parse_header(buf: bytes) -> dict[str, bytes]:
         (n,) = struct.unpack_from("<I", buf, pos)
         pos += 4
         if pos + n > end:
-            raise _Truncated("record header field runs past the header")
+            raise Truncated("record header field runs past the header")
         field = buf[pos:pos + n]
         pos += n
         key, sep, value = field.partition(b"=")
         if not sep:
-            raise _Truncated("record header field has no '='")
+            raise Truncated("record header field has no '='")
         fields[key.decode("latin-1")] = value
     return fields
 
@@ -41,13 +41,13 @@ def _parse_header(buf: bytes) -> dict[str, bytes]:
 _OP_MSGDATA, _OP_BAGHEADER, _OP_CHUNK, _OP_CONNECTION = 0x02, 0x03, 0x05, 0x07
 
 
-class _Ros1Sequential:
+class Ros1Sequential:
     """Reads a ROS 1 bag record by record, without its index (which may be missing)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self.size = path.stat().st_size
-        self._connections: dict[int, _SeqConnection] = {}
+        self._connections: dict[int, SeqConnection] = {}
         self.truncated: str | None = None
         with path.open("rb") as f:
             magic = f.readline()
@@ -58,7 +58,7 @@ class _Ros1Sequential:
         try:
             for _conn_id, _t, _raw in self._records(count_only=counts):
                 pass
-        except _Truncated as e:
+        except Truncated as e:
             self.truncated = str(e)
         self.connections = [c._replace(msgcount=counts.get(c.id, 0))
                             for c in self._connections.values()]
@@ -77,10 +77,10 @@ class _Ros1Sequential:
         if conn_id in self._connections:
             return
         fields = _parse_header(data)
-        self._connections[conn_id] = _SeqConnection(
+        self._connections[conn_id] = SeqConnection(
             conn_id,
-            _normalize_topic(header.get("topic", fields.get("topic", b"")).decode()),
-            _normalize_msgtype(fields["type"].decode()),
+            normalize_topic(header.get("topic", fields.get("topic", b"")).decode()),
+            normalize_msgtype(fields["type"].decode()),
             fields.get("message_definition", b"").decode(),
             fields.get("md5sum", b"").decode(),
             0,
@@ -90,16 +90,16 @@ class _Ros1Sequential:
         pos, end = 0, len(data)
         while pos < end:
             if pos + 4 > end:
-                raise _Truncated("chunk ends inside a record")
+                raise Truncated("chunk ends inside a record")
             (hlen,) = struct.unpack_from("<I", data, pos)
             hstart = pos + 4
             if hstart + hlen + 4 > end:
-                raise _Truncated("chunk ends inside a record header")
+                raise Truncated("chunk ends inside a record header")
             header = _parse_header(data[hstart:hstart + hlen])
             (dlen,) = struct.unpack_from("<I", data, hstart + hlen)
             dstart = hstart + hlen + 4
             if dstart + dlen > end:
-                raise _Truncated("chunk ends inside a message")
+                raise Truncated("chunk ends inside a message")
             pos = dstart + dlen
             op = header.get("op", b"\xff")[0]
             if op == _OP_CONNECTION:
@@ -110,7 +110,7 @@ class _Ros1Sequential:
                     count_only[conn_id] = count_only.get(conn_id, 0) + 1
                 elif conn_id in wanted:
                     sec, nsec = struct.unpack("<II", header["time"])
-                    yield conn_id, sec * _NS + nsec, data[dstart:pos]
+                    yield conn_id, sec * NS + nsec, data[dstart:pos]
 
     @staticmethod
     def _decompress(compression: str, data: bytes, complete: bool) -> bytes:
@@ -126,7 +126,7 @@ class _Ros1Sequential:
             if complete:
                 return lz4.frame.decompress(data)
             return lz4.frame.LZ4FrameDecompressor().decompress(data)
-        raise _Truncated(f"unsupported chunk compression '{compression}'")
+        raise Truncated(f"unsupported chunk compression '{compression}'")
 
     def _records(self, wanted=frozenset(), count_only=None):
         with self.path.open("rb") as f:
@@ -137,14 +137,14 @@ class _Ros1Sequential:
                 if not raw:
                     return
                 if len(raw) < 4:
-                    raise _Truncated(f"file ends inside a record at byte {start}")
+                    raise Truncated(f"file ends inside a record at byte {start}")
                 (hlen,) = struct.unpack("<I", raw)
                 if hlen > 1 << 28:
-                    raise _Truncated(f"implausible record header length {hlen} at byte {start}")
+                    raise Truncated(f"implausible record header length {hlen} at byte {start}")
                 hbuf = f.read(hlen)
                 raw = f.read(4)
                 if len(hbuf) < hlen or len(raw) < 4:
-                    raise _Truncated(f"file ends inside a record header at byte {start}")
+                    raise Truncated(f"file ends inside a record header at byte {start}")
                 header = _parse_header(hbuf)
                 (dlen,) = struct.unpack("<I", raw)
                 op = header.get("op", b"\xff")[0]
@@ -154,39 +154,39 @@ class _Ros1Sequential:
                     try:
                         payload = self._decompress(header["compression"].decode(), data,
                                                    complete)
-                    except _Truncated:
+                    except Truncated:
                         raise
                     except Exception as e:
-                        raise _Truncated(f"chunk at byte {start} cannot be decompressed: "
+                        raise Truncated(f"chunk at byte {start} cannot be decompressed: "
                                          f"{e}") from None
                     yield from self._chunk_records(payload, wanted, count_only)
                     if not complete:
-                        raise _Truncated(f"file ends inside the chunk at byte {start}")
+                        raise Truncated(f"file ends inside the chunk at byte {start}")
                 elif op == _OP_CONNECTION:
                     data = f.read(dlen)
                     if len(data) < dlen:
-                        raise _Truncated(f"file ends inside a record at byte {start}")
+                        raise Truncated(f"file ends inside a record at byte {start}")
                     self._connection(header, data)
                 elif op == _OP_MSGDATA:  # not valid in v2.0 outside chunks, but harmless
                     data = f.read(dlen)
                     if len(data) < dlen:
-                        raise _Truncated(f"file ends inside a message at byte {start}")
+                        raise Truncated(f"file ends inside a message at byte {start}")
                     (conn_id,) = struct.unpack("<I", header["conn"])
                     if count_only is not None:
                         count_only[conn_id] = count_only.get(conn_id, 0) + 1
                     elif conn_id in wanted:
                         sec, nsec = struct.unpack("<II", header["time"])
-                        yield conn_id, sec * _NS + nsec, data
+                        yield conn_id, sec * NS + nsec, data
                 else:  # bag header, index data, chunk info: skip
                     if f.seek(dlen, 1) > self.size:
-                        raise _Truncated(f"file ends inside a record at byte {start}")
+                        raise Truncated(f"file ends inside a record at byte {start}")
 
     def messages(self, connections) -> Iterator[tuple[Any, int, bytes]]:
         by_id = {c.id: c for c in connections}
         for conn_id, t, raw in self._records(wanted=frozenset(by_id)):
             yield by_id[conn_id], t, raw
         if self.truncated:
-            raise _Truncated(self.truncated)
+            raise Truncated(self.truncated)
 
     def deserialize(self, raw: bytes, msgtype: str):
         return self.typestore.deserialize_ros1(raw, msgtype)

@@ -11,7 +11,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from ...errors import RecordingError
 from ...textfiles import parse_yaml, read_text
-from .common import _NS, _normalize_msgtype, _normalize_topic, _SeqConnection
+from .common import NS, SeqConnection, normalize_msgtype, normalize_topic
 
 
 def _ros2_typestore(schemas=()):
@@ -20,7 +20,7 @@ def _ros2_typestore(schemas=()):
     its messages is decoded)."""
     store = get_typestore(Stores.ROS2_HUMBLE)
     for name, encoding, text in schemas:
-        name = _normalize_msgtype(name)
+        name = normalize_msgtype(name)
         if encoding != "ros2msg" or name in store.fielddefs:
             continue
         try:
@@ -39,7 +39,7 @@ def _metadata_counts(folder: Path | None) -> dict[str, int]:
         doc = parse_yaml(read_text(folder / "metadata.yaml", "ROS 2 bag metadata",
                                    RecordingError).text, "metadata.yaml", RecordingError)
         info = doc["rosbag2_bagfile_information"]["topics_with_message_count"]
-        return {_normalize_topic(t["topic_metadata"]["name"]): int(t["message_count"])
+        return {normalize_topic(t["topic_metadata"]["name"]): int(t["message_count"])
                 for t in info}
     except Exception:
         return {}
@@ -55,7 +55,7 @@ def _lost_note(read: dict[str, int], listed: dict[str, int]) -> str:
             f"({', '.join(f'{t}: {n} lost' for t, n in sorted(lost.items()))})")
 
 
-class _McapSequential:
+class McapSequential:
     """ROS 2 mcap files read record by record (mcl.io.mcap_raw), for files rosbags refuses:
     no footer/summary (a recorder killed mid-run) or a copy cut short."""
 
@@ -67,8 +67,8 @@ class _McapSequential:
         for mf, scan in zip(self.files, self.scans):
             for _ in mf.records(scan):
                 pass
-        self.connections: list[_SeqConnection] = []
-        self._key: dict[tuple[int, int], _SeqConnection] = {}
+        self.connections: list[SeqConnection] = []
+        self._key: dict[tuple[int, int], SeqConnection] = {}
         schemas = []
         for i, scan in enumerate(self.scans):
             for ch in scan.channels.values():
@@ -79,8 +79,8 @@ class _McapSequential:
                     continue
                 text = sch.data.decode("utf-8", errors="replace")
                 schemas.append((sch.name, sch.encoding, text))
-                conn = _SeqConnection(len(self.connections) + 1, _normalize_topic(ch.topic),
-                                      _normalize_msgtype(sch.name), text, "", ch.msgcount)
+                conn = SeqConnection(len(self.connections) + 1, normalize_topic(ch.topic),
+                                      normalize_msgtype(sch.name), text, "", ch.msgcount)
                 self.connections.append(conn)
                 self._key[(i, ch.id)] = conn
         self.typestore = _ros2_typestore(schemas)
@@ -91,7 +91,7 @@ class _McapSequential:
             note = (f"{mf.path.name}: {scan.damage}; read {scan.messages} messages, "
                     f"whole records up to byte {scan.bytes_read} of {scan.bytes_total}")
             if scan.lost_chunk_end_time is not None and scan.last_log_time is not None:
-                lost_s = max(scan.lost_chunk_end_time - scan.last_log_time, 0) / _NS
+                lost_s = max(scan.lost_chunk_end_time - scan.last_log_time, 0) / NS
                 done, size = scan.lost_chunk_bytes or (0, 0)
                 note += (f"; the cut chunk held {lost_s:.2f} s more after the last message "
                          f"read ({done} of its {size} bytes decoded), what followed it is "
@@ -121,7 +121,7 @@ class _McapSequential:
         pass
 
 
-class _SqliteSalvage:
+class SqliteSalvage:
     """A ROS 2 sqlite3 bag that sqlite calls malformed (a truncated copy): the file is padded
     to the size its header declares in a temporary copy, then the ``messages`` table is read in
     row order up to the first damaged page."""
@@ -133,8 +133,8 @@ class _SqliteSalvage:
         self._tmp = tempfile.TemporaryDirectory(prefix="mcl-salvage-")
         self.dbs = []
         notes = []
-        self.connections: list[_SeqConnection] = []
-        self._key: dict[tuple[int, int], _SeqConnection] = {}
+        self.connections: list[SeqConnection] = []
+        self._key: dict[tuple[int, int], SeqConnection] = {}
         schemas = []
         for i, f in enumerate(files):
             raw = f.read_bytes()
@@ -155,8 +155,8 @@ class _SqliteSalvage:
             for tid, name, typ, fmt in topics:
                 if fmt != "cdr":
                     continue
-                conn = _SeqConnection(len(self.connections) + 1, _normalize_topic(name),
-                                      _normalize_msgtype(typ), "", "", counts.get(tid, 0))
+                conn = SeqConnection(len(self.connections) + 1, normalize_topic(name),
+                                      normalize_msgtype(typ), "", "", counts.get(tid, 0))
                 self.connections.append(conn)
                 self._key[(i, tid)] = conn
                 schemas.append((typ, "", ""))

@@ -14,7 +14,7 @@ from ...types import Pose2D, wrap_angle
 _IDENTITY = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
 
-def _tf_from_parts(t, q) -> tuple:
+def tf_from_parts(t, q) -> tuple:
     n = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     vals = (t.x, t.y, t.z, q.x, q.y, q.z, q.w)
     if not (n > 1e-9 and all(math.isfinite(v) for v in vals)):
@@ -33,7 +33,7 @@ def _rotate(qx, qy, qz, qw, vx, vy, vz):
     return (vx + 2.0 * (qw * cx + dx), vy + 2.0 * (qw * cy + dy), vz + 2.0 * (qw * cz + dz))
 
 
-def _compose(a: tuple, b: tuple) -> tuple:
+def compose(a: tuple, b: tuple) -> tuple:
     """``a * b``: b (expressed in a's child frame) in a's parent frame."""
     ax, ay, az, aqx, aqy, aqz, aqw = a
     bx, by, bz, bqx, bqy, bqz, bqw = b
@@ -53,28 +53,28 @@ def _inverse(a: tuple) -> tuple:
     return (-rx, -ry, -rz, -qx, -qy, -qz, qw)
 
 
-def _planar(a: tuple) -> Pose2D:
+def planar(a: tuple) -> Pose2D:
     """Project to the plane: x, y and the yaw of the child's x axis."""
     x, y, _z, qx, qy, qz, qw = a
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), qw * qw + qx * qx - qy * qy - qz * qz)
     return Pose2D(float(x), float(y), wrap_angle(float(yaw)))
 
 
-def _z_axis_z(a: tuple) -> float:
+def z_axis_z(a: tuple) -> float:
     """z component of the child's z axis in the parent frame (R[2, 2])."""
     _x, _y, _z, qx, qy, qz, qw = a
     return qw * qw - qx * qx - qy * qy + qz * qz
 
 
-def _frame(name: str) -> str:
+def frame_name(name: str) -> str:
     return name.strip().lstrip("/")
 
 
-def _stamp(t) -> float:
+def header_stamp(t) -> float:
     return float(t.sec) + float(t.nanosec) * 1e-9
 
 
-class _TfGraph:
+class TfGraph:
     """Edges child -> (parent, transform) of a tf tree; chains are looked up through it."""
 
     def __init__(self) -> None:
@@ -91,7 +91,7 @@ class _TfGraph:
         return ", ".join(items[:limit]) + more
 
 
-def _ancestry(parents: dict[str, str], frame: str) -> list[str]:
+def ancestry(parents: dict[str, str], frame: str) -> list[str]:
     out = [frame]
     seen = {frame}
     while frame in parents:
@@ -103,7 +103,7 @@ def _ancestry(parents: dict[str, str], frame: str) -> list[str]:
     return out
 
 
-def _chain(parents: dict[str, str], target: str, source: str) -> list[tuple[str, bool]] | None:
+def tf_chain(parents: dict[str, str], target: str, source: str) -> list[tuple[str, bool]] | None:
     """Steps whose product is the pose of ``source`` in ``target``.
 
     Each step is ``(child, forward)``: the edge (parent <- child) as is, or inverted.
@@ -111,8 +111,8 @@ def _chain(parents: dict[str, str], target: str, source: str) -> list[tuple[str,
     """
     if target == source:
         return []
-    up_s = _ancestry(parents, source)
-    up_t = _ancestry(parents, target)
+    up_s = ancestry(parents, source)
+    up_t = ancestry(parents, target)
     pos_t = {f: i for i, f in enumerate(up_t)}
     common = next((i for i, f in enumerate(up_s) if f in pos_t), None)
     if common is None:
@@ -123,9 +123,9 @@ def _chain(parents: dict[str, str], target: str, source: str) -> list[tuple[str,
     return steps
 
 
-def _evaluate(steps: list[tuple[str, bool]], values: dict[str, tuple]) -> tuple:
+def evaluate_chain(steps: list[tuple[str, bool]], values: dict[str, tuple]) -> tuple:
     out = _IDENTITY
     for child, forward in steps:
         tf = values[child]
-        out = _compose(out, tf if forward else _inverse(tf))
+        out = compose(out, tf if forward else _inverse(tf))
     return out

@@ -23,8 +23,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from ...errors import RecordingError
 from ...types import LaserMount, OdomSample, Scan, wrap_angle
-from .common import _NS, _TFMESSAGE_MSG, WRITE_FORMATS, _first_line
-from .tf import _frame
+from .common import NS, TFMESSAGE_MSG, WRITE_FORMATS, first_line
+from .tf import frame_name
 
 # --------------------------------------------------------------------------- the writer
 
@@ -108,18 +108,18 @@ def write_rosbag(
         if not b.stamp > a.stamp:
             raise RecordingError(f"write_rosbag: odometry stamps must increase ({a.stamp} then "
                                  f"{b.stamp})")
-    odom_frame, base_frame, laser_frame = (_frame(odom_frame), _frame(base_frame),
-                                           _frame(laser_frame))
+    odom_frame, base_frame, laser_frame = (frame_name(odom_frame), frame_name(base_frame),
+                                           frame_name(laser_frame))
     ros1 = fmt == "ros1"
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     if "tf2_msgs/msg/TFMessage" not in ts.fielddefs:
-        ts.register(get_types_from_msg(_TFMESSAGE_MSG, "tf2_msgs/msg/TFMessage"))
+        ts.register(get_types_from_msg(TFMESSAGE_MSG, "tf2_msgs/msg/TFMessage"))
     T = ts.types
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
     Vec3, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
 
     def header(ns: int, frame: str):
-        stamp = Time(sec=ns // _NS, nanosec=ns % _NS)
+        stamp = Time(sec=ns // NS, nanosec=ns % NS)
         return Header(seq=0, stamp=stamp, frame_id=frame) if ros1 else \
             Header(stamp=stamp, frame_id=frame)
 
@@ -202,5 +202,5 @@ def write_rosbag(
     except RecordingError:
         raise
     except Exception as e:
-        raise RecordingError(f"cannot write bag {path}: {_first_line(e)}") from None
+        raise RecordingError(f"cannot write bag {path}: {first_line(e)}") from None
     return path
