@@ -133,6 +133,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import seed_value
 from .errors import ConfigError
 from .kernels.edt import distance_transform
 from .kernels.segments import cast_world_rays, cast_world_rays_parallel
@@ -646,16 +647,9 @@ def apply_effects(scene: Scene, profile: dict | str | Path) -> Scene:
     ``profile``: a mapping, or a YAML file, with an ``effects:`` section or the effect sections
     at its top level."""
     if not isinstance(profile, dict):
-        import yaml
+        from .textfiles import load_yaml
 
-        try:
-            profile = yaml.safe_load(Path(profile).read_text()) or {}
-        except OSError as e:
-            raise ConfigError(f"cannot read effects profile {profile}: {e.strerror or e}"
-                              ) from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"effects profile is not valid YAML: "
-                              f"{str(e).splitlines()[0]}") from None
+        profile = load_yaml(profile, "effects profile", ConfigError) or {}
     if isinstance(profile, dict) and "effects" in profile:
         profile = profile["effects"]  # other keys (provenance, fit statistics) are ignored
     profile = profile or {}
@@ -699,19 +693,14 @@ def scene_from_dict(doc: dict, base_dir: str | Path = ".") -> Scene:
     odom = _make(OdometrySpec, _section(doc, "odometry"), "scene section 'odometry'")
     effects = parse_effects(doc.get("effects"))
     return Scene(str(doc.get("map") or ""), route, _parse_sensor(_section(doc, "sensor")),
-                 odom, int(doc.get("seed", 0)), str(base_dir), world, effects)
+                 odom, seed_value(doc.get("seed", 0)), str(base_dir), world, effects)
 
 
 def load_scene(path: str | Path) -> Scene:
-    import yaml
+    from .textfiles import load_yaml
 
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as e:
-        raise ConfigError(f"cannot read scene {path}: {e.strerror or e}") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"scene {path} is not valid YAML: {str(e).splitlines()[0]}") from None
+    doc = load_yaml(path, "scene", ConfigError)
     return scene_from_dict(doc, path.parent)
 
 
