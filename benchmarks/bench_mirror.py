@@ -6,7 +6,7 @@ scenes.
     python benchmarks/bench_mirror.py [--quick] [--scenes corridor_mirror,mirror_room,control]
                                       [--out benchmarks/results/mirror.json] [--baseline DIR]
 
-Per scene: the scene is simulated (mcl.simulate, in memory), localized once with the stage to
+Per scene: the scene is simulated (mcl.sim, in memory), localized once with the stage to
 record the stage's inputs at every filter update (the scan, the predicted pose and
 covariance), then replayed: for every recorded update, in the same loop, back to back,
 
@@ -49,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 def record_inputs(scene_name: str):
     from mcl.config import Config
     from mcl.localizer import Localizer
-    from mcl.simulate import load_scene, scene_map, simulate
+    from mcl.sim import load_scene, scene_map, simulate
     from mcl.types import Pose2D
     from mirror_pre import make_stage
     from mirror_pre import stage as stage_mod

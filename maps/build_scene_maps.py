@@ -1,7 +1,7 @@
 """Rasterizes the maps of the segment scenes (configs/scenes/*.yaml with world walls) into
 maps/<scene>.yaml + .pgm: the architectural map a user localizes in (walls, mirrors and glass
 occupied, free space reachable from the route, unknown elsewhere, nothing behind mirrors), 0.05 m
-cells (mcl.simulate.rasterize_world). Deterministic; run from the repo root:
+cells (mcl.sim.rasterize_world). Deterministic; run from the repo root:
 
     python maps/build_scene_maps.py            # all segment scenes
     python maps/build_scene_maps.py --check    # exit 1 if a committed map is out of date
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from mcl.maps import load_map, save_map
-from mcl.simulate import load_scene, rasterize_world
+from mcl.sim import load_scene, rasterize_world
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",

@@ -33,7 +33,7 @@ from mcl.io.tum import read_tum, write_tum
 from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.likelihood import LikelihoodField
 from mcl.maps import OccupancyMap, load_map
-from mcl.simulate import SimulatedRun, scene_from_dict, simulate
+from mcl.sim import SimulatedRun, scene_from_dict, simulate
 from mcl.trajectory import Trajectory
 from mcl.types import LaserMount, Pose2D, Scan
 

@@ -182,7 +182,7 @@ def test_mirror_stage_same_with_the_grid_or_the_call():
     outputs, update for update (mirror_room, first 150 scans)."""
     from mcl.config import Config
     from mcl.localizer import Localizer
-    from mcl.simulate import load_scene, scene_map, simulate
+    from mcl.sim import load_scene, scene_map, simulate
     from mcl.types import Pose2D
     from mirror_pre import make_stage
 

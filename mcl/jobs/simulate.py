@@ -25,7 +25,7 @@ def simulate(scene_path: str | Path, out_dir: str | Path, fmt: str = "mcap",
     map written as ``map.yaml`` + ``map.pgm`` in ``out_dir``. truth.json holds the summary
     below plus the world (segments with materials, mirrors and glass as {p1, p2}), the effects
     with their parameters, the sensor, the declared (``laser_mount``, /tf_static) and the true
-    laser mount and the seed (:func:`mcl.simulate.describe_run`). ``beams.npz``: the per-beam
+    laser mount and the seed (:func:`mcl.sim.describe_run`). ``beams.npz``: the per-beam
     ground truth, arrays (scans, beams) ``range_true`` (m, before bias/noise/drops),
     ``incidence`` (rad), ``bounces``, ``first_material``, ``first_segment`` (index into
     truth.json's world.segments, -1 grid/object/none), ``final_material``, ``dropped``,
@@ -36,8 +36,8 @@ def simulate(scene_path: str | Path, out_dir: str | Path, fmt: str = "mcap",
     from ..io import write_rosbag
     from ..io.tum import write_tum
     from ..maps import save_map
-    from ..simulate import apply_effects, describe_run, load_scene, scene_map
-    from ..simulate import simulate as run_scene
+    from ..sim import apply_effects, describe_run, load_scene, scene_map
+    from ..sim import simulate as run_scene
 
     scene = load_scene(scene_path)
     if seed is not None:

@@ -29,7 +29,7 @@ from mcl.io.poses import read_poses
 from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.kernels.segments import cast_world_rays
 from mcl.maps import load_map
-from mcl.simulate import apply_effects, load_scene
+from mcl.sim import apply_effects, load_scene
 
 REPO = Path(__file__).resolve().parents[2]
 CONTROL_MAP = REPO / "maps" / "control.yaml"

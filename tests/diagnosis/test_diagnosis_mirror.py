@@ -20,7 +20,7 @@ from mcl.errors import ConfigError
 from mcl.io.tum import read_tum
 from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.maps import load_map
-from mcl.simulate import Segment, apply_effects, build_world, effective_world, load_scene, scene_map
+from mcl.sim import Segment, apply_effects, build_world, effective_world, load_scene, scene_map
 
 
 def findings(doc: dict) -> dict:

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from mcl.simulate import apply_effects, load_scene
+from mcl.sim import apply_effects, load_scene
 
 
 def findings(doc: dict) -> dict:

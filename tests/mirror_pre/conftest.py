@@ -50,7 +50,7 @@ class SceneRun:
     name: str
     scene: object
     omap: object
-    run: object  # mcl.simulate.SimulatedRun
+    run: object  # mcl.sim.SimulatedRun
     truth_mirrors: list
     with_stage: LocRun
     without: LocRun
@@ -59,7 +59,7 @@ class SceneRun:
 def simulate_scene(name: str, profile: dict | None = NOISE, seed: int | None = None):
     import dataclasses
 
-    from mcl.simulate import apply_effects, load_scene, scene_map, simulate
+    from mcl.sim import apply_effects, load_scene, scene_map, simulate
 
     scene = load_scene(SCENES / f"{name}.yaml")
     if seed is not None:  # another draw of the same scene (odometry, noise)

@@ -1,4 +1,4 @@
-"""The lidar simulator's physics (mcl.kernels.segments, mcl.simulate): the segment ray kernel
+"""The lidar simulator's physics (mcl.kernels.segments, mcl.sim): the segment ray kernel
 against a NumPy reference, mirrors, glass, the grid/segment agreement, and every sensor effect
 against its model. Everything is seeded and small."""
 
@@ -14,7 +14,7 @@ from scipy.stats import binomtest
 
 from mcl.errors import ConfigError
 from mcl.maps import OccupancyMap, load_map
-from mcl.simulate import (
+from mcl.sim import (
     EFFECT_TYPES,
     MATERIAL_CODES,
     Segment,
@@ -33,7 +33,7 @@ from mcl.simulate import (
 )
 from mcl.types import LaserMount
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "configs" / "scenes"
 SHIPPED = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",
            "corridor_end_mirror", "hall_side_mirror", "corner_mirror")
@@ -397,7 +397,7 @@ def test_plain_scene_reproduces_the_grid_simulation_exactly():
     doc_route = {"waypoints": [[2.0, 9.5], [9.0, 9.5], [10.5, 10.2]]}
     from dataclasses import replace
 
-    from mcl.simulate import RouteSpec, noisy_odometry
+    from mcl.sim import RouteSpec, noisy_odometry
 
     scene = replace(scene, route=RouteSpec(waypoints=tuple(map(tuple, doc_route["waypoints"]))))
     omap = load_map(scene.map_path())

@@ -1,4 +1,4 @@
-"""The recording generator (mcl.simulate): scene validation, routes, scans against an
+"""The recording generator (mcl.sim): scene validation, routes, scans against an
 independent ray caster, odometry noise and drift."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mcl.errors import ConfigError
-from mcl.simulate import (
+from mcl.sim import (
     OdometrySpec,
     RouteSpec,
     SensorSpec,
