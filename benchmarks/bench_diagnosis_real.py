@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mcl.diagnosis.job import diagnose  # noqa: E402
+from mcl.jobs.diagnose import diagnose  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 RUNS = {

@@ -112,7 +112,6 @@ def short_scene(tree: Path, tmp: Path, specular: bool = False) -> Path:
 def record(tree: Path, out: Path, only: str | None) -> None:
     tree, out = tree.resolve(), out.resolve()
     out.mkdir(parents=True, exist_ok=True)
-    manifest: dict = {}
     times: dict = {}
     for scene in sorted((tree / "configs/scenes").glob("*.yaml")):
         if only and only not in scene.stem:

@@ -182,7 +182,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_diagnose(args) -> int:
-    from .diagnosis.job import diagnose
+    from .jobs.diagnose import diagnose
     from .types import Pose2D
 
     config = _load_config(args)

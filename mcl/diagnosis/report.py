@@ -1,4 +1,5 @@
-"""diagnosis.json content, report.md, figures and the replayable profile.yaml."""
+"""The written diagnosis: diagnosis.json entries of findings and rejected candidates,
+report.md and the replayable profile.yaml (figures: :mod:`.figures`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import effects as fx
+from .effects import explanation, profile_section
 from .locate import where_for
 
 
@@ -19,7 +20,7 @@ def finding_dict(c, loc: dict) -> dict:
             "heldout_gain_per_fold": list(c.gains),
             "residual_rmse_before_m": c.rmse_before, "residual_rmse_after_m": c.rmse_after,
             "explained_share": c.explained_share,
-            "explanation": fx.explanation(c.name, c.params)}
+            "explanation": explanation(c.name, c.params)}
 
 
 def rejected_dict(c) -> dict:
@@ -32,7 +33,7 @@ def profile(findings: list, source: str) -> dict:
     eff = {}
     for f in findings:
         p = dict(f["parameters"])
-        eff[f["effect"]] = fx.profile_section(f["effect"], p, f["uncertainty"])
+        eff[f["effect"]] = profile_section(f["effect"], p, f["uncertainty"])
     return {"note": f"effects found by mcl diagnose in {source}", "effects": eff}
 
 
@@ -51,69 +52,6 @@ def write_profile(doc: dict, path: Path) -> None:
         return v
 
     path.write_text(yaml.safe_dump(plain(doc), sort_keys=False))
-
-
-def figures(out: Path, table: dict, r_before: np.ndarray, r_after: np.ndarray, omap, loc: dict,
-            poses: np.ndarray, n_scans: int, n_beams: int, findings: list = ()) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..plotting import map_rgb
-
-    names = []
-    img = np.clip(table["residual"].reshape(n_scans, n_beams), -0.3, 0.3)
-    fig, ax = plt.subplots(figsize=(8, 5))
-    im = ax.imshow(img, aspect="auto", cmap="coolwarm", vmin=-0.3, vmax=0.3,
-                   interpolation="nearest")
-    ax.set_xlabel("beam")
-    ax.set_ylabel("scan index")
-    ax.set_title("residual z_real - z_sim (m), before")
-    fig.colorbar(im, ax=ax)
-    fig.savefig(out / "residual_image.png", dpi=90)
-    plt.close(fig)
-    names.append("residual_image.png")
-    fig, ax = plt.subplots(figsize=(6, 4))
-    bins = np.linspace(-0.15, 0.15, 121)
-    for r, lab in ((r_before, "before"), (r_after, "after")):
-        fin = r[np.isfinite(r)]
-        if fin.size:
-            ax.hist(np.clip(fin, -0.15, 0.15), bins=bins, histtype="step", label=lab,
-                    density=True)
-    ax.set_xlabel("residual (m)")
-    ax.legend()
-    fig.savefig(out / "residual_hist.png", dpi=90)
-    plt.close(fig)
-    names.append("residual_hist.png")
-    fig, ax = plt.subplots(figsize=(8, 6))
-    x0, x1, y0, y1 = omap.extent()
-    ax.imshow(map_rgb(omap.data), origin="lower", extent=(x0, x1, y0, y1))
-    ax.plot(poses[:, 0], poses[:, 1], "b-", lw=0.8)
-    rel = table["reliable"] & ~table["real_no_return"]
-    r = table["residual"][rel]
-    xy = table["real_xy"][rel]
-    bad = (~np.isfinite(r)) | (np.abs(np.nan_to_num(r, nan=1.0)) > loc["outlier_threshold_m"])
-    sel = np.flatnonzero(bad)
-    if sel.size > 20000:
-        sel = sel[np.linspace(0, sel.size - 1, 20000).astype(int)]
-    ax.plot(xy[sel, 0], xy[sel, 1], "r.", ms=1, alpha=0.3)
-    for c in loc["world_cells"]:
-        cx, cy = c["cell_min_xy"]
-        s = c["cell_size_m"]
-        ax.add_patch(matplotlib.patches.Rectangle((cx, cy), s, s, fill=False, ec="m", lw=1.5))
-    from .specular import draw_segments
-
-    draw_segments(ax, findings)  # fitted mirror (cyan) and glass (green) segments
-    from .clutter import draw_regions
-
-    draw_regions(ax, findings)  # unmapped-object regions (orange: persistent, purple: moving)
-    ax.set_title("real end points that disagree (red), worst cells (magenta)")
-    ax.set_aspect("equal")
-    fig.savefig(out / "mismatch_map.png", dpi=90)
-    plt.close(fig)
-    names.append("mismatch_map.png")
-    return names
 
 
 def markdown(doc: dict, figs: list[str]) -> str:

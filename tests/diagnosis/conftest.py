@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mcl.diagnosis.job import diagnose
 from mcl.io.tum import read_tum
+from mcl.jobs.diagnose import diagnose
 from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.types import Pose2D
 

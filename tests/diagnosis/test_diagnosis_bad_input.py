@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mcl.diagnosis.job import diagnose
 from mcl.errors import MapError, TrajectoryError
 from mcl.io.tum import read_tum, write_tum
+from mcl.jobs.diagnose import diagnose
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -50,8 +50,9 @@ def test_cli_bad_input_one_line(case, tmp_path):
 
 def test_no_odometry_skips_motion_effects(case):
     from mcl.config import Config
-    from mcl.diagnosis.job import diagnose_arrays, read_scans
+    from mcl.diagnosis import diagnose_arrays
     from mcl.diagnosis.residuals import make_observations
+    from mcl.jobs.diagnose import read_scans
     from mcl.maps import load_map
 
     sim = case("control")["sim"]

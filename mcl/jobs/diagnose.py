@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..diagnosis import figures as fig
+from ..diagnosis import report as rep
+from ..diagnosis.residuals import make_observations
+from ..diagnosis.selection import diagnose_arrays
 from ..errors import MapError, RecordingError, TrajectoryError
 from ..maps import OccupancyMap, load_map
-from . import report as rep
-from .fit import Context, Model, fit_sigma, fit_summary, heldout_range, select
-from .locate import locate
-from .residuals import MapCaster, Observations, make_observations, residual_table
 
 MAX_ROUNDS = 3
 
@@ -142,46 +142,15 @@ def check_coverage(omap: OccupancyMap, poses: np.ndarray) -> None:
                        f"({poses[k, 0]:.2f}, {poses[k, 1]:.2f}))")
 
 
-def diagnose_arrays(obs: Observations, omap: OccupancyMap, nominal_sigma: float = 0.01,
-                    n_folds: int = 5, margin: float = 0.003, progress=None,
-                    localized: bool = False) -> dict:
-    """The diagnosis of observations against a map, in memory. Returns {"doc": the
-    diagnosis.json content (without file names), "table", "r_before", "r_after", "model"}.
-    ``localized``: the poses come from localizing these scans (noise is then not fitted)."""
-    caster = MapCaster(omap)
-    ctx = Context(obs, caster, n_folds, nominal_sigma, margin,
-                  skip_motion=not obs.has_odometry, progress=progress, localized=localized)
-    model, accepted, rejected, notes = select(ctx)
-    table = residual_table(obs, ctx.base)
-    table["reliable"] = ctx.reliable.ravel()
-    allidx = np.arange(obs.n_scans)
-    w, s = fit_sigma(ctx, Model(), allidx)
-    loc = locate(table, s)
-    _, r_before = heldout_range(ctx, Model(), (w, s), allidx)
-    ws = fit_sigma(ctx, model, allidx)
-    _, r_after = heldout_range(ctx, model, ws, allidx)
-    findings = [rep.finding_dict(c, loc) for c in accepted]
-    doc = {"findings": findings, "rejected": [rep.rejected_dict(c) for c in rejected],
-           "fit": {"before": fit_summary(ctx, Model()), "after": fit_summary(ctx, model)},
-           "locate": loc, "notes": list(obs.notes) + notes,
-           "folds": len(ctx.folds), "nominal_sigma_m": nominal_sigma, "margin": margin}
-    from .clutter import plot_data as clutter_plot_data
-    from .specular import plot_data
-
-    return {"doc": doc, "table": table, "r_before": r_before, "r_after": r_after,
-            "model": model, "specular_plot": plot_data(ctx, model),
-            "clutter_plot": clutter_plot_data(accepted)}
-
-
 def _relocalize(recording, omap, map_path, out: Path, config, initial_pose, delay: float,
                 mount_offset: tuple, declared: tuple, progress) -> tuple[np.ndarray, np.ndarray]:
     """Localize again with the latency compensated and the mount corrected."""
     from ..io import open_recording
     from ..io.tum import write_tum
-    from ..jobs.localize import make_stage
     from ..localizer import Localizer
     from ..recording import compensate_latency
     from ..types import LaserMount
+    from .localize import make_stage
 
     out.mkdir(parents=True, exist_ok=True)
     rec = open_recording(recording, config.recording)
@@ -248,7 +217,7 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
     else:
         if not scans["has_odometry"]:
             raise RecordingError(f"{recording}: no odometry to localize with; give --poses")
-        from ..jobs.localize import localize
+        from .localize import localize
 
         res = localize(recording, map_path, out / "localize", config=config,
                        initial_pose=initial_pose, mirror=False, progress=progress, omap=omap)
@@ -317,15 +286,11 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
         obs, result = run(traj_t, traj_p)
     doc = result["doc"]
     doc["notes"] = notes + doc["notes"]
-    figs = rep.figures(out, result["table"], result["r_before"], result["r_after"], omap,
+    figs = fig.figures(out, result["table"], result["r_before"], result["r_after"], omap,
                        doc["locate"], obs.poses_at(obs.stamps), obs.n_scans, obs.n_beams,
                        findings=doc["findings"])
-    from .specular import figure as specular_figure
-
-    figs += specular_figure(out, result.get("specular_plot"), omap)
-    from .clutter import figure as clutter_figure
-
-    figs += clutter_figure(out, result.get("clutter_plot"), omap)
+    figs += fig.specular_figure(out, result.get("specular_plot"), omap)
+    figs += fig.clutter_figure(out, result.get("clutter_plot"), omap)
     prof = rep.profile(doc["findings"], str(recording))
     rep.write_profile(prof, out / "profile.yaml")
     doc.update({"recording": str(recording), "map": str(map_path), "poses_source": poses_source,
@@ -340,4 +305,4 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
     return doc
 
 
-__all__ = ["diagnose", "diagnose_arrays", "read_scans", "check_coverage"]
+__all__ = ["diagnose", "read_scans", "check_coverage", "localization_lag"]

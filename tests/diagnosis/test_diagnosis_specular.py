@@ -12,12 +12,14 @@ import pytest
 import yaml
 
 from mcl.config import Config
-from mcl.diagnosis import specular as sp
-from mcl.diagnosis.fit import Context, Model
-from mcl.diagnosis.job import read_scans
+from mcl.diagnosis.model import Context, Model
 from mcl.diagnosis.residuals import MapCaster, make_observations
+from mcl.diagnosis.segments import SpecularCaster
+from mcl.diagnosis.specular.segment_fit import kadane
+from mcl.diagnosis.specular.select import select_specular
 from mcl.errors import ConfigError
 from mcl.io.tum import read_tum
+from mcl.jobs.diagnose import read_scans
 from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.maps import load_map
 from mcl.sim import Segment, apply_effects, build_world, effective_world, load_scene, scene_map
@@ -118,7 +120,7 @@ def test_controls_have_no_specular_candidate(scenes, tmp_path, seed):
                             sc["range_min"], sc["range_max"], ref.stamps, ref.poses)
     ctx = Context(obs, MapCaster(load_map(scenes.control_map)))
     model = Model()
-    accepted, rejected = sp.select_specular(ctx, model)
+    accepted, rejected = select_specular(ctx, model)
     assert accepted == [] and model.specular == []
     assert {c.name for c in rejected} == {"mirror", "glass"}
     assert all("no persistent cluster" in c.reason for c in rejected)
@@ -131,7 +133,7 @@ def test_kadane_matches_brute_force():
         n = int(rng.integers(1, 40))
         s = rng.uniform(0, 5, n)
         d = rng.normal(-0.3, 1.0, n)
-        best, lo, hi = sp._kadane(s, d)
+        best, lo, hi = kadane(s, d)
         o = np.argsort(s)
         brute = max([0.0] + [d[o][i:j].sum() for i in range(n) for j in range(i + 1, n + 1)])
         assert best == pytest.approx(brute, abs=1e-9)
@@ -148,7 +150,7 @@ def test_caster_agrees_with_the_simulator(scenes, tmp_path):
     n = 3000
     o = np.column_stack([rng.uniform(1.0, 9.0, n), rng.uniform(0.6, 1.6, n)])
     a = rng.uniform(-math.pi, math.pi, n)
-    sc = sp.SpecularCaster(MapCaster(load_map(scenes.control_map)))
+    sc = SpecularCaster(MapCaster(load_map(scenes.control_map)))
     m, g = scenes.mirror, scenes.glass
     segs = [{"kind": "mirror", "p1": tuple(m[:2]), "p2": tuple(m[2:])},
             {"kind": "glass", "p1": tuple(g[:2]), "p2": tuple(g[2:]),

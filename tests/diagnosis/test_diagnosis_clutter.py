@@ -21,11 +21,11 @@ import pytest
 import yaml
 
 from mcl.config import Config
-from mcl.diagnosis import clutter
-from mcl.diagnosis.fit import Context, Model
-from mcl.diagnosis.job import read_scans
+from mcl.diagnosis.clutter import mixed_pixels, select_clutter, unmapped
+from mcl.diagnosis.model import Context, Model
 from mcl.diagnosis.residuals import MapCaster, make_observations
 from mcl.io.poses import read_poses
+from mcl.jobs.diagnose import read_scans
 from mcl.jobs.simulate import simulate as simulate_scene
 from mcl.kernels.segments import cast_world_rays
 from mcl.maps import load_map
@@ -68,7 +68,7 @@ def clutter_of(tmp, caster, effects: dict, seed=None):
                             sc["has_odometry"], sc["time_increment"])
     ctx = Context(obs, caster)
     model = Model()
-    acc, rej = clutter.select_clutter(ctx, model)
+    acc, rej = select_clutter(ctx, model)
     return {c.name: c for c in acc}, {c.name: c for c in rej}, model
 
 
@@ -78,7 +78,7 @@ def test_mixed_fraction_is_the_simulators_footprint():
     segs = np.array([[10.0, -100.0, 10.0, 0.0, 1, 0.0],  # near wall, its edge at angle 0
                      [20.0, -100.0, 20.0, 100.0, 1, 0.0]])  # far wall
     w = 0.01
-    params = np.array([math.radians(2.0), 3, w, clutter.SUB_RAYS, 2.0])
+    params = np.array([math.radians(2.0), 3, w, mixed_pixels.SUB_RAYS, 2.0])
     ang = np.linspace(-1.6 * w, 1.6 * w, 161) + 1e-3 * w  # no sub-ray exactly on the edge
     n = ang.size
     out_f, out_i = np.empty((n, 4)), np.empty((n, 4), np.int64)
@@ -87,10 +87,10 @@ def test_mixed_fraction_is_the_simulators_footprint():
                     np.zeros((n, 0)), out_f, out_i)
     z_own = np.where(ang < 0, 10.0, 20.0) / np.cos(ang)
     z_other = np.where(ang < 0, 20.0, 10.0)
-    model = z_own + clutter.mixed_fraction(np.abs(ang), w) * (z_other - z_own)
+    model = z_own + mixed_pixels.mixed_fraction(np.abs(ang), w) * (z_other - z_own)
     assert np.max(np.abs(out_f[:, 0] - model)) < 0.01  # cells, of a 10-cell jump
-    assert np.all(clutter.mixed_fraction(np.array([1.01 * w, -1.01 * w]), w) == [0.0, 1.0])
-    assert np.all(clutter.mixed_fraction(np.array([0.1, -0.1]), 0.0) == [0.0, 1.0])
+    assert np.all(mixed_pixels.mixed_fraction(np.array([1.01 * w, -1.01 * w]), w) == [0.0, 1.0])
+    assert np.all(mixed_pixels.mixed_fraction(np.array([0.1, -0.1]), 0.0) == [0.0, 1.0])
 
 
 def test_ray_box_against_marching():
@@ -102,7 +102,7 @@ def test_ray_box_against_marching():
         org = rng.uniform(-5, 5, (200, 2))
         a = rng.uniform(-math.pi, math.pi, 200)
         d = np.column_stack([np.cos(a), np.sin(a)])
-        t0, t1 = clutter.ray_box(org, d, box)
+        t0, t1 = unmapped.ray_box(org, d, box)
         ts = np.arange(0.0, 15.0, 0.002)
         pts = org[:, None, :] + ts[None, :, None] * d[:, None, :]
         v = np.array([-box["u"][1], box["u"][0]])

@@ -1,0 +1,157 @@
+"""The geometric effects: ``range_bias``, ``latency``, ``mount_offset`` and
+``motion_distortion`` (names and parameters as in :mod:`mcl.sim`). They are parameters of the
+simulation itself (:class:`mcl.diagnosis.residuals.SimState`), fitted jointly by Gauss-Newton
+on the ranges (:func:`mcl.diagnosis.model.fit_geometric`) and combined greedily: each round
+cross-validates every remaining effect on top of the model, the largest accepted held-out gain
+joins it; the accepted ones are refitted jointly at the end. ``latency`` and
+``motion_distortion`` need motion (odometry) and are skipped without it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .model import (
+    SLOTS,
+    Candidate,
+    Context,
+    Model,
+    accept,
+    base_fits,
+    fit_geometric,
+    fit_sigma,
+    heldout_range,
+    jackknife,
+    rmse,
+)
+
+EFFECTS = ("range_bias", "latency", "mount_offset", "motion_distortion")
+MOTION = ("latency", "motion_distortion")  # need motion (odometry / a moving reference)
+
+#: smallest effect that matters (practical significance, on top of the held-out gain)
+PRACTICAL = {"range_bias": {"scale": 0.002, "offset_m": 0.005}, "latency": {"delay_s": 0.003},
+             "mount_offset": {"x_m": 0.01, "y_m": 0.01, "yaw_rad": 0.002},
+             "motion_distortion": {"scan_time_s": 0.02}}
+PROFILE_KEYS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
+                "mount_offset": ("x_m", "y_m", "yaw_rad"),
+                "motion_distortion": ("scan_time_s", "stamp_beam")}
+
+
+def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
+                  stamp_beam: str | None = None) -> Candidate:
+    gains, fold_params, n_beams = [], [], 0
+    free = list(base.geometric) + [name]
+    for k, test in enumerate(ctx.folds):
+        train = ctx.train_of(k)
+        m = fit_geometric(ctx, base, free, train, stamp_beam)
+        ws = fit_sigma(ctx, m, train)
+        ll_new, _ = heldout_range(ctx, m, ws, test)
+        bm, bws = base_fits[k]
+        ll_old, _ = heldout_range(ctx, bm, bws, test)
+        gains.append(ll_new - ll_old)
+        fold_params.append(m.geometric[name])
+        n_beams += int(ctx.obs.z[test].size)
+    allidx = np.arange(ctx.obs.n_scans)
+    full = fit_geometric(ctx, base, free, allidx, stamp_beam)
+    params = dict(full.geometric[name])
+    unc = jackknife(fold_params, SLOTS[name])
+    if name == "motion_distortion":
+        params["stamp_beam"] = full.stamp_beam
+    return Candidate(name, params, unc, gains, n_beams, float(sum(gains)) / max(n_beams, 1),
+                     model=full)
+
+
+class Geometric:
+    """The family object: greedy selection of the geometric effects, their explanation,
+    profile section and practical significance."""
+
+    effects = EFFECTS
+
+    def significant(self, name: str, params: dict, nominal_sigma: float) -> bool:
+        if name == "range_bias":
+            return (abs(params["scale"] - 1.0) > PRACTICAL[name]["scale"]
+                    or abs(params["offset_m"]) > PRACTICAL[name]["offset_m"])
+        return any(abs(params[k]) > v for k, v in PRACTICAL[name].items())
+
+    def explain(self, name: str, p: dict) -> str:
+        """One sentence naming the physics of a fitted effect."""
+        if name == "range_bias":
+            return (f"The ranges are scaled by {p['scale']:.4f} and offset by "
+                    f"{1000 * p['offset_m']:+.1f} mm everywhere, independent of motion: a range "
+                    f"calibration error of the scanner (time-of-flight zero point and clock).")
+        if name == "latency":
+            return (f"Each scan was measured {1000 * p['delay_s']:.1f} ms before its stamp, so the"
+                    f" whole scan is shifted by the robot's motion over that delay (rotated in "
+                    f"turns): a timestamp latency between the scanner and the robot clock.")
+        if name == "mount_offset":
+            return (f"The laser sits {100 * p['x_m']:+.1f} cm / {100 * p['y_m']:+.1f} cm and "
+                    f"{math.degrees(p['yaw_rad']):+.2f} deg off its declared mount: an extrinsic "
+                    f"calibration error that rotates every scan and swings it on a lever arm.")
+            return (f"Beams are measured over a {1000 * p['scan_time_s']:.0f} ms sweep (stamp at "
+                    f"the {p['stamp_beam']} beam) while the robot moves: rolling-shutter motion "
+                    f"distortion of a rotating scanner.")
+
+    def profile(self, name: str, p: dict, unc: dict) -> dict:
+        """The effect's ``effects:`` section (uncertainties as ``*_std`` keys)."""
+        out = {k: p[k] for k in PROFILE_KEYS[name]}
+        for k, v in unc.items():
+            out[f"{k}_std"] = v
+        return out
+
+    def fit(self, ctx: Context, model: Model, found: list) -> tuple[Model, list, list, list]:
+        """Greedy selection on top of ``model`` (no geometric effects yet). Returns (the model
+        with the accepted effects, jointly refitted; accepted candidates in order; rejected;
+        notes)."""
+        notes: list[str] = []
+        geo = list(EFFECTS)
+        if ctx.skip_motion:
+            geo = [g for g in geo if g not in MOTION]
+            notes.append("latency and motion_distortion were not fitted: the recording has "
+                         "no odometry, so scan-to-motion timing cannot be checked")
+        accepted: list[Candidate] = []
+        last: dict[str, Candidate] = {}
+        for _ in range(len(geo)):
+            remaining = [g for g in geo if g not in model.geometric]
+            if not remaining:
+                break
+            bf = base_fits(ctx, model)
+            cands = []
+            for name in remaining:
+                if name == "motion_distortion":
+                    best = None
+                    for sb in ("first", "middle", "last"):
+                        c = cv_geometric(ctx, model, bf, name, sb)
+                        if best is None or c.gain_per_beam > best.gain_per_beam:
+                            best = c
+                    c = best
+                else:
+                    c = cv_geometric(ctx, model, bf, name)
+                accept(ctx, c, self.significant(c.name, c.params, ctx.nominal_sigma))
+                cands.append(c)
+                last[name] = c
+            good = [c for c in cands if c.accepted]
+            if not good:
+                break
+            best = max(good, key=lambda c: c.gain_per_beam)
+            newm = best.model
+            allidx = np.arange(ctx.obs.n_scans)
+            ws_old = fit_sigma(ctx, model, allidx)
+            ws_new = fit_sigma(ctx, newm, allidx)
+            _, r_old = heldout_range(ctx, model, ws_old, allidx)
+            _, r_new = heldout_range(ctx, newm, ws_new, allidx)
+            best.residuals_before, best.residuals_after = r_old, r_new
+            best.rmse_before, best.rmse_after = rmse(r_old), rmse(r_new)
+            accepted.append(best)
+            last.pop(best.name)
+            model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam)
+        # final geometric parameters, jointly refitted
+        if model.geometric:
+            model = fit_geometric(ctx, model, list(model.geometric),
+                                  np.arange(ctx.obs.n_scans))
+            for c in accepted:
+                c.params.update({k: v for k, v in model.geometric[c.name].items()})
+        return model, accepted, list(last.values()), notes
+
+
+GEOMETRIC = Geometric()

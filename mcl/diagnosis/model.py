@@ -1,0 +1,322 @@
+"""The shared model of the diagnosis: what a candidate effect is scored with.
+
+Beam likelihood (per held-out beam, nats), two independent parts:
+
+- range part, over *reliable* beams (the baseline simulation returns, incidence < 70 deg, at
+  least 2 beams from a simulated depth edge) where the real scan returns: a mixture
+  ``w N(r; 0, sigma) + (1 - w) / range_max`` of the residual ``r = z_real - z_sim`` (a beam
+  the model simulates without return scores the outlier term); ``w`` and ``sigma`` are
+  nuisance parameters fitted (EM) on the training scans of every model;
+- drop part, over beams the baseline simulation returns within range: Bernoulli of "no real
+  return" with probability ``eps`` (baseline) or ``eps + (1 - eps) / (1 + exp(-(inc -
+  incidence_deg) / width_deg))`` (raydrop).
+
+Geometric effects are parameters of :class:`mcl.diagnosis.residuals.SimState` (``SLOTS``),
+fitted jointly by Gauss-Newton (robust weights, re-cast after every step,
+:func:`fit_geometric`). Each candidate is scored by block cross-validation over contiguous
+trajectory segments (``Context.folds``): fitted on the other folds, scored on the held-out
+one, against the model without it fitted on the same scans (:func:`base_fits`). An effect is
+accepted (:func:`accept`) when the held-out gain per beam exceeds ``margin``, is positive in
+all but at most one fold, and its family finds the fitted value practically significant.
+Uncertainties are the jackknife spread of the fold fits (:func:`jackknife`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .residuals import MapCaster, Observations, SimState, edge_distance, simulate
+from .segments import SpecularCaster, apply_to_sim
+
+W0 = 0.9
+MAX_FIT_SCANS = 300
+GN_ITERS = 5
+
+#: parameter slots of each geometric effect in the Gauss-Newton vector
+SLOTS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
+         "mount_offset": ("x_m", "y_m", "yaw_rad"), "motion_distortion": ("scan_time_s",)}
+
+
+@dataclass
+class Model:
+    geometric: dict = field(default_factory=dict)  # effect -> {param: value}
+    stamp_beam: str = "first"
+    raydrop: dict | None = None
+    specular: list = field(default_factory=list)  # mirror / glass segments (.specular)
+    clutter: dict = field(default_factory=dict)  # mixed_pixels / unmapped_objects (.clutter)
+
+    def state(self) -> SimState:
+        g = self.geometric
+        st = SimState(stamp_beam=self.stamp_beam)
+        if "range_bias" in g:
+            st = st.copy(scale=g["range_bias"]["scale"], offset_m=g["range_bias"]["offset_m"])
+        if "latency" in g:
+            st = st.copy(delay_s=g["latency"]["delay_s"])
+        if "mount_offset" in g:
+            m = g["mount_offset"]
+            st = st.copy(mount_offset=(m["x_m"], m["y_m"], m["yaw_rad"]))
+        if "motion_distortion" in g:
+            st = st.copy(scan_time_s=max(g["motion_distortion"]["scan_time_s"], 0.0))
+        return st
+
+    def segment_effects(self) -> dict:
+        """The model's segments as effects sections {mirror: {segments}, glass: {segments,
+        transmission}} (for fit summaries)."""
+        out: dict = {}
+        for s in self.specular or []:
+            sec = out.setdefault(s["kind"], {"segments": []})
+            sec["segments"].append([*map(float, s["p1"]), *map(float, s["p2"])])
+            if s["kind"] == "glass":
+                sec.setdefault("transmission", []).append(float(s["transmission"]))
+        return out
+
+    def with_geometric(self, name: str, params: dict, stamp_beam: str | None = None) -> Model:
+        g = {k: dict(v) for k, v in self.geometric.items()}
+        g[name] = dict(params)
+        return Model(g, stamp_beam or self.stamp_beam, self.raydrop)
+
+
+def _default_params(name: str) -> dict:
+    return {"range_bias": {"scale": 1.0, "offset_m": 0.0}, "latency": {"delay_s": 0.0},
+            "mount_offset": {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0},
+            "motion_distortion": {"scan_time_s": 0.0}}[name]
+
+
+class Context:
+    """The observations with the fixed beam sets of the likelihood and the folds."""
+
+    def __init__(self, obs: Observations, caster: MapCaster, n_folds: int = 5,
+                 nominal_sigma: float = 0.01, margin: float = 0.003, skip_motion: bool = False,
+                 progress=None, localized: bool = False) -> None:
+        self.obs, self.caster = obs, caster
+        # poses from localizing the recording itself: their error (centimetres) is part of
+        # the residual spread, so the noise effect cannot be told from it
+        self.localized = localized
+        self.nominal_sigma = nominal_sigma
+        self.margin = margin
+        self.skip_motion = skip_motion
+        self.progress = progress
+        s_n = obs.n_scans
+        n_folds = max(2, min(n_folds, s_n // 5))
+        self.folds = np.array_split(np.arange(s_n), n_folds)
+        base = simulate(obs, caster, SimState())
+        self.base = base
+        zs = base["z"]
+        inc = base["incidence"]
+        edge = edge_distance(zs)
+        self.edge = edge
+        self.reliable = (np.isfinite(zs) & (np.nan_to_num(inc, nan=90.0) < math.radians(70.0))
+                         & (edge >= 2))
+        self.drop_set = np.isfinite(zs) & (zs < obs.range_max - 0.5)
+        self.dropped = ~np.isfinite(obs.z)
+        self.inc_deg = np.degrees(np.nan_to_num(inc, nan=0.0))
+        self.n_calls = 0
+        self._segment_caster: SpecularCaster | None = None
+
+    @property
+    def segment_caster(self) -> SpecularCaster:
+        """The map plus segments caster of this context's map (built once)."""
+        sc = self._segment_caster
+        if sc is None or sc.caster is not self.caster:
+            sc = SpecularCaster(self.caster)
+            self._segment_caster = sc
+        return sc
+
+    def train_of(self, k: int) -> np.ndarray:
+        return np.concatenate([f for i, f in enumerate(self.folds) if i != k])
+
+    def tick(self) -> None:
+        self.n_calls += 1
+        if self.progress is not None:
+            self.progress(self.n_calls, None)
+
+
+def fit_scans(idx: np.ndarray) -> np.ndarray:
+    """At most MAX_FIT_SCANS of the scans ``idx``, evenly spread (what fits run on)."""
+    if idx.size > MAX_FIT_SCANS:
+        idx = idx[np.linspace(0, idx.size - 1, MAX_FIT_SCANS).astype(int)]
+    return idx
+
+
+# -- range part ------------------------------------------------------------------------------
+def residuals(ctx: Context, model: Model, idx: np.ndarray, sim: dict | None = None
+               ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(r over reliable real-hit beams (nan: model without return), mask (S', B), sim)."""
+    if sim is None:
+        sim = simulate(ctx.obs, ctx.caster, model.state(), idx)
+        ctx.tick()
+        if model.specular:
+            sim = apply_to_sim(ctx, model, sim, idx)
+    zr = ctx.obs.z[idx]
+    mask = ctx.reliable[idx] & np.isfinite(zr)
+    r = np.where(np.isfinite(sim["z"]), zr - np.where(np.isfinite(sim["z"]), sim["z"], 0), np.nan)
+    return r, mask, sim
+
+
+def full_simulation(ctx: Context, model: Model) -> dict:
+    """The simulation of all scans at the model (geometric effects and specular segments)."""
+    _, _, sim = residuals(ctx, model, np.arange(ctx.obs.n_scans))
+    return sim
+
+
+def fit_mixture(r: np.ndarray, rmax: float) -> tuple[float, float]:
+    """(w, sigma) of w N(0, sigma) + (1 - w) U(0, rmax) by EM; r may hold nan (outliers)."""
+    fin = r[np.isfinite(r)]
+    if fin.size < 10:
+        return W0, 0.05
+    sigma = max(1.4826 * float(np.median(np.abs(fin))), 1e-3)
+    w = W0
+    u = 1.0 / rmax
+    n_all = r.size
+    for _ in range(8):
+        g = w * np.exp(-0.5 * (fin / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+        resp = g / (g + (1 - w) * u)
+        sigma = max(math.sqrt(float((resp * fin ** 2).sum() / max(resp.sum(), 1e-9))), 1e-3)
+        w = float(np.clip(resp.sum() / n_all, 0.05, 0.999))
+    return w, sigma
+
+
+def range_loglik(r: np.ndarray, w: float, sigma: float, rmax: float) -> float:
+    u = (1 - w) / rmax
+    fin = np.isfinite(r)
+    g = w * np.exp(-0.5 * (r[fin] / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
+    return float(np.log(g + u).sum() + (~fin).sum() * math.log(u))
+
+
+def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
+                  stamp_beam: str | None = None) -> Model:
+    """Gauss-Newton over the parameters of the ``free`` geometric effects on scans ``idx``
+    (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``."""
+    idx = fit_scans(idx)
+    m = Model({k: dict(v) for k, v in model.geometric.items()},
+              stamp_beam or model.stamp_beam, model.raydrop)
+    for name in free:
+        m.geometric.setdefault(name, _default_params(name))
+    slots = [(name, p) for name in free for p in SLOTS[name]]
+    for _ in range(GN_ITERS):
+        r, mask, sim = residuals(ctx, m, idx)
+        use = mask & np.isfinite(r)
+        if use.sum() < 50:
+            break
+        rr = r[use]
+        s_rob = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 0.003)
+        wts = (np.abs(rr - np.median(rr)) < 3.0 * s_rob).astype(np.float64)
+        st = m.state()
+        cols = []
+        for name, p in slots:
+            if name == "range_bias":
+                cols.append(sim["z_geom"][use] if p == "scale" else np.ones(rr.size))
+            elif name == "latency":
+                cols.append(st.scale * sim["jac_delay"][use])
+            elif name == "mount_offset":
+                cols.append(st.scale * sim["jac_mount"][..., ("x_m", "y_m", "yaw_rad"
+                                                              ).index(p)][use])
+            else:
+                cols.append(st.scale * sim["jac_sweep"][use])
+        jac = np.column_stack(cols)
+        jw = jac * wts[:, None]
+        hess = jw.T @ jac
+        hess += np.eye(len(slots)) * 1e-9 * max(np.trace(hess), 1e-12)
+        try:
+            step = np.linalg.solve(hess, jw.T @ rr)
+        except np.linalg.LinAlgError:
+            break
+        for (name, p), d in zip(slots, step):
+            if not np.isfinite(d):
+                continue
+            lim = {"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
+                   "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p]
+            m.geometric[name][p] += float(np.clip(d, -lim, lim))
+        if "motion_distortion" in m.geometric:
+            md = m.geometric["motion_distortion"]
+            md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
+        if np.all(np.abs(step) < 1e-6):
+            break
+    return m
+
+
+def fit_sigma(ctx: Context, model: Model, idx: np.ndarray) -> tuple[float, float]:
+    """(w, sigma) of the hit mixture of the model's residuals on scans ``idx``."""
+    idx = fit_scans(idx)
+    r, mask, _ = residuals(ctx, model, idx)
+    return fit_mixture(r[mask], ctx.obs.range_max)
+
+
+def heldout_range(ctx: Context, model: Model, wsig: tuple, idx: np.ndarray,
+                  sigma_override: float | None = None) -> tuple[float, np.ndarray]:
+    r, mask, _ = residuals(ctx, model, idx)
+    w, s = wsig
+    return range_loglik(r[mask], w, sigma_override or s, ctx.obs.range_max), r[mask]
+
+
+# -- candidates, acceptance, uncertainty -------------------------------------------------------
+@dataclass
+class Candidate:
+    name: str
+    params: dict
+    uncertainty: dict
+    gains: list  # per fold, nats
+    n_beams: int
+    gain_per_beam: float
+    accepted: bool = False
+    reason: str = ""
+    model: Model | None = None
+    rmse_before: float = float("nan")
+    rmse_after: float = float("nan")
+    explained_share: float = 0.0
+    residuals_before: np.ndarray | None = None
+    residuals_after: np.ndarray | None = None
+
+
+def rmse(r: np.ndarray, within_m: float = 0.5) -> float:
+    """Root mean square of the finite residuals ``r`` under ``within_m`` in magnitude (nan
+    when there are none); ``within_m=inf``: of all finite ones."""
+    fin = r[np.isfinite(r) & (np.abs(r) < within_m)] if r.size else r
+    return float(np.sqrt(np.mean(fin ** 2))) if fin.size else float("nan")
+
+
+def jackknife_std(values) -> float | np.ndarray:
+    """Jackknife spread of fold estimates (K,) or (K, ...): sqrt((K - 1) / K * sum of squared
+    deviations from their mean), along the first axis; 0 for fewer than two folds."""
+    v = np.asarray(values, dtype=np.float64)
+    k = v.shape[0] if v.ndim else 0
+    if k < 2:
+        return 0.0 if v.ndim <= 1 else np.zeros(v.shape[1:])
+    s = np.sqrt((k - 1) / k * ((v - v.mean(0)) ** 2).sum(0))
+    return float(s) if v.ndim == 1 else s
+
+
+def jackknife(values: list[dict], keys) -> dict:
+    """{key: jackknife spread of the fold estimates values[i][key]}."""
+    return {key: jackknife_std([d[key] for d in values]) for key in keys}
+
+
+def accept(ctx: Context, c: Candidate, significant: bool) -> None:
+    """The acceptance rule: held-out gain per beam above ``ctx.margin``, positive in all but
+    at most one fold, and the fitted value practically significant (the family's judgement,
+    ``significant``). Sets ``c.accepted`` or ``c.reason``."""
+    n_pos = sum(g > 0 for g in c.gains)
+    if c.gain_per_beam <= ctx.margin:
+        c.reason = (f"held-out gain {c.gain_per_beam:.4f} nats/beam is below the margin "
+                    f"{ctx.margin}")
+    elif n_pos < len(c.gains) - 1:
+        c.reason = f"improves only {n_pos} of {len(c.gains)} held-out folds"
+    elif not significant:
+        c.reason = "the fitted value is too small to matter"
+    else:
+        c.accepted = True
+
+
+def base_fits(ctx: Context, base: Model) -> list:
+    out = []
+    for k in range(len(ctx.folds)):
+        train = ctx.train_of(k)
+        if base.geometric:
+            m = fit_geometric(ctx, base, list(base.geometric), train)
+        else:
+            m = base
+        out.append((m, fit_sigma(ctx, m, train)))
+    return out
