@@ -33,3 +33,8 @@ class TrajectoryError(MclError):
 
 class StateError(MclError):
     """The localizer was used out of order (e.g. an update before any initial pose)."""
+
+
+class StageError(MclError):
+    """A scan preprocessing stage is unavailable (its package fails to import) or does not
+    implement the :class:`mcl.preprocess.ScanStage` protocol."""
