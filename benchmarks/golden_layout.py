@@ -11,10 +11,11 @@ commands through the CLI on two source trees, outputs compared bit for bit.
   files, ``truth.tum`` and every array of ``beams.npz``;
 * ``mcl diagnose --poses truth.tum`` of short control-corridor recordings, each with one effect
   concealed (the way tests/diagnosis/conftest.py makes them) and one with a mirror and a glass
-  pane the map lacks: ``diagnosis.json`` (less ``wall_s`` and the output paths), ``profile.yaml``
-  and ``report.md``.
+  pane the map lacks: ``diagnosis.json`` (less ``wall_s`` and the output paths), ``profile.yaml``,
+  ``report.md`` and every figure.
 
-It writes OUT/manifest.json (a SHA-256 per output; the outputs themselves stay in OUT, outside
+A base tree is any checkout of the commit before the change, e.g. ``git archive BASE | tar -x
+-C /tmp/base``. It writes OUT/manifest.json (a SHA-256 per output; the outputs themselves stay in OUT, outside
 git). ``compare`` lists every entry that differs and exits 1 if any does.
 """
 
@@ -157,6 +158,8 @@ def rehash(tree: Path, out: Path) -> None:
         for f in ("profile.yaml", "report.md"):
             text = (case / "diag" / f).read_text().replace(str(case), "<case>")
             manifest[f"diag/{case.name}/{f}"] = sha(text.replace(str(tree), "<tree>").encode())
+        for png in sorted((case / "diag").glob("*.png")):  # the figures (Agg is deterministic)
+            manifest[f"diag/{case.name}/{png.name}"] = sha(png.read_bytes())
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True))
     print(f"{len(manifest)} outputs -> {out / 'manifest.json'}")
 
