@@ -17,11 +17,6 @@ FAMILY_OF = {name: family for family in FAMILIES for name in family.effects}
 EFFECTS = tuple(FAMILY_OF)
 
 
-def practically_significant(name: str, params: dict, nominal_sigma: float) -> bool:
-    """Whether a fitted value is large enough to matter (on top of the held-out gain)."""
-    return FAMILY_OF[name].significant(name, params, nominal_sigma)
-
-
 def explanation(name: str, params: dict) -> str:
     """One sentence naming the physics of a fitted effect."""
     return FAMILY_OF[name].explain(name, params)

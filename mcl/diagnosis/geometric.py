@@ -88,9 +88,10 @@ class Geometric:
             return (f"The laser sits {100 * p['x_m']:+.1f} cm / {100 * p['y_m']:+.1f} cm and "
                     f"{math.degrees(p['yaw_rad']):+.2f} deg off its declared mount: an extrinsic "
                     f"calibration error that rotates every scan and swings it on a lever arm.")
-            return (f"Beams are measured over a {1000 * p['scan_time_s']:.0f} ms sweep (stamp at "
-                    f"the {p['stamp_beam']} beam) while the robot moves: rolling-shutter motion "
-                    f"distortion of a rotating scanner.")
+        # motion_distortion
+        return (f"Beams are measured over a {1000 * p['scan_time_s']:.0f} ms sweep (stamp at "
+                f"the {p['stamp_beam']} beam) while the robot moves: rolling-shutter motion "
+                f"distortion of a rotating scanner.")
 
     def profile(self, name: str, p: dict, unc: dict) -> dict:
         """The effect's ``effects:`` section (uncertainties as ``*_std`` keys)."""

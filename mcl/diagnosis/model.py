@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -42,11 +43,15 @@ SLOTS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
 
 @dataclass
 class Model:
+    """What the simulation is given on top of the map: the geometric effects' parameters (the
+    simulation state), the ray drop, mirror / glass segments and the clutter effects, each set
+    by its family (:mod:`.geometric`, :mod:`.raydrop`, :mod:`.specular`, :mod:`.clutter`)."""
+
     geometric: dict = field(default_factory=dict)  # effect -> {param: value}
     stamp_beam: str = "first"
     raydrop: dict | None = None
-    specular: list = field(default_factory=list)  # mirror / glass segments (.specular)
-    clutter: dict = field(default_factory=dict)  # mixed_pixels / unmapped_objects (.clutter)
+    specular: list = field(default_factory=list)  # mirror / glass segments {kind, p1, p2, ...}
+    clutter: dict = field(default_factory=dict)  # mixed_pixels / unmapped_objects parameters
 
     def state(self) -> SimState:
         g = self.geometric
@@ -73,10 +78,6 @@ class Model:
                 sec.setdefault("transmission", []).append(float(s["transmission"]))
         return out
 
-    def with_geometric(self, name: str, params: dict, stamp_beam: str | None = None) -> Model:
-        g = {k: dict(v) for k, v in self.geometric.items()}
-        g[name] = dict(params)
-        return Model(g, stamp_beam or self.stamp_beam, self.raydrop)
 
 
 def _default_params(name: str) -> dict:
@@ -320,3 +321,24 @@ def base_fits(ctx: Context, base: Model) -> list:
             m = base
         out.append((m, fit_sigma(ctx, m, train)))
     return out
+
+
+@runtime_checkable
+class EffectFamily(Protocol):
+    """What each family module exports one of (:mod:`.effects` registers them): the effect
+    names it owns, their fit on top of a model, and per effect the sentence, the profile
+    section and the practical-significance judgement."""
+
+    effects: tuple[str, ...]
+
+    def fit(self, ctx: Context, model: Model, found: list
+            ) -> tuple[Model, list[Candidate], list[Candidate], list[str]]:
+        """(the model with the family's accepted effects in, accepted, rejected, notes);
+        ``found``: the findings accepted so far (a family may take one back)."""
+        ...
+
+    def explain(self, name: str, p: dict) -> str: ...
+
+    def profile(self, name: str, p: dict, unc: dict) -> dict: ...
+
+    def significant(self, name: str, params: dict, nominal_sigma: float) -> bool: ...

@@ -135,10 +135,10 @@ def significant(params: dict) -> bool:
 
 
 def _accept(ctx, c) -> None:
-    """fit.py's rule, over the held-out folds that see the segment (a fold whose scans never
-    look at it holds no evidence either way): gain per beam above the margin, positive in all
-    but at most one of them (at least two), the segment long enough to matter, and found in
-    all but at most one training set."""
+    """The shared rule (:func:`mcl.diagnosis.model.accept`), over the held-out folds that see
+    the segment (a fold whose scans never look at it holds no evidence either way): gain per
+    beam above the margin, positive in all but at most one of them (at least two), the segment
+    long enough to matter, and found in all but at most one training set."""
     gains = [g for g, n in zip(c.gains, c.fold_seen) if n >= MIN_BEAMS // 4]
     n_pos = sum(g > 0 for g in gains)
     c.accepted = False
