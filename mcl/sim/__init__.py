@@ -136,7 +136,7 @@ plain grid scan) and ``interpolate_poses`` are the building blocks.
 
 from __future__ import annotations
 
-from .effects import (  # noqa: F401
+from .effects import (
     EFFECT_TYPES,
     EffectsSpec,
     GlassEffect,
@@ -153,15 +153,15 @@ from .effects import (  # noqa: F401
     UnmappedObjects,
     parse_effects,
 )
-from .odometry import (  # noqa: F401
+from .odometry import (
     noisy_odometry,
 )
-from .route import (  # noqa: F401
+from .route import (
     check_route_free,
     interpolate_poses,
     plan_route,
 )
-from .run import (  # noqa: F401
+from .run import (
     GLASS_DRAWS,
     SimulatedRun,
     beam_timing,
@@ -170,7 +170,7 @@ from .run import (  # noqa: F401
     simulate,
     simulate_scan,
 )
-from .scene import (  # noqa: F401
+from .scene import (
     MATERIAL_CODES,
     MATERIALS,
     SEGMENT_MATERIALS,
@@ -184,7 +184,7 @@ from .scene import (  # noqa: F401
     load_scene,
     scene_from_dict,
 )
-from .world import (  # noqa: F401
+from .world import (
     PARALLEL_RAYS,
     SimWorld,
     build_world,
@@ -194,3 +194,15 @@ from .world import (  # noqa: F401
     scene_map,
     segment_distance,
 )
+
+__all__ = [
+    "apply_effects", "beam_timing", "build_world", "check_route_free", "describe_run",
+    "EFFECT_TYPES", "effective_world", "EffectsSpec", "GLASS_DRAWS", "GlassEffect",
+    "interpolate_poses", "laser_rays", "Latency", "load_scene", "mark_segment",
+    "MATERIAL_CODES", "MATERIALS", "MirrorEffect", "MixedPixels", "MotionDistortion",
+    "MountOffset", "Noise", "noisy_odometry", "ObjectMotion", "OdometrySpec", "PARALLEL_RAYS",
+    "parse_effects", "Person", "plan_route", "RangeBias", "rasterize_world", "RayDrop",
+    "RouteSpec", "Scene", "scene_from_dict", "scene_map", "Segment", "segment_distance",
+    "SEGMENT_MATERIALS", "SensorSpec", "simulate", "simulate_scan", "SimulatedRun", "SimWorld",
+    "UnmappedObjects", "WorldSpec",
+]
