@@ -189,7 +189,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_diagnose(args) -> int:
-    from .diagnosis.job import diagnose
+    from .jobs.diagnose import diagnose
     from .types import Pose2D
 
     config = _load_config(args)
@@ -304,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     si = sub.add_parser(
         "simulate", help="simulate a scene into a recording with ground truth",
         description="Turn a scene (map or wall/mirror/glass segments + route + sensor + "
-        "odometry noise + sensor effects, see configs/scenes/ and mcl/simulate.py) into a "
+        "odometry noise + sensor effects, see configs/scenes/ and mcl/sim/) into a "
         "ROS bag with /scan, /odom, /tf, /tf_static, plus DIR/truth.tum and DIR/truth.json "
         "(the world and the effects with their parameters).")
     si.add_argument("scene", help="scene YAML")

@@ -32,12 +32,10 @@ _CELL_LOCK = threading.Lock()  # one cell at a time per worker process
 
 
 def diagnose_job():
-    """The diagnosis job function (it is moving from mcl.diagnosis.job to mcl.jobs.diagnose;
-    this is the one place that knows where it lives)."""
-    try:
-        from .diagnose import diagnose
-    except ImportError:
-        from ..diagnosis.job import diagnose
+    """The diagnosis job function (imported when a diagnose cell runs: it pulls in scipy and
+    the diagnosis families, which localize cells never need)."""
+    from .diagnose import diagnose
+
     return diagnose
 
 

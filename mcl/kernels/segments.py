@@ -5,7 +5,7 @@ Coordinates: everything comes in *grid units* (cells) in the grid frame of the o
 like :func:`mcl.kernels.sensor.cast_ray` (which is reused for the grid part), so grid ranges
 here are bit-identical to the grid caster's. The caller converts from the map frame.
 
-Material codes (``mcl.simulate.MATERIALS`` names them): -1 none, 0 grid cell, 1 wall,
+Material codes (``mcl.sim.MATERIALS`` names them): -1 none, 0 grid cell, 1 wall,
 2 mirror, 3 glass, 4 object (an unmapped circle). Kernels use the literals.
 
 World arrays:

@@ -152,7 +152,7 @@ def test_negative_seed_is_recorded(capsys, paths, small_bag, tmp_path):
     assert code == 0, err
     assert (again / "trajectory.tum").read_text() == (out / "trajectory.tum").read_text()
     from mcl.config import seed_value
-    from mcl.simulate import scene_from_dict
+    from mcl.sim import scene_from_dict
 
     # mcl simulate --seed -3 and a scene's seed: -1 resolve the same way (truth.json records
     # scene.seed); a seed that is not an integer is a ConfigError

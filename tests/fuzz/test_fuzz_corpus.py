@@ -12,7 +12,7 @@ import pytest
 from mcl import errors
 from mcl.config import load_config
 from mcl.maps import load_map
-from mcl.simulate import apply_effects, load_scene, scene_from_dict
+from mcl.sim import apply_effects, load_scene, scene_from_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "corpus"))
 from make_corpus import write_corpus  # noqa: E402
