@@ -15,8 +15,8 @@ commands through the CLI on two source trees, outputs compared bit for bit.
   ``report.md`` and every figure.
 
 A base tree is any checkout of the commit before the change, e.g. ``git archive BASE | tar -x
--C /tmp/base``. It writes OUT/manifest.json (a SHA-256 per output; the outputs themselves stay in OUT, outside
-git). ``compare`` lists every entry that differs and exits 1 if any does.
+-C /tmp/base``. It writes OUT/manifest.json (a SHA-256 per output; the outputs themselves
+stay in OUT, outside git). ``compare`` lists every entry that differs and exits 1 if any does.
 """
 
 from __future__ import annotations
