@@ -234,6 +234,151 @@ def cmd_map_clean(args) -> int:
     return 0
 
 
+class _Stopper:
+    """SIGINT / SIGTERM: set a flag the node's loop checks every 50 ms; before the loop runs
+    (loading, warming up) exit at once. Either way the command returns 0."""
+
+    def __init__(self) -> None:
+        import signal
+
+        self.stopped = False
+        self.looping = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        self.stopped = True
+        if not self.looping:
+            raise _Stopped()
+
+    def __call__(self) -> bool:
+        self.looping = True
+        return self.stopped
+
+
+class _Stopped(Exception):
+    pass
+
+
+def _node_log(level: str, text: str) -> None:
+    print(f"[mcl node] {level}: {text}", file=sys.stderr, flush=True)
+
+
+def _node_setup(args):
+    """(config, NodeOptions, params report) from --params / --config and the options."""
+    from .config import load_config
+    from .ros2.node import NodeOptions, load_saved_pose
+    from .types import Pose2D
+
+    if args.params and args.config:
+        raise CliError("give either --params (a nav2 amcl params file) or --config, not both")
+    if args.initial_pose is not None and args.global_localization:
+        raise CliError("give either --initial-pose or --global, not both")
+    report: dict = {}
+    opts: dict = {}
+    if args.params:
+        from .nav2_params import load_nav2_params
+
+        nav = load_nav2_params(args.params)
+        config = nav.config
+        n = nav.node
+        opts = {k: n[k] for k in ("global_frame_id", "odom_frame_id", "base_frame_id",
+                                  "scan_topic", "map_topic", "transform_tolerance",
+                                  "tf_broadcast", "first_map_only", "save_pose_rate")}
+        if n["initialize_at_saved_pose"] or n["save_pose_rate"] > 0:
+            opts["saved_pose_filepath"] = n["saved_pose_filepath"]
+        if nav.initial_pose is not None:
+            x, y, yaw = nav.initial_pose
+            opts["initial_pose"] = Pose2D(x, y, yaw)
+        elif n["initialize_at_saved_pose"]:
+            saved = load_saved_pose(n["saved_pose_filepath"])
+            if saved is None:
+                _node_log("warn", f"initialize_at_saved_pose is true but there is no saved "
+                          f"pose in {n['saved_pose_filepath']}")
+            else:
+                opts["initial_pose"] = saved[0]
+        report = {"file": args.params, "honoured": nav.honoured, "ignored": nav.ignored,
+                  "unknown": nav.unknown,
+                  "random_seed": config.particle_filter.random_seed,
+                  "seed_from_entropy": nav.seed_from_entropy}
+        for key, why in nav.ignored.items():
+            _node_log("info", f"nav2 parameter {key} {why}")
+        if nav.unknown:
+            _node_log("warn", f"unknown nav2 amcl parameter(s) ignored: "
+                      f"{', '.join(nav.unknown)}")
+        if nav.seed_from_entropy:
+            _node_log("info", f"random_seed -1: seeded from entropy with "
+                      f"{config.particle_filter.random_seed}")
+    else:
+        config = load_config(args.config)
+        rc = config.recording
+        opts = {"odom_frame_id": rc.odom_frame_id, "base_frame_id": rc.base_frame_id}
+        if rc.scan_topic:
+            opts["scan_topic"] = rc.scan_topic
+    if args.seed is not None:
+        config = config.replace(particle_filter={"random_seed": args.seed})
+    if args.initial_pose is not None:
+        opts["initial_pose"] = Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+    if args.global_localization:
+        opts.pop("initial_pose", None)
+        opts["global_localization"] = True
+    return config, NodeOptions(**opts), report
+
+
+def cmd_node(args) -> int:
+    from .jobs.node import run_node
+    from .ros2.transport import domain_id_from_env
+
+    stopper = _Stopper()
+    try:
+        domain = domain_id_from_env(args.domain_id)
+        config, options, report = _node_setup(args)
+
+        def ready(info: dict) -> None:
+            print(f"ready: map {info['map']}, domain {info['domain_id']}, "
+                  f"{info['ready_s']:.1f} s to ready (kernels warmed in "
+                  f"{info['warm_up_s']:.1f} s)", flush=True)
+
+        summary = run_node(config, options, map_path=args.map, mirror=not args.no_mirror,
+                           domain_id=domain, record=args.record, stop=stopper, log=_node_log,
+                           on_ready=ready, params_report=report)
+    except _Stopped:
+        print("mcl node: stopped before ready", file=sys.stderr)
+        return 0
+    c = summary["counts"]
+    print(f"mcl node: stopped; {c['scans_processed']} scans processed, {c['scans_dropped']} "
+          f"dropped" + (f"; results in {args.record}/" if args.record else ""), flush=True)
+    return 0
+
+
+def cmd_play(args) -> int:
+    from .config import load_config
+    from .jobs.play import play
+    from .ros2.transport import domain_id_from_env
+
+    stopper = _Stopper()
+    if args.rate < 0:
+        raise CliError(f"--rate must be >= 0 (0: as fast as possible), got {args.rate}")
+    try:
+        domain = domain_id_from_env(args.domain_id)
+        config = load_config(args.config)
+        with Progress("play", not args.quiet) as bar:
+            st = play(args.recording, domain, config, rate=args.rate, loop=args.loop,
+                      sync=args.sync, wait_subscriber=args.wait, laser_frame=args.laser_frame,
+                      stop=stopper, progress=bar,
+                      log=lambda level, text: print(f"mcl play: {level}: {text}",
+                                                    file=sys.stderr))
+    except _Stopped:
+        return 0
+    line = (f"{st['published']} scans published in {st['wall_s']:.1f} s "
+            f"({st['duration_s']:.1f} s of recording)")
+    if st["latency_ms_p50"] is not None:
+        line += (f"; {st['poses_seen']} poses back, scan -> /amcl_pose latency "
+                 f"{st['latency_ms_p50']:.1f} ms p50 / {st['latency_ms_p99']:.1f} ms p99")
+    print(line, flush=True)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mcl", description="Monte Carlo localization for 2D lidars (numba), with mirror "
@@ -383,6 +528,50 @@ def build_parser() -> argparse.ArgumentParser:
     abp.add_argument("--workers", type=int, default=2,
                      help="processes (2: both runs at once; 1: one after the other)")
     abp.set_defaults(func=cmd_ab)
+
+    nd = sub.add_parser(
+        "node", help="run as a ROS 2 node over DDS (a drop-in for nav2_amcl)",
+        description="A ROS 2 participant (Cyclone DDS, no ROS installation): subscribes "
+        "/scan, /tf, /tf_static, /initialpose (and /map without --map), publishes "
+        "/amcl_pose, /particle_cloud, /tf map->odom, /amcl/health and /diagnostics, serves "
+        "nav2's reinitialize_global_localization, request_nomotion_update and "
+        "set_initial_pose. Prints a 'ready' line once it accepts scans. Reads ROS_DOMAIN_ID "
+        "and CYCLONEDDS_URI. SIGINT/SIGTERM: exit 0.")
+    nd.add_argument("--map", help="map_server YAML (default: the map topic, transient local)")
+    nd.add_argument("--params", metavar="NAV2_PARAMS.yaml",
+                    help="nav2 amcl params file as it is (nav2 defaults for missing keys)")
+    nd.add_argument("--config", help="YAML config (our sections)")
+    nd.add_argument("--initial-pose", metavar="X,Y,YAW",
+                    help="initial base pose in the map frame (m, m, rad)")
+    nd.add_argument("--global", dest="global_localization", action="store_true",
+                    help="start with global localization (default: wait for an initial pose, "
+                    "as nav2_amcl)")
+    nd.add_argument("--domain-id", type=int, help="DDS domain (default: ROS_DOMAIN_ID or 0)")
+    nd.add_argument("--no-mirror", action="store_true",
+                    help="run without the mirror preprocessing stage")
+    nd.add_argument("--record", metavar="DIR",
+                    help="write trajectory.tum, health.csv, summary.json, mirrors.json here")
+    nd.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
+    nd.set_defaults(func=cmd_node)
+
+    pl = sub.add_parser(
+        "play", help="publish a recording over DDS, like ros2 bag play",
+        description="Publish a recording's /scan, /tf (odom -> base at each scan), /tf_static "
+        "(base -> laser) and /odom on a DDS domain in time order. Waits for a /scan "
+        "subscriber first (--wait). With --sync each scan waits for its /amcl_pose.")
+    pl.add_argument("recording", help="the recording (bag, bag folder, CARMEN log)")
+    pl.add_argument("--rate", type=float, default=1.0,
+                    help="playback rate (1: real time, 0: as fast as possible)")
+    pl.add_argument("--loop", action="store_true", help="start over at the end")
+    pl.add_argument("--domain-id", type=int, help="DDS domain (default: ROS_DOMAIN_ID or 0)")
+    pl.add_argument("--sync", action="store_true",
+                    help="lock step: after each scan wait (<= 2 s) for its /amcl_pose")
+    pl.add_argument("--wait", type=float, default=10.0,
+                    help="seconds to wait for a /scan subscriber before playing (10)")
+    pl.add_argument("--laser-frame", default="laser", help="frame_id of the scans (laser)")
+    pl.add_argument("--config", help="YAML config (its recording section is used)")
+    pl.add_argument("--quiet", action="store_true", help="no progress bar")
+    pl.set_defaults(func=cmd_play)
     return p
 
 
