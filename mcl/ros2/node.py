@@ -190,6 +190,8 @@ class NodeCore:
         except MclError as e:
             self.warn("bad_map", f"ignoring a malformed map message: {e}")
             return
+        self.log("info", f"map from /{self.opt.map_topic.lstrip('/')}: {omap.width} x "
+                 f"{omap.height} cells at {omap.resolution:g} m")
         self.set_map(omap)
 
     def _on_map(self, pose: Pose2D) -> bool:

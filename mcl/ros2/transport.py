@@ -14,8 +14,14 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-from cyclonedds.core import DDSException, ReadCondition, SampleState, ViewState, InstanceState
-from cyclonedds.core import WaitSet
+from cyclonedds.core import (
+    DDSException,
+    InstanceState,
+    ReadCondition,
+    SampleState,
+    ViewState,
+    WaitSet,
+)
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
