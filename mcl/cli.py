@@ -121,7 +121,12 @@ def cmd_localize(args) -> int:
     print(line)
     if "ate_error" in s:
         print(f"mcl localize: warning: no ATE: {s['ate_error']}", file=sys.stderr)
-    print(f"results in {args.out}/ (trajectory.tum, summary.json, config.yaml, trajectory.png)")
+    if "health" in s:
+        h = s["health"]
+        print(f"health: lost {h['lost_share']:.1%} ({len(h['lost_episodes'])} episodes), "
+              f"uncertain {h['uncertain_share']:.1%}")
+    print(f"results in {args.out}/ (trajectory.tum, health.csv, summary.json, config.yaml, "
+          f"trajectory.png)")
     if result.error is not None:
         raise result.error
     return 0
@@ -421,9 +426,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"mcl {args.command}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        # SIGINT, or SIGTERM/SIGHUP turned into RunInterrupted by a job (results written)
+        signum = getattr(e, "signum", 2)
         print(f"mcl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signum
     except BrokenPipeError:
         # stdout closed by the reader (``mcl ... | head``): the results are written already;
         # point stdout at devnull so the interpreter's final flush does not fail again

@@ -122,7 +122,8 @@ def _new_figure(width_in: float, height_in: float):
 
 
 def plot_trajectory(omap: OccupancyMap, estimate, path: str | os.PathLike, reference=None,
-                    title: str = "", extra_paths: dict | None = None) -> Path:
+                    title: str = "", extra_paths: dict | None = None,
+                    status=None) -> Path:
     """Draw ``estimate`` (and ``reference``, and any ``extra_paths``) over ``omap``; save a PNG.
 
     ``estimate``/``reference``/``extra_paths`` values: a Trajectory or an (n, 2) / (n, 3) array
@@ -130,7 +131,9 @@ def plot_trajectory(omap: OccupancyMap, estimate, path: str | os.PathLike, refer
     its true extent (``omap.extent()``, rotated by the origin yaw when that is not 0): free
     white, occupied black, unknown grey, equal aspect. The estimate's first and last poses are
     marked. When the map is much larger than the paths the view is cropped to their bbox plus a
-    margin. Returns the PNG path (parent folders are created).
+    margin. ``status``: per estimate pose its health status (ok | uncertain | lost, as
+    ``Estimate.health.status``); given, the estimate is drawn coloured by it. Returns the PNG
+    path (parent folders are created).
     """
     if not isinstance(omap, OccupancyMap):
         raise TrajectoryError("plot_trajectory: omap must be an mcl.maps.OccupancyMap")
@@ -178,8 +181,11 @@ def plot_trajectory(omap: OccupancyMap, estimate, path: str | os.PathLike, refer
                                   strict=True):
         if xy.shape[0]:
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.0, label=name, zorder=3)
-    if est.shape[0]:
+    if est.shape[0] and status is not None and len(status) == est.shape[0]:
+        _status_path(ax, est, status)
+    elif est.shape[0]:
         ax.plot(est[:, 0], est[:, 1], color="tab:blue", lw=1.2, label="estimate", zorder=4)
+    if est.shape[0]:
         ok = np.isfinite(est).all(axis=1)
         if ok.any():
             first, last = est[np.argmax(ok)], est[len(ok) - 1 - np.argmax(ok[::-1])]
@@ -200,6 +206,25 @@ def plot_trajectory(omap: OccupancyMap, estimate, path: str | os.PathLike, refer
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(handles), 5),
                    fontsize="small", frameon=False)
     return _save(fig, path)
+
+
+STATUS_COLOURS = {"ok": "tab:blue", "uncertain": "tab:orange", "lost": "tab:red"}
+
+
+def _status_path(ax, est: np.ndarray, status) -> None:
+    """The estimate as line pieces coloured by health status (one legend entry per status)."""
+    from matplotlib.collections import LineCollection
+
+    status = np.asarray(status, dtype=object)
+    seg = np.stack([est[:-1], est[1:]], axis=1)
+    ok = np.isfinite(seg).all(axis=(1, 2))
+    for name, colour in STATUS_COLOURS.items():
+        sel = ok & (status[1:] == name)
+        if not sel.any() and not (status == name).any():
+            continue
+        label = f"estimate: {name} ({np.count_nonzero(status == name) / len(status):.1%})"
+        ax.add_collection(LineCollection(seg[sel], colors=colour, linewidths=1.2 if name ==
+                                         "ok" else 1.8, zorder=4, label=label))
 
 
 def _cycle(colours, n: int) -> list[str]:

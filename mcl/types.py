@@ -160,6 +160,11 @@ class Health:
     ``ess`` (effective sample size), ``cluster_weight`` (the best cluster's share of the
     weight) and the best cluster's variances ``cov_xx``, ``cov_yy`` (m^2), ``cov_aa``
     (rad^2); ``details`` holds further evidence by name.
+
+    ``skipped``: non-empty when the localizer refused this frame's input (e.g. an odometry
+    jump no robot can make, |x| ~ 1e200): why; the estimate is then the previous one and the
+    frame is not a processed scan. ``restored``: the particle set had become non-finite in
+    this step and was restored from the last good estimate.
     """
 
     status: str
@@ -171,6 +176,8 @@ class Health:
     cov_yy: float = math.nan
     cov_aa: float = math.nan
     details: dict = field(default_factory=dict)
+    skipped: str = ""
+    restored: bool = False
 
     def __post_init__(self) -> None:
         if self.status not in HEALTH_STATUSES:
@@ -180,7 +187,8 @@ class Health:
     def to_dict(self) -> dict:
         return {"status": self.status, "reason": self.reason, "fit": self.fit,
                 "ess": self.ess, "cluster_weight": self.cluster_weight, "cov_xx": self.cov_xx,
-                "cov_yy": self.cov_yy, "cov_aa": self.cov_aa, **self.details}
+                "cov_yy": self.cov_yy, "cov_aa": self.cov_aa, "skipped": self.skipped,
+                "restored": self.restored, **self.details}
 
 
 @dataclass(frozen=True)

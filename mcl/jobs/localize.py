@@ -1,14 +1,17 @@
 """``mcl localize``: replay a recording through the localizer and write its results.
 
 Output of ``localize`` in ``out_dir`` (the CLI contract):
-``trajectory.tum`` (one line per processed scan, base pose in the map frame, streamed so a run
-that stops keeps what it wrote), ``summary.json``, ``config.yaml`` (the effective config),
-``trajectory.png``; with a stage that reports mirrors, ``mirrors.json``.
+``trajectory.tum`` (one line per processed scan, base pose in the map frame) and
+``health.csv`` (one row per processed scan), both streamed so a run that stops keeps what it
+wrote, ``summary.json``, ``config.yaml`` (the effective config), ``trajectory.png`` (coloured by
+health status); with a stage that reports mirrors, ``mirrors.json`` (mcl.recorder.RunRecorder
+writes all but config.yaml). However the run stops (end of the recording, a broken recording,
+SIGINT / SIGTERM, an error) summary.json and the plot are written, with ``interrupted: true``
+and the counts so far when it did not reach the end.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,7 +21,6 @@ import numpy as np
 
 from ..config import Config, dump_config
 from ..errors import ConfigError, MclError, RecordingError
-from ..jsonutil import jsonable
 from ..localizer import Localizer
 from ..maps import OccupancyMap, load_map
 from ..recording import compensate_latency
@@ -52,14 +54,6 @@ def make_stage(config: Config, enabled: bool):
         raise ConfigError(f"mirror section: {e}") from None
 
 
-def _percentile(values: list[float], q: float) -> float | None:
-    return float(np.percentile(values, q)) if values else None
-
-
-def _pose_dict(p: Pose2D) -> dict:
-    return {"x": p.x, "y": p.y, "yaw": p.yaw}
-
-
 def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
              config: Config | None = None, initial_pose: Pose2D | None = None,
              global_localization: bool = False, gt: str | Path | None = None,
@@ -75,7 +69,6 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
     """
     from ..io import open_recording
     from ..io.poses import pose_file_kind, read_poses
-    from ..io.tum import write_tum_line
 
     t_start = time.perf_counter()
     config = config or Config()
@@ -99,39 +92,30 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
         init = "global"
     dump_config(config, out / "config.yaml")
 
-    stamps: list[float] = []
-    poses: list[tuple[float, float, float]] = []
-    update_ms: list[float] = []
-    stage_ms: dict[str, list[float]] = {}
-    mirror_beams = beams_total = 0
-    n_frames = n_updates = 0
+    from ..recorder import RunRecorder
+
+    recorder = RunRecorder(out, omap, reference=reference, stage=stage,
+                           title=Path(str(recording)).name)
     error: MclError | None = None
-    est = None
+    stop: BaseException | None = None
+    finished = False
     total = rec.n_scans_hint
-    t_loop = time.perf_counter()
-    with open(out / "trajectory.tum", "w") as fh, rec:
+    n_frames = 0
+    with rec, _signals_raise():
         try:
             for frame in compensate_latency(rec.frames(), config.recording.scan_latency):
                 est = loc.update(frame.odom, frame.scan)
-                write_tum_line(fh, frame.scan.stamp, est.pose.x, est.pose.y, est.pose.yaw)
-                stamps.append(frame.scan.stamp)
-                poses.append((est.pose.x, est.pose.y, est.pose.yaw))
+                recorder.add(frame.scan.stamp, est, n_beams=frame.scan.n_beams)
                 n_frames += 1
-                if est.updated:
-                    n_updates += 1
-                    update_ms.append(est.timing_ms.get("total", 0.0))
-                    for k, v in est.timing_ms.items():
-                        stage_ms.setdefault(k, []).append(v)
-                    mirror_beams += int(est.preprocess.get("mirror_beams", 0))
-                    beams_total += frame.scan.n_beams
                 if progress is not None:
                     progress(n_frames, total)
+            finished = True
         except RecordingError as e:
             error = e
+        except BaseException as e:  # signal, a localizer error, a bug: write what we have
+            stop = e
     t_end = time.perf_counter()
-    loop_s = t_end - t_loop
-
-    summary: dict = {
+    extra: dict = {
         "recording": str(recording),
         "source": rec.source,
         "scan_topic": rec.scan_topic,
@@ -142,57 +126,64 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
         "config_source": config_path,
         "init": init,
         "preprocessing": getattr(stage, "name", type(stage).__name__),
-        "counts": {"frames": n_frames, "updates": n_updates, **rec.stats.to_dict()},
-        "timing": {
-            "update_ms_median": _percentile(update_ms, 50),
-            "update_ms_p99": _percentile(update_ms, 99),
-            "update_ms_mean": float(np.mean(update_ms)) if update_ms else None,
-            "stage_ms_median": {k: _percentile(v, 50) for k, v in stage_ms.items()},
-            "map_load_s": t_map - t_start,
-            "startup_s": t_ready - t_start,
-            "replay_s": loop_s,
-            "scans_per_s": n_frames / loop_s if loop_s > 0 else None,
-            "wall_s": t_end - t_start,
-        },
-        "mirror_beam_share": mirror_beams / beams_total if beams_total else 0.0,
+        "counts": rec.stats.to_dict(),
+        "timing": {"map_load_s": t_map - t_start, "startup_s": t_ready - t_start,
+                   "wall_s": t_end - t_start},
     }
-    if est is not None:
-        summary["final"] = {
-            "stamp": est.stamp, "pose": _pose_dict(est.pose),
-            "covariance": est.covariance.tolist(), "converged": est.converged,
-            "ess": est.ess, "n_particles": est.n_particles,
-            "cluster_weight": est.cluster_weight, "n_clusters": est.n_clusters,
-        }
-    if stamps:
-        summary["duration_s"] = stamps[-1] - stamps[0]
-        summary["realtime_factor"] = (summary["duration_s"] / loop_s) if loop_s > 0 else None
-    st = np.asarray(stamps)
-    ps = np.asarray(poses).reshape(-1, 3)
-    if reference is not None and len(st) > 0:
-        from ..evaluation import evaluate
-        from ..trajectory import Trajectory
-
-        try:
-            summary["ate"] = evaluate(Trajectory(st, ps), reference)
-            summary["ate_m"] = summary["ate"]["ate_m"]
-            summary["ate_deg"] = summary["ate"]["ate_deg"]
-            summary["fail_share"] = summary["ate"]["fail_share"]
-        except MclError as e:
-            summary["ate_error"] = str(e)
-    if hasattr(stage, "summary"):
-        extra = stage.summary()
-        if extra:
-            summary["mirror"] = {k: v for k, v in extra.items() if k != "mirrors"}
-            if "mirrors" in extra:
-                (out / "mirrors.json").write_text(json.dumps(extra["mirrors"], indent=2))
-    if error is not None:
-        summary["error"] = str(error)
-    if len(ps) > 0:
-        from ..plotting import plot_trajectory
-
-        ref_xy = reference.poses if reference is not None else None
-        plot_trajectory(omap, ps, out / "trajectory.png", reference=ref_xy,
-                        title=f"{Path(str(recording)).name}: {n_frames} scans")
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2,
-                                                 allow_nan=False))
+    if isinstance(stop, RunInterrupted):
+        extra["signal"] = stop.signal_name
+    why = error if error is not None else stop
+    if isinstance(why, KeyboardInterrupt) and not isinstance(why, RunInterrupted):
+        why = "interrupted (SIGINT)"
+    elif isinstance(why, RunInterrupted):
+        why = f"interrupted ({stop.signal_name})"
+    summary = recorder.close(error=why, interrupted=not finished, extra=extra)
+    if stop is not None:
+        raise stop
+    st = np.asarray(recorder.stamps)
+    ps = np.asarray(recorder.poses).reshape(-1, 3)
     return LocalizeResult(summary, st, ps, error)
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """SIGTERM (or SIGHUP) during a run: raised in the main thread so the results are
+    completed; ``signum`` the signal (the CLI exits 128 + signum)."""
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        super().__init__(signum)
+        self.signum = int(signum)
+        self.signal_name = signal.Signals(signum).name
+
+
+class _signals_raise:
+    """Within the block, SIGTERM and SIGHUP raise RunInterrupted (SIGINT already raises
+    KeyboardInterrupt); the previous handlers are restored after. Does nothing outside the
+    main thread (signal handlers can only be set there)."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self._old = {}
+        if threading.current_thread() is not threading.main_thread():
+            return self
+
+        def handler(signum, _frame):
+            raise RunInterrupted(signum)
+
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is None:
+                continue
+            try:
+                self._old[sig] = signal.signal(sig, handler)
+            except (ValueError, OSError):
+                pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
