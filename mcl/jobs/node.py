@@ -1,34 +1,23 @@
 """``mcl node``: load the map, warm the kernels, then run the ROS 2 node until stopped.
 
-With ``record`` the run writes what ``mcl localize`` writes for a replay: trajectory.tum (one
-line per processed scan, streamed), health.csv (one row per processed scan), summary.json,
-mirrors.json (when the mirror stage tracked any) and config.yaml (the effective config).
+With ``record`` the run writes what ``mcl localize`` writes for a replay, through the same
+:class:`mcl.recorder.RunRecorder`: trajectory.tum and health.csv (one line per processed scan,
+streamed), summary.json, mirrors.json (when the mirror stage tracked any) and config.yaml (the
+effective config); no trajectory.png (plotting at exit would not fit the 2 s stop).
 """
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..config import Config, dump_config
-from ..jsonutil import jsonable
 from ..maps import OccupancyMap, load_map
 from ..types import Estimate, LaserMount, Pose2D, Scan
-
-HEALTH_COLUMNS = ("stamp", "status", "reason", "fit", "ess", "cluster_weight", "cov_xx",
-                  "cov_yy", "cov_aa")
-
-
-@dataclass
-class NodeRun:
-    summary: dict = field(default_factory=dict)
 
 
 def synthetic_scan(omap: OccupancyMap, pose: Pose2D, n: int = 360, range_max: float = 12.0,
@@ -81,75 +70,6 @@ def _room_map(resolution: float) -> OccupancyMap:
     return OccupancyMap(data, resolution, (0.0, 0.0, 0.0), source="warm-up room")
 
 
-class Recorder:
-    """The files of ``--record DIR`` (see the module doc)."""
-
-    def __init__(self, out: Path, config: Config) -> None:
-        from ..io.tum import write_tum_line
-
-        self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        dump_config(config, self.out / "config.yaml")
-        self._write_tum = write_tum_line
-        self.tum = open(self.out / "trajectory.tum", "w")
-        self.health_fh = open(self.out / "health.csv", "w", newline="")
-        self.health = csv.writer(self.health_fh)
-        self.health.writerow(HEALTH_COLUMNS)
-        self.n = self.n_updates = 0
-        self.update_ms: list[float] = []
-        self.status_counts: dict[str, int] = {}
-        self.last: Estimate | None = None
-        self.first_stamp = None
-
-    def add(self, scan: Scan, est: Estimate, node_health: dict) -> None:
-        self._write_tum(self.tum, scan.stamp, est.pose.x, est.pose.y, est.pose.yaw)
-        h = node_health
-        self.health.writerow([f"{scan.stamp:.9f}"] + [
-            "" if h.get(k) is None else (f"{h[k]:.6g}" if isinstance(h[k], float) else h[k])
-            for k in HEALTH_COLUMNS[1:]])
-        self.n += 1
-        if est.updated:
-            self.n_updates += 1
-            self.update_ms.append(est.timing_ms.get("total", 0.0))
-        st = h.get("status", "")
-        self.status_counts[st] = self.status_counts.get(st, 0) + 1
-        self.last = est
-        if self.first_stamp is None:
-            self.first_stamp = scan.stamp
-        if self.n % 50 == 0:
-            self.tum.flush()
-            self.health_fh.flush()
-
-    def close(self, summary: dict, stage) -> None:
-        self.tum.close()
-        self.health_fh.close()
-        um = self.update_ms
-        summary = {**summary, "counts": {**summary.get("counts", {}), "frames": self.n,
-                                         "updates": self.n_updates},
-                   "health_status_counts": self.status_counts,
-                   "timing": {**summary.get("timing", {}),
-                              "update_ms_median": float(np.median(um)) if um else None,
-                              "update_ms_p99": float(np.percentile(um, 99)) if um else None}}
-        if self.last is not None:
-            e = self.last
-            summary["final"] = {"stamp": e.stamp, "pose": {"x": e.pose.x, "y": e.pose.y,
-                                                           "yaw": e.pose.yaw},
-                                "covariance": e.covariance.tolist(), "converged": e.converged,
-                                "ess": e.ess, "n_particles": e.n_particles,
-                                "cluster_weight": e.cluster_weight}
-            summary["duration_s"] = e.stamp - self.first_stamp
-        if stage is not None and hasattr(stage, "summary"):
-            extra = stage.summary() or {}
-            if "mirrors" in extra:
-                (self.out / "mirrors.json").write_text(json.dumps(jsonable(extra["mirrors"]),
-                                                                  indent=2))
-            rest = {k: v for k, v in extra.items() if k != "mirrors"}
-            if rest:
-                summary["mirror"] = rest
-        (self.out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2,
-                                                          allow_nan=False))
-
-
 def run_node(config: Config, options, map_path: str | None = None, mirror: bool = True,
              domain_id: int = 0, record: str | None = None,
              stop: Callable[[], bool] = lambda: False,
@@ -174,17 +94,21 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
     else:  # the kernels compile per type, not per map: warm them on a small room
         room = _room_map(min(0.05, 0.5 * config.laser.laser_likelihood_max_dist))
         warm_s = warm_up(room, config, LikelihoodField(room, config.laser), stage_factory)
-    recorder = Recorder(Path(record), config) if record else None
-    node_ref: dict = {}
+    recorder = None
+    if record:
+        from ..recorder import RunRecorder
+
+        # no trajectory.png: matplotlib at exit would break the 2 s stop of SIGINT / SIGTERM
+        recorder = RunRecorder(record, omap, title="mcl node", plot=False)
+        dump_config(config, Path(record) / "config.yaml")
 
     def on_estimate(scan: Scan, est: Estimate) -> None:
         if recorder is not None:
-            recorder.add(scan, est, node_ref["core"].health_dict(est))
+            recorder.add(scan.stamp, est, n_beams=scan.n_beams)
 
     core = NodeCore(config, options, None, stage_factory, log, on_estimate=on_estimate)
     if omap is not None:
         core.map, core.field = omap, field_
-    node_ref["core"] = core
     if params_report:
         for key in params_report.get("unknown", []):
             core.warn("unknown_params", f"unknown nav2 amcl parameter '{key}' ignored")
@@ -193,11 +117,25 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
     info = {"map_load_s": t_map - t0, "warm_up_s": warm_s, "ready_s": t_ready - t0,
             "domain_id": domain_id, "map": map_path or f"topic /{options.map_topic}"}
     on_ready(info)
+    error = None
     try:
         ros.spin(stop)
+    except BaseException as e:  # record what was done, then let it go on up
+        error = e
+        raise
     finally:
         ros.close()
-    summary = {"map": map_path, "source": f"dds domain {domain_id}", "init": None,
+        if recorder is not None:
+            recorder.omap = recorder.omap or core.map
+            recorder.stage = core.stage
+            recorder.close(error=error, interrupted=error is not None, extra=_summary(
+                core, info, map_path, domain_id, record, params_report))
+    return _summary(core, info, map_path, domain_id, record, params_report)
+
+
+def _summary(core, info: dict, map_path, domain_id: int, record, params_report) -> dict:
+    """The node's part of summary.json (the recorder adds the trajectory's)."""
+    return {"map": map_path, "source": f"dds domain {domain_id}",
                "preprocessing": getattr(core.stage, "name", None) if core.stage else None,
                "laser_mount": (None if core.mount is None else
                                {"x": core.mount.x, "y": core.mount.y, "yaw": core.mount.yaw,
@@ -207,9 +145,6 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
                           "scans_dropped": core.n_dropped},
                "input_issues": {k: {"count": v.count, "last": v.message}
                                 for k, v in core.issues.items()},
-               "timing": {"map_load_s": info["map_load_s"], "warm_up_s": warm_s,
+               "timing": {"map_load_s": info["map_load_s"], "warm_up_s": info["warm_up_s"],
                           "startup_s": info["ready_s"]},
                "params": params_report or {}}
-    if recorder is not None:
-        recorder.close(summary, core.stage)
-    return summary

@@ -370,6 +370,10 @@ class NodeCore:
         except MclError as e:
             self.warn("update_failed", f"scan at {p.stamp_ns * 1e-9:.3f} s not used: {e}")
             return None
+        if est.health is not None and est.health.skipped:
+            self.warn("skipped", f"scan at {p.stamp_ns * 1e-9:.3f} s not used: "
+                      f"{est.health.skipped}")
+            return None
         self.n_processed += 1
         self.last_estimate = est
         out = Outputs()
