@@ -485,3 +485,16 @@ def test_nav2_params_defaults_and_extras(tmp_path):
     for key in ("initialize_at_saved_pose", "freespace_downsampling", "random_seed",
                 "saved_pose_filepath", "initial_pose.yaw", "map_topic", "first_map_only"):
         assert key in NAV2_KEYS
+
+
+def test_particle_cloud_fast_serializer_matches_cyclone():
+    """The NumPy ParticleCloud payload equals Cyclone's own serialization of the structs."""
+    rng = np.random.default_rng(4)
+    poses, w = rng.normal(size=(37, 3)), rng.random(37)
+    for frame in ("", "m", "map", "mapx"):
+        h = m.Header(stamp=m.Time(sec=12, nanosec=345), frame_id=frame)
+        slow = m.ParticleCloud(header=h, particles=[
+            m.Particle(pose=cv.pose_msg(Pose2D(float(p[0]), float(p[1]), float(p[2]))),
+                       weight=float(wt)) for p, wt in zip(poses, w)]).serialize()
+        fast = cv.particle_cloud_msg(h, poses, w).serialize()
+        assert fast == slow, frame

@@ -144,3 +144,41 @@ def mount_from(tf7: tuple) -> LaserMount:
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), qw * qw + qx * qx - qy * qy - qz * qz)
     zz = qw * qw - qx * qx - qy * qy + qz * qz  # R[2, 2]: the laser's z axis, up or down
     return LaserMount(float(x), float(y), wrap_angle(yaw), bool(zz < 0.0))
+
+
+def particle_cloud_msg(header: m.Header, poses: np.ndarray, weights: np.ndarray
+                       ) -> m.ParticleCloud:
+    """nav2_msgs/ParticleCloud of planar particles, serialized with NumPy.
+
+    Cyclone's Python serializer walks 2000 nested structs in ~60 ms; this writes the same CDR
+    bytes (checked against it in the tests) in well under a millisecond. The returned message
+    holds no particle structs: its ``serialize`` returns the prebuilt payload (what
+    ``DataWriter.write`` sends); :func:`particle_cloud_bytes` is the payload itself.
+    """
+    raw = particle_cloud_bytes(header, poses, weights)
+    msg = m.ParticleCloud(header=header, particles=[])
+    msg.serialize = lambda use_version_2=None, _raw=raw: _raw  # instance override
+    return msg
+
+
+def particle_cloud_bytes(header: m.Header, poses: np.ndarray, weights: np.ndarray) -> bytes:
+    """The XCDR1 little-endian payload (with its encapsulation header) of a ParticleCloud:
+    header (stamp, frame_id), then the particle sequence, each 8 float64 (position x y z,
+    orientation x y z w, weight), aligned to 8 from the start of the body."""
+    import struct
+
+    frame = header.frame_id.encode() + b"\0"
+    body = bytearray(struct.pack("<iII", header.stamp.sec, header.stamp.nanosec, len(frame)))
+    body += frame
+    body += b"\0" * (-len(body) % 4)
+    n = int(len(poses))
+    body += struct.pack("<I", n)
+    body += b"\0" * (-len(body) % 8)
+    rows = np.zeros((n, 8), dtype="<f8")
+    if n:
+        rows[:, 0] = poses[:, 0]
+        rows[:, 1] = poses[:, 1]
+        rows[:, 5] = np.sin(0.5 * poses[:, 2])
+        rows[:, 6] = np.cos(0.5 * poses[:, 2])
+        rows[:, 7] = weights
+    return b"\x00\x01\x00\x00" + bytes(body) + rows.tobytes()

@@ -87,7 +87,7 @@ class Outputs:
 
     amcl_pose: list = field(default_factory=list)
     tf: list = field(default_factory=list)
-    particle_cloud: list = field(default_factory=list)
+    particle_cloud: list = field(default_factory=list)  # callables making the message
     health: list = field(default_factory=list)
     diagnostics: list = field(default_factory=list)
 
@@ -387,8 +387,8 @@ class NodeCore:
         self.last_map_odom = est.pose.compose(odom.inverse())
         if o.tf_broadcast:
             out.tf.append(self.map_odom_msg(p.stamp_ns))
-        if est.updated:
-            out.particle_cloud.append(self._cloud(header))
+        if est.updated:  # built only when someone listens (RosNode.publish)
+            out.particle_cloud.append(lambda h=header: self.particle_cloud(h))
         out.health.append(m.String(data=json.dumps(self.health_dict(est), allow_nan=False)))
         if self.on_estimate is not None:
             self.on_estimate(p.scan, est)
@@ -399,16 +399,10 @@ class NodeCore:
         return m.TFMessage(transforms=[cv.transform_msg(
             self.opt.global_frame_id, self.opt.odom_frame_id, self.last_map_odom, stamp)])
 
-    def _cloud(self, header: m.Header) -> m.ParticleCloud:
+    def particle_cloud(self, header: m.Header) -> m.ParticleCloud:
+        """/particle_cloud of the current set (nav2: after every filter update)."""
         ps = self.loc.particles
-        poses, w = ps.poses, ps.weights
-        half = 0.5 * poses[:, 2]
-        qz, qw = np.sin(half).tolist(), np.cos(half).tolist()
-        xs, ys, ws = poses[:, 0].tolist(), poses[:, 1].tolist(), np.asarray(w).tolist()
-        return m.ParticleCloud(header=header, particles=[
-            m.Particle(pose=m.Pose(position=m.Point(x=x, y=y, z=0.0),
-                                   orientation=m.Quaternion(x=0.0, y=0.0, z=z, w=c)),
-                       weight=wt) for x, y, z, c, wt in zip(xs, ys, qz, qw, ws)])
+        return cv.particle_cloud_msg(header, ps.poses, np.asarray(ps.weights))
 
     # -- health --------------------------------------------------------------------------
     def health_dict(self, est: Estimate | None) -> dict:
@@ -585,7 +579,7 @@ class RosNode:
         for msg in out.tf:
             self.pub_tf.write(msg)
         if out.particle_cloud and self.pub_cloud.get_publication_matched_status().current_count:
-            self.pub_cloud.write(out.particle_cloud[-1])
+            self.pub_cloud.write(out.particle_cloud[-1]())
         for msg in out.health:
             self.pub_health.write(msg)
         for msg in out.diagnostics:
