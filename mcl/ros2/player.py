@@ -155,7 +155,7 @@ class Player:
             st.loops += 1
             if not loop:
                 break
-        self._pump(time.perf_counter() + (0.3 if not stop() else 0.0))  # the last poses
+        self._pump(time.perf_counter() + 0.3)  # the last scans' poses
         st.wall_s = time.perf_counter() - t_start
         if first_stamp is not None:
             st.duration_s = last_stamp - first_stamp
