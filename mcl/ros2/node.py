@@ -154,11 +154,6 @@ class NodeCore:
             more = f" (x{iss.count} so far)" if iss.count > 1 else ""
             self.log("warn", f"{text}{more}")
 
-    def recent_issues(self) -> dict:
-        now = self.clock()
-        return {k: {"count": v.count, "last": v.message} for k, v in self.issues.items()
-                if now - v.last_log < 6 * self.opt.warn_period or v.count}
-
     # -- map -----------------------------------------------------------------------------
     def set_map(self, omap: OccupancyMap) -> None:
         from ..likelihood import LikelihoodField
@@ -313,8 +308,8 @@ class NodeCore:
             try:
                 odom, mount = self._lookup(p)
             except LookupError_ as e:
-                if e.reason == "future" and now - p.received < self.opt.tf_wait:
-                    break  # its odometry is on the way
+                if e.reason in ("future", "unconnected") and now - p.received < self.opt.tf_wait:
+                    break  # its odometry is on the way (or the frames after a buffer reset)
                 self.pending.popleft()
                 self.n_dropped += 1
                 self.warn("missing_transform", f"dropping a scan in frame '{p.frame or '?'}': {e}")
@@ -567,7 +562,8 @@ class RosNode:
                     lambda msg: core.reinitialize_global())
         p.subscribe(f"{o.node_name}/request_nomotion_update", m.Empty, Q.reliable(10),
                     lambda msg: core.request_nomotion_update())
-        p.subscribe(o.scan_topic, m.LaserScan, Q.sensor_data(5), core.on_scan)
+        # best effort as nav2 (depth 10 as nav2's SensorDataQoS): a late scan is not re-sent
+        p.subscribe(o.scan_topic, m.LaserScan, Q.sensor_data(10), core.on_scan)
 
     def _take_error(self, topic: str, e: Exception) -> None:
         self.core.warn(f"bad_sample:{topic}", f"a sample on {topic} could not be used "

@@ -1,7 +1,7 @@
 """The QoS profiles nav2_amcl uses, as Cyclone DDS QoS (see nav2_ros_common/qos_profiles.hpp
 and rclcpp's defaults).
 
-- sensor data: best effort, volatile, keep last 5 (rclcpp's SensorDataQoS; nav2's own is 10);
+- sensor data: best effort, volatile, keep last N (rclcpp's SensorDataQoS has 5, nav2's 10);
 - standard topics (/tf, /initialpose, services): reliable, volatile, keep last 10 (/tf 100);
 - latched (/tf_static, /map, /amcl_pose): reliable, transient local, keep last 1 (readers of
   /map keep 3, as nav2's map subscription).
