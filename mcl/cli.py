@@ -353,7 +353,11 @@ def cmd_node(args) -> int:
     c = summary["counts"]
     print(f"mcl node: stopped; {c['scans_processed']} scans processed, {c['scans_dropped']} "
           f"dropped" + (f"; results in {args.record}/" if args.record else ""), flush=True)
-    return 0
+    # Everything is written and closed. The interpreter's own teardown (numba's thread pool,
+    # the DDS participant) takes 1.5-2 s on a loaded 2-core machine: skip it, so SIGINT /
+    # SIGTERM end the process within the 2 s a launch system allows.
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def cmd_play(args) -> int:
