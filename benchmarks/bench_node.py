@@ -43,6 +43,7 @@ LAB_DIR = ROOT / ".." / "shared" / "data" / "quickmcl_lab"
 LOOPBACK = ("<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/>"
             "</Interfaces><AllowMulticast>true</AllowMulticast></General></Domain></CycloneDDS>")
 TARGET_P50, TARGET_P99 = 10.0, 50.0
+SETTLE_S = 15.0  # seconds of recording excluded from the "settled" latencies
 
 
 def cpu_model() -> str:
@@ -124,6 +125,11 @@ def play(domain: int, recording: Path, rate: float, seconds: float, sync: bool =
         d["latency_ms_p99_after_first"] = float(np.percentile(lat[1:], 99)) if lat.size > 1 \
             else None
         d["latency_ms_max"] = float(lat.max()) if lat.size else None
+        # after the first SETTLE_S of the recording (global localization converging)
+        ts = np.asarray(st.latency_stamps)
+        late = lat[ts - ts.min() >= SETTLE_S] if lat.size else lat
+        d["latency_ms_p50_settled"] = float(np.percentile(late, 50)) if late.size else None
+        d["latency_ms_p99_settled"] = float(np.percentile(late, 99)) if late.size else None
         d["rate"] = rate
         d["sync"] = sync
         d["load"] = load()
@@ -203,8 +209,9 @@ def report(doc: dict) -> str:
              "machine, loopback DDS (Cyclone, isolated domain). 2000 particles (min = max), "
              "mirror stage on, default config otherwise. The machine is shared with other "
              "work (load average per row).", "",
-             "| recording | mode | scans | poses back | p50 ms | p99 ms | first ms | load |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| recording | mode | scans | poses back | p50 ms | p99 ms | first ms | "
+             f"p50 / p99 ms after {SETTLE_S:g} s | load |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in doc["runs"]:
         rows = [("real time", r.get("realtime"))]
         if r.get("fastest"):
@@ -222,17 +229,27 @@ def report(doc: dict) -> str:
                 continue
             lines.append(f"| {r['name']} | {mode} | {d['published']} | {d['poses_seen']} | "
                          f"{_f(d['latency_ms_p50'])} | {_f(d['latency_ms_p99'])} | "
-                         f"{_f(d['latency_ms_first'])} | {d['load']:.2f} |")
+                         f"{_f(d['latency_ms_first'])} | {_f(d['latency_ms_p50_settled'])} / "
+                         f"{_f(d['latency_ms_p99_settled'])} | {d['load']:.2f} |")
     lines += ["", f"Targets: p50 <= {TARGET_P50:g} ms, p99 <= {TARGET_P99:g} ms."]
     for r in doc["runs"]:
         rt = r.get("realtime") or {}
         if rt.get("latency_ms_p50") is not None:
             ok = rt["latency_ms_p50"] <= TARGET_P50 and rt["latency_ms_p99"] <= TARGET_P99
+            ok2 = (rt["latency_ms_p50_settled"] or 1e9) <= TARGET_P50 and \
+                (rt["latency_ms_p99_settled"] or 1e9) <= TARGET_P99
             lines.append(f"- {r['name']}, real time: p50 {rt['latency_ms_p50']:.2f} ms, p99 "
-                         f"{rt['latency_ms_p99']:.2f} ms: {'met' if ok else 'NOT met'}; "
+                         f"{rt['latency_ms_p99']:.2f} ms: {'met' if ok else 'NOT met'}; after "
+                         f"{SETTLE_S:g} s: p50 {_f(rt['latency_ms_p50_settled'])}, p99 "
+                         f"{_f(rt['latency_ms_p99_settled'])} ms: {'met' if ok2 else 'NOT met'}; "
                          f"node ready {r['ready_s']:.1f} s after start, stopped "
                          f"{r['stop_s']:.2f} s after SIGINT.")
     rc = doc.get("ready")
+    if not rc:
+        f = ROOT / "benchmarks" / "results" / "node_ready.json"
+        if f.is_file():
+            rc = json.loads(f.read_text())
+            lines += ["", f"(time to ready from node_ready.json, measured {rc['date']})"]
     if rc:
         lines += ["", f"Time to `ready` (process start -> the line, demo office map): "
                   f"{rc['cold_s']:.1f} s with an empty numba cache (NUMBA_CACHE_DIR), "
@@ -250,13 +267,16 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0,
                     help="seconds of recording per real-time / rate run (60)")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache ready time")
-    ap.add_argument("--only", choices=("demo", "lab"), help="one recording only")
+    ap.add_argument("--only", choices=("demo", "lab", "none"),
+                    help="one recording only (none: only the time to ready)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "node.md"))
     args = ap.parse_args()
     os.environ["CYCLONEDDS_URI"] = LOOPBACK
     os.environ.setdefault("PYTHONPATH", str(ROOT))
     print(f"CPU: {cpu_model()} ({os.cpu_count()} cores), load {load():.2f}", flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="bench_node_"))
+    out_dir = Path(args.out).parent
+    out_dir.mkdir(parents=True, exist_ok=True)
     domain = 150 + os.getpid() % 50
     doc = {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(),
            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
@@ -281,6 +301,9 @@ def main() -> int:
                 tmp, args, domain + 1))
         if not args.no_cold:
             doc["ready"] = ready_cold_warm(ROOT / "maps" / "demo_office.yaml", tmp, domain + 2)
+            (out_dir / "node_ready.json").write_text(json.dumps(
+                {**doc["ready"], "cpu": doc["cpu"], "date": doc["date"],
+                 "command": "python benchmarks/bench_node.py"}, indent=2))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     out = Path(args.out)

@@ -39,6 +39,7 @@ class PlayStats:
     wall_s: float = 0.0
     duration_s: float = 0.0
     latencies_ms: list = field(default_factory=list)  # per scan whose pose came back
+    latency_stamps: list = field(default_factory=list)  # those scans' stamps (s)
     matched: bool = False
 
     def to_dict(self) -> dict:
@@ -77,6 +78,7 @@ class Player:
         t_pub = self._sent.pop(ns, None)
         if t_pub is not None:
             self.stats.latencies_ms.append((t - t_pub) * 1e3)
+            self.stats.latency_stamps.append(cv.ns_to_s(ns))
 
     def wait_for_subscriber(self, timeout: float, stop: Callable[[], bool]) -> bool:
         """Wait until a reader matches the scan topic (and /tf), at most ``timeout`` s."""

@@ -1,4 +1,4 @@
-"""The node's transform buffer (mcl.ros2.tf) against direct planar composition; conversions."""
+"""The node without a network: the transform buffer (mcl.ros2.tf), conversions, NodeCore."""
 
 import math
 
@@ -73,3 +73,50 @@ def test_stamps_and_covariance_round_trip():
         assert cv.yaw_of(cv.quat_from_yaw(yaw)) == pytest.approx(yaw, abs=1e-12)
         assert cv.mount_from((0, 0, 0, *vars(cv.quat_from_yaw(yaw, True)).values())
                              ).upside_down
+
+
+def test_node_core_without_network(tmp_path, small, demo_map):
+    """NodeCore fed directly (no DDS): one pose per scan, map -> odom consistent, a replay
+    restart re-initialises, nav2's saved-pose file round-trips."""
+    from mcl.config import Config
+    from mcl.ros2 import msgs as m
+    from mcl.ros2.node import NodeCore, NodeOptions, load_saved_pose
+
+    saved = tmp_path / "amcl_saved_pose"
+    t = [0.0]
+    core = NodeCore(Config(), NodeOptions(initial_pose=small.initial_pose,
+                                          saved_pose_filepath=str(saved), save_pose_rate=1.0),
+                    demo_map, clock=lambda: t[0])
+    core.on_tf(m.TFMessage(transforms=[cv.transform_msg(
+        "base_link", "laser", small.mount.as_pose(), 0)]), True)
+    poses = []
+    for k, step in enumerate(small.steps[:30]):
+        ns = cv.s_to_ns(step.scan.stamp)
+        core.on_scan(cv.scan_msg(step.scan, "laser", ns))
+        assert not core.process().amcl_pose  # its odometry has not arrived: it waits
+        core.on_tf(m.TFMessage(transforms=[cv.transform_msg("odom", "base_link", step.odom,
+                                                            ns)]), False)
+        t[0] += 0.1
+        out = core.process()
+        assert len(out.amcl_pose) == 1 and len(out.tf) == 1
+        pose = cv.pose2d_of(out.amcl_pose[0].pose.pose)
+        tf = out.tf[0].transforms[0].transform
+        base = Pose2D(tf.translation.x, tf.translation.y, cv.yaw_of(tf.rotation)).compose(
+            step.odom)
+        assert (base.x, base.y) == pytest.approx((pose.x, pose.y), abs=1e-9)
+        if out.particle_cloud:
+            cloud = out.particle_cloud[0]()  # built on demand
+            assert len(m.ParticleCloud.deserialize(cloud.serialize()).particles) > 0
+        poses.append(pose)
+    assert np.hypot(poses[-1].x - small.steps[29].truth[0],
+                    poses[-1].y - small.steps[29].truth[1]) < 0.3
+    got = load_saved_pose(str(saved))  # saved at save_pose_rate (1 Hz of the clock)
+    assert got is not None and got[1] == "map"
+    assert min(abs(got[0].x - p.x) + abs(got[0].y - p.y) for p in poses) < 4e-6
+    core.save_pose()
+    got = load_saved_pose(str(saved))
+    assert (got[0].x, got[0].y) == pytest.approx((poses[-1].x, poses[-1].y), abs=2e-6)
+    # a replay restarting: stamps 1 s+ back clear the buffer and re-initialise
+    first = small.steps[0]
+    core.on_scan(cv.scan_msg(first.scan, "laser", cv.s_to_ns(first.scan.stamp)))
+    assert "time_reset" in core.issues and core.loc is None
