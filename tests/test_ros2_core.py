@@ -90,7 +90,7 @@ def test_node_core_without_network(tmp_path, small, demo_map):
     core.on_tf(m.TFMessage(transforms=[cv.transform_msg(
         "base_link", "laser", small.mount.as_pose(), 0)]), True)
     poses = []
-    for k, step in enumerate(small.steps[:30]):
+    for step in small.steps[:30]:
         ns = cv.s_to_ns(step.scan.stamp)
         core.on_scan(cv.scan_msg(step.scan, "laser", ns))
         assert not core.process().amcl_pose  # its odometry has not arrived: it waits
