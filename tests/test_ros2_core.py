@@ -117,6 +117,14 @@ def test_node_core_without_network(tmp_path, small, demo_map):
     got = load_saved_pose(str(saved))
     assert (got[0].x, got[0].y) == pytest.approx((poses[-1].x, poses[-1].y), abs=2e-6)
     # a replay restarting: stamps 1 s+ back clear the buffer and re-initialise
+    # (the player's /tf of the restart arrives first, then its scan: that scan is used)
     first = small.steps[0]
-    core.on_scan(cv.scan_msg(first.scan, "laser", cv.s_to_ns(first.scan.stamp)))
-    assert "time_reset" in core.issues and core.loc is None
+    ns0 = cv.s_to_ns(first.scan.stamp)
+    core.on_tf(m.TFMessage(transforms=[cv.transform_msg("odom", "base_link", first.odom,
+                                                        ns0)]), False)
+    core.on_scan(cv.scan_msg(first.scan, "laser", ns0))
+    assert "time_reset" in core.issues and "tf_jump_back" in core.issues and core.loc is None
+    out = core.process()
+    assert len(out.amcl_pose) == 1 and core.n_dropped == 0
+    p0 = cv.pose2d_of(out.amcl_pose[0].pose.pose)
+    assert np.hypot(p0.x - first.truth[0], p0.y - first.truth[1]) < 0.5

@@ -291,8 +291,10 @@ class NodeCore:
 
     def _time_reset(self, stamp: int) -> None:
         self.warn("time_reset", f"scan stamps jumped back {(self.last_scan_ns - stamp) * 1e-9:.1f}"
-                  f" s (a replay restarted?): tf buffer cleared, filter re-initialised")
-        self.tf.clear()
+                  f" s (a replay restarted?): filter re-initialised")
+        latest = self.tf.latest_stamp(self.opt.base_frame_id)
+        if latest is None or latest - stamp > JUMP_BACK_NS:
+            self.tf.clear()  # (unless /tf jumped back first and holds the new timeline)
         self.pending.clear()
         self.loc = None
         self._init = self._start_init

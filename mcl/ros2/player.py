@@ -110,7 +110,8 @@ class Player:
         odom_f, base_f, laser_f = self.frames
         st = self.stats
         t_start = time.perf_counter()
-        first_stamp = last_stamp = None
+        first_stamp = None
+        span_done = 0.0
         while not stop():
             with open_recording(recording, config.recording) as rec:
                 mount = rec.laser_mount
@@ -121,6 +122,7 @@ class Player:
                 t0 = time.perf_counter()
                 s0 = None
                 prev: tuple[float, Pose2D] | None = None
+                loop_span = 0.0
                 for frame in rec.frames():
                     if stop():
                         break
@@ -142,7 +144,7 @@ class Player:
                     st.published += 1
                     if first_stamp is None:
                         first_stamp = scan.stamp
-                    last_stamp = scan.stamp
+                    loop_span = scan.stamp - s0
                     if progress is not None:
                         progress(st.published, rec.n_scans_hint)
                     if sync:
@@ -155,12 +157,13 @@ class Player:
                     else:
                         self.p.spin_once(0.0)
             st.loops += 1
+            span_done += loop_span
             if not loop:
                 break
         self._pump(time.perf_counter() + 0.3)  # the last scans' poses
         st.wall_s = time.perf_counter() - t_start
         if first_stamp is not None:
-            st.duration_s = last_stamp - first_stamp
+            st.duration_s = span_done  # of recording played, all loops
         return st
 
     def _odometry(self, ns: int, odom: Pose2D, prev) -> m.Odometry:
