@@ -112,6 +112,9 @@ class Listener:
                 ("health", "amcl/health", m.String, deep),
                 ("diag", "/diagnostics", m.DiagnosticArray, Q.reliable(100))):
             self.p.subscribe(topic, typ, qos, self._add(key))
+        self.got["graph"] = []
+        self.p._reader("ros_discovery_info", m.ParticipantEntitiesInfo, Q.latched(10),
+                       self._add("graph"))
         self.stop = threading.Event()
         self.t = threading.Thread(target=self._spin, daemon=True)
         self.t.start()
@@ -252,7 +255,7 @@ def test_map_odom_composes_with_odometry_to_the_pose(replay):
 def _rosbags_store():
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS2_JAZZY)  # rmw_dds_common's 16-byte Gid (Iron and later)
     ts.register(get_types_from_msg("geometry_msgs/Pose pose\nfloat64 weight",
                                    "nav2_msgs/msg/Particle"))
     ts.register(get_types_from_msg("std_msgs/Header header\nnav2_msgs/Particle[] particles",
@@ -281,6 +284,13 @@ def test_wire_every_published_type_reads_in_rosbags(replay):
                "diag": got["diag"][-1]}
     if got["cloud"]:
         samples["cloud"] = got["cloud"][-1]
+    graph = [g for g in got["graph"] if g.node_entities_info_seq
+             and g.node_entities_info_seq[0].node_name == "amcl"]
+    assert graph, "no ros_discovery_info of the node"
+    samples["graph"] = graph[-1]
+    node = graph[-1].node_entities_info_seq[0]
+    assert node.node_namespace == "/" and len(node.reader_gid_seq) >= 8 \
+        and len(node.writer_gid_seq) >= 7
     assert set(samples) >= {"pose", "tf", "health", "diag"}
     assert got["cloud"], "no /particle_cloud received"
     for key, msg in samples.items():

@@ -198,6 +198,29 @@ class DiagnosticArray(IdlStruct, typename="diagnostic_msgs::msg::dds_::Diagnosti
     status: t.sequence[DiagnosticStatus] = field(default_factory=list)
 
 
+# ---------------------------------------------------------------- graph (rmw_dds_common)
+
+
+@dataclass
+class Gid(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
+    data: t.array[t.uint8, 16] = field(default_factory=lambda: [0] * 16)  # Iron and later
+
+
+@dataclass
+class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
+    node_namespace: str = "/"
+    node_name: str = ""
+    reader_gid_seq: t.sequence[Gid] = field(default_factory=list)
+    writer_gid_seq: t.sequence[Gid] = field(default_factory=list)
+
+
+@dataclass
+class ParticipantEntitiesInfo(
+        IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
+    gid: Gid = field(default_factory=Gid)
+    node_entities_info_seq: t.sequence[NodeEntitiesInfo] = field(default_factory=list)
+
+
 # ---------------------------------------------------------------- services (rmw_cyclonedds)
 
 
@@ -240,4 +263,5 @@ ROS_TYPES = {
     LaserScan: "sensor_msgs/msg/LaserScan", Odometry: "nav_msgs/msg/Odometry",
     OccupancyGrid: "nav_msgs/msg/OccupancyGrid", ParticleCloud: "nav2_msgs/msg/ParticleCloud",
     DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray",
+    ParticipantEntitiesInfo: "rmw_dds_common/msg/ParticipantEntitiesInfo",
 }

@@ -566,6 +566,7 @@ class RosNode:
                     lambda msg: core.request_nomotion_update())
         # best effort as nav2 (depth 10 as nav2's SensorDataQoS): a late scan is not re-sent
         p.subscribe(o.scan_topic, m.LaserScan, Q.sensor_data(10), core.on_scan)
+        p.announce_node(o.node_name, m.ParticipantEntitiesInfo, m.NodeEntitiesInfo, m.Gid)
 
     def _take_error(self, topic: str, e: Exception) -> None:
         self.core.warn(f"bad_sample:{topic}", f"a sample on {topic} could not be used "

@@ -82,6 +82,7 @@ class Participant:
         self._topics: dict[str, Topic] = {}
         self.on_error = on_error or (lambda name, e: None)
         self._guid = str(self.dp.guid).replace("-", "")
+        self.writers: list[DataWriter] = []  # every endpoint, for ros_discovery_info
 
     def _topic(self, dds_name: str, msgtype) -> Topic:
         t = self._topics.get(dds_name)
@@ -90,8 +91,10 @@ class Participant:
         return t
 
     def writer(self, name: str, msgtype, qos) -> DataWriter:
-        return DataWriter(self.dp, self._topic(dds_topic(name, namespace=self.namespace),
-                                               msgtype), qos=qos)
+        wr = DataWriter(self.dp, self._topic(dds_topic(name, namespace=self.namespace),
+                                             msgtype), qos=qos)
+        self.writers.append(wr)
+        return wr
 
     def subscribe(self, name: str, msgtype, qos, callback: Callable) -> DataReader:
         return self._reader(dds_topic(name, namespace=self.namespace), msgtype, qos, callback)
@@ -110,12 +113,28 @@ class Participant:
         sid = f"serviceid={self._guid}{len(self._readers):04x};"
         qos = Q.with_user_data(Q.reliable(10), sid)
         wr = DataWriter(self.dp, self._topic(f"rr{full}Reply", rep_type), qos=qos)
+        self.writers.append(wr)
 
         def on_request(req) -> None:
             fields = handler(req) or {}
             wr.write(rep_type(client_id=req.client_id, sequence=req.sequence, **fields))
 
         self._reader(f"rq{full}Request", req_type, qos, on_request)
+
+    def announce_node(self, node_name: str, msgtype_info, msgtype_node, msgtype_gid):
+        """Publish rmw_dds_common's ``ros_discovery_info`` (what ``ros2 node list`` reads):
+        this participant holds one node with all its readers and writers. The gids are the
+        DDS GUIDs, 16 bytes (ROS 2 Iron and later; Humble used 24 and will not list it)."""
+        def gid(entity) -> object:
+            return msgtype_gid(data=list(entity.guid.bytes))
+
+        node = msgtype_node(node_namespace=self.namespace, node_name=node_name,
+                            reader_gid_seq=[gid(rd) for _n, rd, *_ in self._readers],
+                            writer_gid_seq=[gid(w) for w in self.writers])
+        wr = DataWriter(self.dp, self._topic("ros_discovery_info", msgtype_info),
+                        qos=Q.latched(1))
+        wr.write(msgtype_info(gid=gid(self.dp), node_entities_info_seq=[node]))
+        self._discovery_writer = wr
 
     def spin_once(self, timeout_s: float) -> int:
         """Wait up to ``timeout_s`` for data, then take and dispatch all of it. Returns the
