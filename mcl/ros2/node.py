@@ -317,7 +317,12 @@ class NodeCore:
                 self.warn("missing_transform", f"dropping a scan in frame '{p.frame or '?'}': {e}")
                 continue
             self.pending.popleft()
-            step = self._update(p, odom, mount)
+            try:
+                step = self._update(p, odom, mount)
+            except Exception as e:  # a bug must not take the robot's localization down
+                self.warn("internal_error", f"scan at {p.stamp_ns * 1e-9:.3f} s not used: "
+                          f"internal error {type(e).__name__}: {e}")
+                continue
             if step is not None:
                 out.extend(step)
         out.extend(self.periodic(now))
@@ -386,7 +391,7 @@ class NodeCore:
             out.tf.append(self.map_odom_msg(p.stamp_ns))
         if est.updated:  # built only when someone listens (RosNode.publish)
             out.particle_cloud.append(lambda h=header: self.particle_cloud(h))
-        out.health.append(m.String(data=json.dumps(self.health_dict(est), allow_nan=False)))
+        out.health.append(m.String(data=self.health_json(est)))
         if self.on_estimate is not None:
             self.on_estimate(p.scan, est)
         return out
@@ -426,6 +431,14 @@ class NodeCore:
         d["input_issues"] = {k: {"count": v.count, "last": v.message}
                              for k, v in self.issues.items()}
         return _finite(d)
+
+    def health_json(self, est: Estimate | None) -> str:
+        from ..jsonutil import jsonable
+
+        try:
+            return json.dumps(_finite(jsonable(self.health_dict(est))), allow_nan=False)
+        except (TypeError, ValueError) as e:  # evidence that is not JSON: say so, keep going
+            return json.dumps({"status": "uncertain", "reason": f"health not reportable: {e}"})
 
     def diagnostics(self) -> m.DiagnosticArray:
         h = self.health_dict(self.last_estimate)
@@ -591,7 +604,10 @@ class RosNode:
             self.p.spin_once(0.005 if core.pending else 0.05)
             if stop():
                 break
-            self.publish(core.process())
+            try:
+                self.publish(core.process())
+            except Exception as e:  # never exit on our own: report and go on
+                core.warn("internal_error", f"internal error {type(e).__name__}: {e}")
 
     def close(self) -> None:
         self.p.close()
