@@ -262,11 +262,84 @@ class RecordingConfig:
 
 
 @dataclass(frozen=True)
+class HealthConfig:
+    """Per-scan health (is the pose right?), recovery when lost, and the input guards
+    (mcl.health; nav2 has no such section). Times are seconds of scan stamps."""
+
+    # An end point fits the map when it lies within max(fit_sigmas * sigma_hit, fit_min_dist)
+    # of mapped structure at the estimate; fit = share of the scan's valid used beams that do.
+    fit_sigmas: float = 3.0
+    fit_min_dist: float = 0.1
+    fit_ok: float = 0.8  # fit >= this with a converged cluster: ok; below it: suspect
+    min_valid_beams: int = 10  # fewer valid beams: no evidence (uncertain, never lost)
+    # Suspect for lost_after seconds and lost_min_scans scans: the scan is matched against
+    # the whole map (probe_candidates uniform poses weighed, the best refined); lost when it
+    # fits better by max(probe_margin, half the estimate's misfit 1 - fit), and at least
+    # fit_ok, somewhere probe_min_dist m or probe_min_angle rad away. Probed again every
+    # probe_every s while suspect.
+    lost_after: float = 1.0
+    lost_min_scans: int = 3
+    probe_candidates: int = 50_000
+    probe_margin: float = 0.1
+    probe_min_dist: float = 1.0
+    probe_min_angle: float = 0.5
+    probe_every: float = 2.0
+    # A scan that fits nowhere: fit below fit_lost for nowhere_after seconds is lost too.
+    fit_lost: float = 0.3
+    nowhere_after: float = 5.0
+    ok_after: float = 1.0  # lost -> ok: fit >= fit_ok, converged, this long (s) ...
+    ok_min_scans: int = 3  # ... and this many scans
+    # Recovery from lost (sensor resetting): replace reset_share of the particles on the
+    # update that declares lost (half around the probe's best matches, half drawn from
+    # reset_candidates uniform free-space poses weighed against the scan), again every
+    # reset_every s while lost, inject_share on the updates in between.
+    recovery: bool = True
+    reset_candidates: int = 50_000
+    reset_share: float = 0.5
+    inject_share: float = 0.1
+    reset_every: float = 2.0
+    # Input guards: odometry beyond max_odom_abs (m) from the odom origin, or moving faster
+    # than max_odom_speed (m/s) / max_odom_turn_rate (rad/s) between two scans (plus one
+    # scan's worth of slack), is a skipped frame with a note, not a motion.
+    max_odom_abs: float = 1.0e6
+    max_odom_speed: float = 10.0
+    max_odom_turn_rate: float = 20.0
+
+    def __post_init__(self) -> None:
+        for n in ("min_valid_beams", "lost_min_scans", "ok_min_scans", "reset_candidates",
+                  "probe_candidates"):
+            v = getattr(self, n)
+            _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+                   f"{n} must be an integer >= 0, got {v!r}")
+        _check(isinstance(self.recovery, bool), "recovery must be true or false")
+        for n in ("reset_candidates", "probe_candidates"):
+            _check(getattr(self, n) <= 10_000_000,
+                   f"{n} must be <= 10000000, got {getattr(self, n)}")
+        _finite("fit_sigmas", self.fit_sigmas, 0.0, 100.0, lo_open=True)
+        _finite("fit_min_dist", self.fit_min_dist, 0.0, 10.0)
+        _finite("fit_ok", self.fit_ok, 0.0, 1.0)
+        _finite("fit_lost", self.fit_lost, 0.0, 1.0)
+        _check(self.fit_lost <= self.fit_ok,
+               f"fit_lost ({self.fit_lost}) must be <= fit_ok ({self.fit_ok})")
+        for n in ("lost_after", "ok_after", "reset_every", "probe_every", "nowhere_after"):
+            _finite(n, getattr(self, n), 0.0, 3600.0)
+        _finite("probe_margin", self.probe_margin, 0.0, 1.0)
+        _finite("probe_min_dist", self.probe_min_dist, 0.0, 1.0e6)
+        _finite("probe_min_angle", self.probe_min_angle, 0.0, math.pi)
+        _finite("reset_share", self.reset_share, 0.0, 1.0)
+        _finite("inject_share", self.inject_share, 0.0, 1.0)
+        _finite("max_odom_abs", self.max_odom_abs, 0.0, 1.0e12, lo_open=True)
+        _finite("max_odom_speed", self.max_odom_speed, 0.0, 1.0e6, lo_open=True)
+        _finite("max_odom_turn_rate", self.max_odom_turn_rate, 0.0, 1.0e6, lo_open=True)
+
+
+@dataclass(frozen=True)
 class Config:
     particle_filter: ParticleFilterConfig = field(default_factory=ParticleFilterConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     laser: LaserConfig = field(default_factory=LaserConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
+    health: HealthConfig = field(default_factory=HealthConfig)
     mirror: dict = field(default_factory=dict)  # options of the mirror stage (mirror_pre)
 
     def to_dict(self) -> dict:
@@ -292,6 +365,7 @@ SECTIONS = {
     "motion": MotionConfig,
     "laser": LaserConfig,
     "recording": RecordingConfig,
+    "health": HealthConfig,
 }
 
 # nav2 amcl node parameters that have no meaning offline; accepted and ignored.

@@ -118,9 +118,11 @@ class ParticleSet:
             return self.ess() < self.cfg.resample_ess_ratio * len(self)
         return True
 
-    def resample(self, draw_random) -> int:
-        """Draw a new set sized by KLD-sampling; a ``random_share`` of it comes from
-        ``draw_random(k) -> (k, 3)`` poses. Returns the number of random particles."""
+    def resample(self, draw_random, extra_share: float = 0.0) -> int:
+        """Draw a new set sized by KLD-sampling; a share of it, the larger of
+        ``random_share()`` and ``extra_share`` (recovery asked for by the health monitor),
+        comes from ``draw_random(k) -> (k, 3)`` poses; with ``extra_share`` > 0 the set has
+        max_particles. Returns the number of random particles."""
         cfg = self.cfg
         n_max = cfg.max_particles
         if cfg.resampler == "systematic":
@@ -132,9 +134,11 @@ class ParticleSet:
         cand = self.poses[idx]
         n = kld_sample_count(cand, cfg.kld_bin_xy, cfg.kld_bin_theta, cfg.pf_err, self.kld_z,
                              cfg.min_particles, n_max)
+        if extra_share > 0.0:  # a recovery wants the whole set to search with
+            n = n_max
         new = cand[:n].copy()
         n_rand = 0
-        share = self.random_share()
+        share = max(self.random_share(), float(extra_share))
         if share > 0.0:
             n_rand = int(self.rng.binomial(n, share))
             if n_rand > 0:

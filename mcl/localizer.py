@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -18,6 +19,7 @@ from .config import Config
 from .errors import MapError, PoseError, StateError
 from .estimate import best_cluster, weighted_stats
 from .filter import ParticleSet
+from .health import HealthMonitor, Probe
 from .kernels.resample import systematic_indices
 from .likelihood import LikelihoodField
 from .maps import OccupancyMap
@@ -89,6 +91,12 @@ class Localizer:
         self._force = True
         self._last_ranges: np.ndarray | None = None  # of the last sensor update's scan
         self.n_updates = 0
+        self.health = HealthMonitor(self.config.health, self.field)
+        self._last_odom_stamp = math.nan
+        self._skipped_odom: tuple[Pose2D, float] | None = None  # the last refused odometry
+        self._last_good: Estimate | None = None  # the last estimate with a finite set
+        self.n_skipped = 0  # frames refused (absurd odometry)
+        self.n_restored = 0  # times the particle set was restored from the last good estimate
 
     # -- initialisation ------------------------------------------------------------------
     def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
@@ -148,6 +156,142 @@ class Localizer:
 
         return draw
 
+    def _reset_draw(self, beams: BeamSet):
+        """Recovery when the health monitor says lost: half of the poses around the last
+        probe's best matches, half drawn from reset_candidates uniform free-space poses
+        weighed against the scan (sensor resetting)."""
+        n_cand = self.config.health.reset_candidates
+        probe = self.health.probe
+
+        def draw(k: int) -> np.ndarray:
+            parts = []
+            if probe is not None and len(probe.poses):
+                m = k // 2
+                pick = probe.poses[self.rng.integers(0, len(probe.poses), size=m)]
+                pick = pick + self.rng.normal(0.0, 1.0, size=(m, 3)) * [0.1, 0.1, 0.05]
+                parts.append(pick)
+            rest = k - sum(len(p) for p in parts)
+            if n_cand <= 0 or beams.size == 0:
+                parts.append(self._uniform_free(rest))
+            else:
+                parts.append(self._scan_weighted(rest, beams, n_cand))
+            out = np.concatenate(parts)
+            out[:, 2] = (out[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+            return out
+
+        return draw
+
+    def _probe(self, beams: BeamSet, n_top: int = 24, n_pert: int = 40,
+               rounds: int = 6) -> Probe:
+        """Match the scan against the whole map: probe_candidates uniform free-space poses
+        weighed against it, the n_top best refined by ``rounds`` of random local search
+        (n_pert perturbations each, shrinking from 0.3 m / 0.2 rad); the refined poses
+        ranked by their fit. A few ms; run only when the health monitor suspects the pose."""
+        n = max(self.config.health.probe_candidates, n_top)
+        cand = self._uniform_free(n)
+        ll = self.sensor.log_likelihood(cand, beams, False)
+        top = cand[np.argsort(ll)[-n_top:]]
+        top_ll = ll[np.argsort(ll)[-n_top:]]
+        sig = np.array([0.3, 0.3, 0.2])
+        for _ in range(rounds):
+            pert = top[:, None, :] + self.rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
+            flat = pert.reshape(-1, 3)
+            pll = self.sensor.log_likelihood(flat, beams, False).reshape(n_top, n_pert)
+            best = np.argmax(pll, axis=1)
+            better = pll[np.arange(n_top), best] > top_ll
+            top[better] = pert[np.arange(n_top), best][better]
+            top_ll[better] = pll[np.arange(n_top), best][better]
+            sig = sig * 0.6
+        top[:, 2] = (top[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+        fits = np.array([self.health.fit(Pose2D.from_array(p), beams)[0] for p in top])
+        fits = np.where(np.isfinite(fits), fits, -1.0)
+        order = np.argsort(-fits)
+        b = int(order[0])
+        return Probe(Pose2D.from_array(top[b]), float(max(fits[b], 0.0)),
+                     np.ascontiguousarray(top[order]))
+
+    # -- input guards ----------------------------------------------------------------------
+    def _odom_refused(self, odom: Pose2D, stamp: float) -> str:
+        """Why this odometry cannot be a robot's motion ('' when it can). A jump that the next
+        odometry confirms (the odometry frame was reset) is accepted as no motion."""
+        hc = self.config.health
+        if max(abs(odom.x), abs(odom.y)) > hc.max_odom_abs:
+            self._skipped_odom = None
+            return (f"odometry ({odom.x:.3g}, {odom.y:.3g}) beyond max_odom_abs "
+                    f"{hc.max_odom_abs:g} m: frame skipped")
+        last = self._last_odom
+        if last is None:
+            return ""
+        why = self._implausible(last, self._last_odom_stamp, odom, stamp)
+        if not why:
+            self._skipped_odom = None
+            return ""
+        prev = self._skipped_odom
+        if prev is not None and not self._implausible(prev[0], prev[1], odom, stamp):
+            # the odometry jumped and stayed there: carry on from the jump, as no motion
+            if self._T_map_odom is not None:
+                self._T_map_odom = self.pose_at(last).compose(prev[0].inverse())
+            self._last_odom, self._last_odom_stamp = prev[0], prev[1]
+            self._skipped_odom = None
+            return ""
+        self._skipped_odom = (odom, stamp)
+        return why
+
+    def _implausible(self, a: Pose2D, ta: float, b: Pose2D, tb: float) -> str:
+        hc = self.config.health
+        dt = tb - ta if math.isfinite(ta) and math.isfinite(tb) else math.nan
+        if not math.isfinite(dt):
+            return ""  # no stamps to judge a speed by
+        dt = max(dt, 0.0) + 0.5  # half a second of slack: stamps of odometry and scans differ
+        moved = math.hypot(b.x - a.x, b.y - a.y)
+        turned = abs(wrap_angle(b.yaw - a.yaw))
+        if moved > hc.max_odom_speed * dt:
+            return (f"odometry jump of {moved:.3g} m in {dt - 0.5:.3g} s (max_odom_speed "
+                    f"{hc.max_odom_speed:g} m/s): frame skipped")
+        if turned > hc.max_odom_turn_rate * dt:
+            return (f"odometry turn of {turned:.3g} rad in {dt - 0.5:.3g} s "
+                    f"(max_odom_turn_rate {hc.max_odom_turn_rate:g} rad/s): frame skipped")
+        return ""
+
+    def _skip(self, odom: Pose2D, stamp: float, why: str, t0: float) -> Estimate:
+        """A refused frame: the last estimate again, marked skipped (nothing changes)."""
+        self.n_skipped += 1
+        base = self._last_returned
+        if base is None:
+            base = self._make_estimate(stamp, self.particles.ess(), False, None, {})
+        h = base.health or self.health.carry(base)
+        est = _with(base, stamp=stamp, updated=False, timing_ms={"total": _ms(t0)},
+                    preprocess={}, health=dataclasses.replace(h, skipped=why))
+        return est
+
+    def _ensure_finite(self, force: bool = False) -> bool:
+        """If any particle is not finite (or ``force``), restore the set around the last good
+        estimate (its covariance, at least 0.1 m / 0.1 rad), or over the free space when
+        there is none. Returns whether it restored."""
+        p = self.particles.poses
+        if not force and np.isfinite(p).all() and np.isfinite(self.particles.weights).all():
+            return False
+        n = max(len(self.particles), self.config.particle_filter.min_particles)
+        good = self._last_good
+        if good is not None and good.pose.is_finite():
+            cov = np.asarray(good.covariance, dtype=np.float64)
+            if not np.all(np.isfinite(cov)):
+                cov = np.zeros((3, 3))
+            cov = 0.5 * (cov + cov.T) + np.diag([0.01, 0.01, 0.01])
+            try:
+                draws = self.rng.multivariate_normal(np.zeros(3), cov, size=n, method="eigh")
+            except (np.linalg.LinAlgError, ValueError):
+                draws = self.rng.normal(0.0, 0.1, size=(n, 3))
+            poses = good.pose.as_array() + draws
+            poses[:, 2] = (poses[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+        else:
+            poses = self._uniform_free(n)
+        poses = np.where(np.isfinite(poses), poses, 0.0)
+        self.particles.poses = np.ascontiguousarray(poses)
+        self.particles.weights = np.full(n, 1.0 / n)
+        self.n_restored += 1
+        return True
+
     def _scan_changed(self, scan: Scan | None) -> bool:
         """True when the scan moved on from the last updated one by update_min_scan_change
         (median over the beams valid in both)."""
@@ -171,6 +315,9 @@ class Localizer:
         self._estimate = None
         self._last_returned = None
         self._last_ranges = None
+        self._skipped_odom = None
+        self._last_good = None
+        self.health.reset()
         if hasattr(self.stage, "reset"):
             self.stage.reset()
 
@@ -219,10 +366,14 @@ class Localizer:
             odom = self._last_odom or Pose2D(0.0, 0.0, 0.0)
         elif not odom.is_finite():
             raise PoseError(f"odometry pose {odom} is not finite")
+        why = self._odom_refused(odom, stamp)
+        if why:
+            return self._skip(odom, stamp, why, t0)
 
         # 1. gate: on travelled distance and rotation since the last filter update.
         if self._last_odom is None:
             self._last_odom = odom
+            self._last_odom_stamp = stamp
         moved = math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
         turned = abs(wrap_angle(odom.yaw - self._last_odom.yaw))
         pf = self.config.particle_filter
@@ -238,6 +389,7 @@ class Localizer:
         slip = self.config.motion.slip_ratio > 0.0 and self._estimate is not None
         if moved > 0.0 or turned > 0.0 or slip:
             self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
+        restored = self._ensure_finite()
         timing["predict"] = _ms(t)
 
         # 3. preprocess: the stage may correct the scan (mirrors) given the predicted pose.
@@ -263,16 +415,35 @@ class Localizer:
         ess = self.particles.ess()
         weighed = beams.size > 0
         est = self._make_estimate(stamp, ess, weighed, beams, report)
+        if not est.pose.is_finite() or not np.all(np.isfinite(est.covariance)):
+            restored = self._ensure_finite(force=True) or restored
+            est = self._make_estimate(stamp, self.particles.ess(), weighed, beams, report)
         self._T_map_odom = est.pose.compose(odom.inverse())
         self._last_odom = odom
+        self._last_odom_stamp = stamp
         timing["estimate"] = _ms(t)
 
-        # 6. resample: KLD-sized, selective, with Augmented-MCL random particles.
+        # 5b. health: does the scan fit the map at the estimate? (hysteresis over scans)
         t = time.perf_counter()
-        if weighed and self.particles.should_resample():
-            n_rand = self.particles.resample(self._recovery_draw(beams))
+        health = self.health.assess(est, beams if weighed else None,
+                                    (lambda: self._probe(beams)) if weighed else None)
+        recover = self.health.recovery_share(stamp) if weighed else 0.0
+        timing["health"] = _ms(t)
+
+        # 6. resample: KLD-sized, selective, with Augmented-MCL random particles; when lost,
+        # a share of scan-weighted candidates from the whole map (sensor resetting).
+        t = time.perf_counter()
+        if weighed and (recover > 0.0 or self.particles.should_resample()):
+            draw = (self._reset_draw(beams) if recover > 0.0 else self._recovery_draw(beams))
+            n_rand = self.particles.resample(draw, recover)
             report = {**report, "random_particles": n_rand}
+            restored = self._ensure_finite() or restored
         timing["resample"] = _ms(t)
+        if restored:
+            health = dataclasses.replace(health, restored=True)
+        est = _with(est, health=health)
+        if not restored:
+            self._last_good = est
         # A scan without one usable beam moved the particles but told nothing: the next scan
         # gets a sensor update whatever the distance travelled.
         self._force = not weighed
@@ -326,9 +497,12 @@ class Localizer:
             self._T_map_odom = est.pose.compose(odom.inverse())
             self._estimate = est
         pose = self._T_map_odom.compose(odom) if self._T_map_odom else self._estimate.pose
+        if not pose.is_finite():
+            pose = self._estimate.pose
+        est = _with(self._estimate, stamp=stamp, pose=pose, updated=False, preprocess={})
+        est = _with(est, health=self.health.carry(est))
         timing["total"] = _ms(t0)
-        est = _with(self._estimate, stamp=stamp, pose=pose, updated=False, timing_ms=timing,
-                    preprocess={})
+        est = _with(est, timing_ms=timing)
         self._last_returned = est
         return est
 

@@ -1,0 +1,300 @@
+"""Is the pose right right now? The per-scan health assessment behind ``Estimate.health``.
+
+The evidence, per sensor update:
+
+* ``fit``: the share of the scan's valid used beams whose end point, placed at the estimate,
+  lies within ``max(fit_sigmas * sigma_hit, fit_min_dist)`` of mapped structure (the likelihood
+  field's distance lookup, ~60 lookups). Unlike the covariance, the ESS or the cluster weight,
+  it does not depend on how the particles agree with each other, so a compact cloud on the
+  wrong pose (a kidnap) scores low however sure of itself it is. People, glass and mirrors
+  lower it too, but for a moment and only partly; that is what the hysteresis is for.
+* ``ess``, the best cluster's weight and covariance (reported; a cloud that is not converged
+  makes the status ``uncertain``, never ``lost``).
+* where the estimate is: outside the map grid, or in unknown space.
+
+The status, with hysteresis over scan time:
+
+* ``lost`` when the fit stayed below ``fit_lost`` for ``lost_after`` seconds and at least
+  ``lost_min_scans`` scans (scans without enough valid beams neither count nor reset), or at
+  once when the estimate is outside the map; ``lost`` persists until the fit is at least
+  ``fit_ok`` with a converged cluster for ``ok_after`` seconds and ``ok_min_scans`` scans;
+* ``uncertain`` for everything in between: a single bad scan, a scan with fewer than
+  ``min_valid_beams`` valid beams, a fit between the thresholds, a cloud that has not converged;
+* ``ok`` otherwise.
+
+While ``lost``, :meth:`HealthMonitor.recovery_share` tells the localizer which share of the
+particles to replace with scan-weighted candidates (sensor resetting).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .beams import BeamSet
+from .config import HealthConfig
+from .likelihood import LikelihoodField
+from .types import Estimate, Health, Pose2D
+
+__all__ = ["HealthMonitor", "Probe", "scan_fit"]
+
+OK, UNCERTAIN, LOST = "ok", "uncertain", "lost"
+
+
+def scan_fit(field: LikelihoodField, pose: Pose2D, beams: BeamSet, band: float
+             ) -> tuple[float, int]:
+    """(fit, n): the share of the ``n`` valid beams of ``beams`` (no-return beams at range_max
+    excluded) whose end point at base pose ``pose`` lies within ``band`` metres of mapped
+    structure (off-map points, and unknown cells when unknown space is penalized, do not);
+    NaN when n is 0."""
+    return _FitGrid(field, band)(pose, beams)
+
+
+@dataclass(frozen=True)
+class Probe:
+    """The scan matched against the whole map: the best pose found, its fit, and the best
+    few poses (K, 3) (candidates for a recovery)."""
+
+    pose: Pose2D
+    fit: float
+    poses: np.ndarray
+
+
+class _FitGrid:
+    """The likelihood field's score grid (``field.score_points``) as the fit kernel reads it:
+    the score is monotone in the distance, so d <= band <=> score >= score(band)."""
+
+    def __init__(self, field: LikelihoodField, band: float) -> None:
+        g = field.score_points
+        self.frame = np.array([g.origin[0], g.origin[1], g.origin[2], g.resolution])
+        self.index = g.grid_index
+        self.lut = g.grid_lut
+        self.min_score = math.exp(-band * band / (2.0 * field.sigma_hit ** 2)) * (1.0 - 1e-9)
+
+    def __call__(self, pose: Pose2D, beams: BeamSet) -> tuple[float, int]:
+        from .kernels.health import count_fitting
+
+        n_fit, n = count_fitting(beams.endpoints, beams.ranges, float(beams.range_max),
+                                 np.array([pose.x, pose.y, pose.yaw]), self.frame, self.index,
+                                 self.lut, self.min_score)
+        return (float(n_fit) / n if n else math.nan), int(n)
+
+
+class HealthMonitor:
+    """The health state machine of one localizer (see the module docstring).
+
+    ``assess(est, beams)`` after each sensor update, ``carry(est)`` on a step without one;
+    both return a :class:`mcl.types.Health`. ``reset()`` forgets the history (a new initial
+    pose or global localization)."""
+
+    def __init__(self, cfg: HealthConfig, field: LikelihoodField) -> None:
+        self.cfg = cfg
+        self.field = field
+        self.map = field.map
+        self.band = max(cfg.fit_sigmas * field.sigma_hit, cfg.fit_min_dist)
+        self._fit = _FitGrid(field, self.band)
+        ox, oy, oyaw = self.map.origin
+        self._frame = (float(ox), float(oy), math.cos(oyaw), math.sin(oyaw),
+                       1.0 / self.map.resolution)
+        self.reset()
+
+    def reset(self) -> None:
+        self.status = UNCERTAIN
+        self.reason = "no scan assessed yet"
+        self.suspect_since: float | None = None  # fit < fit_ok since
+        self.suspect_scans = 0
+        self.bad_since: float | None = None  # fit < fit_lost since
+        self.good_since: float | None = None
+        self.good_scans = 0
+        self.lost_since: float | None = None
+        self.last_reset: float | None = None
+        self.last_probe_t: float | None = None
+        self.probe: Probe | None = None  # the last probe's result
+        self.last: Health | None = None
+        self.n_lost_episodes = 0
+        self.n_probes = 0
+
+    # -- evidence ----------------------------------------------------------------------------
+    def where(self, pose: Pose2D) -> str:
+        """'' when the pose lies in a known cell of the map, else why not."""
+        if not pose.is_finite():
+            return "estimate is not finite"
+        ox, oy, c, s, inv_res = self._frame
+        dx, dy = pose.x - ox, pose.y - oy
+        gx, gy = (c * dx + s * dy) * inv_res, (-s * dx + c * dy) * inv_res
+        if not (0.0 <= gx < self.map.width and 0.0 <= gy < self.map.height):
+            return "estimate outside the map"
+        ix, iy = int(gx), int(gy)
+        if not (ix < self.map.width and iy < self.map.height):
+            return "estimate outside the map"
+        if self.map.unknown[iy, ix]:
+            return "estimate in unknown space"
+        return ""
+
+    # -- per step ----------------------------------------------------------------------------
+    def fit(self, pose: Pose2D, beams: BeamSet) -> tuple[float, int]:
+        """(fit, valid beams) of ``beams`` at base pose ``pose``."""
+        return self._fit(pose, beams)
+
+    def assess(self, est: Estimate, beams: BeamSet | None, probe=None) -> Health:
+        """Health after a sensor update with ``beams`` (None / empty: no scan evidence).
+        ``probe``: a callable () -> :class:`Probe` matching the scan against the whole map,
+        called only when the evidence asks for it (None: never; lost then needs a scan that
+        fits nowhere or an estimate off the map)."""
+        cfg = self.cfg
+        t = est.stamp if math.isfinite(est.stamp) else 0.0
+        fit, n_fit = (self._fit(est.pose, beams)
+                      if beams is not None and beams.size > 0 else (math.nan, 0))
+        n_valid = beams.n_valid if beams is not None else 0
+        place = self.where(est.pose)
+        if n_fit < max(cfg.min_valid_beams, 1):
+            evidence = "none"
+        elif fit < cfg.fit_lost:
+            evidence = "bad"
+        elif fit >= cfg.fit_ok:
+            evidence = "good"
+        else:
+            evidence = "fair"
+        # streaks: scans without evidence neither count nor break them
+        if evidence in ("bad", "fair"):
+            if self.suspect_since is None:
+                self.suspect_since = t
+            self.suspect_scans += 1
+        elif evidence == "good":
+            self.suspect_since, self.suspect_scans = None, 0
+            self.last_probe_t = None
+        if evidence == "bad":
+            self.bad_since = t if self.bad_since is None else self.bad_since
+        elif evidence != "none":
+            self.bad_since = None
+        if evidence == "good" and est.converged and not place:
+            if self.good_since is None:
+                self.good_since = t
+            self.good_scans += 1
+        elif evidence != "none":
+            self.good_since, self.good_scans = None, 0
+        suspect_for = (t - self.suspect_since) if self.suspect_since is not None else 0.0
+        bad_for = (t - self.bad_since) if self.bad_since is not None else 0.0
+        good_for = (t - self.good_since) if self.good_since is not None else 0.0
+
+        probed = None
+        want_probe = (probe is not None and evidence in ("bad", "fair")
+                      and self.suspect_scans >= cfg.lost_min_scans
+                      and suspect_for >= cfg.lost_after
+                      and (self.last_probe_t is None
+                           or t - self.last_probe_t >= cfg.probe_every))
+        if self.status == LOST and probe is not None and (
+                self.last_reset is None or t - self.last_reset >= cfg.reset_every):
+            want_probe = True  # fresh candidates for the recovery
+        if want_probe:
+            probed = probe()
+            self.probe = probed
+            self.last_probe_t = t
+            self.n_probes += 1
+
+        if place in ("estimate outside the map", "estimate is not finite"):
+            status, reason = LOST, place
+        elif self.status == LOST:
+            if (evidence == "good" and self.good_scans >= cfg.ok_min_scans
+                    and good_for >= cfg.ok_after):
+                status, reason = OK, ""
+            else:
+                status, reason = LOST, self.reason or "lost"
+        elif probed is not None and self._elsewhere(est.pose, fit, probed):
+            status = LOST
+            d = math.hypot(probed.pose.x - est.pose.x, probed.pose.y - est.pose.y)
+            reason = (f"scan fits the map {d:.1f} m away (fit {probed.fit:.2f}) better than "
+                      f"at the estimate (fit {fit:.2f}, {suspect_for:.1f} s)")
+        elif (evidence == "bad" and bad_for >= cfg.nowhere_after
+              and self.suspect_scans >= cfg.lost_min_scans):
+            status = LOST
+            reason = (f"scan fits the map nowhere near the estimate: fit {fit:.2f} < "
+                      f"{cfg.fit_lost:g} for {bad_for:.1f} s")
+        elif place:
+            status, reason = UNCERTAIN, place
+        elif evidence == "none":
+            status = UNCERTAIN
+            reason = (f"only {n_fit} valid beams (min_valid_beams {cfg.min_valid_beams})"
+                      if beams is not None else "no scan")
+        elif evidence in ("bad", "fair"):
+            status = UNCERTAIN
+            reason = f"fit {fit:.2f} < fit_ok {cfg.fit_ok:g} for {suspect_for:.1f} s"
+            if self.probe is not None and self.last_probe_t is not None:
+                reason += f" (no better match in the map: {self.probe.fit:.2f})"
+        elif not est.converged:
+            status = UNCERTAIN
+            reason = (f"particles not converged (cluster weight {est.cluster_weight:.2f}, "
+                      f"{est.n_clusters} clusters)")
+        else:
+            status, reason = OK, ""
+        if status == LOST and self.status != LOST:
+            self.lost_since = t
+            self.last_reset = None
+            self.n_lost_episodes += 1
+        elif status != LOST:
+            self.lost_since = None
+        self.status, self.reason = status, reason
+        cov = est.covariance
+        details = {"beams_valid": int(n_valid), "beams_fit": int(n_fit), "evidence": evidence,
+                   "suspect_s": suspect_for, "n_clusters": est.n_clusters,
+                   "converged": bool(est.converged)}
+        if probed is not None:
+            details.update(probe_fit=probed.fit, probe_x=probed.pose.x, probe_y=probed.pose.y,
+                           probe_yaw=probed.pose.yaw)
+        h = Health(status, reason, fit, est.ess, est.cluster_weight, float(cov[0, 0]),
+                   float(cov[1, 1]), float(cov[2, 2]), details)
+        self.last = h
+        return h
+
+    def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe) -> bool:
+        """The probe found a clearly better match away from the estimate."""
+        cfg = self.cfg
+        if not math.isfinite(probed.fit) or probed.fit < cfg.fit_ok:
+            return False
+        f = fit if math.isfinite(fit) else 0.0
+        if not probed.fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f)):
+            return False
+        d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
+        a = abs(math.remainder(probed.pose.yaw - pose.yaw, 2.0 * math.pi))
+        return d >= cfg.probe_min_dist or a >= cfg.probe_min_angle
+
+    def carry(self, est: Estimate) -> Health:
+        """Health on a step without a sensor update: the last assessment, with the place of
+        the carried pose checked again (driving off the map is lost at once)."""
+        place = self.where(est.pose)
+        last = self.last
+        cov = est.covariance
+        if last is None:
+            status = LOST if place == "estimate outside the map" else UNCERTAIN
+            h = Health(status, place or "no scan assessed yet", math.nan, est.ess,
+                       est.cluster_weight, float(cov[0, 0]), float(cov[1, 1]),
+                       float(cov[2, 2]), {"beams_valid": 0, "evidence": "none"})
+        else:
+            status, reason = last.status, last.reason
+            if place in ("estimate outside the map", "estimate is not finite"):
+                status, reason = LOST, place
+            elif place and status == OK:
+                status, reason = UNCERTAIN, place
+            h = Health(status, reason, last.fit, last.ess, last.cluster_weight, last.cov_xx,
+                       last.cov_yy, last.cov_aa, {**last.details, "carried": True})
+        if h.status == LOST and self.status != LOST:
+            self.lost_since = est.stamp if math.isfinite(est.stamp) else 0.0
+            self.n_lost_episodes += 1
+        self.status = h.status
+        self.reason = h.reason
+        return h
+
+    def recovery_share(self, stamp: float) -> float:
+        """Share of the particles to replace by scan-weighted candidates at this update: 0
+        unless lost (and recovery on); ``reset_share`` on the update that declared lost and
+        every ``reset_every`` s after, ``inject_share`` in between."""
+        cfg = self.cfg
+        if self.status != LOST or not cfg.recovery:
+            return 0.0
+        t = stamp if math.isfinite(stamp) else 0.0
+        if self.last_reset is None or t - self.last_reset >= cfg.reset_every:
+            self.last_reset = t
+            return cfg.reset_share
+        return cfg.inject_share
