@@ -1,0 +1,324 @@
+"""Is it lost? The health assessment (mcl.health), recovery on by default, the odometry and
+non-finite guards of the Localizer, and what ``mcl localize`` leaves behind when it is stopped.
+
+The kidnap is made as the benchmark makes them (mcl.kidnap.splice of the demo recording: at
+t_k the scans and motion of a part of the route 15 m away, odometry continuous)."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mcl.beams import BeamSet
+from mcl.config import Config, HealthConfig, from_dict
+from mcl.errors import ConfigError
+from mcl.health import HealthMonitor, Probe
+from mcl.kidnap import kidnap_metrics, splice
+from mcl.likelihood import LikelihoodField
+from mcl.localizer import Localizer
+from mcl.recorder import HEALTH_COLUMNS, health_summary
+from mcl.simulate import scene_from_dict, simulate
+from mcl.types import Estimate, Pose2D, Scan
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _est(pose: Pose2D, stamp: float, converged: bool = True) -> Estimate:
+    cov = np.diag([0.01, 0.01, 0.001])
+    return Estimate(stamp, pose, cov, pose, cov, converged, 900.0, 2000, True, 0.95, 1)
+
+
+def _beams_seen_from(field: LikelihoodField, pose: Pose2D, n: int = 60) -> BeamSet:
+    """End points of beams that hit mapped walls from ``pose`` (ray march on the distance
+    field), in the base frame."""
+    ang = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    ranges = np.empty(n)
+    for i, a in enumerate(ang):
+        r = 0.1
+        while r < 12.0:
+            xy = np.array([[pose.x + r * math.cos(pose.yaw + a),
+                            pose.y + r * math.sin(pose.yaw + a)]])
+            d = field.distance_at(xy)[0]
+            if d < 0.03:
+                break
+            r += max(d * 0.9, 0.02)
+        ranges[i] = min(r, 12.0)
+    ends = np.column_stack([ranges * np.cos(ang), ranges * np.sin(ang)])
+    return BeamSet(np.arange(n), ranges, ang, ends, np.zeros(2), 0.1, 12.0, n, n)
+
+
+def _drive(loc: Localizer, steps, start: int = 0, stop: int | None = None):
+    out = []
+    for s in steps[start:stop]:
+        out.append(loc.update(s.odom, s.scan))
+    return out
+
+
+# -- the monitor ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def monitor_setup(demo_map, demo_field):
+    truth = Pose2D(5.0, 9.5, 0.0)
+    beams = _beams_seen_from(demo_field, truth)
+    return demo_field, truth, beams
+
+
+def test_fit_is_high_at_the_right_pose_and_low_at_a_wrong_one(monitor_setup):
+    field, truth, beams = monitor_setup
+    mon = HealthMonitor(HealthConfig(), field)
+    assert mon.fit(truth, beams)[0] > 0.95
+    assert mon.fit(Pose2D(15.0, 4.0, 1.0), beams)[0] < 0.5
+    # a compact, converged estimate on the wrong pose is not ok for long: the fit says so
+    h = mon.assess(_est(Pose2D(15.0, 4.0, 1.0), 0.0), beams)
+    assert h.status == "uncertain" and "fit" in h.reason
+
+
+def test_one_bad_scan_is_uncertain_and_a_sustained_one_with_a_better_match_is_lost(
+        monitor_setup):
+    field, truth, beams = monitor_setup
+    cfg = HealthConfig()
+    mon = HealthMonitor(cfg, field)
+    wrong = Pose2D(15.0, 4.0, 1.0)
+    probe = Probe(truth, 1.0, np.array([truth.as_array()]))
+    calls = []
+
+    def run_probe():
+        calls.append(1)
+        return probe
+
+    assert mon.assess(_est(truth, 0.0), beams, run_probe).status == "ok"
+    statuses = [mon.assess(_est(wrong, 0.1 * i), beams, run_probe).status
+                for i in range(1, 16)]
+    assert statuses[0] == "uncertain"  # one bad scan never cries wolf
+    first_lost = statuses.index("lost")
+    # lost once suspect for lost_after (1 s at 10 Hz) and the probe found the truth elsewhere
+    assert 0.1 * (first_lost + 1) - 0.1 >= cfg.lost_after - 1e-9
+    assert all(s == "lost" for s in statuses[first_lost:])
+    assert "better" in mon.last.reason and calls
+    assert mon.recovery_share(1.6) == cfg.reset_share
+    assert mon.recovery_share(1.7) == cfg.inject_share
+    # back on the right pose: ok again after ok_after seconds of good fit
+    back = [mon.assess(_est(truth, 2.0 + 0.1 * i), beams, run_probe).status
+            for i in range(15)]
+    assert back[0] == "lost" and back[-1] == "ok"
+
+
+def test_clutter_that_fits_nowhere_better_is_uncertain_not_lost(monitor_setup):
+    """People / glass: the fit is low at the estimate, but no place in the map fits the scan
+    better (the probe finds the estimate itself): uncertain for a while, not lost."""
+    field, truth, beams = monitor_setup
+    mon = HealthMonitor(HealthConfig(), field)
+    cluttered = dataclasses.replace(beams, ranges=beams.ranges.copy(),
+                                    endpoints=beams.endpoints.copy())
+    cluttered.endpoints[::2] *= 0.5  # half the beams end short, on people
+    cluttered.ranges[::2] *= 0.5
+    fit = mon.fit(truth, cluttered)[0]
+    assert 0.3 < fit < 0.8
+    probe = Probe(truth, fit, np.array([truth.as_array()]))
+    sts = [mon.assess(_est(truth, 0.1 * i), cluttered, lambda: probe).status
+           for i in range(40)]
+    assert "lost" not in sts and sts[-1] == "uncertain"
+
+
+def test_scans_without_valid_beams_are_uncertain_never_lost(monitor_setup):
+    field, truth, beams = monitor_setup
+    mon = HealthMonitor(HealthConfig(), field)
+    mon.assess(_est(truth, 0.0), beams)
+    empty = dataclasses.replace(beams, indices=beams.indices[:3], ranges=beams.ranges[:3],
+                                bearings=beams.bearings[:3], endpoints=beams.endpoints[:3],
+                                n_valid=3)
+    for i in range(1, 60):
+        h = mon.assess(_est(truth, 0.1 * i), empty, lambda: pytest.fail("probed"))
+        assert h.status == "uncertain" and "valid beams" in h.reason
+
+
+def test_outside_the_map_is_lost_at_once_with_a_reason(monitor_setup):
+    field, truth, beams = monitor_setup
+    mon = HealthMonitor(HealthConfig(), field)
+    h = mon.assess(_est(Pose2D(-5.0, 9.5, 0.0), 0.0), beams)
+    assert h.status == "lost" and h.reason == "estimate outside the map"
+    h = mon.carry(_est(Pose2D(-5.0, 9.5, 0.0), 0.1))
+    assert h.status == "lost"
+
+
+def test_health_config_is_validated():
+    assert Config().health.recovery is True
+    with pytest.raises(ConfigError, match="fit_lost"):
+        from_dict({"health": {"fit_ok": 0.2, "fit_lost": 0.5}})
+    with pytest.raises(ConfigError, match="unknown key"):
+        from_dict({"health": {"fit_okay": 0.5}})
+    with pytest.raises(ConfigError, match="reset_share"):
+        from_dict({"health": {"reset_share": 1.5}})
+
+
+def test_health_summary_episodes():
+    st = np.arange(10) * 0.5
+    s = ["ok", "lost", "lost", "ok", "uncertain", "lost", "ok", "ok", "ok", "ok"]
+    h = health_summary(st, s)
+    assert h["lost_episodes"] == [[0.5, 1.0], [2.5, 2.5]]
+    assert h["lost_share"] == pytest.approx(0.3) and h["uncertain_share"] == pytest.approx(0.1)
+
+
+# -- the localizer -------------------------------------------------------------------------
+def test_spliced_kidnap_is_lost_and_recovered_with_defaults(demo_frames, demo_map):
+    frames, truth = demo_frames.frames, demo_frames.truth
+    k, j = 1072, 616  # 15 m along the route (the seeded demo recording)
+    fr, tr, tk = splice(frames, truth, k, j)
+    assert math.hypot(*(tr[k, :2] - tr[k - 1, :2])) > 10.0
+    loc = Localizer(demo_map, Config(), demo_frames.mount)
+    a, b = k - 60, k + 160
+    loc.set_pose(Pose2D(*tr[a]))
+    rows = []
+    for i in range(a, b):
+        est = loc.update(fr[i].odom, fr[i].scan)
+        assert est.pose.is_finite() and est.health is not None
+        rows.append((fr[i].scan.stamp, est.health.status,
+                     math.hypot(est.pose.x - tr[i, 0], est.pose.y - tr[i, 1])))
+    m = kidnap_metrics(*zip(*rows, strict=True), tk)
+    assert m["time_to_lost_s"] is not None and m["time_to_lost_s"] <= 2.0, m
+    assert m["time_to_recover_s"] is not None and m["time_to_recover_s"] <= 10.0, m
+    assert m["false_lost_s"] == 0.0 and rows[-1][1] == "ok"
+
+
+def test_no_false_lost_on_a_normal_run_with_people(demo_map, helpers):
+    doc = helpers.small_scene_doc(effects={"unmapped_objects": {
+        "short_weight": 0.05, "persistent": False,
+        "people": [{"path": [[3.0, 9.0], [10.0, 9.0]], "radius": 0.25, "speed": 0.8},
+                   {"path": [[9.5, 10.0], [2.5, 10.0]], "radius": 0.3, "speed": 0.6},
+                   {"position": [6.0, 10.2], "radius": 0.3}]}})
+    run = simulate(scene_from_dict(doc), demo_map)
+    steps = helpers.steps_from_run(run)
+    loc = Localizer(demo_map, Config(), run.mount)
+    loc.set_pose(Pose2D.from_array(steps[0].truth))
+    ests = _drive(loc, steps)
+    status = [e.health.status for e in ests]
+    err = [math.hypot(e.pose.x - s.truth[0], e.pose.y - s.truth[1])
+           for e, s in zip(ests, steps, strict=True)]
+    assert max(err) < 0.3
+    assert "lost" not in status
+    # people near the robot make some scans uncertain (honestly), never lost
+    assert status.count("ok") >= 0.5 * len(status)
+
+
+def test_empty_scans_in_a_run_are_uncertain_not_lost(small, demo_map):
+    loc = Localizer(demo_map, Config(), small.mount)
+    loc.set_pose(small.initial_pose)
+    _drive(loc, small.steps, 0, 20)
+    for s in small.steps[20:60]:
+        scan = dataclasses.replace(s.scan, ranges=np.full(s.scan.n_beams, np.nan))
+        est = loc.update(s.odom, scan)
+        assert est.health.status == "uncertain", est.health
+        assert est.pose.is_finite()
+    ests = _drive(loc, small.steps, 60, 120)
+    assert ests[-1].health.status == "ok"
+
+
+def test_driving_off_the_map_is_lost_with_a_reason(demo_map):
+    loc = Localizer(demo_map, Config())
+    loc.set_pose(Pose2D(0.5, 9.5, math.pi), np.diag([1e-4, 1e-4, 1e-5]))
+    scan = Scan(0.0, np.full(360, np.inf), -math.pi, 2 * math.pi / 360, 0.1, 12.0)
+    est = None
+    for i in range(40):  # 4 m towards -x at 1 m/s: the map ends at x = -2
+        s = dataclasses.replace(scan, stamp=0.1 * i)
+        est = loc.update(Pose2D(0.1 * i, 0.0, 0.0), s)
+    assert est.pose.x < -2.0
+    assert est.health.status == "lost" and est.health.reason == "estimate outside the map"
+
+
+def test_absurd_odometry_is_a_skipped_frame_not_nan(small, demo_map):
+    loc = Localizer(demo_map, Config(), small.mount)
+    loc.set_pose(small.initial_pose)
+    _drive(loc, small.steps, 0, 30)
+    s = small.steps[30]
+    for bad in (Pose2D(1e200, -1e200, 0.5), Pose2D(s.odom.x + 300.0, s.odom.y, s.odom.yaw)):
+        est = loc.update(bad, s.scan)
+        assert est.pose.is_finite() and np.all(np.isfinite(est.covariance))
+        assert est.health.skipped and "frame skipped" in est.health.skipped
+        assert not est.updated
+    ests = _drive(loc, small.steps, 31, 80)
+    assert all(e.pose.is_finite() and not e.health.skipped for e in ests)
+    assert np.all(np.isfinite(loc.particles.poses))
+    last = small.steps[79].truth
+    assert math.hypot(ests[-1].pose.x - last[0], ests[-1].pose.y - last[1]) < 0.3
+    assert loc.n_skipped == 2
+
+
+def test_an_odometry_reset_is_followed_not_skipped_forever(small, demo_map):
+    """The odometry frame jumps by 500 m and stays there (a driver restart): one skipped
+    frame, then the motion continues from the jump."""
+    loc = Localizer(demo_map, Config(), small.mount)
+    loc.set_pose(small.initial_pose)
+    _drive(loc, small.steps, 0, 30)
+    jump = Pose2D(500.0, -200.0, 1.0)
+    ests = [loc.update(jump.compose(s.odom), s.scan) for s in small.steps[30:100]]
+    assert ests[0].health.skipped and not any(e.health.skipped for e in ests[1:])
+    last = small.steps[99].truth
+    assert math.hypot(ests[-1].pose.x - last[0], ests[-1].pose.y - last[1]) < 0.3
+
+
+def test_a_non_finite_particle_set_is_restored_and_reported(small, demo_map):
+    loc = Localizer(demo_map, Config(), small.mount)
+    loc.set_pose(small.initial_pose)
+    _drive(loc, small.steps, 0, 30)
+    loc.particles.poses[::7] = np.nan
+    est = loc.update(small.steps[30].odom, small.steps[30].scan, force=True)
+    assert est.health.restored and est.pose.is_finite() and loc.n_restored == 1
+    assert np.all(np.isfinite(loc.particles.poses))
+    ests = _drive(loc, small.steps, 31, 60)
+    assert not any(e.health.restored for e in ests)
+
+
+# -- mcl localize ----------------------------------------------------------------------------
+def test_localize_writes_health_csv_and_summary(demo_cli_run, helpers):
+    assert demo_cli_run.returncode == 0, demo_cli_run.stderr
+    out = demo_cli_run.out
+    s = helpers.read_summary(out)
+    assert s["interrupted"] is False
+    h = s["health"]
+    assert set(h) >= {"lost_share", "lost_episodes", "uncertain_share"}
+    assert h["lost_share"] == 0.0 and h["lost_episodes"] == []
+    with open(out / "health.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == HEALTH_COLUMNS
+    assert len(rows) - 1 == s["counts"]["frames"]
+    assert {r[1] for r in rows[1:]} <= {"ok", "uncertain", "lost"}
+    assert "lost" in demo_cli_run.stdout  # the CLI's health line
+
+
+def test_sigterm_mid_run_still_writes_the_summary(demo, helpers, tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "mcl.cli", "localize", str(demo.recording), "--map",
+           str(helpers.DEMO_MAP), "--out", str(out), "--initial-pose", demo.initial_pose_arg,
+           "--quiet"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        # the recorder flushes trajectory.tum within a second of the first processed scans
+        tum = out / "trajectory.tum"
+        while not (tum.exists() and tum.stat().st_size > 0) and time.monotonic() < deadline:
+            if p.poll() is not None:
+                pytest.fail(f"mcl localize ended early: {p.stderr.read()}")
+            time.sleep(0.05)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60.0)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted" in err
+    s = helpers.read_summary(out)
+    assert s["interrupted"] is True and s["signal"] == "SIGTERM"
+    assert "interrupted" in s["error"]
+    n = s["counts"]["frames"]
+    assert 0 < n < demo.info["scans"]
+    assert len(helpers.tum_rows(out / "trajectory.tum")) == n
+    with open(out / "health.csv", newline="") as fh:
+        assert len(list(csv.reader(fh))) == n + 1
+    assert (out / "trajectory.png").is_file() and "health" in s
