@@ -170,6 +170,14 @@ def cmd_evaluate(args) -> int:
     est = read_tum(args.estimate)
     ref = read_poses(args.reference)
     report = evaluate(est, ref, max_dt=args.max_dt)
+    from pathlib import Path as _Path
+
+    health_csv = args.health or _Path(args.estimate).with_name("health.csv")
+    if args.health or _Path(health_csv).is_file():  # mcl localize writes it beside the TUM
+        from .recorder import health_summary, read_health_csv
+
+        report["health"] = health_summary(*read_health_csv(health_csv))
+        report["lost_share"] = report["health"]["lost_share"]
     text = json.dumps(jsonable(report), indent=2, allow_nan=False)
     if args.out:
         from pathlib import Path
@@ -219,6 +227,8 @@ def cmd_ab(args) -> int:
                      f"{m['fail_share']:.1%},")
         line += (f" update {m['update_ms_median'] or 0:.2f} ms median, mirror beams "
                  f"{m['mirror_beam_share']:.1%}")
+        if m.get("lost_share") is not None:
+            line += f", lost {m['lost_share']:.1%}"
         print(line)
     d = doc["difference"]
     if "trajectory_distance_mean_m" in d:
@@ -304,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stamp tolerance when pairing poses (s, 0.02)")
     ev.add_argument("--out", help="write the report as JSON here")
     ev.add_argument("--plot", metavar="PNG", help="plot errors over time")
+    ev.add_argument("--health", metavar="CSV",
+                    help="health.csv of the run, for the lost share (default: health.csv "
+                    "beside the estimate, when there is one)")
     ev.set_defaults(func=cmd_evaluate)
 
     mp = sub.add_parser("map", help="build maps from recordings",

@@ -283,7 +283,11 @@ class HealthConfig:
     probe_margin: float = 0.1
     probe_min_dist: float = 1.0
     probe_min_angle: float = 0.5
-    probe_every: float = 2.0
+    probe_every: float = 1.0
+    # The better match is then followed with the estimate: lost once it still fits better on
+    # confirm_scans scans over confirm_after s (one look-alike scan is not a kidnap).
+    confirm_scans: int = 3
+    confirm_after: float = 0.5
     # A scan that fits nowhere: fit below fit_lost for nowhere_after seconds is lost too.
     fit_lost: float = 0.3
     nowhere_after: float = 5.0
@@ -307,7 +311,7 @@ class HealthConfig:
 
     def __post_init__(self) -> None:
         for n in ("min_valid_beams", "lost_min_scans", "ok_min_scans", "reset_candidates",
-                  "probe_candidates"):
+                  "probe_candidates", "confirm_scans"):
             v = getattr(self, n)
             _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0,
                    f"{n} must be an integer >= 0, got {v!r}")
@@ -321,7 +325,8 @@ class HealthConfig:
         _finite("fit_lost", self.fit_lost, 0.0, 1.0)
         _check(self.fit_lost <= self.fit_ok,
                f"fit_lost ({self.fit_lost}) must be <= fit_ok ({self.fit_ok})")
-        for n in ("lost_after", "ok_after", "reset_every", "probe_every", "nowhere_after"):
+        for n in ("lost_after", "ok_after", "reset_every", "probe_every", "nowhere_after",
+                  "confirm_after"):
             _finite(n, getattr(self, n), 0.0, 3600.0)
         _finite("probe_margin", self.probe_margin, 0.0, 1.0)
         _finite("probe_min_dist", self.probe_min_dist, 0.0, 1.0e6)

@@ -55,11 +55,24 @@ def scan_fit(field: LikelihoodField, pose: Pose2D, beams: BeamSet, band: float
 @dataclass(frozen=True)
 class Probe:
     """The scan matched against the whole map: the best pose found, its fit, and the best
-    few poses (K, 3) (candidates for a recovery)."""
+    few poses (K, 3) (candidates for a recovery); ``local_fit``: the best fit found near the
+    estimate (NaN: not searched)."""
 
     pose: Pose2D
     fit: float
     poses: np.ndarray
+    local_fit: float = math.nan
+
+
+def _move(poses: np.ndarray, rel: Pose2D) -> np.ndarray:
+    """``p * rel`` for each row p of poses (K, 3): each pose moved by the same body-frame
+    motion."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    out = np.empty_like(poses)
+    out[:, 0] = poses[:, 0] + c * rel.x - s * rel.y
+    out[:, 1] = poses[:, 1] + s * rel.x + c * rel.y
+    out[:, 2] = np.remainder(poses[:, 2] + rel.yaw + math.pi, 2.0 * math.pi) - math.pi
+    return out
 
 
 class _FitGrid:
@@ -112,6 +125,14 @@ class HealthMonitor:
         self.last_reset: float | None = None
         self.last_probe_t: float | None = None
         self.probe: Probe | None = None  # the last probe's result
+        # the better match a probe found (a pose and the odometry then: it moves with the
+        # odometry), while it is confirmed on the following scans; the probe's candidates
+        self.alt_rel: Pose2D | None = None  # alt pose relative to the estimate then
+        self.alt: tuple[Pose2D, Pose2D] | None = None  # (alt pose, odometry then)
+        self.alt_since: float | None = None
+        self.alt_scans = 0
+        self.alt_fit = math.nan
+        self.cands: tuple[np.ndarray, Pose2D] | None = None  # (poses (K, 3), odometry)
         self.last: Health | None = None
         self.n_lost_episodes = 0
         self.n_probes = 0
@@ -138,12 +159,15 @@ class HealthMonitor:
         """(fit, valid beams) of ``beams`` at base pose ``pose``."""
         return self._fit(pose, beams)
 
-    def assess(self, est: Estimate, beams: BeamSet | None, probe=None) -> Health:
+    def assess(self, est: Estimate, beams: BeamSet | None, probe=None,
+               odom: Pose2D | None = None) -> Health:
         """Health after a sensor update with ``beams`` (None / empty: no scan evidence).
         ``probe``: a callable () -> :class:`Probe` matching the scan against the whole map,
         called only when the evidence asks for it (None: never; lost then needs a scan that
-        fits nowhere or an estimate off the map)."""
+        fits nowhere or an estimate off the map). ``odom``: the odometry pose of this scan
+        (a better match found is moved along it; None: along the estimate)."""
         cfg = self.cfg
+        odom = odom if odom is not None else est.pose
         t = est.stamp if math.isfinite(est.stamp) else 0.0
         fit, n_fit = (self._fit(est.pose, beams)
                       if beams is not None and beams.size > 0 else (math.nan, 0))
@@ -165,6 +189,8 @@ class HealthMonitor:
         elif evidence == "good":
             self.suspect_since, self.suspect_scans = None, 0
             self.last_probe_t = None
+            if self.status != LOST:
+                self.alt = None
         if evidence == "bad":
             self.bad_since = t if self.bad_since is None else self.bad_since
         elif evidence != "none":
@@ -188,11 +214,30 @@ class HealthMonitor:
         if self.status == LOST and probe is not None and (
                 self.last_reset is None or t - self.last_reset >= cfg.reset_every):
             want_probe = True  # fresh candidates for the recovery
+        # a better match found earlier: does it still fit better, moved with the estimate?
+        confirmed = False
+        if self.alt is not None and self.status != LOST and evidence != "none":
+            alt = self.alt[0].compose(odom.relative_to(self.alt[1]))
+            self.alt_fit = self._fit(alt, beams)[0]
+            if self._better(self.alt_fit, fit):
+                self.alt_scans += 1
+                self.alt_rel = alt.relative_to(est.pose)
+                confirmed = (self.alt_scans >= cfg.confirm_scans
+                             and t - self.alt_since >= cfg.confirm_after)
+            else:
+                self.alt = None
         if want_probe:
             probed = probe()
             self.probe = probed
             self.last_probe_t = t
             self.n_probes += 1
+            elsewhere = self._elsewhere(est.pose, fit, probed)
+            if self.status == LOST or (self.alt is None and elsewhere):
+                self.cands = (probed.poses, odom)
+            if self.status != LOST and self.alt is None and elsewhere:
+                self.alt = (probed.pose, odom)
+                self.alt_rel = probed.pose.relative_to(est.pose)
+                self.alt_since, self.alt_scans, self.alt_fit = t, 1, probed.fit
 
         if place in ("estimate outside the map", "estimate is not finite"):
             status, reason = LOST, place
@@ -202,11 +247,16 @@ class HealthMonitor:
                 status, reason = OK, ""
             else:
                 status, reason = LOST, self.reason or "lost"
-        elif probed is not None and self._elsewhere(est.pose, fit, probed):
+        elif confirmed:
             status = LOST
-            d = math.hypot(probed.pose.x - est.pose.x, probed.pose.y - est.pose.y)
-            reason = (f"scan fits the map {d:.1f} m away (fit {probed.fit:.2f}) better than "
-                      f"at the estimate (fit {fit:.2f}, {suspect_for:.1f} s)")
+            d = math.hypot(self.alt_rel.x, self.alt_rel.y)
+            reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
+                      f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
+                      f"{self.alt_fit:.2f} vs {fit:.2f})")
+        elif self.alt is not None and evidence != "none":
+            status = UNCERTAIN
+            reason = (f"a better match {math.hypot(self.alt_rel.x, self.alt_rel.y):.1f} m away "
+                      f"(fit {self.alt_fit:.2f} vs {fit:.2f}): confirming")
         elif (evidence == "bad" and bad_for >= cfg.nowhere_after
               and self.suspect_scans >= cfg.lost_min_scans):
             status = LOST
@@ -241,12 +291,28 @@ class HealthMonitor:
                    "suspect_s": suspect_for, "n_clusters": est.n_clusters,
                    "converged": bool(est.converged)}
         if probed is not None:
-            details.update(probe_fit=probed.fit, probe_x=probed.pose.x, probe_y=probed.pose.y,
+            details.update(probe_fit=probed.fit, probe_local_fit=probed.local_fit,
+                           probe_x=probed.pose.x, probe_y=probed.pose.y,
                            probe_yaw=probed.pose.yaw)
         h = Health(status, reason, fit, est.ess, est.cluster_weight, float(cov[0, 0]),
                    float(cov[1, 1]), float(cov[2, 2]), details)
         self.last = h
         return h
+
+    def _better(self, alt_fit: float, fit: float) -> bool:
+        cfg = self.cfg
+        if not math.isfinite(alt_fit) or alt_fit < cfg.fit_ok:
+            return False
+        f = fit if math.isfinite(fit) else 0.0
+        return alt_fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f))
+
+    def recovery_poses(self, odom: Pose2D) -> np.ndarray | None:
+        """The last probe's candidates (K, 3) moved along the odometry since, to ``odom``
+        (the odometry pose, or the estimate when assess was given none)."""
+        if self.cands is None:
+            return None
+        poses, odom0 = self.cands
+        return _move(poses, odom.relative_to(odom0))
 
     def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe) -> bool:
         """The probe found a clearly better match away from the estimate."""
@@ -254,6 +320,8 @@ class HealthMonitor:
         if not math.isfinite(probed.fit) or probed.fit < cfg.fit_ok:
             return False
         f = fit if math.isfinite(fit) else 0.0
+        if math.isfinite(probed.local_fit):  # what the scan gives near the estimate
+            f = max(f, probed.local_fit)
         if not probed.fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f)):
             return False
         d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)

@@ -156,18 +156,18 @@ class Localizer:
 
         return draw
 
-    def _reset_draw(self, beams: BeamSet):
+    def _reset_draw(self, beams: BeamSet, odom: Pose2D):
         """Recovery when the health monitor says lost: half of the poses around the last
         probe's best matches, half drawn from reset_candidates uniform free-space poses
         weighed against the scan (sensor resetting)."""
         n_cand = self.config.health.reset_candidates
-        probe = self.health.probe
+        cands = self.health.recovery_poses(odom)
 
         def draw(k: int) -> np.ndarray:
             parts = []
-            if probe is not None and len(probe.poses):
+            if cands is not None and len(cands):
                 m = k // 2
-                pick = probe.poses[self.rng.integers(0, len(probe.poses), size=m)]
+                pick = cands[self.rng.integers(0, len(cands), size=m)]
                 pick = pick + self.rng.normal(0.0, 1.0, size=(m, 3)) * [0.1, 0.1, 0.05]
                 parts.append(pick)
             rest = k - sum(len(p) for p in parts)
@@ -181,17 +181,26 @@ class Localizer:
 
         return draw
 
-    def _probe(self, beams: BeamSet, n_top: int = 24, n_pert: int = 40,
-               rounds: int = 6) -> Probe:
+    def _probe(self, beams: BeamSet, pose: Pose2D, n_top: int = 24, n_pert: int = 40,
+               rounds: int = 6, n_local: int = 8) -> Probe:
         """Match the scan against the whole map: probe_candidates uniform free-space poses
         weighed against it, the n_top best refined by ``rounds`` of random local search
         (n_pert perturbations each, shrinking from 0.3 m / 0.2 rad); the refined poses
-        ranked by their fit. A few ms; run only when the health monitor suspects the pose."""
+        ranked by their fit. The same search from n_local seeds around ``pose`` (the
+        estimate) gives the best fit near it (``Probe.local_fit``): what a correct pose
+        gives in this scan if the estimate is merely off by a little. A few ms; run only
+        when the health monitor suspects the pose."""
         n = max(self.config.health.probe_candidates, n_top)
         cand = self._uniform_free(n)
         ll = self.sensor.log_likelihood(cand, beams, False)
-        top = cand[np.argsort(ll)[-n_top:]]
-        top_ll = ll[np.argsort(ll)[-n_top:]]
+        order = np.argsort(ll)[-n_top:]
+        local = pose.as_array() + self.rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
+                                                                                  0.05]
+        local[0] = pose.as_array()
+        top = np.concatenate([cand[order], local])
+        top_ll = np.concatenate([ll[order], self.sensor.log_likelihood(local, beams, False)])
+        is_local = np.arange(len(top)) >= n_top
+        n_top = len(top)
         sig = np.array([0.3, 0.3, 0.2])
         for _ in range(rounds):
             pert = top[:, None, :] + self.rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
@@ -205,10 +214,12 @@ class Localizer:
         top[:, 2] = (top[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
         fits = np.array([self.health.fit(Pose2D.from_array(p), beams)[0] for p in top])
         fits = np.where(np.isfinite(fits), fits, -1.0)
-        order = np.argsort(-fits)
+        local_fit = float(max(fits[is_local].max(), 0.0))
+        fits_g = np.where(is_local, -1.0, fits)
+        order = np.argsort(-fits_g)[:int(np.count_nonzero(~is_local))]
         b = int(order[0])
-        return Probe(Pose2D.from_array(top[b]), float(max(fits[b], 0.0)),
-                     np.ascontiguousarray(top[order]))
+        return Probe(Pose2D.from_array(top[b]), float(max(fits_g[b], 0.0)),
+                     np.ascontiguousarray(top[order]), local_fit)
 
     # -- input guards ----------------------------------------------------------------------
     def _odom_refused(self, odom: Pose2D, stamp: float) -> str:
@@ -426,7 +437,8 @@ class Localizer:
         # 5b. health: does the scan fit the map at the estimate? (hysteresis over scans)
         t = time.perf_counter()
         health = self.health.assess(est, beams if weighed else None,
-                                    (lambda: self._probe(beams)) if weighed else None)
+                                    (lambda: self._probe(beams, est.pose)) if weighed else None,
+                                    odom)
         recover = self.health.recovery_share(stamp) if weighed else 0.0
         timing["health"] = _ms(t)
 
@@ -434,7 +446,8 @@ class Localizer:
         # a share of scan-weighted candidates from the whole map (sensor resetting).
         t = time.perf_counter()
         if weighed and (recover > 0.0 or self.particles.should_resample()):
-            draw = (self._reset_draw(beams) if recover > 0.0 else self._recovery_draw(beams))
+            draw = (self._reset_draw(beams, odom) if recover > 0.0
+                    else self._recovery_draw(beams))
             n_rand = self.particles.resample(draw, recover)
             report = {**report, "random_particles": n_rand}
             restored = self._ensure_finite() or restored

@@ -94,17 +94,17 @@ def test_one_bad_scan_is_uncertain_and_a_sustained_one_with_a_better_match_is_lo
 
     assert mon.assess(_est(truth, 0.0), beams, run_probe).status == "ok"
     statuses = [mon.assess(_est(wrong, 0.1 * i), beams, run_probe).status
-                for i in range(1, 16)]
+                for i in range(1, 26)]
     assert statuses[0] == "uncertain"  # one bad scan never cries wolf
     first_lost = statuses.index("lost")
     # lost once suspect for lost_after (1 s at 10 Hz) and the probe found the truth elsewhere
     assert 0.1 * (first_lost + 1) - 0.1 >= cfg.lost_after - 1e-9
     assert all(s == "lost" for s in statuses[first_lost:])
     assert "better" in mon.last.reason and calls
-    assert mon.recovery_share(1.6) == cfg.reset_share
-    assert mon.recovery_share(1.7) == cfg.inject_share
+    assert mon.recovery_share(2.6) == cfg.reset_share
+    assert mon.recovery_share(2.7) == cfg.inject_share
     # back on the right pose: ok again after ok_after seconds of good fit
-    back = [mon.assess(_est(truth, 2.0 + 0.1 * i), beams, run_probe).status
+    back = [mon.assess(_est(truth, 3.0 + 0.1 * i), beams, run_probe).status
             for i in range(15)]
     assert back[0] == "lost" and back[-1] == "ok"
 

@@ -11,7 +11,8 @@ not fork-safe), each with half the cores for numba. Output in ``out_dir``:
   summary.json, config.yaml, trajectory.png; mirrors.json in the first);
 * ``ab.json``: ``{"with_mirror": {...}, "without_mirror": {...}, "difference": {...}}``, each
   run with ``ate_m``, ``ate_deg``, ``fail_share`` (null without ground truth),
-  ``update_ms_median``, ``mirror_beam_share``, the counts and the mirror summary;
+  ``update_ms_median``, ``mirror_beam_share``, ``lost_share`` (health), the counts and the
+  mirror summary;
 * ``mirrors_map.png`` (the map, the mirror estimates with their 2-sigma ellipses and both
   paths), ``mirror_scan.png`` (the scan with the most mirror-image beams, those coloured
   apart), ``errors.png`` (with ground truth), and ``report.md`` showing them side by side.
@@ -35,7 +36,8 @@ from ..errors import MclError
 from ..jsonutil import jsonable
 
 RUNS = {"with_mirror": True, "without_mirror": False}
-METRICS = ("ate_m", "ate_deg", "fail_share", "update_ms_median", "mirror_beam_share")
+METRICS = ("ate_m", "ate_deg", "fail_share", "update_ms_median", "mirror_beam_share",
+           "lost_share")
 
 
 def _init_worker(threads: int) -> None:
@@ -100,7 +102,8 @@ def _metrics(summary: dict) -> dict:
            "weigh_ms_median": (t.get("stage_ms_median") or {}).get("weigh"),
            "frames": summary.get("counts", {}).get("frames"),
            "updates": summary.get("counts", {}).get("updates"),
-           "preprocessing": summary.get("preprocessing")}
+           "preprocessing": summary.get("preprocessing"),
+           "lost_share": (summary.get("health") or {}).get("lost_share")}
     if "ate" in summary:
         out["ate_max_m"] = summary["ate"].get("ate_max_m")
         out["time_to_converge_s"] = summary["ate"].get("time_to_converge_s")
@@ -373,7 +376,8 @@ def _fmt(v, spec: str) -> str:
 def _report(ab: dict, figs: dict) -> str:
     w, wo, d = ab["with_mirror"], ab["without_mirror"], ab["difference"]
     rows = [("ATE [m]", "ate_m", ".4f"), ("ATE [deg]", "ate_deg", ".3f"),
-            ("failure share", "fail_share", ".1%"), ("update median [ms]",
+            ("failure share", "fail_share", ".1%"), ("lost share", "lost_share", ".1%"),
+            ("update median [ms]",
                                                       "update_ms_median", ".2f"),
             ("preprocess median [ms]", "preprocess_ms_median", ".3f"),
             ("weigh median [ms]", "weigh_ms_median", ".3f"),
