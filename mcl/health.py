@@ -12,18 +12,34 @@ The evidence, per sensor update:
   makes the status ``uncertain``, never ``lost``).
 * where the estimate is: outside the map grid, or in unknown space.
 
-The status, with hysteresis over scan time:
+The status, with hysteresis over scan time (seconds of scan stamps):
 
-* ``lost`` when the fit stayed below ``fit_lost`` for ``lost_after`` seconds and at least
-  ``lost_min_scans`` scans (scans without enough valid beams neither count nor reset), or at
-  once when the estimate is outside the map; ``lost`` persists until the fit is at least
-  ``fit_ok`` with a converged cluster for ``ok_after`` seconds and ``ok_min_scans`` scans;
+* ``lost``
+  - when the fit stayed below ``fit_ok`` for ``lost_after`` s and ``lost_min_scans`` scans
+    (suspect), the scan is matched against the whole map (a *probe*: ``probe_candidates``
+    uniform poses weighed with the sensor model, the best refined by a local search), and
+    the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 2)``, and at
+    least ``fit_ok``) than the best fit at or near the estimate, at least ``probe_min_dist``
+    m / ``probe_min_angle`` rad away; and that match, moved along the odometry, stays better
+    on ``confirm_scans`` scans over ``confirm_after`` s (one scan that happens to fit a
+    look-alike room is not a kidnap). Clutter lowers the fit at the estimate but does not
+    make another place fit better, so it stays ``uncertain``;
+  - when the fit stayed below ``fit_lost`` for ``nowhere_after`` s (the scan fits nowhere
+    near the estimate: the map does not describe where the estimate is);
+  - at once when the estimate is outside the map grid;
+  ``lost`` persists until the fit is at least ``fit_ok`` with a converged cluster for
+  ``ok_after`` s and ``ok_min_scans`` scans;
 * ``uncertain`` for everything in between: a single bad scan, a scan with fewer than
-  ``min_valid_beams`` valid beams, a fit between the thresholds, a cloud that has not converged;
+  ``min_valid_beams`` valid beams (no evidence: never ``lost`` from scans like that), a fit
+  below ``fit_ok`` that no better match explains, an estimate in unknown space, a cloud that
+  has not converged;
 * ``ok`` otherwise.
 
 While ``lost``, :meth:`HealthMonitor.recovery_share` tells the localizer which share of the
-particles to replace with scan-weighted candidates (sensor resetting).
+particles to replace (sensor resetting: half around the probe's matches, moved along the
+odometry, half scan-weighted uniform poses), and the monitor probes again every
+``reset_every`` s for fresh candidates. Cost: the fit is one kernel call per update (~60
+lookups); a probe (a few to ~20 ms) runs only while suspect or lost.
 """
 
 from __future__ import annotations

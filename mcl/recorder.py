@@ -28,7 +28,8 @@ it never raises for a failing plot or evaluation (the reason goes into the summa
 ``add`` arguments: ``scan_stamp`` (s), ``est`` an :class:`mcl.types.Estimate`; ``n_beams``
 the scan's beam count (for the mirror-beam share). An estimate whose ``health.skipped`` is set
 (a frame the localizer refused, e.g. absurd odometry) is not written as a pose: it is counted
-in ``counts.skipped_frames`` with its note.
+in ``counts.skipped_frames`` and its note (with a count) added to ``counts.notes``; one whose
+``health.restored`` is set is counted in ``counts.restored_non_finite``.
 """
 
 from __future__ import annotations
@@ -243,7 +244,7 @@ class RunRecorder:
             "interrupted": bool(interrupted),
             "counts": {"frames": self.n_frames, "updates": self.n_updates,
                        "skipped_frames": self.n_skipped, "restored_non_finite": self.n_restored,
-                       "recorder_notes": [f"{k} (x{v})" for k, v in self.notes.items()]},
+                       "notes": [f"{k} (x{v})" for k, v in self.notes.items()]},
             "timing": {
                 "update_ms_median": _percentile(self.update_ms, 50),
                 "update_ms_p99": _percentile(self.update_ms, 99),
@@ -295,7 +296,11 @@ class RunRecorder:
                         json.dumps(jsonable(info["mirrors"]), indent=2))
         for k, v in (extra or {}).items():
             if isinstance(v, dict) and isinstance(s.get(k), dict):
-                s[k] = {**v, **s[k]} if k == "counts" else {**s[k], **v}
+                if k == "counts":  # the caller's counts first, the notes of both
+                    notes = list(v.get("notes") or []) + s[k]["notes"]
+                    s[k] = {**v, **s[k], "notes": notes}
+                else:
+                    s[k] = {**s[k], **v}
             else:
                 s[k] = v
         if error is not None:

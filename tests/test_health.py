@@ -322,3 +322,31 @@ def test_sigterm_mid_run_still_writes_the_summary(demo, helpers, tmp_path):
     with open(out / "health.csv", newline="") as fh:
         assert len(list(csv.reader(fh))) == n + 1
     assert (out / "trajectory.png").is_file() and "health" in s
+
+
+def test_corrupt_odometry_record_in_a_bag_is_skipped_and_counted(small, tmp_path, helpers):
+    """One odometry record of ~1e200 m (a corrupt log record): the scans next to it are
+    skipped frames with a note, the run goes on to the end, no pose is NaN."""
+    from mcl.cli import main
+    from mcl.io import write_rosbag
+    from mcl.types import OdomSample
+
+    odom = list(small.run.odom)
+    t_scan = small.run.scans[len(small.run.scans) // 2].stamp
+    i = int(np.argmin([abs(o.stamp - t_scan) for o in odom]))  # the record at a scan stamp
+    odom[i] = OdomSample(odom[i].stamp, Pose2D(1e200, -1e200, 0.3))
+    bag = write_rosbag(tmp_path / "corrupt.bag", small.run.scans, odom, small.mount,
+                       fmt="ros1")
+    out = tmp_path / "out"
+    p = small.initial_pose
+    assert main(["localize", str(bag), "--map", str(helpers.DEMO_MAP), "--out", str(out),
+                 "--initial-pose", f"{p.x!r},{p.y!r},{p.yaw!r}", "--quiet"]) == 0
+    s = helpers.read_summary(out)
+    c = s["counts"]
+    assert c["skipped_frames"] >= 1
+    assert any("frame skipped" in n for n in c["notes"])
+    rows = np.array(helpers.tum_rows(out / "trajectory.tum"), dtype=np.float64)
+    assert len(rows) == c["frames"] == len(small.run.scans) - c["skipped_frames"]
+    assert np.all(np.isfinite(rows)) and s["interrupted"] is False
+    last = small.steps[-1].truth
+    assert math.hypot(rows[-1, 1] - last[0], rows[-1, 2] - last[1]) < 0.3
