@@ -79,17 +79,18 @@ recording:
 # end point at the estimate lies within max(fit_sigmas * sigma_hit, fit_min_dist) m of mapped
 # structure. fit < fit_ok for lost_after s and lost_min_scans scans: the scan is matched against
 # the whole map (probe_*); lost when it fits clearly better >= probe_min_dist m / probe_min_angle
-# rad away on confirm_scans scans over confirm_after s, or when fit < fit_lost for nowhere_after s, or at once off the map. Lost -> ok after
-# ok_after s of fit >= fit_ok with a converged cluster. Recovery (on by default): sensor
-# resetting from the probe's matches and reset_candidates scan-weighted poses. Odometry beyond
-# max_odom_abs m, or faster than max_odom_speed m/s / max_odom_turn_rate rad/s between scans,
-# is a skipped frame (benchmarks/results/health.md).
+# rad away, still so along the odometry on confirm_scans scans over confirm_after s; or when
+# fit < fit_lost for nowhere_after s; or at once off the map. Lost -> ok after ok_after s of
+# fit >= fit_ok with a converged cluster. Recovery (on by default): sensor resetting from the
+# probe's matches and reset_candidates scan-weighted poses. Odometry beyond max_odom_abs m, or
+# faster than max_odom_speed m/s / max_odom_turn_rate rad/s between scans, is a skipped frame
+# (benchmarks/results/health.md).
 health:
   fit_sigmas: 3.0
   fit_min_dist: 0.1
   fit_ok: 0.8
   min_valid_beams: 10
-  lost_after: 1.0
+  lost_after: 0.7
   lost_min_scans: 3
   probe_candidates: 50000
   probe_margin: 0.1

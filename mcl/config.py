@@ -277,7 +277,7 @@ class HealthConfig:
     # fits better by max(probe_margin, half the estimate's misfit 1 - fit), and at least
     # fit_ok, somewhere probe_min_dist m or probe_min_angle rad away. Probed again every
     # probe_every s while suspect.
-    lost_after: float = 1.0
+    lost_after: float = 0.7
     lost_min_scans: int = 3
     probe_candidates: int = 50_000
     probe_margin: float = 0.1
