@@ -10,7 +10,8 @@ anything else is reported as unknown (the node logs it and goes on, as ROS ignor
 parameters).
 
 mcl's extras that change results are off with a nav2 file unless it sets them:
-``update_min_scan_change`` 0, ``slip_ratio`` 0; the beam combination is nav2's own.
+``update_min_scan_change`` 0, ``slip_ratio`` 0, the health monitor's ``recovery`` (the
+assessment is still made and published); the beam combination is nav2's own.
 """
 
 from __future__ import annotations
@@ -77,7 +78,8 @@ SECTION_OF = {"pf": "particle_filter", "motion": "motion", "laser": "laser"}
 NODE_RENAMES = {"initial_pose.x": "x", "initial_pose.y": "y", "initial_pose.z": "z",
                 "initial_pose.yaw": "yaw"}
 # mcl's extras that change results: off with a nav2 file unless it sets them
-NAV2_OFF = {("particle_filter", "update_min_scan_change"): 0.0, ("motion", "slip_ratio"): 0.0}
+NAV2_OFF = {("particle_filter", "update_min_scan_change"): 0.0, ("motion", "slip_ratio"): 0.0,
+            ("health", "recovery"): False}  # (the health assessment itself stays on)
 
 
 @dataclass
@@ -154,7 +156,8 @@ def from_nav2_params(doc: dict) -> Nav2Params:
         else:
             unknown.append(key)
     for (sec, key), off in NAV2_OFF.items():
-        sections[sec].setdefault(key, off)
+        if sec in sections:
+            sections[sec].setdefault(key, off)
     sections["laser"].setdefault("combination", "nav2")
     seed = sections["particle_filter"].get("random_seed", -1)
     entropy = isinstance(seed, int) and not isinstance(seed, bool) and seed < 0

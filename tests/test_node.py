@@ -483,6 +483,8 @@ def test_nav2_params_defaults_and_extras(tmp_path):
     assert pf.max_particles == 3000 and pf.random_seed == 5
     # mcl's result-changing extras are off with a nav2 file
     assert pf.update_min_scan_change == 0.0 and motion.slip_ratio == 0.0
+    if hasattr(nav.config, "health"):
+        assert nav.config.health.recovery is False
     assert laser.combination == "nav2"
     assert nav.initial_pose == (1.5, -2.0, 0.5)
     assert "freespace_downsampling" in nav.ignored and not nav.unknown
