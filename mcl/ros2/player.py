@@ -73,10 +73,10 @@ class Player:
     def _on_pose(self, msg: m.PoseWithCovarianceStamped) -> None:
         t = time.perf_counter()
         ns = cv.time_to_ns(msg.header.stamp)
-        self.stats.poses_seen += 1
         self._seen.add(ns)
         t_pub = self._sent.pop(ns, None)
-        if t_pub is not None:
+        if t_pub is not None:  # (not the latched pose of an earlier replay)
+            self.stats.poses_seen += 1
             self.stats.latencies_ms.append((t - t_pub) * 1e3)
             self.stats.latency_stamps.append(cv.ns_to_s(ns))
 
