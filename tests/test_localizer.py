@@ -412,8 +412,15 @@ def kidnapped_steps(demo_frames):
     return seq
 
 
-def run_kidnapped(make_loc, demo_frames, pf: dict):
-    loc = make_loc(cfg(particle_filter=pf), mount=demo_frames.mount)
+# Recovery driven by the health monitor is on by default (tests/test_health.py); these tests
+# are about nav2's alphas, so it is switched off here unless a test says otherwise.
+NO_HEALTH_RECOVERY = {"recovery": False}
+
+
+def run_kidnapped(make_loc, demo_frames, pf: dict, health: dict | None = None):
+    loc = make_loc(cfg(particle_filter=pf,
+                       health=NO_HEALTH_RECOVERY if health is None else health),
+                   mount=demo_frames.mount)
     assert loc.config.particle_filter.recovery_candidates > 0  # scan-guided random particles
     seq = kidnapped_steps(demo_frames)
     loc.set_pose(Pose2D.from_array(seq[0][2]))
@@ -423,6 +430,7 @@ def run_kidnapped(make_loc, demo_frames, pf: dict):
         injected += int(est.preprocess.get("random_particles", 0))
         errs.append(pose_err(est.pose, truth))
     errs = np.array(errs)
+    run_kidnapped.last_health = est.health
     return errs[: KIDNAP_AT + 1], errs[KIDNAP_AT + 1:], injected
 
 
@@ -440,14 +448,24 @@ def test_kidnapped_robot_recovers_with_random_particles(make_loc, demo_frames, s
 
 
 def test_kidnapped_robot_without_recovery_stays_lost(make_loc, demo_frames):
+    """Alphas 0 and the health monitor's recovery off (the default has it on): never found
+    again, and the health says so."""
     before, after, injected = run_kidnapped(make_loc, demo_frames, {})
     assert before.max() < 0.15
     assert injected == 0
     assert after[-30:].min() > 1.0
+    assert run_kidnapped.last_health.status == "lost"
+
+
+def test_kidnapped_robot_recovers_with_the_defaults(make_loc, demo_frames):
+    before, after, _ = run_kidnapped(make_loc, demo_frames, {}, health={})
+    assert before.max() < 0.15
+    assert after[-30:].max() < 0.2
+    assert run_kidnapped.last_health.status == "ok"
 
 
 def test_set_pose_far_from_the_truth_without_recovery_stays_wrong(make_loc, demo_frames):
-    loc = make_loc(mount=demo_frames.mount)
+    loc = make_loc(cfg(health=NO_HEALTH_RECOVERY), mount=demo_frames.mount)
     loc.set_pose(Pose2D(16.0, 9.5, 0.0))  # the truth is (2.0, 9.5, 0.0), 14 m west
     est = None
     for f in demo_frames.frames[:400]:
