@@ -247,15 +247,17 @@ def figure(trial: dict, path: Path) -> None:
     fig = Figure(figsize=(8.0, 4.6), dpi=150, layout="constrained")
     FigureCanvasAgg(fig)
     ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1.3])
-    ax.plot(t, err, color="tab:blue", lw=1.2, label="error vs ground truth [m]")
+    ax.plot(t, np.maximum(err, 3e-3), color="tab:blue", lw=1.2,
+            label="error vs ground truth [m]")
     ax.axhline(0.3, color="0.4", ls="--", lw=0.8, label="0.3 m")
     tk = trial["t_kidnap"] - t0
     for a in (ax, ax2):
         a.axvline(tk, color="k", lw=1.0, ls=":")
-    ax.text(tk, ax.get_ylim()[1] * 0.9, " kidnap", fontsize="small")
-    ax.set_yscale("symlog", linthresh=0.1)
+    ax.set_yscale("log")
+    ax.set_ylim(3e-3, 60.0)
+    ax.text(tk, 25.0, " kidnap", fontsize="small", va="top")
     ax.set_ylabel("translation error [m]")
-    ax.legend(loc="upper right", fontsize="small")
+    ax.legend(loc="center right", fontsize="small")
     colours = {"ok": "tab:green", "uncertain": "tab:orange", "lost": "tab:red"}
     level = {"ok": 2, "uncertain": 1, "lost": 0}
     for name, c in colours.items():

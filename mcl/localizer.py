@@ -3,6 +3,12 @@
     loc = Localizer(load_map("maps/office.yaml"), load_config())
     loc.set_pose(Pose2D(1.0, 2.0, 0.0))          # or loc.start_global()
     est = loc.update(odom_pose, scan)             # per scan; est.pose is in the map frame
+    est.health.status                             # "ok" | "uncertain" | "lost" (mcl.health)
+
+When the health monitor says lost, the update re-localizes from scan-matched candidates
+(health.recovery, on by default). Odometry no robot can produce (health.max_odom_*) is a
+skipped frame (``est.health.skipped`` says why); a particle set that became non-finite is
+restored from the last good estimate (``est.health.restored``).
 """
 
 from __future__ import annotations
