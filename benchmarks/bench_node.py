@@ -200,6 +200,57 @@ def ready_cold_warm(map_path: Path, tmp: Path, domain: int) -> dict:
     return out
 
 
+def filter_only(recording: Path, map_path: Path, seconds: float, mirror: bool) -> dict:
+    """The same 2000-particle filter without DDS: Localizer.update on the recording's first
+    ``seconds``, globally initialised (what the node's latency is made of)."""
+    from mcl.config import Config
+    from mcl.io import open_recording
+    from mcl.jobs.localize import make_stage
+    from mcl.localizer import Localizer
+    from mcl.maps import load_map
+
+    cfg = Config().replace(particle_filter={"min_particles": 2000, "max_particles": 2000})
+    rows = []
+    with open_recording(recording) as rec:
+        loc = Localizer(load_map(map_path), cfg, rec.laser_mount, make_stage(cfg, mirror))
+        loc.start_global()
+        t0 = None
+        for f in rec.frames():
+            t0 = f.scan.stamp if t0 is None else t0
+            if f.scan.stamp - t0 > seconds:
+                break
+            w = time.perf_counter()
+            est = loc.update(f.odom, f.scan)
+            rows.append((f.scan.stamp - t0, (time.perf_counter() - w) * 1e3,
+                         dict(est.timing_ms)))
+    ms = np.array([r[1] for r in rows])
+    slow = sorted(rows, key=lambda r: -r[1])[:5]
+    return {"mirror": mirror, "scans": len(rows), "p50_ms": float(np.percentile(ms, 50)),
+            "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()),
+            "slowest": [{"t_s": round(t, 2), "ms": round(w, 1),
+                         "stages": {k: round(v, 1) for k, v in tm.items() if v >= 5.0}}
+                        for t, w, tm in slow], "load": load()}
+
+
+def filter_report(runs: list[dict], seconds: float) -> str:
+    lines = ["# The filter alone (no DDS): what the node's latency is made of", "",
+             f"CPU: {cpu_model()} ({os.cpu_count()} cores); "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. Command: `python "
+             f"benchmarks/bench_node.py --only filter --seconds {seconds:g}`.", "",
+             f"lab test_drive.bag, first {seconds:g} s, global localization, 2000 particles, "
+             "`Localizer.update` wall time per scan (gated scans included).", "",
+             "| mirror stage | scans | p50 ms | p99 ms | max ms | slowest steps (t s: ms, "
+             "stages >= 5 ms) | load |", "|---|---|---|---|---|---|---|"]
+    for r in runs:
+        def stages(st: dict) -> str:
+            return ", ".join(f"{k} {v}" for k, v in st.items() if k != "total")
+
+        slow = "; ".join(f"{s['t_s']}: {s['ms']} ({stages(s['stages'])})" for s in r["slowest"])
+        lines.append(f"| {'on' if r['mirror'] else 'off'} | {r['scans']} | {r['p50_ms']:.2f} | "
+                     f"{r['p99_ms']:.2f} | {r['max_ms']:.1f} | {slow} | {r['load']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def report(doc: dict) -> str:
     lines = ["# `mcl node` latency: scan publication -> /amcl_pose arrival", "",
              f"CPU: {doc['cpu']} ({doc['cores']} cores), python {doc['python']}; "
@@ -267,11 +318,21 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0,
                     help="seconds of recording per real-time / rate run (60)")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache ready time")
-    ap.add_argument("--only", choices=("demo", "lab", "none"),
-                    help="one recording only (none: only the time to ready)")
+    ap.add_argument("--only", choices=("demo", "lab", "none", "filter"),
+                    help="one recording only (none: only the time to ready; filter: the lab's "
+                    "filter without DDS, mirror stage on and off -> results/node_filter.md)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "node.md"))
     args = ap.parse_args()
     os.environ["CYCLONEDDS_URI"] = LOOPBACK
+    if args.only == "filter":
+        lab_bag, lab_map = LAB_DIR / "test_drive.bag", LAB_DIR / "lab.yaml"
+        runs = [filter_only(lab_bag, lab_map, args.seconds, m) for m in (True, False)]
+        text = filter_report(runs, args.seconds)
+        out = Path(args.out).parent / "node_filter.md"
+        out.write_text(text)
+        out.with_suffix(".json").write_text(json.dumps(runs, indent=2))
+        print(text)
+        return 0
     os.environ.setdefault("PYTHONPATH", str(ROOT))
     print(f"CPU: {cpu_model()} ({os.cpu_count()} cores), load {load():.2f}", flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="bench_node_"))
