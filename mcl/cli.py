@@ -128,7 +128,12 @@ def cmd_localize(args) -> int:
     print(line)
     if "ate_error" in s:
         print(f"mcl localize: warning: no ATE: {s['ate_error']}", file=sys.stderr)
-    print(f"results in {args.out}/ (trajectory.tum, summary.json, config.yaml, trajectory.png)")
+    if "health" in s:
+        h = s["health"]
+        print(f"health: lost {h['lost_share']:.1%} ({len(h['lost_episodes'])} episodes), "
+              f"uncertain {h['uncertain_share']:.1%}")
+    print(f"results in {args.out}/ (trajectory.tum, health.csv, summary.json, config.yaml, "
+          f"trajectory.png)")
     if result.error is not None:
         raise result.error
     return 0
@@ -172,6 +177,14 @@ def cmd_evaluate(args) -> int:
     est = read_tum(args.estimate)
     ref = read_poses(args.reference)
     report = evaluate(est, ref, max_dt=args.max_dt)
+    from pathlib import Path as _Path
+
+    health_csv = args.health or _Path(args.estimate).with_name("health.csv")
+    if args.health or _Path(health_csv).is_file():  # mcl localize writes it beside the TUM
+        from .recorder import health_summary, read_health_csv
+
+        report["health"] = health_summary(*read_health_csv(health_csv))
+        report["lost_share"] = report["health"]["lost_share"]
     text = json.dumps(jsonable(report), indent=2, allow_nan=False)
     if args.out:
         from pathlib import Path
@@ -221,6 +234,8 @@ def cmd_ab(args) -> int:
                      f"{m['fail_share']:.1%},")
         line += (f" update {m['update_ms_median'] or 0:.2f} ms median, mirror beams "
                  f"{m['mirror_beam_share']:.1%}")
+        if m.get("lost_share") is not None:
+            line += f", lost {m['lost_share']:.1%}"
         print(line)
     d = doc["difference"]
     if "trajectory_distance_mean_m" in d:
@@ -264,6 +279,155 @@ def cmd_map_clean(args) -> int:
     print(f"{info['n_mirrors']} mirrors: {info['phantom_occupied']} phantom occupied and "
           f"{info['phantom_free']} phantom free cells made unknown, {info['mirror_cells']} "
           f"mirror cells marked occupied -> {info['map']}")
+    return 0
+
+
+class _Stopper:
+    """SIGINT / SIGTERM: set a flag the node's loop checks every 50 ms; before the loop runs
+    (loading, warming up) exit at once. Either way the command returns 0."""
+
+    def __init__(self) -> None:
+        import signal
+
+        self.stopped = False
+        self.looping = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        self.stopped = True
+        if not self.looping:
+            raise _Stopped()
+
+    def __call__(self) -> bool:
+        self.looping = True
+        return self.stopped
+
+
+class _Stopped(Exception):
+    pass
+
+
+def _node_log(level: str, text: str) -> None:
+    print(f"[mcl node] {level}: {text}", file=sys.stderr, flush=True)
+
+
+def _node_setup(args):
+    """(config, NodeOptions, params report) from --params / --config and the options."""
+    from .config import load_config
+    from .ros2.node import NodeOptions, load_saved_pose
+    from .types import Pose2D
+
+    if args.params and args.config:
+        raise CliError("give either --params (a nav2 amcl params file) or --config, not both")
+    if args.initial_pose is not None and args.global_localization:
+        raise CliError("give either --initial-pose or --global, not both")
+    report: dict = {}
+    opts: dict = {}
+    if args.params:
+        from .nav2_params import load_nav2_params
+
+        nav = load_nav2_params(args.params)
+        config = nav.config
+        n = nav.node
+        opts = {k: n[k] for k in ("global_frame_id", "odom_frame_id", "base_frame_id",
+                                  "scan_topic", "map_topic", "transform_tolerance",
+                                  "tf_broadcast", "first_map_only", "save_pose_rate")}
+        if n["initialize_at_saved_pose"] or n["save_pose_rate"] > 0:
+            opts["saved_pose_filepath"] = n["saved_pose_filepath"]
+        if nav.initial_pose is not None:
+            x, y, yaw = nav.initial_pose
+            opts["initial_pose"] = Pose2D(x, y, yaw)
+        elif n["initialize_at_saved_pose"]:
+            saved = load_saved_pose(n["saved_pose_filepath"])
+            if saved is None:
+                _node_log("warn", f"initialize_at_saved_pose is true but there is no saved "
+                          f"pose in {n['saved_pose_filepath']}")
+            else:
+                opts["initial_pose"] = saved[0]
+        report = {"file": args.params, "honoured": nav.honoured, "ignored": nav.ignored,
+                  "unknown": nav.unknown,
+                  "random_seed": config.particle_filter.random_seed,
+                  "seed_from_entropy": nav.seed_from_entropy}
+        for key, why in nav.ignored.items():
+            _node_log("info", f"nav2 parameter {key} {why}")
+        if nav.unknown:
+            _node_log("warn", f"unknown nav2 amcl parameter(s) ignored: "
+                      f"{', '.join(nav.unknown)}")
+        if nav.seed_from_entropy:
+            _node_log("info", f"random_seed -1: seeded from entropy with "
+                      f"{config.particle_filter.random_seed}")
+    else:
+        config = load_config(args.config)
+        rc = config.recording
+        opts = {"odom_frame_id": rc.odom_frame_id, "base_frame_id": rc.base_frame_id}
+        if rc.scan_topic:
+            opts["scan_topic"] = rc.scan_topic
+    if args.seed is not None:
+        config = config.replace(particle_filter={"random_seed": args.seed})
+    if args.initial_pose is not None:
+        opts["initial_pose"] = Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+    if args.global_localization:
+        opts.pop("initial_pose", None)
+        opts["global_localization"] = True
+    return config, NodeOptions(**opts), report
+
+
+def cmd_node(args) -> int:
+    from .jobs.node import run_node
+    from .ros2.transport import domain_id_from_env
+
+    stopper = _Stopper()
+    try:
+        domain = domain_id_from_env(args.domain_id)
+        config, options, report = _node_setup(args)
+
+        def ready(info: dict) -> None:
+            print(f"ready: map {info['map']}, domain {info['domain_id']}, "
+                  f"{info['ready_s']:.1f} s to ready (kernels warmed in "
+                  f"{info['warm_up_s']:.1f} s)", flush=True)
+
+        summary = run_node(config, options, map_path=args.map, mirror=not args.no_mirror,
+                           domain_id=domain, record=args.record, stop=stopper, log=_node_log,
+                           on_ready=ready, params_report=report)
+    except _Stopped:
+        print("mcl node: stopped before ready", file=sys.stderr)
+        return 0
+    c = summary["counts"]
+    print(f"mcl node: stopped; {c['scans_processed']} scans processed, {c['scans_dropped']} "
+          f"dropped" + (f"; results in {args.record}/" if args.record else ""), flush=True)
+    # Everything is written and closed. The interpreter's own teardown (numba's thread pool,
+    # the DDS participant) takes 1.5-2 s on a loaded 2-core machine: skip it, so SIGINT /
+    # SIGTERM end the process within the 2 s a launch system allows.
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def cmd_play(args) -> int:
+    from .config import load_config
+    from .jobs.play import play
+    from .ros2.transport import domain_id_from_env
+
+    stopper = _Stopper()
+    if args.rate < 0:
+        raise CliError(f"--rate must be >= 0 (0: as fast as possible), got {args.rate}")
+    try:
+        domain = domain_id_from_env(args.domain_id)
+        config = load_config(args.config)
+        with Progress("play", not args.quiet) as bar:
+            st = play(args.recording, domain, config, rate=args.rate, loop=args.loop,
+                      sync=args.sync, wait_subscriber=args.wait, laser_frame=args.laser_frame,
+                      stop=stopper, progress=bar,
+                      log=lambda level, text: print(f"mcl play: {level}: {text}",
+                                                    file=sys.stderr))
+    except _Stopped:
+        return 0
+    line = (f"{st['published']} scans published in {st['wall_s']:.1f} s "
+            f"({st['duration_s']:.1f} s of recording)")
+    if st["latency_ms_p50"] is not None:
+        line += (f"; {st['poses_seen']} poses back, scan -> /amcl_pose latency "
+                 f"{st['latency_ms_p50']:.1f} ms p50 / {st['latency_ms_p99']:.1f} ms p99")
+    print(line, flush=True)
     return 0
 
 
@@ -332,6 +496,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stamp tolerance when pairing poses (s, 0.02)")
     ev.add_argument("--out", help="write the report as JSON here")
     ev.add_argument("--plot", metavar="PNG", help="plot errors over time")
+    ev.add_argument("--health", metavar="CSV",
+                    help="health.csv of the run, for the lost share (default: health.csv "
+                    "beside the estimate, when there is one)")
     ev.set_defaults(func=cmd_evaluate)
 
     mp = sub.add_parser("map", help="build maps from recordings",
@@ -436,6 +603,50 @@ def build_parser() -> argparse.ArgumentParser:
                     help="re-runs of a cell whose worker died or raised (default 2)")
     ba.add_argument("--quiet", action="store_true", help="no progress bar")
     ba.set_defaults(func=cmd_batch)
+
+    nd = sub.add_parser(
+        "node", help="run as a ROS 2 node over DDS (a drop-in for nav2_amcl)",
+        description="A ROS 2 participant (Cyclone DDS, no ROS installation): subscribes "
+        "/scan, /tf, /tf_static, /initialpose (and /map without --map), publishes "
+        "/amcl_pose, /particle_cloud, /tf map->odom, /amcl/health and /diagnostics, serves "
+        "nav2's reinitialize_global_localization, request_nomotion_update and "
+        "set_initial_pose. Prints a 'ready' line once it accepts scans. Reads ROS_DOMAIN_ID "
+        "and CYCLONEDDS_URI. SIGINT/SIGTERM: exit 0.")
+    nd.add_argument("--map", help="map_server YAML (default: the map topic, transient local)")
+    nd.add_argument("--params", metavar="NAV2_PARAMS.yaml",
+                    help="nav2 amcl params file as it is (nav2 defaults for missing keys)")
+    nd.add_argument("--config", help="YAML config (our sections)")
+    nd.add_argument("--initial-pose", metavar="X,Y,YAW",
+                    help="initial base pose in the map frame (m, m, rad)")
+    nd.add_argument("--global", dest="global_localization", action="store_true",
+                    help="start with global localization (default: wait for an initial pose, "
+                    "as nav2_amcl)")
+    nd.add_argument("--domain-id", type=int, help="DDS domain (default: ROS_DOMAIN_ID or 0)")
+    nd.add_argument("--no-mirror", action="store_true",
+                    help="run without the mirror preprocessing stage")
+    nd.add_argument("--record", metavar="DIR",
+                    help="write trajectory.tum, health.csv, summary.json, mirrors.json here")
+    nd.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
+    nd.set_defaults(func=cmd_node)
+
+    pl = sub.add_parser(
+        "play", help="publish a recording over DDS, like ros2 bag play",
+        description="Publish a recording's /scan, /tf (odom -> base at each scan), /tf_static "
+        "(base -> laser) and /odom on a DDS domain in time order. Waits for a /scan "
+        "subscriber first (--wait). With --sync each scan waits for its /amcl_pose.")
+    pl.add_argument("recording", help="the recording (bag, bag folder, CARMEN log)")
+    pl.add_argument("--rate", type=float, default=1.0,
+                    help="playback rate (1: real time, 0: as fast as possible)")
+    pl.add_argument("--loop", action="store_true", help="start over at the end")
+    pl.add_argument("--domain-id", type=int, help="DDS domain (default: ROS_DOMAIN_ID or 0)")
+    pl.add_argument("--sync", action="store_true",
+                    help="lock step: after each scan wait (<= 2 s) for its /amcl_pose")
+    pl.add_argument("--wait", type=float, default=10.0,
+                    help="seconds to wait for a /scan subscriber before playing (10)")
+    pl.add_argument("--laser-frame", default="laser", help="frame_id of the scans (laser)")
+    pl.add_argument("--config", help="YAML config (its recording section is used)")
+    pl.add_argument("--quiet", action="store_true", help="no progress bar")
+    pl.set_defaults(func=cmd_play)
     return p
 
 
@@ -609,9 +820,11 @@ def main(argv: list[str] | None = None) -> int:
                else "an input file is nested too deeply to read")
         print(f"mcl {args.command}: error: {why} ({_one_line(e)})", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        # SIGINT, or SIGTERM/SIGHUP turned into RunInterrupted by a job (results written)
+        signum = getattr(e, "signum", 2)
         print(f"mcl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signum
     except BrokenPipeError:
         # stdout closed by the reader (``mcl ... | head``): the results are written already;
         # point stdout at devnull so the interpreter's final flush does not fail again
