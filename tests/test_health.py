@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import pytest
+from mcl.simulate import scene_from_dict, simulate
 
 from mcl.beams import BeamSet
 from mcl.config import Config, HealthConfig, from_dict
@@ -25,7 +26,6 @@ from mcl.kidnap import kidnap_metrics, splice
 from mcl.likelihood import LikelihoodField
 from mcl.localizer import Localizer
 from mcl.recorder import HEALTH_COLUMNS, health_summary
-from mcl.simulate import scene_from_dict, simulate
 from mcl.types import Estimate, Pose2D, Scan
 
 
