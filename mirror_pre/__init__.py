@@ -10,14 +10,14 @@ and returns the corrected scan plus what it saw::
     ranges_out, report = stage.process(ranges, bearings, laser_xy, pose, cov, score, stamp)
     stage.summary()["mirrors"]                      # the tracked mirrors (map frame)
 
-Modules: ``options`` (the options and their defaults), ``kernels`` (numba: gap search,
-reflection, crossing tests, ICP; it gathers ``kernels_common``, ``stage_inputs``, ``gaps``,
-``crossings``, ``reflect``, ``zones``, ``icp`` and ``ends``, which hold them), ``pipeline``
-(numba: a scan's detection in two passes around one call of the scoring function), ``geometry``
-(lines in (alpha, rho), frames), ``tracking`` (EKF per mirror; the numbers in a store of
-arrays) and ``track_kernels`` (numba: its work), ``stage`` (the stage), ``mirrors_file``
-(mirrors.json), ``evaluation`` (estimates vs ground truth), ``plotting`` (figures; matplotlib
-imported lazily).
+The modules follow the method (../shared/docs/mirror-method.md): ``gaps`` (step 1),
+``reflection`` and ``verification`` (step 2), ``measurement`` with ``icp`` (steps 3-4: the
+line and its ICP covariance), ``tracking`` with ``track_kernels`` (step 4, EKF per mirror),
+``growth`` (the beams beside the tracks, verified one by one), ``endpoints`` (step 5),
+``folding`` (step 6); ``stage`` runs them per scan. Beside them: ``bundles`` (the named
+structures the kernels take), ``options``, ``common``, ``crossings`` and ``raycast``
+(geometry the steps share), ``stage_inputs``, ``geometry`` (lines in (alpha, rho), frames),
+``mirrors_file`` (mirrors.json), ``evaluation`` and ``plotting``.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """numba kernels of rays against mirror segments: where a ray meets a segment
-(_ray_segment), the beams that can cross one (beam_span, _span_beams), the nearest crossing
-per beam (_nearest_crossings; explain_beams), the ray walk reflecting at segments (_trace,
+(_ray_segment), the beams that can cross one (beam_span, span_beams), the nearest crossing
+per beam (nearest_crossings; explain_beams), the ray walk reflecting at segments (_trace,
 trace_ray, trace_ray_masked), the crossing test and folding (method step 6: cross_segments,
 _cross, fold_beams, surface_from_segments) and the beams meeting a segment's surface or
 passing it (surface_hits).
@@ -14,9 +14,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels_common import EPS, TWO_PI
+from .common import EPS, TWO_PI
 
-_ALL = np.zeros(0, dtype=np.bool_)  # "every segment" for _nearest_crossings
+ALL_SEGMENTS = np.zeros(0, dtype=np.bool_)  # "every segment" for nearest_crossings
 NO_BG = np.zeros(3)  # beam geometry unknown: every beam is tested (beam_span)
 
 
@@ -77,7 +77,7 @@ def beam_span(ax: float, ay: float, bx: float, by: float, lx: float, ly: float,
 
 
 @njit(cache=True)
-def _nearest_crossings(segs: np.ndarray, use: np.ndarray, u: np.ndarray, lx: float, ly: float,
+def nearest_crossings(segs: np.ndarray, use: np.ndarray, u: np.ndarray, lx: float, ly: float,
                        bg: np.ndarray, v_lo: float, v_hi: float, eps: float, tb: np.ndarray,
                        best: np.ndarray) -> None:
     """Per beam the nearest crossing, closer than ``tb[k]``, of the segments (``use[s]``; all
@@ -106,7 +106,7 @@ def _nearest_crossings(segs: np.ndarray, use: np.ndarray, u: np.ndarray, lx: flo
 
 
 @njit(cache=True)
-def _span_beams(s0: int, e0: int, s1: int, e1: int) -> np.ndarray:
+def span_beams(s0: int, e0: int, s1: int, e1: int) -> np.ndarray:
     """The beams of beam_span's two ranges, in order."""
     out = np.empty(e0 - s0 + e1 - s1, dtype=np.int64)
     m = 0
@@ -133,7 +133,7 @@ def explain_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly
     for k in range(n):
         tb[k] = r[k] - tol if valid[k] else np.inf
         out_q[k] = -1
-    _nearest_crossings(segs, use, u, lx, ly, bg, 0.0, 1.0, 1e-12, tb, out_q)
+    nearest_crossings(segs, use, u, lx, ly, bg, 0.0, 1.0, 1e-12, tb, out_q)
     cnt = 0
     for k in range(n):
         if out_q[k] >= 0:
@@ -145,7 +145,7 @@ def explain_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly
 
 
 @njit(cache=True, inline="always")
-def _reflect_dir(segs: np.ndarray, s: int, dx: float, dy: float) -> tuple[float, float]:
+def reflect_dir(segs: np.ndarray, s: int, dx: float, dy: float) -> tuple[float, float]:
     """The direction (dx, dy) reflected at segment s (mirror symmetry about its line)."""
     ex = segs[s, 2] - segs[s, 0]
     ey = segs[s, 3] - segs[s, 1]
@@ -198,7 +198,7 @@ def _trace(ox: float, oy: float, dx: float, dy: float, length: float, segs: np.n
         px += tbest * dx
         py += tbest * dy
         remaining -= tbest
-        dx, dy = _reflect_dir(segs, best, dx, dy)
+        dx, dy = reflect_dir(segs, best, dx, dy)
         bounces += 1
         last = best
     return px + remaining * dx, py + remaining * dy, bounces, last
@@ -212,138 +212,6 @@ def trace_ray(ox: float, oy: float, dx: float, dy: float, length: float, segs: n
     and the index of the last segment reflected at (-1 none)."""
     return _trace(ox, oy, dx, dy, length, segs, np.empty(0, dtype=np.bool_), False, skip,
                   max_bounces)
-
-
-@njit(cache=True)
-def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
-                   ly: float, segs: np.ndarray, fold_tol: float, max_bounces: int,
-                   want_ends: bool, out_t: np.ndarray, out_seg: np.ndarray,
-                   out_end: np.ndarray) -> int:
-    """Crossing test (method step 6): for every beam, the nearest segment its ray crosses
-    before the return (at least ``fold_tol`` before it; any crossing for a no-return beam).
-    ``out_t`` the range to the crossing (NaN none), ``out_seg`` the segment (-1 none); with
-    ``want_ends`` ``out_end`` the point unfolded through the mirrors (NaN for no return).
-    Returns the number of beams that cross."""
-    return _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, NO_BG,
-                  out_t, out_seg, out_end)
-
-
-@njit(cache=True)
-def _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_t, out_seg,
-           out_end) -> int:
-    """cross_segments, testing per segment only the beams beam_span gives (bg)."""
-    n = r.shape[0]
-    for k in range(n):
-        out_t[k] = r[k] - fold_tol if valid[k] else np.inf
-        out_seg[k] = -1
-    _nearest_crossings(segs, _ALL, u, lx, ly, bg, 0.0, 1.0, EPS, out_t, out_seg)
-    cnt = 0
-    for k in range(n):
-        best = out_seg[k]
-        if best < 0:
-            out_t[k] = np.nan
-            if want_ends:
-                out_end[k, 0] = np.nan
-                out_end[k, 1] = np.nan
-            continue
-        cnt += 1
-        if want_ends:
-            tbest = out_t[k]
-            if valid[k]:
-                ux = u[k, 0]
-                uy = u[k, 1]
-                rx, ry = _reflect_dir(segs, best, ux, uy)
-                hx = lx + tbest * ux
-                hy = ly + tbest * uy
-                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - tbest, segs, best,
-                                         max_bounces - 1)
-                out_end[k, 0] = qx
-                out_end[k, 1] = qy
-            else:
-                out_end[k, 0] = np.nan
-                out_end[k, 1] = np.nan
-    return cnt
-
-
-@njit(cache=True)
-def fold_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
-               segs: np.ndarray, fold_tol: float, max_bounces: int, want_ends: bool,
-               grow_t: np.ndarray, grow_end: np.ndarray, drop: bool, bg: np.ndarray,
-               out: np.ndarray, folded: np.ndarray, ends: np.ndarray) -> int:
-    """Folding (method step 6) of one scan: the beams crossing one of ``segs`` (the
-    :func:`cross_segments` test) and, where none does, the beams with a finite ``grow_t``
-    (verified one by one beside a track: the range to its line, ``grow_end`` the return
-    unfolded; pass empty arrays for none). ``out`` the ranges: the crossing's range (NaN
-    with ``drop``), else the range as measured; ``folded`` which beams; with ``want_ends``
-    ``ends`` (n, 2) the returns unfolded through the mirrors (NaN for no return); ``bg``: see
-    beam_span. Returns the number of beams folded."""
-    n = r.shape[0]
-    t = np.empty(n)
-    seg = np.empty(n, dtype=np.int64)
-    if segs.shape[0] > 0:
-        _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, t, seg, ends)
-    else:
-        for k in range(n):
-            seg[k] = -1
-            if want_ends:
-                ends[k, 0] = np.nan
-                ends[k, 1] = np.nan
-    grown = grow_t.shape[0] == n
-    nm = 0
-    for k in range(n):
-        f = seg[k] >= 0
-        tk = t[k]
-        if not f and grown and math.isfinite(grow_t[k]):
-            f = True
-            tk = grow_t[k]
-            if want_ends:
-                ends[k, 0] = grow_end[k, 0]
-                ends[k, 1] = grow_end[k, 1]
-        folded[k] = f
-        if f:
-            nm += 1
-            out[k] = np.nan if drop else tk
-        else:
-            out[k] = r[k]
-    return nm
-
-
-@njit(cache=True)
-def surface_from_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
-                          ly: float, segs: np.ndarray, reach: float, match: float,
-                          bg: np.ndarray, out: np.ndarray, folded: np.ndarray) -> int:
-    """The surface fold from measured mirror lines (MirrorStage, surface_from 'scan'):
-    ``out`` holds, for the ``folded`` beams, the range to their first mirror crossing; each
-    becomes the range to where the beam crosses one of ``segs`` (robot frame, each extended
-    by ``reach`` at both ends) when that lies within ``match`` of the first crossing, else
-    NaN (no return). Returns how many folded beams keep a range."""
-    n = r.shape[0]
-    m = segs.shape[0]
-    ext = np.empty((m, 4))
-    for q in range(m):
-        dx = segs[q, 2] - segs[q, 0]
-        dy = segs[q, 3] - segs[q, 1]
-        ln = math.sqrt(dx * dx + dy * dy)
-        f = reach / ln if ln > 1e-9 else 0.0
-        ext[q, 0] = segs[q, 0] - f * dx
-        ext[q, 1] = segs[q, 1] - f * dy
-        ext[q, 2] = segs[q, 2] + f * dx
-        ext[q, 3] = segs[q, 3] + f * dy
-    t = np.empty(n)
-    seg = np.empty(n, dtype=np.int64)
-    ends = np.empty((1, 2))
-    if m > 0:
-        _cross(r, valid, u, lx, ly, ext, 0.0, 1, False, bg, t, seg, ends)
-    kept = 0
-    for k in range(n):
-        if not folded[k]:
-            continue
-        if m > 0 and seg[k] >= 0 and abs(t[k] - out[k]) <= match:
-            out[k] = t[k]
-            kept += 1
-        else:
-            out[k] = np.nan
-    return kept
 
 
 @njit(cache=True)
@@ -362,7 +230,7 @@ def surface_hits(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly:
         out_through[s] = 0
     tb = np.full(n, np.inf)
     best = np.full(n, -1, dtype=np.int64)
-    _nearest_crossings(segs, _ALL, u, lx, ly, bg, shrink, 1.0 - shrink, EPS, tb, best)
+    nearest_crossings(segs, ALL_SEGMENTS, u, lx, ly, bg, shrink, 1.0 - shrink, EPS, tb, best)
     for k in range(n):
         s = best[k]
         if s < 0:

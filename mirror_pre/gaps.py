@@ -1,7 +1,17 @@
-"""numba kernels of the gap search (method step 1) and the candidates' initial lines: the
-gaps of a scan (find_gaps, _find_gaps) and the mirror line of a gap from the wall beside it
-(fit_gap_line, _fit_gap_line; batched per scan: batch_lines, _fit_lines). Conventions in
-:mod:`mirror_pre.kernels`.
+"""Step 1 of the method, prediction: the gaps of a scan and the candidates' initial lines.
+
+* :func:`find_gaps` / :func:`_find_gaps`: the gap search (z_{i+1} - z_i > d, z_{j-1} - z_j >
+  d, every beam between behind the segment p_i-p_j);
+* :func:`fit_gap_line` / :func:`fit_lines`: the mirror line of a gap from the wall or frame
+  beside it (else the line through p_i and p_j);
+* :func:`find_candidates`: a scan's candidates with confirmed tracks in view
+  (:func:`propose_gaps`: their sightings and the depth edges they do not explain) and their
+  initial lines (:func:`initial_lines`).
+
+Conventions (all kernels of the stage): robot (base) frame, metres; beams start at the laser
+(lx, ly) along the unit directions ``u`` (n, 2) of their bearings; ``valid[k]``: beam k
+returned (a no-return beam counts as infinitely far); segments are (m, 4) x1, y1, x2, y2.
+Nothing here returns NaN for degenerate input (degenerate candidates are skipped).
 """
 
 from __future__ import annotations
@@ -11,7 +21,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels_common import EPS, _line_through
+from .common import EPS, line_through
+from .crossings import explain_beams
 
 
 @njit(cache=True)
@@ -102,7 +113,7 @@ def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circ
                     continue
             pjx = lx + r[j] * u[j, 0]
             pjy = ly + r[j] * u[j, 1]
-            nx, ny, c, ln = _line_through(pix, piy, pjx, pjy)
+            nx, ny, c, ln = line_through(pix, piy, pjx, pjy)
             if ln < min_len:
                 continue
             ci = abs(nx * u[i, 0] + ny * u[i, 1])
@@ -142,26 +153,16 @@ def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circ
 
 
 @njit(cache=True)
-def fit_gap_line(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
-                 i: int, ju: int, w: int, tol: float, seg_tol: float, circular: bool):
+def fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, px, py,
+                 pairs):
     """The mirror line of gap (i, ju) from the returns beside it: among the lines through one
     return of beams i-w..i and one of j..j+w, the one with the most returns of both sides
     within ``tol`` (ties: the smaller squared residual), which keeps every return inside the
     gap behind it (at most seg_tol in front), refined by a least-squares fit of its inliers.
     Mirrors hang flush in walls or frames, so the wall either side is usually on the line
     even when the gap's own end beams are not (mirror images of a nearby corner, a frame
-    edge). Returns (nx, ny, c, inliers) of n . x = c; inliers 0 when nothing fits."""
-    m = 2 * (w + 1)
-    return _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular,
-                         np.empty(m, dtype=np.int64), np.empty(m), np.empty(m),
-                         np.empty((m * m, 4)))
-
-
-@njit(cache=True)
-def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, px, py,
-                  pairs):
-    """fit_gap_line with its scratch passed in: side, px, py (2 (w + 1)), pairs
-    ((2 (w + 1))^2, 4)."""
+    edge). Returns (nx, ny, c, inliers) of n . x = c; inliers 0 when nothing fits. Scratch:
+    side, px, py (2 (w + 1)), pairs ((2 (w + 1))^2, 4)."""
     n = r.shape[0]
     # candidate points (beam index unwrapped)
     m = 0
@@ -201,7 +202,7 @@ def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, p
         for b in range(m):
             if side[b] != 1:
                 continue
-            nx, ny, c, ln = _line_through(px[a], py[a], px[b], py[b])
+            nx, ny, c, ln = line_through(px[a], py[a], px[b], py[b])
             if ln < 0.1:
                 continue
             cnt = 0
@@ -306,26 +307,16 @@ def _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, p
 
 
 @njit(cache=True)
-def batch_lines(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
-                cands: np.ndarray, w: int, tol: float, seg_tol: float, circular: bool,
-                out: np.ndarray, fitted: np.ndarray) -> None:
+def fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted, side, px,
+              py, pairs) -> None:
     """Initial line (nx, ny, c) with c >= 0 of every candidate: fit_gap_line when at least 3
-    returns fit, else the line through p_i and p_j; (0, 0, 0) when degenerate."""
-    mp = 2 * (w + 1)
-    _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted,
-               np.empty(mp, dtype=np.int64), np.empty(mp), np.empty(mp),
-               np.empty((mp * mp, 4)))
-
-
-@njit(cache=True)
-def _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted, side, px,
-               py, pairs) -> None:
-    """batch_lines with the scratch of _fit_gap_line passed in."""
+    returns fit, else the line through p_i and p_j; (0, 0, 0) when degenerate. Scratch as
+    fit_gap_line's."""
     n = r.shape[0]
     for c in range(cands.shape[0]):
         i = cands[c, 0]
         ju = cands[c, 1]
-        nx, ny, cc, k = _fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
+        nx, ny, cc, k = fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
                                       circular, side, px, py, pairs)
         fitted[c] = k >= 3
         if k < 3:
@@ -334,7 +325,7 @@ def _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitte
             piy = ly + r[i] * u[i, 1]
             pjx = lx + r[j] * u[j, 0]
             pjy = ly + r[j] * u[j, 1]
-            nx, ny, cc, ln = _line_through(pix, piy, pjx, pjy)
+            nx, ny, cc, ln = line_through(pix, piy, pjx, pjy)
             if ln < EPS:
                 nx = 0.0
                 ny = 0.0
@@ -346,3 +337,220 @@ def _fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitte
         out[c, 0] = nx
         out[c, 1] = ny
         out[c, 2] = cc
+
+
+# -- the candidates of a scan (the stage's step 1) -------------------------------------------
+@njit(cache=True)
+def find_candidates(scan, tracks, opt, cand) -> int:
+    """Step 1 for one scan (bundles.Scan, TrackLines, GapOptions, Candidates): the candidate
+    gaps (:func:`propose_gaps`) and their initial lines (:func:`initial_lines`) into
+    ``cand``; returns (and sets cand.count to) how many."""
+    nt = tracks.count[0]
+    dom = np.empty(cand.gaps.shape[0], dtype=np.int64)
+    dcnt = np.empty(cand.gaps.shape[0], dtype=np.int64)
+    cnt = propose_gaps(scan, tracks.segs[:nt], tracks.confirmed[:nt], opt, cand.gaps,
+                       cand.kind, dom, dcnt)
+    if cnt:
+        initial_lines(scan, cand.gaps, cnt, dom, tracks.segs[:nt], tracks.skip[:nt], opt,
+                      cand.lines, cand.fitted)
+    cand.count[0] = cnt
+    return cnt
+
+
+@njit(cache=True)
+def _scan_gaps(scan, opt, out, xq, pref) -> int:
+    """_find_gaps of the scan with the options of ``opt`` (xq, pref: see there; empty for
+    every gap)."""
+    return _find_gaps(scan.ranges, scan.valid, scan.u, scan.laser[0], scan.laser[1],
+                      opt.distance, opt.segment_tol, opt.min_length, opt.cos_max_incidence,
+                      scan.max_span, scan.circular, opt.max_checks, out, xq, pref)
+
+
+@njit(cache=True)
+def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
+    """The candidate gaps (i, ju) of a scan, in order of (i, ju), into ``out`` (K, 2); returns
+    how many. Without confirmed tracks: :func:`find_gaps` of the scan. With them, the beams a
+    confirmed mirror explains (its ray crosses it before the return) are taken as what the
+    tracking says they are, and only what is not explained goes the full detection path (the
+    paper's tracking: a beam crossing a confirmed mirror is folded):
+
+    * sightings: gaps of the scan whose returns cross one confirmed mirror for at least 60 %
+      (:func:`initial_lines` keeps those on that mirror's line: the measurements of the
+      track);
+    * detection: gaps of the scan with the explained beams folded onto their mirror (the
+      mirror images of tracked mirrors, and the chords across several of them, vanish; what
+      is left are the depth edges nothing explains), with both end beams unexplained.
+
+    A gap of the scan that is neither (mostly explained, but by several mirrors or partly)
+    is left out: its returns are, for the most part, mirror images of tracked mirrors.
+    ``kind[c]``: 1 for a sighting, 0 for detection; ``dom[c]``: the confirmed track (index
+    into tr_segs) whose crossings make at least 60 % of the gap's returns (-1 none), with
+    ``dcnt[c]`` of them."""
+    r = scan.ranges
+    valid = scan.valid
+    n = r.shape[0]
+    nt = tr_segs.shape[0]
+    nconf = 0
+    for q in range(nt):
+        if tr_conf[q]:
+            nconf += 1
+    for c in range(out.shape[0]):
+        kind[c] = 0
+        dom[c] = -1
+        dcnt[c] = 0
+    no_xq = np.empty(0, dtype=np.int64)
+    no_pref = np.empty((0, 1), np.int64)
+    if nconf == 0:
+        return _scan_gaps(scan, opt, out, no_xq, no_pref)
+    xq = np.empty(n, dtype=np.int64)
+    xt = np.empty(n)
+    nx_ = explain_beams(r, valid, scan.u, scan.laser[0], scan.laser[1], tr_segs, tr_conf,
+                        opt.explain_tol, scan.beam_geometry, xq, xt)
+    kmax = out.shape[0]
+    raw = np.empty((kmax, 2), dtype=np.int64)
+    if nx_ == 0:
+        return _scan_gaps(scan, opt, out, no_xq, no_pref)
+    # the sightings: per track the returns it explains before each (unwrapped) beam
+    pref = np.zeros((nt + 1, 2 * n + 1), dtype=np.int64)
+    for ku in range(2 * n):
+        k = ku - n if ku >= n else ku
+        for q in range(nt + 1):
+            pref[q, ku + 1] = pref[q, ku]
+        if valid[k]:
+            pref[nt, ku + 1] += 1
+            if xq[k] >= 0:
+                pref[xq[k], ku + 1] += 1
+    cr = _scan_gaps(scan, opt, raw, xq, pref)
+    # detection: the gaps of the scan with the explained beams folded onto their mirror
+    rf = np.empty(n)
+    vf = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        if xq[k] >= 0:
+            rf[k] = xt[k]
+            vf[k] = True
+        else:
+            rf[k] = r[k]
+            vf[k] = valid[k]
+    fol = np.empty((kmax, 2), dtype=np.int64)
+    cf = _find_gaps(rf, vf, scan.u, scan.laser[0], scan.laser[1], opt.distance,
+                    opt.segment_tol, opt.min_length, opt.cos_max_incidence, scan.max_span,
+                    scan.circular, opt.max_checks, fol, no_xq, no_pref)
+    # merge the two sorted lists
+    a = 0
+    b = 0
+    m = 0
+    while m < kmax and (a < cr or b < cf):
+        if b < cf and (xq[fol[b, 0]] >= 0 or xq[fol[b, 1] % n] >= 0):
+            b += 1
+            continue
+        if b >= cf or (a < cr and (raw[a, 0] < fol[b, 0] or (raw[a, 0] == fol[b, 0]
+                                                           and raw[a, 1] <= fol[b, 1]))):
+            out[m, 0] = raw[a, 0]
+            out[m, 1] = raw[a, 1]
+            kind[m] = 1
+            if b < cf and raw[a, 0] == fol[b, 0] and raw[a, 1] == fol[b, 1]:
+                b += 1
+            a += 1
+        else:
+            out[m, 0] = fol[b, 0]
+            out[m, 1] = fol[b, 1]
+            b += 1
+        m += 1
+    _dominant(valid, out, m, xq, nt, dom, dcnt)
+    return m
+
+
+@njit(cache=True)
+def _dominant(valid, cands, cnt, xq, nt, dom, dcnt) -> None:
+    """Per candidate the track explaining at least 60 % of its returns (-1 none): the
+    first of those with the most crossings."""
+    n = valid.shape[0]
+    cnt_t = np.zeros(max(nt, 1), dtype=np.int64)
+    for c in range(cnt):
+        for q in range(nt):
+            cnt_t[q] = 0
+        m = 0
+        for ku in range(cands[c, 0] + 1, cands[c, 1]):
+            k = ku - n if ku >= n else ku
+            if not valid[k]:
+                continue
+            m += 1
+            if xq[k] >= 0:
+                cnt_t[xq[k]] += 1
+        qb = 0
+        for q in range(nt):
+            if cnt_t[q] > cnt_t[qb]:
+                qb = q
+        dom[c] = -1
+        dcnt[c] = 0
+        if m > 0 and cnt_t[qb] >= 0.6 * m:
+            dom[c] = qb
+            dcnt[c] = cnt_t[qb]
+
+
+@njit(cache=True)
+def initial_lines(scan, cands, cnt, dom, tr_segs, tr_skip, opt, lines, fitted) -> None:
+    """The initial line of every candidate (:func:`fit_lines`: the wall beside the gap,
+    else p_i-p_j; (0, 0, 0) when degenerate or dropped). A candidate whose returns are mostly
+    a confirmed track's mirror image (dom) is that mirror's image (a second bounce, say)
+    unless it lies on that mirror's line; on the line it is a new sighting of the mirror,
+    kept unless tr_skip says that track needs no measurement this scan (then it is not
+    fitted at all)."""
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    circular = scan.circular
+    w = opt.fit_beams
+    mp = 2 * (w + 1)
+    side = np.empty(mp, dtype=np.int64)
+    px = np.empty(mp)
+    py = np.empty(mp)
+    pairs = np.empty((mp * mp, 4))
+    one = np.empty((1, 2), dtype=np.int64)
+    ln1 = np.empty((1, 3))
+    ft1 = np.empty(1, dtype=np.bool_)
+    for c in range(cnt):
+        lines[c, 0] = 0.0
+        lines[c, 1] = 0.0
+        lines[c, 2] = 0.0
+        fitted[c] = False
+        if dom[c] < 0:
+            one[0, 0] = cands[c, 0]
+            one[0, 1] = cands[c, 1]
+            fit_lines(r, valid, u, lx, ly, one, w, opt.fit_tol, opt.segment_tol, circular,
+                       ln1, ft1, side, px, py, pairs)
+            lines[c, 0] = ln1[0, 0]
+            lines[c, 1] = ln1[0, 1]
+            lines[c, 2] = ln1[0, 2]
+            fitted[c] = ft1[0]
+    for c in range(cnt):
+        q = dom[c]
+        if q < 0 or tr_skip[q]:
+            continue
+        one[0, 0] = cands[c, 0]
+        one[0, 1] = cands[c, 1]
+        fit_lines(r, valid, u, lx, ly, one, w, opt.fit_tol, opt.segment_tol, circular, ln1,
+                   ft1, side, px, py, pairs)
+        if _on_track_line(ln1[0, 0], ln1[0, 1], ln1[0, 2], tr_segs[q], opt.cos_gate,
+                          opt.gate_distance):
+            lines[c, 0] = ln1[0, 0]
+            lines[c, 1] = ln1[0, 1]
+            lines[c, 2] = ln1[0, 2]
+            fitted[c] = ft1[0]
+
+
+@njit(cache=True)
+def _on_track_line(nx, ny, c, seg, cos_gate, dist_gate) -> bool:
+    """Whether the line n . x = c lies on the track segment ``seg`` (within the gate angle,
+    both ends within dist_gate; reflection._similar with a tighter degenerate-length test)."""
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < 1e-12:
+        return False
+    if abs(nx * (-ey / ln) + ny * (ex / ln)) < cos_gate:
+        return False
+    return (abs(nx * seg[0] + ny * seg[1] - c) < dist_gate
+            and abs(nx * seg[2] + ny * seg[3] - c) < dist_gate)

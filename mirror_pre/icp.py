@@ -1,7 +1,7 @@
 """numba kernels of the small 2-D ICP: the beam nearest a point's bearing (_rel_angle,
 _bearing_index), nearest-neighbour search among the scan points (_nearest_beam; on the padded
 scan: pad_scan, pad_set; the ICP searches it inline), the scan's normals (scan_normals) and
-the ICP itself (icp_2d, _icp). Conventions in :mod:`mirror_pre.kernels`.
+the ICP itself (icp_2d, icp_padded). Conventions in :mod:`mirror_pre.gaps`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels_common import ATAN_TOL, EPS, TWO_PI, atan2_approx
+from .common import ATAN_TOL, EPS, TWO_PI, atan2_approx
 
 
 @njit(cache=True, inline="always")
@@ -147,7 +147,7 @@ def icp_2d(src: np.ndarray, sx: np.ndarray, sy: np.ndarray, normals: np.ndarray,
     xyp = np.empty((n + 2 * (window + 2) if fast else 1, 2))
     if fast:
         pad_scan(sx, sy, use, circular, window, xyp)
-    return _icp(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
+    return icp_padded(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
                 iterations)
 
 
@@ -195,7 +195,7 @@ def pad_set(xyp: np.ndarray, n: int, window: int, circular: bool, k: int, x: flo
 
 
 @njit(cache=True)
-def _icp(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
+def icp_padded(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
          iterations):
     """icp_2d with the padded scan (pad_scan; one row: none, the plain search) passed in."""
     m = src.shape[0]

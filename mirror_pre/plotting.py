@@ -28,7 +28,7 @@ MIRROR_BEAM_COLOUR = "tab:red"
 OTHER_BEAM_COLOUR = "tab:blue"
 
 
-def _figure(w: float, h: float):
+def figure(w: float, h: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -96,7 +96,7 @@ def plot_mirror_map(path, image: np.ndarray, extent, mirrors: list, trajectory=N
     path (n, 2+); saved as PNG at ``path`` (or drawn into ``ax``, then ``path`` is unused)."""
     own = ax is None
     if own:
-        fig = _figure(7.0, 5.5)
+        fig = figure(7.0, 5.5)
         ax = fig.add_subplot(1, 1, 1)
     ax.imshow(image, origin="lower", extent=extent, interpolation="nearest")
     if reference is not None and len(reference):
@@ -139,7 +139,7 @@ def plot_scan(path, ranges, ranges_out, bearings, laser_xy, pose, mirrors: list 
     mirror = changed if mirror_truth is None else np.asarray(mirror_truth, bool)
     own = ax is None
     if own:
-        fig = _figure(6.0, 5.5)
+        fig = figure(6.0, 5.5)
         ax = fig.add_subplot(1, 1, 1)
     if image is not None and extent is not None:
         ax.imshow(image, origin="lower", extent=extent, interpolation="nearest", alpha=0.6)

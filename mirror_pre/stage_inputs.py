@@ -1,7 +1,7 @@
-"""numba checks of the stage's inputs per scan and the scores of points from the scoring
-object's grid: the returned beams (valid_mask), the scan's checks (scan_inputs), scores
-clipped to [0, 1] (clean_scores) and the grid lookup a scoring object may carry (score_grid,
-its scores in numba: grid_scores).
+"""The stage's inputs per scan and the scores of points: the scan's checks, copied into the
+scan bundle with its returned beams (scan_inputs), scores clipped to [0, 1] (clean_scores)
+and the grid lookup a scoring object may carry (score_grid, its scores in numba:
+grid_scores).
 """
 
 from __future__ import annotations
@@ -13,26 +13,13 @@ from numba import njit
 
 
 @njit(cache=True)
-def valid_mask(r: np.ndarray, min_range: float, max_range: float) -> np.ndarray:
-    """Returned beams: finite, >= min_range and (max_range > 0) < max_range."""
-    n = r.shape[0]
-    out = np.empty(n, dtype=np.bool_)
-    for k in range(n):
-        v = r[k]
-        ok = math.isfinite(v) and v >= min_range
-        if ok and max_range > 0.0 and v >= max_range:
-            ok = False
-        out[k] = ok
-    return out
-
-
-@njit(cache=True)
-def scan_inputs(r: np.ndarray, b: np.ndarray, b_prev: np.ndarray, pose: np.ndarray,
-                cov: np.ndarray, lxy: np.ndarray, min_range: float, max_range: float,
-                valid: np.ndarray):
-    """The checks of one scan's inputs: (bearings equal to b_prev, bearings, pose (3,),
-    covariance (3, 3) and laser position (2,) all finite, returned beams); ``valid`` the
-    returned beams (valid_mask)."""
+def scan_inputs(scan, r: np.ndarray, b: np.ndarray, b_prev: np.ndarray, pose: np.ndarray,
+                cov: np.ndarray, lxy: np.ndarray, min_range: float, max_range: float):
+    """The checks of one scan's inputs, which it copies into ``scan`` (bundles.Scan for as
+    many beams: ranges, valid, pose, cov, laser): returns (bearings equal to b_prev,
+    bearings, pose (3,), covariance (3, 3) and laser position (2,) all finite, returned
+    beams); scan.valid: the returned beams (finite, >= min_range, < max_range when that is
+    > 0)."""
     n = b.shape[0]
     same = b_prev.shape[0] == n
     fin = True
@@ -47,15 +34,24 @@ def scan_inputs(r: np.ndarray, b: np.ndarray, b_prev: np.ndarray, pose: np.ndarr
         for j in range(3):
             fin = fin and math.isfinite(cov[k, j])
     fin = fin and math.isfinite(lxy[0]) and math.isfinite(lxy[1])
+    valid = scan.valid
+    ranges = scan.ranges
     nv = 0
     for k in range(n):
         v = r[k]
+        ranges[k] = v
         ok = math.isfinite(v) and v >= min_range
         if ok and max_range > 0.0 and v >= max_range:
             ok = False
         valid[k] = ok
         if ok:
             nv += 1
+    for k in range(3):
+        scan.pose[k] = pose[k]
+        for j in range(3):
+            scan.cov[k, j] = cov[k, j]
+    scan.laser[0] = lxy[0]
+    scan.laser[1] = lxy[1]
     return same, fin, nv
 
 

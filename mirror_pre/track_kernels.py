@@ -29,8 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .ends import robust_end_ordered
-from .kernels_common import segs_to_robot_into
+from .common import segs_to_robot_into
+from .endpoints import robust_end_ordered
 
 FCOLS = ("alpha", "rho", "p_aa", "p_ar", "p_rr", "lo_x", "lo_y", "hi_x", "hi_y", "evidence",
          "first_stamp", "last_stamp", "b1_x", "b1_y", "b2_x", "b2_y")

@@ -157,7 +157,7 @@ def test_map_without_obstacles():
 def test_score_points_carries_its_grid(unknown_space, yaw):
     """score_points is callable as before and exposes the lookup it does (grid_index,
     grid_lut, origin, resolution): mirror_pre's kernel gives the same numbers."""
-    from mirror_pre import kernels as K
+    from mirror_pre.stage_inputs import grid_scores, score_grid
 
     m = _map(seed=4, unknown=0.1, origin=(-1.0, 2.0, yaw))
     lf = LikelihoodField(m, _laser(unknown_space=unknown_space))
@@ -170,10 +170,10 @@ def test_score_points_carries_its_grid(unknown_space, yaw):
     pts[::53] = np.nan
     called = sp(pts)
     np.testing.assert_array_equal(called, np.exp(-lf.distance_at(pts) ** 2 / (2 * 0.15 ** 2)))
-    g = K.score_grid(sp)
+    g = score_grid(sp)
     assert g is not None
     out = np.empty(len(pts))
-    K.grid_scores(pts, *g, out)
+    grid_scores(pts, *g, out)
     np.testing.assert_array_equal(out, called)
 
 

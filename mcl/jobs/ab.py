@@ -233,9 +233,9 @@ def _figures(out: Path, recording, map_path, gt, config, ab) -> dict:
             ref = read_tum(gt)
         except MclError:
             ref = None
-    from mirror_pre.plotting import _figure, draw_mirrors
+    from mirror_pre.plotting import draw_mirrors, figure
 
-    fig = _figure(11.0, 5.0)
+    fig = figure(11.0, 5.0)
     axes = fig.subplots(1, 2, sharex=True, sharey=True)
     for ax, name in zip(axes, RUNS):
         ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
@@ -332,11 +332,11 @@ def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext
 
 
 def _error_figure(out: Path, paths: dict, ref) -> dict:
-    from mirror_pre.plotting import _figure
+    from mirror_pre.plotting import figure
 
     from ..evaluation import pose_errors
 
-    fig = _figure(8.0, 4.5)
+    fig = figure(8.0, 4.5)
     ax_t, ax_y = fig.subplots(2, 1, sharex=True)
     t0 = None
     for name, colour in zip(RUNS, ("tab:red", "tab:blue")):

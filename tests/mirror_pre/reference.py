@@ -515,3 +515,32 @@ def robust_end_ref(q, p, tx, ty, sign, fallback, k, mid_near, w_good, w_rel):
     if neg.size and neg[0] > 0:
         return below[neg[0]]
     return v[0]
+
+
+# -- lines between frames (mirror_pre.measurement.line_to_map) ----------------------------
+def line_to_map_ref(alpha_r: float, rho_r: float, sigma_r: np.ndarray, pose: np.ndarray,
+                    pose_cov: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Robot-frame line + covariance -> map frame (method step 4), any Sigma_R (2, 2):
+
+        alpha_G = alpha_R + theta,   rho_G = rho_R + x cos(alpha_G) + y sin(alpha_G),
+        Sigma_G = J_x P J_x^T + J_M Sigma_R J_M^T.
+    """
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    ag = wrap(alpha_r + th)
+    c, s = math.cos(ag), math.sin(ag)
+    rg = rho_r + x * c + y * s
+    d = -x * s + y * c  # d rho_G / d theta = d rho_G / d alpha_R
+    jx = np.array([[0.0, 0.0, 1.0], [c, s, d]])
+    jm = np.array([[1.0, 0.0], [d, 1.0]])
+    p = np.asarray(pose_cov, dtype=np.float64)
+    p = 0.5 * (p + p.T)
+    sr = np.asarray(sigma_r, dtype=np.float64)
+    sr = 0.5 * (sr + sr.T)
+    return ag, rg, jx @ p @ jx.T + jm @ sr @ jm.T
+
+
+def line_to_robot_ref(alpha_g: float, rho_g: float, pose: np.ndarray) -> tuple[float, float]:
+    """Map-frame line -> robot frame (rho may come out negative)."""
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    c, s = math.cos(alpha_g), math.sin(alpha_g)
+    return wrap(alpha_g - th), rho_g - x * c - y * s

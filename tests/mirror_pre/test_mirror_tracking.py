@@ -228,7 +228,7 @@ def test_the_array_tracker_is_the_reference_tracker(seed):
 
 
 def test_a_scans_rows_update_like_one_measurement_after_the_other():
-    from mirror_pre import pipeline as PL
+    from mirror_pre.measurement import MEAS
 
     o = MirrorOptions()
     a, b = Tracker(o), Tracker(o)
@@ -237,7 +237,7 @@ def test_a_scans_rows_update_like_one_measurement_after_the_other():
     for scan in range(1, 40):
         ms = [_random_measurement(rng, lines, float(scan)) for _ in range(3)]
         ms = [m for m in ms if m.outer_a is not None and m.outer_b is not None]
-        rows = np.zeros((len(ms), len(PL.MEAS)))
+        rows = np.zeros((len(ms), len(MEAS)))
         for row, m in zip(rows, ms):
             row[2:7] = (m.alpha, m.rho, *m.cov)
             row[7:15] = (*m.a, *m.b, *m.outer_a, *m.outer_b)

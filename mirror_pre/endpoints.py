@@ -1,14 +1,22 @@
-"""numba kernels of a track's robust ends (see mirror_pre.tracking.Track.ends): one end
-from the inner and outer end observations (robust_end, its balance point _balance) and the
-same with the projections kept sorted between calls (sort_projections, robust_end_ordered).
+"""Step 5 of the method, the endpoint update: observed segments are never longer than the
+true mirror (the beams at the frame bounce unpredictably), so a track's ends grow toward the
+true extent; here, robustly (see mirror_pre.tracking.Track.ends):
+
+* :func:`robust_end`: one end from the inner and outer end observations (its balance point
+  _balance); :func:`sort_projections`, :func:`robust_end_ordered`: the same with the
+  projections kept sorted between calls;
+* :func:`end_weight`: the weight of an end observation (range and incidence);
+  :func:`cos_incidence`.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-from .kernels_common import sort_small
+from .common import sort_small
 
 
 @njit(cache=True)
@@ -160,3 +168,17 @@ def robust_end_ordered(q: np.ndarray, oq: np.ndarray, nq_prev: int, p: np.ndarra
     if npv == 0:
         return bound
     return _balance(vq, m, vp, npv)
+
+
+@njit(cache=True)
+def end_weight(range_m: float, cos_inc: float) -> float:
+    """tracking.end_weight: 1 / (2 cm^2 + (range * 1 deg / cos(incidence))^2)."""
+    a = range_m * 0.0175 / max(abs(cos_inc), 0.1)
+    return 1.0 / (0.02 ** 2 + a * a)
+
+
+@njit(cache=True)
+def cos_incidence(nx, ny, px, py, lx, ly) -> float:
+    """|cos| of the angle between the ray laser -> (px, py) and the normal (nx, ny)."""
+    d = math.sqrt((px - lx) ** 2 + (py - ly) ** 2)
+    return abs(nx * (px - lx) + ny * (py - ly)) / d if d > 0 else 1.0

@@ -1,9 +1,10 @@
 """Helpers and constants shared by the numba kernels of the mirror stage (conventions in
-:mod:`mirror_pre.kernels`): the tolerance EPS and TWO_PI, sorts for short arrays (sort_small,
-argsort_small), the line through two points (_line_through), a polynomial atan2 (atan2_approx,
-within ATAN_TOL's margin of math.atan2) and map-frame segments moved into the robot frame
-(segs_to_robot, segs_to_robot_into). Depends on numpy, numba and math only: the other kernel
-modules import from here, never the reverse.
+:mod:`mirror_pre.gaps`): the tolerance EPS and TWO_PI, sorts for short arrays (sort_small,
+argsort_small), the line through two points (line_through), a polynomial atan2 (atan2_approx,
+within ATAN_TOL's margin of math.atan2), map-frame segments moved into the robot frame
+(segs_to_robot_into), robot-frame points moved to the map frame (points_to_map) and the
+layout of a scan's score array (section_starts). Depends on numpy, numba and math only: the
+other kernel modules import from here, never the reverse.
 """
 
 from __future__ import annotations
@@ -15,6 +16,36 @@ from numba import njit
 
 EPS = 1e-9
 TWO_PI = 2.0 * math.pi
+NSUP_STEPS = 3  # end-support samples per direction: at 1/3, 2/3 and all of the pose shift
+NSUP = 1 + 4 * NSUP_STEPS  # per gap end: the point and the shifted ones
+
+
+@njit(cache=True)
+def section_starts(n_reflected: int, n_passing: int, n_candidates: int):
+    """Where the sections of a scan's score array start (bundles.ScanWork.points):
+
+        [reflected m1 | as measured, unfolded m1 | as measured m1 | zone beams passing a
+         track, reflected nthru | the same as measured nthru | line support 2 NSUP cnt |
+         reflected across the corrected lines m2]
+
+    Returns (zone beams, line support, corrected lines) for m1 = n_reflected, nthru =
+    n_passing, cnt = n_candidates (the first three sections start at 0, m1, 2 m1)."""
+    zone = 3 * n_reflected
+    support = zone + 2 * n_passing
+    return zone, support, support + 2 * NSUP * n_candidates
+
+
+@njit(cache=True)
+def points_to_map(src: np.ndarray, n: int, pose: np.ndarray, dst: np.ndarray, at: int) -> None:
+    """The first n robot-frame points of src (K, 2) in the map frame of ``pose`` (x, y, yaw),
+    into dst[at:at + n] (may be src itself with at = 0)."""
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    for k in range(n):
+        x = src[k, 0]
+        y = src[k, 1]
+        dst[at + k, 0] = pose[0] + c * x - s * y
+        dst[at + k, 1] = pose[1] + s * x + c * y
 
 
 @njit(cache=True)
@@ -55,7 +86,7 @@ def argsort_small(key: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _line_through(ax: float, ay: float, bx: float, by: float):
+def line_through(ax: float, ay: float, bx: float, by: float):
     """Unit normal (nx, ny) and offset c of the line through a and b (n . x = c); length."""
     ex = bx - ax
     ey = by - ay
@@ -98,15 +129,6 @@ def atan2_approx(y: float, x: float) -> float:
     if x < 0.0:
         p = math.pi - p
     return -p if y < 0.0 else p
-
-
-@njit(cache=True)
-def segs_to_robot(segs: np.ndarray, pose: np.ndarray, margin: float) -> np.ndarray:
-    """Map-frame segments (m, 4) in the robot frame of ``pose``, each extended by
-    ``margin`` at both ends."""
-    out = np.empty((segs.shape[0], 4))
-    segs_to_robot_into(segs, segs.shape[0], pose, margin, out)
-    return out
 
 
 @njit(cache=True)

@@ -1,7 +1,15 @@
-"""numba kernels of the zones beside the tracked mirrors: the beams crossing a mirror's line
-near or beyond its ends, classified (zone_beams; every track: batch_zones), and the run logic
-that grows a track along them (grow_runs, for MirrorStage._grow). Conventions in
-:mod:`mirror_pre.kernels`.
+"""Beside the tracked mirrors (steps 4 and 5 at the beam level): the beams near a track are
+verified one by one, and runs of mirror images extend the track towards its true ends.
+
+* :func:`zone_beams` / :func:`batch_zones`: the beams crossing a mirror's line near or
+  beyond its ends (and on unconfirmed tracks), classified;
+* :func:`observe_tracks`: per scan, the zone beams of every track, their points to score,
+  and the surface evidence against the tracks;
+* :func:`verify_beside_tracks`: their verification by mirror symmetry, one by one, and the
+  runs (:func:`grow_runs`) that grow a track; :func:`grow_out` what they mean (beams to
+  fold, growth rows for the tracker).
+
+Conventions in :mod:`mirror_pre.gaps`.
 """
 
 from __future__ import annotations
@@ -11,8 +19,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .crossings import _span_beams, beam_span, trace_ray
-from .kernels_common import EPS, argsort_small
+from .common import EPS, argsort_small, section_starts
+from .crossings import beam_span, span_beams, surface_hits, trace_ray
+from .endpoints import cos_incidence, end_weight
+from .raycast import band_blocked
 
 
 @njit(cache=True)
@@ -46,7 +56,7 @@ def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: f
     m = 0
     s0, e0, s1, e1 = beam_span(seg[0] - grow * dx, seg[1] - grow * dy, seg[2] + grow * dx,
                                seg[3] + grow * dy, lx, ly, bg, n)
-    for k in _span_beams(s0, e0, s1, e1):
+    for k in span_beams(s0, e0, s1, e1):
         if m >= out_k.shape[0]:
             break
         ux = u[k, 0]
@@ -230,3 +240,190 @@ def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk:
             out_ev[row, 2] = outer
             n_ev += 1
     return n_ev
+
+
+# -- the beams beside the tracks, per scan ---------------------------------------------------
+@njit(cache=True)
+def observe_tracks(scan, tracks, opt, refl, zones, points) -> int:
+    """Beside the tracks (bundles: Scan, TrackLines, GrowOptions, Reflections for the layout,
+    Zones, Points): the zone beams of every track (:func:`batch_zones`, when opt.enabled),
+    those passing a track's line (class 1) listed in zones.passing with their reflected and
+    measured points in the map frame in the zone section of the score array, and the surface
+    evidence (crossings.surface_hits: beams returning from each track's surface / passing
+    it). Returns the number of zone entries (zones.count; zones.passing_count those
+    passing)."""
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    pose = scan.pose
+    nt = tracks.count[0]
+    tr_segs = tracks.segs[:nt]
+    zk = zones.beam
+    zref = zones.reflected
+    zdir = zones.measured
+    zthru = zones.passing
+    mz = 0
+    nthru = 0
+    if nt and opt.enabled:
+        mz = batch_zones(r, valid, u, lx, ly, tr_segs, tracks.confirmed[:nt], opt.reach,
+                         opt.fold_tol, opt.cos_max_incidence, opt.cos_normal,
+                         opt.max_bounces, scan.beam_geometry, zk, zones.along,
+                         zones.to_line, zones.kind, zref, zdir, zones.offsets)
+        zcls = zones.kind
+        for a in range(mz):
+            if zcls[a] == 1:
+                zthru[nthru] = a
+                nthru += 1
+    zones.count[0] = mz
+    zones.passing_count[0] = nthru
+    if nt:
+        surface_hits(r, valid, u, lx, ly, tr_segs, opt.fold_tol, opt.cos_max_incidence,
+                     opt.cos_normal, 0.1, scan.beam_geometry, zones.surface_hits,
+                     zones.passes)
+    pts = points.xy
+    base, _, _ = section_starts(refl.count[0], nthru, 0)
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    for q in range(nthru):
+        a = zthru[q]
+        x = zref[a, 0]
+        y = zref[a, 1]
+        pts[base + q, 0] = pose[0] + c * x - s * y
+        pts[base + q, 1] = pose[1] + s * x + c * y
+        x = zdir[a, 0]
+        y = zdir[a, 1]
+        pts[base + nthru + q, 0] = pose[0] + c * x - s * y
+        pts[base + nthru + q, 1] = pose[1] + s * x + c * y
+    return mz
+
+
+@njit(cache=True)
+def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
+    """The beam-by-beam verification beside (and on unconfirmed) tracks and the growth runs
+    (bundles: Scan, TrackLines, GrowOptions, Reflections for the layout, Zones, MapGrid, the
+    scores of the score array): a return passing the line is a mirror image when its
+    reflection fits the map (>= opt.tau) and the point as measured does not (direct_max,
+    direct_margin; beside a track, through mapped structure on its line, as well as
+    measured will do); runs of them (:func:`grow_runs`) extend the track; the beams to fold
+    and the growth rows (:func:`grow_out`). Returns the number of rows that grew."""
+    r = scan.ranges
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    pose = scan.pose
+    nt = tracks.count[0]
+    tr_segs = tracks.segs[:nt]
+    tr_conf = tracks.confirmed[:nt]
+    mz = zones.count[0]
+    nthru = zones.passing_count[0]
+    zk = zones.beam
+    zs = zones.along
+    zt = zones.to_line
+    zcls = zones.kind
+    zoff = zones.offsets
+    zthru = zones.passing
+    ev = zones.runs
+    sc = scores
+    okz = np.zeros(max(mz, 1), dtype=np.bool_)
+    neutral = np.zeros(max(mz, 1), dtype=np.bool_)
+    if mz > 0:
+        base, _, _ = section_starts(refl.count[0], nthru, 0)
+        trk = np.zeros(mz, dtype=np.int64)  # the track of each zone entry
+        for qt in range(tr_segs.shape[0]):
+            for a in range(zoff[qt], min(zoff[qt + 1], mz)):
+                trk[a] = qt
+        for q in range(nthru):
+            a = zthru[q]
+            zr = sc[base + q]
+            zd = sc[base + nthru + q]
+            if r[zk[a]] - zt[a] < opt.min_depth:
+                neutral[a] = True
+            elif zr >= opt.tau:
+                if zd <= opt.direct_max and zr > zd + opt.direct_margin:
+                    okz[a] = True
+                elif grid.available and zr >= zd and (zr > zd + opt.direct_margin
+                                                      or tr_conf[trk[a]]):
+                    # beside a confirmed track, a beam through the mapped wall on its line
+                    # whose reflection fits as well as the point as measured continues the
+                    # mirror (an image on a mapped wall behind it fits both ways)
+                    k = zk[a]
+                    okz[a] = band_blocked(pose, lx, ly, u[k, 0], u[k, 1], zt[a],
+                                          grid.behind_band, grid.index, grid.lut,
+                                          grid.origin, grid.resolution, grid.occupied)
+        grow_runs(tr_segs, tr_conf, zoff, zk[:mz], zs[:mz], zcls[:mz], okz[:mz],
+                  neutral[:mz], opt.step, opt.min_beams, opt.max_fail, zones.fold, ev)
+    else:
+        for row in range(ev.shape[0]):
+            ev[row, 0] = 0
+    return grow_out(scan, tr_segs, zones)
+
+
+@njit(cache=True)
+def grow_out(scan, tr_segs, zones) -> int:
+    """What the growth runs mean: the beams to fold (zones.fold_range the range to the line,
+    NaN none; zones.fold_end the return unfolded, NaN for no return) and per track and side
+    (side +1 first) a row of zones.rows (grew, side, inner end x, y, weight, has outer,
+    outer x, y; map frame). Returns the number of rows that grew."""
+    r = scan.ranges
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    pose = scan.pose
+    mz = zones.count[0]
+    zk = zones.beam
+    zs = zones.along
+    zt = zones.to_line
+    zcls = zones.kind
+    zref = zones.reflected
+    fold_e = zones.fold
+    ev = zones.runs
+    grow_t = zones.fold_range
+    grow_end = zones.fold_end
+    grow_rows = zones.rows
+    n = r.shape[0]
+    for k in range(n):
+        grow_t[k] = np.nan
+        grow_end[k, 0] = np.nan
+        grow_end[k, 1] = np.nan
+    for a in range(mz):
+        if fold_e[a]:
+            k = zk[a]
+            grow_t[k] = zt[a]
+            if zcls[a] == 1:
+                grow_end[k, 0] = zref[a, 0]
+                grow_end[k, 1] = zref[a, 1]
+            else:
+                grow_end[k, 0] = np.nan
+                grow_end[k, 1] = np.nan
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    ng = 0
+    for row in range(2 * tr_segs.shape[0]):
+        grow_rows[row, 0] = 0.0
+        if ev[row, 0] == 0:
+            continue
+        q = row // 2
+        side = 1.0 if row % 2 == 0 else -1.0
+        seg = tr_segs[q]
+        ln = math.sqrt((seg[2] - seg[0]) ** 2 + (seg[3] - seg[1]) ** 2)
+        dx = (seg[2] - seg[0]) / ln
+        dy = (seg[3] - seg[1]) / ln
+        a = ev[row, 1]
+        px = seg[0] + zs[a] * dx
+        py = seg[1] + zs[a] * dy
+        w = end_weight(zt[a], cos_incidence(-dy, dx, px, py, lx, ly))
+        grow_rows[row, 0] = 1.0
+        grow_rows[row, 1] = side
+        grow_rows[row, 2] = pose[0] + c * px - s * py
+        grow_rows[row, 3] = pose[1] + s * px + c * py
+        grow_rows[row, 4] = w
+        b_out = ev[row, 2]
+        grow_rows[row, 5] = 1.0 if b_out >= 0 else 0.0
+        if b_out >= 0:
+            ox = seg[0] + zs[b_out] * dx
+            oy = seg[1] + zs[b_out] * dy
+            grow_rows[row, 6] = pose[0] + c * ox - s * oy
+            grow_rows[row, 7] = pose[1] + s * ox + c * oy
+        ng += 1
+    return ng
