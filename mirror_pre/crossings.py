@@ -4,7 +4,7 @@ per beam (nearest_crossings; explain_beams), the ray walk reflecting at segments
 trace_ray, trace_ray_masked), the crossing test and folding (method step 6: cross_segments,
 _cross, fold_beams, surface_from_segments) and the beams meeting a segment's surface or
 passing it (surface_hits).
-Conventions in :mod:`mirror_pre.kernels`.
+Conventions in :mod:`mirror_pre.gaps`.
 """
 
 from __future__ import annotations

@@ -48,7 +48,7 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
 def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
                max_checks, out, xq, pref) -> int:
     """find_gaps; with ``xq`` (n,) given (the track whose mirror each beam crosses, -1 none,
-    pipeline.propose_gaps) only the sightings: gaps with an end beam no track explains and
+    propose_gaps) only the sightings: gaps with an end beam no track explains and
     at least 60 % of their returns explained by one track (``pref`` (tracks + 1, 2 n + 1):
     row q < tracks counts the returns track q explains before each unwrapped beam, the last
     row all returns), the others are not tested further."""

@@ -3,10 +3,10 @@ is supposed to be? A return from behind a wall the map has on the mirror's line 
 been reached in a straight line: it is a mirror image (or the map is wrong there). The
 verification uses it to accept a reflection that fits better than the points as measured
 even when those fit the map too (an image that lands on mapped structure behind the mirror,
-see pipeline.pass2); a line through a doorway or between furniture has no mapped structure
+see verification.judge_candidates); a line through a doorway or between furniture has no mapped structure
 on it where the beams pass.
 
-The grid is the one a scoring object carries (kernels.score_grid: ``index`` (H, W) into
+The grid is the one a scoring object carries (stage_inputs.score_grid: ``index`` (H, W) into
 ``lut``); occupied cells are those whose score is the table's highest (distance 0 to an
 obstacle in a likelihood field), passed as ``occ``.
 """
@@ -34,7 +34,7 @@ def ray_blocked(ax: float, ay: float, bx: float, by: float, index: np.ndarray,
                 lut: np.ndarray, origin: np.ndarray, res: float, occ: float) -> bool:
     """True when the segment a -> b (map frame, metres) enters an occupied cell (score >=
     occ): every cell the segment passes through is visited once (Amanatides & Woo's
-    traversal, the cell of a as in kernels.grid_scores), cells off the map are free. False
+    traversal, the cell of a as in stage_inputs.grid_scores), cells off the map are free. False
     for non-finite input."""
     if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx)
             and math.isfinite(by) and res > 0.0):

@@ -306,7 +306,7 @@ def update_track(F, I, E, EC, k, m, scan, tp) -> None:
 
 @njit(cache=True)
 def update_rows(F, I, E, EC, act, rows, first, stamp, scan, tp, m) -> int:
-    """The measurements of a scan (rows of pipeline.MEAS, from row ``first`` on; rows not
+    """The measurements of a scan (rows of measurement.MEAS, from row ``first`` on; rows not
     finite are skipped) associated and applied in order. Stops at a row no track takes
     (returns its index: the caller makes a new track of it, see :func:`meas_from_row`) and
     returns len(rows) when all are done. ``m``: scratch measurement (NM,)."""
@@ -323,7 +323,7 @@ def update_rows(F, I, E, EC, act, rows, first, stamp, scan, tp, m) -> int:
 
 @njit(cache=True)
 def meas_from_row(row, stamp, m) -> None:
-    """A pipeline measurement row (pipeline.MEAS) as a measurement m (MCOLS): inner ends
+    """A measurement row (measurement.MEAS) as a measurement m (MCOLS): inner ends
     qa, qb, outer ends p_i, p_j."""
     m[0] = row[2]
     m[1] = row[3]
@@ -369,7 +369,7 @@ def grow(F, I, E, EC, k, side, ix, iy, has_out, ox, oy, w, tp) -> None:
 
 @njit(cache=True)
 def grow_all(F, I, E, EC, act, rows, tp) -> None:
-    """:func:`grow` for the rows of pipeline._grow_out (per track of act and side)."""
+    """:func:`grow` for the rows of growth.grow_out (per track of act and side)."""
     for row in range(min(rows.shape[0], 2 * act.shape[0])):
         if rows[row, 0] == 0.0:
             continue
@@ -394,7 +394,7 @@ def _end(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
 @njit(cache=True)
 def ends(F, I, E, EC, O, k, bounded, tp):
     """The endpoint estimates (x1, y1, x2, y2) on the current line: ``bounded`` where the
-    sightings' brackets balance (kernels.robust_end, on the end observations kept sorted in
+    sightings' brackets balance (endpoints.robust_end, on the end observations kept sorted in
     O between calls; cached in F until the next change), else the farthest pair (the inner
     extremes)."""
     s_lo, s_hi = _span(F, k)

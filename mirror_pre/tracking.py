@@ -229,7 +229,7 @@ class Track:
         return beside the gap lies on the line (the wall or frame), that outer point p
         (p >= e). With noise no e satisfies all brackets; e is where the violations balance:
         as many inner points beyond e as outer points short of it (a median-like crossing,
-        robust to stray sightings; kernels.robust_end). Outer points well inside the k-th
+        robust to stray sightings; endpoints.robust_end). Outer points well inside the k-th
         most extreme inner point (k = 3) are surface returns in the middle of the mirror, not
         ends, and are left out. Without outer points: that inner bound. Only sightings that
         place an end well count: a yaw error of the pose moves a crossing along the line by
@@ -363,7 +363,7 @@ class Tracker:
         return self._by_slot(k)
 
     def update_rows(self, rows: np.ndarray, stamp: float, scan: int) -> None:
-        """update() for a scan's measurement rows (pipeline.MEAS; those not finite are
+        """update() for a scan's measurement rows (measurement.MEAS; those not finite are
         skipped), in order."""
         st = self.store
         q = 0
@@ -398,7 +398,7 @@ class Tracker:
                 self.tp)
 
     def grow_rows(self, act: np.ndarray, rows: np.ndarray) -> None:
-        """grow() for the rows of pipeline._grow_out (per track of ``act`` and side)."""
+        """grow() for the rows of growth.grow_out (per track of ``act`` and side)."""
         st = self.store
         TK.grow_all(st.F, st.I, st.E, st.EC, act, rows, self.tp)
 
