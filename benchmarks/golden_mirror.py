@@ -55,8 +55,13 @@ def sha(data: bytes) -> str:
 
 
 def _clean(summary: dict) -> dict:
-    """A stage summary without its timings (the only part that is not deterministic)."""
-    return {k: v for k, v in summary.items() if not k.startswith("stage_ms")}
+    """A stage summary without its timings (the only part that is not deterministic) and
+    with the known-mirrors path relative to the run (the runs lie in different folders)."""
+    out = {k: v for k, v in summary.items() if not k.startswith("stage_ms")}
+    opts = out.get("options")
+    if isinstance(opts, dict) and opts.get("known_mirrors"):
+        out["options"] = {**opts, "known_mirrors": Path(opts["known_mirrors"]).name}
+    return out
 
 
 class Spy:
