@@ -66,6 +66,12 @@ ZONE_FIELDS = ["beam", "along", "to_line", "kind", "reflected", "measured", "off
                "rows", "surface_hits", "passes"]
 POINT_FIELDS = ["xy"]
 FOLD_FIELDS = ["tol", "max_bounces", "want_ends", "drop"]
+# the tracker's options (track_kernels.TPAR, all float64)
+TRACKER_FIELDS = ["gate_angle", "gate_distance", "max_end_gap", "gate_chi2", "q_aa", "q_rr",
+                  "evidence_hit", "evidence_max", "segment_tol", "confirm_scans",
+                  "confirm_sigma_alpha", "confirm_sigma_rho", "evidence_miss", "bracket_max",
+                  "robust_k", "mid_near", "end_good", "end_quality", "measure_every",
+                  "mature_scans", "fold_min_scans", "evidence_min", "drop_after_scans"]
 
 ScanType, ScanNb = _define("Scan", SCAN_FIELDS)
 TrackLinesType, TrackLinesNb = _define("TrackLines", TRACK_FIELDS)
@@ -82,6 +88,7 @@ VerdictsType, VerdictsNb = _define("Verdicts", VERDICT_FIELDS)
 ZonesType, ZonesNb = _define("Zones", ZONE_FIELDS)
 PointsType, PointsNb = _define("Points", POINT_FIELDS)
 FoldOptionsType, FoldOptionsNb = _define("FoldOptions", FOLD_FIELDS)
+TrackerOptionsType, TrackerOptionsNb = _define("TrackerOptions", TRACKER_FIELDS)
 
 
 # -- cached factories (one per bundle; argument order = the field lists above) -------------
@@ -177,6 +184,19 @@ def _new_points(xy):
 @njit(cache=True)
 def _new_fold_options(tol, max_bounces, want_ends, drop):
     return FoldOptionsNb(tol, max_bounces, want_ends, drop)
+
+
+@njit(cache=True)
+def _new_tracker_options(gate_angle, gate_distance, max_end_gap, gate_chi2, q_aa, q_rr,
+                         evidence_hit, evidence_max, segment_tol, confirm_scans,
+                         confirm_sigma_alpha, confirm_sigma_rho, evidence_miss, bracket_max,
+                         robust_k, mid_near, end_good, end_quality, measure_every, mature_scans,
+                         fold_min_scans, evidence_min, drop_after_scans):
+    return TrackerOptionsNb(gate_angle, gate_distance, max_end_gap, gate_chi2, q_aa, q_rr,
+                            evidence_hit, evidence_max, segment_tol, confirm_scans,
+                            confirm_sigma_alpha, confirm_sigma_rho, evidence_miss, bracket_max,
+                            robust_k, mid_near, end_good, end_quality, measure_every, mature_scans,
+                            fold_min_scans, evidence_min, drop_after_scans)
 
 
 class Bundle:

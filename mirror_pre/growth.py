@@ -156,7 +156,8 @@ def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk:
               zs: np.ndarray, zcls: np.ndarray, ok: np.ndarray, neutral: np.ndarray,
               step: float, min_ok: int, max_fail: int, out_fold: np.ndarray,
               out_ev: np.ndarray) -> int:
-    """The run logic of the growth beside the tracks (verify_beside_tracks) for every track and both ends.
+    """The run logic of the growth beside the tracks (verify_beside_tracks), every track and
+    both ends.
     out_fold (zone entries, bool): beams to fold; out_ev (2 * tracks, 4): per track and side
     (side +1 first) whether it grew, the zone entry of the last verified beam and of the
     outer return (-1 none). Returns the number of grow events."""

@@ -3,8 +3,8 @@ is supposed to be? A return from behind a wall the map has on the mirror's line 
 been reached in a straight line: it is a mirror image (or the map is wrong there). The
 verification uses it to accept a reflection that fits better than the points as measured
 even when those fit the map too (an image that lands on mapped structure behind the mirror,
-see verification.judge_candidates); a line through a doorway or between furniture has no mapped structure
-on it where the beams pass.
+see verification.judge_candidates); a line through a doorway or between furniture has no
+mapped structure on it where the beams pass.
 
 The grid is the one a scoring object carries (stage_inputs.score_grid: ``index`` (H, W) into
 ``lut``); occupied cells are those whose score is the table's highest (distance 0 to an

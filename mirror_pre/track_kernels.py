@@ -29,6 +29,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .bundles import TRACKER_FIELDS
 from .common import segs_to_robot_into
 from .endpoints import robust_end_ordered
 
@@ -38,15 +39,37 @@ ICOLS = ("id", "created", "last_seen", "n_scans", "confirmed", "known", "surface
          "version", "ends_version")
 MCOLS = ("alpha", "rho", "c_a", "c_b", "c_d", "a_x", "a_y", "b_x", "b_y", "oa_x", "oa_y",
          "ob_x", "ob_y", "has_oa", "has_ob", "stamp", "score", "w_a", "w_b")
-TPAR = ("gate_angle", "gate_distance", "max_end_gap", "gate_chi2", "q_aa", "q_rr",
-        "evidence_hit", "evidence_max", "segment_tol", "confirm_scans", "confirm_sigma_alpha",
-        "confirm_sigma_rho", "evidence_miss", "bracket_max", "robust_k", "mid_near",
-        "end_good", "end_quality", "measure_every", "mature_scans", "fold_min_scans",
-        "evidence_min", "drop_after_scans")
+TPAR = tuple(TRACKER_FIELDS)
 NF = len(FCOLS)
 NI = len(ICOLS)
 NM = len(MCOLS)
 TWO_PI = 2.0 * math.pi
+# column indices of F and I (compile-time constants in the kernels)
+F_ALPHA = 0
+F_RHO = 1
+F_P_AA = 2
+F_P_AR = 3
+F_P_RR = 4
+F_LO_X = 5
+F_LO_Y = 6
+F_HI_X = 7
+F_HI_Y = 8
+F_EVIDENCE = 9
+F_FIRST_STAMP = 10
+F_LAST_STAMP = 11
+F_B1_X = 12
+F_B1_Y = 13
+F_B2_X = 14
+F_B2_Y = 15
+I_ID = 0
+I_CREATED = 1
+I_LAST_SEEN = 2
+I_N_SCANS = 3
+I_CONFIRMED = 4
+I_KNOWN = 5
+I_SURFACE_SCANS = 6
+I_VERSION = 7
+I_ENDS_VERSION = 8
 # sides of E
 INNER_LO, INNER_HI, MID_LO, MID_HI = 0, 1, 2, 3
 
@@ -58,27 +81,27 @@ def _wrap(a: float) -> float:
 
 @njit(cache=True)
 def _s_of(F, k, x, y) -> float:
-    a = F[k, 0]
+    a = F[k, F_ALPHA]
     return math.cos(a) * y - math.sin(a) * x
 
 
 @njit(cache=True)
 def _point(F, k, s):
-    a = F[k, 0]
+    a = F[k, F_ALPHA]
     c = math.cos(a)
     si = math.sin(a)
-    return F[k, 1] * c - s * si, F[k, 1] * si + s * c
+    return F[k, F_RHO] * c - s * si, F[k, F_RHO] * si + s * c
 
 
 @njit(cache=True)
 def _dist(F, k, x, y) -> float:
-    a = F[k, 0]
-    return abs(math.cos(a) * x + math.sin(a) * y - F[k, 1])
+    a = F[k, F_ALPHA]
+    return abs(math.cos(a) * x + math.sin(a) * y - F[k, F_RHO])
 
 
 @njit(cache=True)
 def _span(F, k):
-    return _s_of(F, k, F[k, 5], F[k, 6]), _s_of(F, k, F[k, 7], F[k, 8])
+    return _s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y]), _s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
 
 
 @njit(cache=True)
@@ -93,23 +116,23 @@ def _flip(m, ref_alpha):
 def gate(F, k, m, tp) -> float:
     """Mahalanobis distance^2 of measurement m to track k, -1 when outside the gates (angle,
     distance of the measurement's ends from the line, gap along it, chi2)."""
-    a, r, ca, cb, cd = _flip(m, F[k, 0])
-    na = _wrap(a - F[k, 0])
-    nr = r - F[k, 1]
-    if abs(na) > tp[0]:
+    a, r, ca, cb, cd = _flip(m, F[k, F_ALPHA])
+    na = _wrap(a - F[k, F_ALPHA])
+    nr = r - F[k, F_RHO]
+    if abs(na) > tp.gate_angle:
         return -1.0
-    if max(_dist(F, k, m[5], m[6]), _dist(F, k, m[7], m[8])) > tp[1]:
+    if max(_dist(F, k, m[5], m[6]), _dist(F, k, m[7], m[8])) > tp.gate_distance:
         return -1.0
     sa = _s_of(F, k, m[5], m[6])
     sb = _s_of(F, k, m[7], m[8])
     if sa > sb:
         sa, sb = sb, sa
     lo, hi = _span(F, k)
-    if max(0.0, sa - hi, lo - sb) > tp[2]:
+    if max(0.0, sa - hi, lo - sb) > tp.max_end_gap:
         return -1.0
-    s11 = F[k, 2] + ca
-    s12 = F[k, 3] + cb
-    s22 = F[k, 4] + cd
+    s11 = F[k, F_P_AA] + ca
+    s12 = F[k, F_P_AR] + cb
+    s22 = F[k, F_P_RR] + cd
     det = s11 * s22 - s12 * s12
     if not det > 1e-300:
         return -1.0
@@ -117,7 +140,7 @@ def gate(F, k, m, tp) -> float:
     ib = -s12 / det
     id_ = s11 / det
     d2 = na * na * ia + 2.0 * na * nr * ib + nr * nr * id_
-    return d2 if d2 <= tp[3] else -1.0
+    return d2 if d2 <= tp.gate_chi2 else -1.0
 
 
 @njit(cache=True)
@@ -150,10 +173,10 @@ def extend(F, I, E, EC, k, m, tp) -> None:
     """Endpoint update: the farthest pair of the projected ends (the paper's rule); the end
     observations are kept for the bounded estimate (inner per side, and the outer one when
     it lies on the line just beyond the inner one)."""
-    I[k, 7] += 1
+    I[k, I_VERSION] += 1
     s = np.empty(4)
-    s[0] = _s_of(F, k, F[k, 5], F[k, 6])
-    s[1] = _s_of(F, k, F[k, 7], F[k, 8])
+    s[0] = _s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y])
+    s[1] = _s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
     s[2] = _s_of(F, k, m[5], m[6])
     s[3] = _s_of(F, k, m[7], m[8])
     i_lo = 0
@@ -163,10 +186,10 @@ def extend(F, I, E, EC, k, m, tp) -> None:
             i_lo = q
         if s[q] > s[i_hi]:
             i_hi = q
-    F[k, 5], F[k, 6] = _point(F, k, s[i_lo])
-    F[k, 7], F[k, 8] = _point(F, k, s[i_hi])
+    F[k, F_LO_X], F[k, F_LO_Y] = _point(F, k, s[i_lo])
+    F[k, F_HI_X], F[k, F_HI_Y] = _point(F, k, s[i_hi])
     a_first = s[2] <= s[3]
-    tol = tp[8]
+    tol = tp.segment_tol
     for e in range(2):
         lo_side = e == 0
         # the measurement's end on this side: a (with outer_a) when a has the smaller s
@@ -180,7 +203,7 @@ def extend(F, I, E, EC, k, m, tp) -> None:
         if not has_p or _dist(F, k, px, py) > tol:
             continue
         g = sign * (_s_of(F, k, px, py) - _s_of(F, k, qx, qy))
-        if 0.0 < g <= tp[13]:
+        if 0.0 < g <= tp.bracket_max:
             append(E, EC, k, MID_LO if lo_side else MID_HI, px, py, w)
 
 
@@ -188,18 +211,19 @@ def extend(F, I, E, EC, k, m, tp) -> None:
 def normal_sigma(F, k) -> float:
     lo, hi = _span(F, k)
     s = 0.5 * (lo + hi)
-    return math.sqrt(max(s * s * F[k, 2] - 2.0 * s * F[k, 3] + F[k, 4], 0.0))
+    return math.sqrt(max(s * s * F[k, F_P_AA] - 2.0 * s * F[k, F_P_AR] + F[k, F_P_RR], 0.0))
 
 
 @njit(cache=True)
 def confirm(F, I, k, tp) -> None:
     """Confirmed when seen in confirm_scans scans, with positive evidence and 1-sigma below
     the confirm thresholds."""
-    if I[k, 4] != 0 or I[k, 5] != 0:
+    if I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0:
         return
-    if (I[k, 3] >= tp[9] and F[k, 9] > 0.0 and math.sqrt(F[k, 2]) <= tp[10]
-            and normal_sigma(F, k) <= tp[11]):
-        I[k, 4] = 1
+    if (I[k, I_N_SCANS] >= tp.confirm_scans and F[k, F_EVIDENCE] > 0.0
+            and math.sqrt(F[k, F_P_AA]) <= tp.confirm_sigma_alpha
+            and normal_sigma(F, k) <= tp.confirm_sigma_rho):
+        I[k, I_CONFIRMED] = 1
 
 
 @njit(cache=True)
@@ -214,33 +238,33 @@ def init_track(F, I, EC, k, m, tid, scan, known, tp) -> None:
         EC[k, sd, 0] = 0
         EC[k, sd, 1] = 0
         EC[k, sd, 2] = 0
-    F[k, 0] = m[0]
-    F[k, 1] = m[1]
-    F[k, 2] = m[2]
-    F[k, 3] = m[3]
-    F[k, 4] = m[4]
-    F[k, 5] = m[5]
-    F[k, 6] = m[6]
-    F[k, 7] = m[7]
-    F[k, 8] = m[8]
-    F[k, 10] = m[15]
-    F[k, 11] = m[15]
-    I[k, 0] = tid
-    I[k, 8] = -1
+    F[k, F_ALPHA] = m[0]
+    F[k, F_RHO] = m[1]
+    F[k, F_P_AA] = m[2]
+    F[k, F_P_AR] = m[3]
+    F[k, F_P_RR] = m[4]
+    F[k, F_LO_X] = m[5]
+    F[k, F_LO_Y] = m[6]
+    F[k, F_HI_X] = m[7]
+    F[k, F_HI_Y] = m[8]
+    F[k, F_FIRST_STAMP] = m[15]
+    F[k, F_LAST_STAMP] = m[15]
+    I[k, I_ID] = tid
+    I[k, I_ENDS_VERSION] = -1
     if known:
-        I[k, 1] = -1
-        I[k, 2] = -1
-        I[k, 3] = 0
-        F[k, 9] = tp[7]
-        F[k, 10] = 0.0
-        F[k, 11] = 0.0
-        I[k, 4] = 1
-        I[k, 5] = 1
+        I[k, I_CREATED] = -1
+        I[k, I_LAST_SEEN] = -1
+        I[k, I_N_SCANS] = 0
+        F[k, F_EVIDENCE] = tp.evidence_max
+        F[k, F_FIRST_STAMP] = 0.0
+        F[k, F_LAST_STAMP] = 0.0
+        I[k, I_CONFIRMED] = 1
+        I[k, I_KNOWN] = 1
     else:
-        I[k, 1] = scan
-        I[k, 2] = scan
-        I[k, 3] = 1
-        F[k, 9] = tp[6]
+        I[k, I_CREATED] = scan
+        I[k, I_LAST_SEEN] = scan
+        I[k, I_N_SCANS] = 1
+        F[k, F_EVIDENCE] = tp.evidence_hit
 
 
 @njit(cache=True)
@@ -271,17 +295,17 @@ def _ekf_step(F, k, a, r, paa, par, prr, ca, cb, cd, symmetric) -> bool:
     k12 = paa * ib + par * id_
     k21 = par * ia + prr * ib
     k22 = par * ib + prr * id_
-    na = _wrap(a - F[k, 0])
-    nr = r - F[k, 1]
-    F[k, 0] = _wrap(F[k, 0] + k11 * na + k12 * nr)
-    F[k, 1] = F[k, 1] + k21 * na + k22 * nr
+    na = _wrap(a - F[k, F_ALPHA])
+    nr = r - F[k, F_RHO]
+    F[k, F_ALPHA] = _wrap(F[k, F_ALPHA] + k11 * na + k12 * nr)
+    F[k, F_RHO] = F[k, F_RHO] + k21 * na + k22 * nr
     # P = (I - K) P
     n_aa = (1.0 - k11) * paa - k12 * par
     n_ar = (1.0 - k11) * par - k12 * prr
     n_rr = -k21 * par + (1.0 - k22) * prr
-    F[k, 2] = max(n_aa, 1e-12)
-    F[k, 3] = 0.5 * (n_ar + (-k21 * paa + (1.0 - k22) * par)) if symmetric else n_ar
-    F[k, 4] = max(n_rr, 1e-12)
+    F[k, F_P_AA] = max(n_aa, 1e-12)
+    F[k, F_P_AR] = 0.5 * (n_ar + (-k21 * paa + (1.0 - k22) * par)) if symmetric else n_ar
+    F[k, F_P_RR] = max(n_rr, 1e-12)
     return True
 
 
@@ -290,16 +314,17 @@ def update_track(F, I, E, EC, k, m, scan, tp) -> None:
     """The EKF update (H = I, after a little process noise: mirrors are static) of track k
     with its associated measurement m, then ends and confirmation; a second piece of the
     same mirror in the same scan updates the ends only."""
-    if I[k, 2] == scan:
+    if I[k, I_LAST_SEEN] == scan:
         extend(F, I, E, EC, k, m, tp)
         return
-    a, r, ca, cb, cd = _flip(m, F[k, 0])
-    if _ekf_step(F, k, a, r, F[k, 2] + tp[4], F[k, 3], F[k, 4] + tp[5], ca, cb, cd, True):
-        I[k, 7] += 1
-    I[k, 3] += 1
-    I[k, 2] = scan
-    F[k, 11] = m[15]
-    F[k, 9] = min(F[k, 9] + tp[6], tp[7])
+    a, r, ca, cb, cd = _flip(m, F[k, F_ALPHA])
+    if _ekf_step(F, k, a, r, F[k, F_P_AA] + tp.q_aa, F[k, F_P_AR], F[k, F_P_RR] + tp.q_rr,
+                 ca, cb, cd, True):
+        I[k, I_VERSION] += 1
+    I[k, I_N_SCANS] += 1
+    I[k, I_LAST_SEEN] = scan
+    F[k, F_LAST_STAMP] = m[15]
+    F[k, F_EVIDENCE] = min(F[k, F_EVIDENCE] + tp.evidence_hit, tp.evidence_max)
     extend(F, I, E, EC, k, m, tp)
     confirm(F, I, k, tp)
 
@@ -345,25 +370,25 @@ def grow(F, I, E, EC, k, side, ix, iy, has_out, ox, oy, w, tp) -> None:
     """Beams verified one by one beside end ``side`` (+1: hi, -1: lo) of track k: the mirror
     reaches the inner point; the outer one (on the line) is where a wall returned the beam
     after them."""
-    I[k, 7] += 1
+    I[k, I_VERSION] += 1
     s_in = _s_of(F, k, ix, iy)
     lo, hi = _span(F, k)
     px, py = _point(F, k, s_in)
     if side > 0:
         append(E, EC, k, INNER_HI, px, py, w)
         if s_in > hi:
-            F[k, 7] = px
-            F[k, 8] = py
+            F[k, F_HI_X] = px
+            F[k, F_HI_Y] = py
         lst = MID_HI
     else:
         append(E, EC, k, INNER_LO, px, py, w)
         if s_in < lo:
-            F[k, 5] = px
-            F[k, 6] = py
+            F[k, F_LO_X] = px
+            F[k, F_LO_Y] = py
         lst = MID_LO
-    if has_out and _dist(F, k, ox, oy) <= tp[8]:
+    if has_out and _dist(F, k, ox, oy) <= tp.segment_tol:
         g = side * (_s_of(F, k, ox, oy) - s_in)
-        if 0.0 < g <= tp[13]:
+        if 0.0 < g <= tp.bracket_max:
             append(E, EC, k, lst, ox, oy, w)
 
 
@@ -384,8 +409,8 @@ def _end(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
         return fallback
     npp = EC[k, outer, 0]
     v = robust_end_ordered(E[k, inner, :nq], O[k, inner], EC[k, inner, 2], E[k, outer, :npp],
-                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback, int(tp[14]),
-                           tp[15], tp[16], tp[17])
+                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback, int(tp.robust_k),
+                           tp.mid_near, tp.end_good, tp.end_quality)
     EC[k, inner, 2] = nq
     EC[k, outer, 2] = npp
     return v
@@ -402,16 +427,16 @@ def ends(F, I, E, EC, O, k, bounded, tp):
         x1, y1 = _point(F, k, s_lo)
         x2, y2 = _point(F, k, s_hi)
         return x1, y1, x2, y2
-    if I[k, 8] != I[k, 7]:
-        a = F[k, 0]
+    if I[k, I_ENDS_VERSION] != I[k, I_VERSION]:
+        a = F[k, F_ALPHA]
         tx = -math.sin(a)
         ty = math.cos(a)
         lo = -_end(E, EC, O, k, INNER_LO, MID_LO, tx, ty, -1.0, -s_lo, tp)
         hi = _end(E, EC, O, k, INNER_HI, MID_HI, tx, ty, 1.0, s_hi, tp)
-        F[k, 12], F[k, 13] = _point(F, k, lo)
-        F[k, 14], F[k, 15] = _point(F, k, hi)
-        I[k, 8] = I[k, 7]
-    return F[k, 12], F[k, 13], F[k, 14], F[k, 15]
+        F[k, F_B1_X], F[k, F_B1_Y] = _point(F, k, lo)
+        F[k, F_B2_X], F[k, F_B2_Y] = _point(F, k, hi)
+        I[k, I_ENDS_VERSION] = I[k, I_VERSION]
+    return F[k, F_B1_X], F[k, F_B1_Y], F[k, F_B2_X], F[k, F_B2_Y]
 
 
 @njit(cache=True)
@@ -420,13 +445,14 @@ def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
     confirmed (or known), 2 to fold (those and the unconfirmed ones seen in fold_min_scans
     scans, the last at most 2 scans before ``scan``). Returns how many."""
     m = 0
-    kf = tp[20]
+    kf = tp.fold_min_scans
     for q in range(act.shape[0]):
         k = act[q]
-        conf = I[k, 4] != 0 or I[k, 5] != 0
+        conf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
         if which == 1 and not conf:
             continue
-        if which == 2 and not (conf or (kf > 0 and I[k, 3] >= kf and scan - I[k, 2] <= 2)):
+        if which == 2 and not (conf or (kf > 0 and I[k, I_N_SCANS] >= kf
+                                        and scan - I[k, I_LAST_SEEN] <= 2)):
             continue
         x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
         out[m, 0] = x1
@@ -452,11 +478,11 @@ def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) 
             dy = (y1 if e == 0 else y2) - pose[1]
             segs[q, 2 * e] = c * dx + s * dy
             segs[q, 2 * e + 1] = -s * dx + c * dy
-        cf = I[k, 4] != 0 or I[k, 5] != 0
+        cf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
         conf[q] = cf
-        every = int(tp[18])
-        skip[q] = (every > 1 and cf and I[k, 3] >= tp[19]
-                   and (scan + I[k, 0]) % every != 0)
+        every = int(tp.measure_every)
+        skip[q] = (every > 1 and cf and I[k, I_N_SCANS] >= tp.mature_scans
+                   and (scan + I[k, I_ID]) % every != 0)
 
 
 @njit(cache=True)
@@ -466,8 +492,8 @@ def surface(F, I, act, surf, thru, tp) -> None:
     for q in range(act.shape[0]):
         if surf[q] >= 5 and surf[q] > 2 * thru[q]:
             k = act[q]
-            I[k, 6] += 1
-            F[k, 9] = max(F[k, 9] - tp[12], -1e9)
+            I[k, I_SURFACE_SCANS] += 1
+            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp.evidence_miss, -1e9)
 
 
 @njit(cache=True, inline="always")
@@ -488,11 +514,12 @@ def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
     m[16] = 0.0
     m[17] = 1.0
     m[18] = 1.0
-    al, r, ca, cb, cd = _flip(m, F[ka, 0])
-    _ekf_step(F, ka, al, r, F[ka, 2], F[ka, 3], F[ka, 4], ca, cb, cd, False)
+    al, r, ca, cb, cd = _flip(m, F[ka, F_ALPHA])
+    _ekf_step(F, ka, al, r, F[ka, F_P_AA], F[ka, F_P_AR], F[ka, F_P_RR], ca, cb, cd, False)
     extend(F, I, E, EC, ka, m, tp)
     # kb's sides may be the other way round along ka's line
-    same = (_s_of(F, ka, F[kb, 7], F[kb, 8]) - _s_of(F, ka, F[kb, 5], F[kb, 6])) >= 0.0
+    same = (_s_of(F, ka, F[kb, F_HI_X], F[kb, F_HI_Y])
+            - _s_of(F, ka, F[kb, F_LO_X], F[kb, F_LO_Y])) >= 0.0
     for sd in range(4):
         src = sd
         if not same:
@@ -500,14 +527,14 @@ def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
         nsrc = EC[kb, src, 0]
         for a in range(nsrc):
             append(E, EC, ka, sd, E[kb, src, a, 0], E[kb, src, a, 1], E[kb, src, a, 2])
-    I[ka, 7] += 1
-    I[ka, 3] += I[kb, 3]
-    I[ka, 2] = max(I[ka, 2], I[kb, 2])
-    F[ka, 10] = min(F[ka, 10], F[kb, 10])
-    F[ka, 11] = max(F[ka, 11], F[kb, 11])
-    F[ka, 9] = min(max(F[ka, 9], F[kb, 9]), tp[7])
-    I[ka, 4] = 1 if (I[ka, 4] != 0 or I[kb, 4] != 0) else 0
-    I[ka, 5] = 1 if (I[ka, 5] != 0 or I[kb, 5] != 0) else 0
+    I[ka, I_VERSION] += 1
+    I[ka, I_N_SCANS] += I[kb, I_N_SCANS]
+    I[ka, I_LAST_SEEN] = max(I[ka, I_LAST_SEEN], I[kb, I_LAST_SEEN])
+    F[ka, F_FIRST_STAMP] = min(F[ka, F_FIRST_STAMP], F[kb, F_FIRST_STAMP])
+    F[ka, F_LAST_STAMP] = max(F[ka, F_LAST_STAMP], F[kb, F_LAST_STAMP])
+    F[ka, F_EVIDENCE] = min(max(F[ka, F_EVIDENCE], F[kb, F_EVIDENCE]), tp.evidence_max)
+    I[ka, I_CONFIRMED] = 1 if (I[ka, I_CONFIRMED] != 0 or I[kb, I_CONFIRMED] != 0) else 0
+    I[ka, I_KNOWN] = 1 if (I[ka, I_KNOWN] != 0 or I[kb, I_KNOWN] != 0) else 0
     confirm(F, I, ka, tp)
 
 
@@ -552,10 +579,10 @@ def removable(F, I, act, scan, tp, out) -> int:
     cnt = 0
     for q in range(act.shape[0]):
         k = act[q]
-        soft = I[k, 4] == 0 and I[k, 5] == 0
-        stale = soft and scan - I[k, 2] > tp[22]
-        uncertain = soft and I[k, 3] >= 4 * max(tp[9], 1.0)
-        lost = F[k, 9] < tp[21] and I[k, 5] == 0
+        soft = I[k, I_CONFIRMED] == 0 and I[k, I_KNOWN] == 0
+        stale = soft and scan - I[k, I_LAST_SEEN] > tp.drop_after_scans
+        uncertain = soft and I[k, I_N_SCANS] >= 4 * max(tp.confirm_scans, 1.0)
+        lost = F[k, F_EVIDENCE] < tp.evidence_min and I[k, I_KNOWN] == 0
         out[q] = stale or uncertain or lost
         if out[q]:
             cnt += 1
@@ -582,6 +609,6 @@ def n_confirmed(I, act) -> int:
     cnt = 0
     for q in range(act.shape[0]):
         k = act[q]
-        if I[k, 4] != 0 or I[k, 5] != 0:
+        if I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0:
             cnt += 1
     return cnt
