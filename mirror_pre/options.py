@@ -1,17 +1,45 @@
 """Options of the mirror stage (the ``mirror:`` section of an mcl config), with the paper's
 defaults (Yang & Wang 2011: d = 1.5 m, tau = 0.5, sigma_alpha = 3 deg, sigma_rho = 0.2 m).
 
-Unknown keys and bad values raise :class:`MirrorConfigError` (a ValueError) naming the key and
-listing the valid ones.
+The options are grouped by the step of the method they belong to (:data:`STEPS`: ``gaps``,
+``verification``, ``measurement``, ``tracking``, ``growth``, ``endpoints``, ``folding``,
+``known``). A config may give them flat (``mirror: {tau: 0.6}``, the documented keys) or
+nested per step (``mirror: {verification: {tau: 0.6}}``), the key names the same either way;
+``MirrorOptions.verification.tau`` reads one step's options. Unknown keys and bad values
+raise :class:`MirrorConfigError` (a ValueError) naming the key and listing the valid ones.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, make_dataclass
 
 FOLD_MODES = ("surface", "reflect", "drop")
 SIGNED = ("evidence_min",)
+# the options of each step of the method (every option in exactly one step)
+STEPS = {
+    "gaps": ("gap_distance", "segment_tol", "min_length", "max_incidence_deg", "max_gap_beams",
+             "max_gap_points", "line_fit_beams", "line_fit_tol", "min_range", "max_range"),
+    "verification": ("tau", "verify_trim", "min_points", "min_depth", "min_return_share",
+                     "direct_max", "direct_margin", "behind_share", "behind_band",
+                     "support_sigmas", "end_support", "max_bounces", "normal_return_deg"),
+    "measurement": ("sigma_alpha_deg", "sigma_rho", "icp_iterations", "icp_max_dist",
+                    "icp_window", "no_icp_factor", "refine_line", "refine_max_deg",
+                    "refine_max_rho", "max_refine"),
+    "tracking": ("gate_chi2", "gate_angle_deg", "gate_distance", "max_end_gap",
+                 "process_noise_alpha_deg", "process_noise_rho", "confirm_scans",
+                 "mature_scans", "measure_every", "confirm_sigma_alpha_deg",
+                 "confirm_sigma_rho", "drop_after_scans", "evidence_hit", "evidence_miss",
+                 "evidence_min", "evidence_max", "max_pose_std_xy", "max_pose_std_yaw_deg"),
+    "growth": ("grow_m", "grow_tau", "grow_step", "grow_min_beams", "grow_max_fail"),
+    "endpoints": ("endpoint_mode",),
+    "folding": ("fold", "surface_from", "surface_reach", "surface_match", "fold_tol",
+                "fold_unconfirmed", "fold_min_scans", "end_margin"),
+    "known": ("known_mirrors", "known_sigma_alpha_deg", "known_sigma_rho"),
+}
+# one read-only view class per step (MirrorOptions.gaps, .verification, ...)
+_VIEWS = {step: make_dataclass(step.capitalize() + "Options", list(keys), frozen=True)
+          for step, keys in STEPS.items()}
 
 
 class MirrorConfigError(ValueError):
@@ -159,19 +187,56 @@ class MirrorOptions:
 
     @classmethod
     def from_dict(cls, options: dict | None) -> MirrorOptions:
+        """The options of a ``mirror:`` section: flat keys, or nested per step (a mapping
+        under a step's name, :data:`STEPS`), or both (a key given twice is an error)."""
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise MirrorConfigError(f"mirror options must be a mapping, got "
                                     f"{type(options).__name__}")
         valid = [f.name for f in fields(cls)]
-        unknown = sorted(str(k) for k in set(options) - set(valid))
+        flat = {k: v for k, v in options.items() if k not in STEPS}
+        for step, section in options.items():
+            if step not in STEPS:
+                continue
+            if not isinstance(section, dict):
+                raise MirrorConfigError(f"mirror option section {step} must be a mapping, "
+                                        f"got {type(section).__name__}")
+            bad = sorted(str(k) for k in set(section) - set(STEPS[step]))
+            if bad:
+                raise MirrorConfigError(f"unknown mirror option(s) {', '.join(bad)} in "
+                                        f"section {step} (valid: {', '.join(STEPS[step])})")
+            twice = sorted(str(k) for k in set(section) & set(flat))
+            if twice:
+                raise MirrorConfigError(f"mirror option(s) {', '.join(twice)} given both "
+                                        f"flat and in section {step}")
+            flat.update(section)
+        unknown = sorted(str(k) for k in set(flat) - set(valid))
         if unknown:
             raise MirrorConfigError(f"unknown mirror option(s) {', '.join(unknown)} "
-                                    f"(valid: {', '.join(valid)})")
-        return cls(**options)
+                                    f"(valid: {', '.join(valid)}; sections: "
+                                    f"{', '.join(STEPS)})")
+        return cls(**flat)
 
     def to_dict(self) -> dict:
+        """The options, flat (the documented keys)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def to_nested_dict(self) -> dict:
+        """The options nested per step (:data:`STEPS`)."""
+        return {step: {k: getattr(self, k) for k in keys} for step, keys in STEPS.items()}
+
+    def _view(self, step: str):
+        return _VIEWS[step](**{k: getattr(self, k) for k in STEPS[step]})
+
+    # one step's options, read-only (e.g. ``opts.verification.tau``)
+    gaps = property(lambda self: self._view("gaps"))
+    verification = property(lambda self: self._view("verification"))
+    measurement = property(lambda self: self._view("measurement"))
+    tracking = property(lambda self: self._view("tracking"))
+    growth = property(lambda self: self._view("growth"))
+    endpoints = property(lambda self: self._view("endpoints"))
+    folding = property(lambda self: self._view("folding"))
+    known = property(lambda self: self._view("known"))
 
     @staticmethod
     def valid_keys() -> list[str]:

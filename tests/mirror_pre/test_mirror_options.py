@@ -79,3 +79,42 @@ def test_mirror_pre_does_not_import_mcl():
             else:
                 continue
             assert not any(n == "mcl" or n.startswith("mcl.") for n in names), f.name
+
+
+def test_every_option_belongs_to_one_step():
+    from dataclasses import fields
+
+    from mirror_pre.options import STEPS
+
+    keys = [k for step in STEPS.values() for k in step]
+    assert sorted(keys) == sorted(f.name for f in fields(MirrorOptions))
+    assert len(keys) == len(set(keys))
+
+
+def test_options_nested_per_step_are_the_flat_ones():
+    flat = MirrorOptions.from_dict({"tau": 0.6, "fold": "drop", "grow_m": 0.5})
+    nested = MirrorOptions.from_dict({"verification": {"tau": 0.6}, "folding": {"fold": "drop"},
+                                      "growth": {"grow_m": 0.5}})
+    mixed = MirrorOptions.from_dict({"tau": 0.6, "folding": {"fold": "drop"}, "grow_m": 0.5})
+    assert flat == nested == mixed
+    assert nested.verification.tau == 0.6 and nested.folding.fold == "drop"
+    assert nested.to_nested_dict()["growth"]["grow_m"] == 0.5
+    assert MirrorOptions.from_dict(nested.to_nested_dict()) == nested
+    with pytest.raises(MirrorConfigError, match="tua.*section verification"):
+        MirrorOptions.from_dict({"verification": {"tua": 0.5}})
+    with pytest.raises(MirrorConfigError, match="fold"):  # an option of another step
+        MirrorOptions.from_dict({"verification": {"fold": "drop"}})
+    with pytest.raises(MirrorConfigError, match="tau given both"):
+        MirrorOptions.from_dict({"tau": 0.5, "verification": {"tau": 0.6}})
+    with pytest.raises(MirrorConfigError, match="section gaps must be a mapping"):
+        MirrorOptions.from_dict({"gaps": 1.5})
+
+
+def test_nested_config_section_reaches_the_stage(tmp_path):
+    from mcl.config import load_config
+    from mcl.jobs.localize import make_stage as runs_make_stage
+
+    p = tmp_path / "c.yaml"
+    p.write_text("mirror:\n  folding:\n    fold: reflect\n  verification:\n    tau: 0.55\n")
+    st = runs_make_stage(load_config(p), True)
+    assert st.opts.fold == "reflect" and st.opts.tau == 0.55
