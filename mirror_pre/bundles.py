@@ -280,11 +280,7 @@ class ScanWork:
                            points=np.empty((cap, 2)), unfolded=xy[cap:2 * cap],
                            measured=xy[2 * cap:3 * cap], beam=np.empty(cap, i64),
                            depth=np.empty(cap), count=np.zeros(1, i64))
-        self.refl_refined = Bundle(_new_reflections, REFLECTION_FIELDS,
-                                   offsets=np.empty(mc + 1, i64), points=np.empty((cap, 2)),
-                                   unfolded=np.empty((cap, 2)), measured=np.empty((cap, 2)),
-                                   beam=np.empty(cap, i64), depth=np.empty(cap),
-                                   count=np.zeros(1, i64))
+        self.refl_refined = reflections_bundle(cap, mc)
         self.refine = Bundle(_new_refinement, REFINE_FIELDS, lines=np.empty((mc, 3)),
                              motion=np.empty((mc, 3)), usable=np.empty(mc, b1),
                              early=np.empty(mc, b1), normals=np.empty((n, 2)),
@@ -345,6 +341,28 @@ def options_bundles(o, max_refine_cap: int | None = None) -> dict:
                   direct_margin=float(o.direct_margin))
     return {"gaps": gaps, "reflect": reflect, "verify": verify, "measure": measure,
             "grow": grow}
+
+
+def fold_options(o) -> Bundle:
+    """The folding options (bundles.FoldOptions) of MirrorOptions ``o``."""
+    return Bundle(_new_fold_options, FOLD_FIELDS, tol=float(o.fold_tol),
+                  max_bounces=int(o.max_bounces), want_ends=o.fold == "reflect",
+                  drop=o.fold == "drop")
+
+
+def tracker_options(values: dict) -> Bundle:
+    """The tracker's options (bundles.TrackerOptions) from ``values`` (TRACKER_FIELDS)."""
+    return Bundle(_new_tracker_options, TRACKER_FIELDS,
+                  **{k: float(values[k]) for k in TRACKER_FIELDS})
+
+
+def reflections_bundle(cap: int, n_candidates: int = MAX_CANDIDATES) -> Bundle:
+    """An empty bundles.Reflections for up to cap points of n_candidates candidates."""
+    i64 = np.int64
+    return Bundle(_new_reflections, REFLECTION_FIELDS, offsets=np.zeros(n_candidates + 1, i64),
+                  points=np.zeros((cap, 2)), unfolded=np.zeros((cap, 2)),
+                  measured=np.zeros((cap, 2)), beam=np.zeros(cap, i64), depth=np.zeros(cap),
+                  count=np.zeros(1, i64))
 
 
 NO_INDEX = np.zeros((1, 1), dtype=np.int32)

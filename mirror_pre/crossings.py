@@ -1,10 +1,9 @@
-"""numba kernels of rays against mirror segments: where a ray meets a segment
+"""Rays against mirror segments, the geometry the steps share: where a ray meets a segment
 (_ray_segment), the beams that can cross one (beam_span, span_beams), the nearest crossing
-per beam (nearest_crossings; explain_beams), the ray walk reflecting at segments (_trace,
-trace_ray, trace_ray_masked), the crossing test and folding (method step 6: cross_segments,
-_cross, fold_beams, surface_from_segments) and the beams meeting a segment's surface or
-passing it (surface_hits).
-Conventions in :mod:`mirror_pre.gaps`.
+per beam (nearest_crossings; explain_beams: the beams a tracked mirror explains), the ray
+walk reflecting at segments (_trace, trace_ray, trace_ray_masked) and the beams meeting a
+segment's surface or passing it (surface_hits: the tracks' surface evidence). The crossing
+test that folds beams is in :mod:`mirror_pre.folding`. Conventions in :mod:`mirror_pre.gaps`.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Step 6 of the method, using the mirrors: folding the beams that cross a mirror.
 
-* :func:`cross_segments` / :func:`_cross`: the crossing test (per beam the nearest mirror its
+* :func:`cross_segments` / :func:`cross_spanned`: the crossing test (per beam the nearest mirror its
   ray crosses before the return, the return unfolded through the mirrors);
 * :func:`fold_beams`: one scan's folding (crossings and the beams verified one by one beside
   a track): ``surface`` range to the crossing, ``drop`` NaN, the moved return for
@@ -34,12 +34,12 @@ def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
     ``out_t`` the range to the crossing (NaN none), ``out_seg`` the segment (-1 none); with
     ``want_ends`` ``out_end`` the point unfolded through the mirrors (NaN for no return).
     Returns the number of beams that cross."""
-    return _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, NO_BG,
+    return cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, NO_BG,
                   out_t, out_seg, out_end)
 
 
 @njit(cache=True)
-def _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_t, out_seg,
+def cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_t, out_seg,
            out_end) -> int:
     """cross_segments, testing per segment only the beams beam_span gives (bg)."""
     n = r.shape[0]
@@ -100,7 +100,7 @@ def fold_beams(scan, segs: np.ndarray, opt, use_growth: bool, grow_t: np.ndarray
     t = np.empty(n)
     seg = np.empty(n, dtype=np.int64)
     if segs.shape[0] > 0:
-        _cross(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, t, seg, ends)
+        cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, t, seg, ends)
     else:
         for k in range(n):
             seg[k] = -1
@@ -157,7 +157,7 @@ def surface_from_segments(scan, segs: np.ndarray, reach: float, match: float,
     seg = np.empty(n, dtype=np.int64)
     ends = np.empty((1, 2))
     if m > 0:
-        _cross(r, valid, u, lx, ly, ext, 0.0, 1, False, bg, t, seg, ends)
+        cross_spanned(r, valid, u, lx, ly, ext, 0.0, 1, False, bg, t, seg, ends)
     kept = 0
     for k in range(n):
         if not folded[k]:

@@ -1,6 +1,6 @@
 """Step 1 of the method, prediction: the gaps of a scan and the candidates' initial lines.
 
-* :func:`find_gaps` / :func:`_find_gaps`: the gap search (z_{i+1} - z_i > d, z_{j-1} - z_j >
+* :func:`find_gaps` / :func:`find_gaps_filtered`: the gap search (z_{i+1} - z_i > d, z_{j-1} - z_j >
   d, every beam between behind the segment p_i-p_j);
 * :func:`fit_gap_line` / :func:`fit_lines`: the mirror line of a gap from the wall or frame
   beside it (else the line through p_i and p_j);
@@ -40,12 +40,12 @@ def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: fl
     Segments shorter than ``min_len``, seen with incidence beyond acos(cos_max_inc) at both
     ends, or spanning an angle >= 170 deg are skipped.
     """
-    return _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
+    return find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
                       max_checks, out, np.empty(0, dtype=np.int64), np.empty((0, 1), np.int64))
 
 
 @njit(cache=True)
-def _find_gaps(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
+def find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
                max_checks, out, xq, pref) -> int:
     """find_gaps; with ``xq`` (n,) given (the track whose mirror each beam crosses, -1 none,
     propose_gaps) only the sightings: gaps with an end beam no track explains and
@@ -359,9 +359,9 @@ def find_candidates(scan, tracks, opt, cand) -> int:
 
 @njit(cache=True)
 def _scan_gaps(scan, opt, out, xq, pref) -> int:
-    """_find_gaps of the scan with the options of ``opt`` (xq, pref: see there; empty for
+    """find_gaps_filtered of the scan with the options of ``opt`` (xq, pref: see there; empty for
     every gap)."""
-    return _find_gaps(scan.ranges, scan.valid, scan.u, scan.laser[0], scan.laser[1],
+    return find_gaps_filtered(scan.ranges, scan.valid, scan.u, scan.laser[0], scan.laser[1],
                       opt.distance, opt.segment_tol, opt.min_length, opt.cos_max_incidence,
                       scan.max_span, scan.circular, opt.max_checks, out, xq, pref)
 
@@ -432,7 +432,7 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
             rf[k] = r[k]
             vf[k] = valid[k]
     fol = np.empty((kmax, 2), dtype=np.int64)
-    cf = _find_gaps(rf, vf, scan.u, scan.laser[0], scan.laser[1], opt.distance,
+    cf = find_gaps_filtered(rf, vf, scan.u, scan.laser[0], scan.laser[1], opt.distance,
                     opt.segment_tol, opt.min_length, opt.cos_max_incidence, scan.max_span,
                     scan.circular, opt.max_checks, fol, no_xq, no_pref)
     # merge the two sorted lists

@@ -1,5 +1,5 @@
 """numba kernels of the small 2-D ICP: the beam nearest a point's bearing (_rel_angle,
-_bearing_index), nearest-neighbour search among the scan points (_nearest_beam; on the padded
+bearing_index), nearest-neighbour search among the scan points (_nearest_beam; on the padded
 scan: pad_scan, pad_set; the ICP searches it inline), the scan's normals (scan_normals) and
 the ICP itself (icp_2d, icp_padded). Conventions in :mod:`mirror_pre.gaps`.
 """
@@ -31,7 +31,7 @@ def _rel_angle(ang: float, b0: float, inc: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: float) -> int:
+def bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: float) -> int:
     """The beam (by index, not wrapped) whose bearing is nearest to the point's: round of
     _rel_angle(bearing) / |inc|, bearing = math.atan2(py - ly, px - lx).
 
@@ -71,7 +71,7 @@ def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.
                 bd = dd
                 best = k
         return best, bd
-    kc = _bearing_index(px, py, lx, ly, b0, inc)
+    kc = bearing_index(px, py, lx, ly, b0, inc)
     for dk in range(-window, window + 1):
         k = kc + dk
         if circular:  # (no integer modulo: it would dominate this loop)
@@ -231,7 +231,7 @@ def icp_padded(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window
                 # per point passing the array costs two atomic reference-count updates, as
                 # much as the search
                 md2 = md * md
-                kc = _bearing_index(x, y, lx, ly, b0, inc)
+                kc = bearing_index(x, y, lx, ly, b0, inc)
                 j0 = kc - window + off
                 if j0 < 0 or j0 + 2 * window >= xyp.shape[0]:
                     bi = -1 if not circular and (kc - window >= n or kc + window < 0) else -2

@@ -54,15 +54,7 @@ import numpy as np
 
 from . import folding, gaps, growth, measurement, reflection, verification
 from . import track_kernels as TK
-from .bundles import (
-    FOLD_FIELDS,
-    Bundle,
-    ScanWork,
-    _new_fold_options,
-    grid_bundle,
-    options_bundles,
-    scan_bundle,
-)
+from .bundles import Bundle, ScanWork, fold_options, grid_bundle, options_bundles, scan_bundle
 from .common import section_starts
 from .measurement import M_FINITE, M_I, M_J, M_SCORE, M_SEG
 from .mirrors_file import load_mirrors
@@ -95,11 +87,7 @@ class MirrorStage:
                 self.tracker.add_known(m.p1, m.p2, alpha=m.alpha, rho=m.rho, cov=cov)
         # the kernels' options, one bundle per step (bundles.options_bundles)
         self.step_options = options_bundles(options)
-        self.fold_options = Bundle(_new_fold_options, FOLD_FIELDS,
-                                   tol=float(options.fold_tol),
-                                   max_bounces=int(options.max_bounces),
-                                   want_ends=options.fold == "reflect",
-                                   drop=options.fold == "drop")
+        self.fold_options = fold_options(options)
         self._work: ScanWork | None = None
         self._scan: Bundle | None = None  # bundles.scan_bundle, kept while n stays
         self._grid_source = None  # weak reference to the scoring object the grid is of

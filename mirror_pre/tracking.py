@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import track_kernels as TK
-from .bundles import TRACKER_FIELDS, Bundle, _new_tracker_options
+from .bundles import tracker_options
 from .geometry import wrap
 from .options import MirrorOptions
 
@@ -289,7 +289,7 @@ def tracker_params(o: MirrorOptions):
          "end_good": END_GOOD, "end_quality": END_QUALITY, "measure_every": o.measure_every,
          "mature_scans": o.mature_scans, "fold_min_scans": o.fold_min_scans,
          "evidence_min": o.evidence_min, "drop_after_scans": o.drop_after_scans}
-    return Bundle(_new_tracker_options, TRACKER_FIELDS, **{k: float(v[k]) for k in TK.TPAR}).nb
+    return tracker_options(v).nb
 
 
 _TP_ENDS = tracker_params(MirrorOptions())  # ends() reads only the fixed constants

@@ -131,10 +131,6 @@ def fit_line(r, valid, u, i, ju, w, tol, seg_tol, circular):
 
 def reflections(cap: int, n_candidates: int = 64) -> Bundle:
     """An empty bundles.Reflections for up to cap points."""
-    from mirror_pre.bundles import REFLECTION_FIELDS, _new_reflections
+    from mirror_pre.bundles import reflections_bundle
 
-    return Bundle(_new_reflections, REFLECTION_FIELDS,
-                  offsets=np.zeros(n_candidates + 1, np.int64), points=np.zeros((cap, 2)),
-                  unfolded=np.zeros((cap, 2)), measured=np.zeros((cap, 2)),
-                  beam=np.zeros(cap, np.int64), depth=np.zeros(cap),
-                  count=np.zeros(1, np.int64))
+    return reflections_bundle(cap, n_candidates)

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from kernel_inputs import BG, N, U, crossings_ref, scan_of, scene, unit
 
-from mirror_pre.bundles import FOLD_FIELDS, Bundle, _new_fold_options
+from mirror_pre.bundles import fold_options
 from mirror_pre.crossings import NO_BG
-from mirror_pre.folding import _cross, cross_segments, fold_beams, surface_from_segments
+from mirror_pre.folding import cross_segments, cross_spanned, fold_beams, surface_from_segments
+from mirror_pre.options import MirrorOptions
 
 
 def test_crossing_test_folds_the_beams_through_the_mirror(room):
@@ -44,7 +45,7 @@ def test_pruned_crossing_test_equals_the_full_one(seed):
         t = np.empty(N)
         sg = np.empty(N, dtype=np.int64)
         e = np.empty((N, 2))
-        k = _cross(r, valid, U, lx, ly, segs, 0.05, 3, True, bg, t, sg, e)
+        k = cross_spanned(r, valid, U, lx, ly, segs, 0.05, 3, True, bg, t, sg, e)
         out.append((k, t, sg, e))
     best, tb = crossings_ref(r, valid, segs, lx, ly, 0.05)
     for k, t, sg, _e in out:
@@ -54,8 +55,9 @@ def test_pruned_crossing_test_equals_the_full_one(seed):
     assert np.array_equal(out[0][3], out[1][3], equal_nan=True)
 
 
-@pytest.mark.parametrize("drop", [False, True])
-def test_fold_beams_is_the_crossing_test_then_the_grown_beams(drop):
+@pytest.mark.parametrize("fold", ["surface", "reflect", "drop"])
+def test_fold_beams_is_the_crossing_test_then_the_grown_beams(fold):
+    drop = fold == "drop"
     r, valid, segs, lx, ly = scene(7)
     rng = np.random.default_rng(7)
     grow_t = np.where(rng.uniform(size=N) < 0.1, rng.uniform(0.5, 2.0, N), np.nan)
@@ -63,8 +65,7 @@ def test_fold_beams_is_the_crossing_test_then_the_grown_beams(drop):
     out = np.empty(N)
     folded = np.empty(N, dtype=np.bool_)
     ends = np.empty((N, 2))
-    opt = Bundle(_new_fold_options, FOLD_FIELDS, tol=0.05, max_bounces=3, want_ends=True,
-                 drop=drop)
+    opt = fold_options(MirrorOptions(fold_tol=0.05, max_bounces=3, fold=fold))
     sb = scan_of(r, laser=(lx, ly), valid=valid)
     nm = fold_beams(sb.nb, segs, opt.nb, True, grow_t, grow_end, out, folded, ends)
     t = np.empty(N)
@@ -77,8 +78,9 @@ def test_fold_beams_is_the_crossing_test_then_the_grown_beams(drop):
     assert nm == ref_f.sum() and np.array_equal(folded, ref_f)
     exp = np.where(ref_f, np.nan if drop else ref_t, r)
     assert np.array_equal(out, exp, equal_nan=True)
-    ref_e = np.where(grown[:, None], grow_end, e)
-    assert np.array_equal(ends, ref_e, equal_nan=True)
+    if fold == "reflect":  # the moved returns
+        ref_e = np.where(grown[:, None], grow_end, e)
+        assert np.array_equal(ends, ref_e, equal_nan=True)
     # without the growth: the crossing test alone
     nm = fold_beams(sb.nb, segs, opt.nb, False, grow_t, grow_end, out, folded, ends)
     assert nm == (sg >= 0).sum() and np.array_equal(folded, sg >= 0)

@@ -10,7 +10,7 @@ import pytest
 from kernel_inputs import BG, N, U, fit_line, gaps_of, mirror_gap, room_scan, unit
 
 from mirror_pre.crossings import explain_beams
-from mirror_pre.gaps import _find_gaps, find_gaps
+from mirror_pre.gaps import find_gaps, find_gaps_filtered
 
 
 def test_gap_search_finds_the_mirror(room):
@@ -97,7 +97,7 @@ def test_sighting_gap_search_is_the_filtered_full_search(seed):
     full = np.empty((64, 2), dtype=np.int64)
     nf = find_gaps(r, valid, U, 0.0, 0.0, *args[:-1], 64, full)
     got = np.empty((64, 2), dtype=np.int64)
-    ng = _find_gaps(r, valid, U, 0.0, 0.0, *args[:-1], 64, got, xq, pref)
+    ng = find_gaps_filtered(r, valid, U, 0.0, 0.0, *args[:-1], 64, got, xq, pref)
     keep = []
     for i, ju in full[:nf]:
         inner = np.arange(i + 1, ju) % N

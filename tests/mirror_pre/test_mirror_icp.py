@@ -11,7 +11,7 @@ from kernel_inputs import B, N, U, room_scan, unit
 from numba import njit
 
 from mirror_pre.common import ATAN_TOL, TWO_PI, atan2_approx
-from mirror_pre.icp import _bearing_index, icp_2d, icp_padded, scan_normals
+from mirror_pre.icp import bearing_index, icp_2d, icp_padded, scan_normals
 
 
 def test_icp_recovers_a_rigid_motion(room):
@@ -64,7 +64,7 @@ def _approx_many(y, x, out):
 @njit
 def _index_many(px, py, lx, ly, b0, inc, out):
     for k in range(px.shape[0]):
-        out[k] = _bearing_index(px[k], py[k], lx, ly, b0, inc)
+        out[k] = bearing_index(px[k], py[k], lx, ly, b0, inc)
 
 
 def test_atan2_approx_is_within_its_bound_of_atan2():
@@ -82,7 +82,7 @@ def test_atan2_approx_is_within_its_bound_of_atan2():
 
 
 def test_bearing_index_is_the_atan2_reference():
-    """_bearing_index against the plain formula: round(((atan2 - b0) mod 2 pi) / inc) as the
+    """bearing_index against the plain formula: round(((atan2 - b0) mod 2 pi) / inc) as the
     modulo by adding or subtracting 2 pi, on points at and near the half-beam boundaries."""
     rng = np.random.default_rng(1)
     n = 360
