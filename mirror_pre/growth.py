@@ -115,13 +115,32 @@ def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: f
 
 
 @njit(cache=True)
-def batch_zones(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
-                ly: float, tr_segs: np.ndarray, tr_conf: np.ndarray, grow: float, tol: float,
-                cos_min: float, cos_normal: float, max_bounces: int, bg: np.ndarray,
-                out_k: np.ndarray, out_s: np.ndarray, out_t: np.ndarray, out_cls: np.ndarray,
-                out_ref: np.ndarray, out_dir: np.ndarray, offsets: np.ndarray) -> int:
-    """zone_beams for every track (the other confirmed tracks unfold), concatenated; track
-    q's entries are out_*[offsets[q]:offsets[q + 1]]."""
+def batch_zones(scan, tracks, opt, zones) -> int:
+    """:func:`zone_beams` for every track of ``tracks`` (bundles: Scan, TrackLines,
+    GrowOptions (reach, fold_tol as the passing tolerance, cos_max_incidence, cos_normal,
+    max_bounces), Zones), the other confirmed tracks unfolding, concatenated; track q's
+    entries are zones.*[offsets[q]:offsets[q + 1]]. Returns how many."""
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    bg = scan.beam_geometry
+    nt = tracks.count[0]
+    tr_segs = tracks.segs[:nt]
+    tr_conf = tracks.confirmed[:nt]
+    grow = opt.reach
+    tol = opt.fold_tol
+    cos_min = opt.cos_max_incidence
+    cos_normal = opt.cos_normal
+    max_bounces = opt.max_bounces
+    out_k = zones.beam
+    out_s = zones.along
+    out_t = zones.to_line
+    out_cls = zones.kind
+    out_ref = zones.reflected
+    out_dir = zones.measured
+    offsets = zones.offsets
     nt = tr_segs.shape[0]
     use = np.empty(nt, dtype=np.bool_)
     m = 0
@@ -261,17 +280,13 @@ def observe_tracks(scan, tracks, opt, refl, zones, points) -> int:
     pose = scan.pose
     nt = tracks.count[0]
     tr_segs = tracks.segs[:nt]
-    zk = zones.beam
     zref = zones.reflected
     zdir = zones.measured
     zthru = zones.passing
     mz = 0
     nthru = 0
     if nt and opt.enabled:
-        mz = batch_zones(r, valid, u, lx, ly, tr_segs, tracks.confirmed[:nt], opt.reach,
-                         opt.fold_tol, opt.cos_max_incidence, opt.cos_normal,
-                         opt.max_bounces, scan.beam_geometry, zk, zones.along,
-                         zones.to_line, zones.kind, zref, zdir, zones.offsets)
+        mz = batch_zones(scan, tracks, opt, zones)
         zcls = zones.kind
         for a in range(mz):
             if zcls[a] == 1:
