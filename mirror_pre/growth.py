@@ -26,21 +26,38 @@ from .raycast import band_blocked
 
 
 @njit(cache=True)
-def zone_beams(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
-               seg: np.ndarray, grow: float, inner_too: bool, tol: float, cos_min: float,
-               cos_normal: float, unfold: np.ndarray, self_idx: int, max_bounces: int,
-               bg: np.ndarray, out_k: np.ndarray, out_s: np.ndarray, out_t: np.ndarray,
-               out_cls: np.ndarray, out_ref: np.ndarray, out_dir: np.ndarray) -> int:
-    """Beams whose ray crosses the line of mirror segment ``seg`` (x1, y1, x2, y2) within
-    ``grow`` beyond its ends (and, with ``inner_too``, on the segment itself), at an incidence
-    with |cos| >= cos_min. Per beam: index, coordinate s along p1->p2 (0 at p1), range t to
-    the crossing, class (0 in front of the line: occluded, 1 passes it by more than ``tol``,
-    2 no return, 3 returns from the line itself: a wall there, 4 the same within
-    acos(cos_normal) of normal incidence, where a mirror too returns its surface), and for
-    class 1 the return
-    reflected across the line (unfolded through ``unfold``, in which this mirror, if present,
-    is row ``self_idx``, -1 none) and as measured. In order of beam; only the beams beam_span
-    (``bg``) gives for the line within ``grow`` of the segment are looked at."""
+def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_idx: int,
+               opt, zones, at: int) -> int:
+    """Beams of ``scan`` (bundles.Scan) whose ray crosses the line of mirror segment ``seg``
+    (x1, y1, x2, y2) within opt.reach beyond its ends (and, with ``inner_too``, on the
+    segment itself), at an incidence with |cos| >= opt.cos_max_incidence (opt:
+    bundles.GrowOptions). Per beam, into ``zones`` (bundles.Zones) from entry ``at`` on:
+    index (beam), coordinate s along p1->p2 (along, 0 at p1), range t to the crossing
+    (to_line), class (kind: 0 in front of the line: occluded, 1 passes it by more than
+    opt.fold_tol, 2 no return, 3 returns from the line itself: a wall there, 4 the same
+    within acos(opt.cos_normal) of normal incidence, where a mirror too returns its
+    surface), and for class 1 the return reflected across the line (reflected; unfolded
+    through ``unfold`` up to opt.max_bounces, in which this mirror, if present, is row
+    ``self_idx``, -1 none) and as measured (measured). In order of beam; only the beams
+    crossings.beam_span (scan.beam_geometry) gives for the line within reach of the segment
+    are looked at. Returns how many entries."""
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    bg = scan.beam_geometry
+    grow = opt.reach
+    tol = opt.fold_tol
+    cos_min = opt.cos_max_incidence
+    cos_normal = opt.cos_normal
+    max_bounces = opt.max_bounces
+    out_k = zones.beam[at:]
+    out_s = zones.along[at:]
+    out_t = zones.to_line[at:]
+    out_cls = zones.kind[at:]
+    out_ref = zones.reflected[at:]
+    out_dir = zones.measured[at:]
     n = r.shape[0]
     ex = seg[2] - seg[0]
     ey = seg[3] - seg[1]
@@ -120,26 +137,10 @@ def batch_zones(scan, tracks, opt, zones) -> int:
     GrowOptions (reach, fold_tol as the passing tolerance, cos_max_incidence, cos_normal,
     max_bounces), Zones), the other confirmed tracks unfolding, concatenated; track q's
     entries are zones.*[offsets[q]:offsets[q + 1]]. Returns how many."""
-    r = scan.ranges
-    valid = scan.valid
-    u = scan.u
-    lx = scan.laser[0]
-    ly = scan.laser[1]
-    bg = scan.beam_geometry
     nt = tracks.count[0]
     tr_segs = tracks.segs[:nt]
     tr_conf = tracks.confirmed[:nt]
-    grow = opt.reach
-    tol = opt.fold_tol
-    cos_min = opt.cos_max_incidence
-    cos_normal = opt.cos_normal
     max_bounces = opt.max_bounces
-    out_k = zones.beam
-    out_s = zones.along
-    out_t = zones.to_line
-    out_cls = zones.kind
-    out_ref = zones.reflected
-    out_dir = zones.measured
     offsets = zones.offsets
     nt = tr_segs.shape[0]
     use = np.empty(nt, dtype=np.bool_)
@@ -162,9 +163,7 @@ def batch_zones(scan, tracks, opt, zones) -> int:
                 cnt += 1
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
-        k = zone_beams(r, valid, u, lx, ly, tr_segs[q], grow, not tr_conf[q], tol,
-                       cos_min, cos_normal, unfold, 0, max_bounces, bg, out_k[m:], out_s[m:],
-                       out_t[m:], out_cls[m:], out_ref[m:], out_dir[m:])
+        k = zone_beams(scan, tr_segs[q], not tr_conf[q], unfold, 0, opt, zones, m)
         m += k
     offsets[nt] = m
     return m

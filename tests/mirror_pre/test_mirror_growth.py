@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from kernel_inputs import BG, N, U, scene
+from kernel_inputs import N, scan_of, scene, step_options
 
-from mirror_pre.crossings import NO_BG
+from mirror_pre.bundles import ScanWork, scan_bundle
 from mirror_pre.growth import zone_beams
 
 
@@ -15,12 +15,17 @@ from mirror_pre.growth import zone_beams
 def test_zone_beams_pruned_equal_the_full_scan(seed):
     r, valid, segs, lx, ly = scene(seed)
     res = []
-    for bg in (BG, NO_BG):
-        o = [np.empty(N, np.int64), np.empty(N), np.empty(N), np.empty(N, np.int64),
-             np.empty((N, 2)), np.empty((N, 2))]
-        m = zone_beams(r, valid, U, lx, ly, segs[0], 1.0, seed % 2 == 0, 0.08, 0.17, 0.999,
-                         segs[1:], -1, 3, bg, *o)
-        res.append((m, [a[:m] for a in o]))
+    opt = step_options(grow_m=1.0, fold_tol=0.08, max_incidence_deg=80.0,
+                       normal_return_deg=2.5, max_bounces=3)["grow"]
+    w = ScanWork(N, 1)
+    z = w.zones
+    for pruned in (True, False):  # the beams beam_span gives, all beams
+        sb = scan_of(r, laser=(lx, ly), valid=valid)
+        if not pruned:
+            sb = scan_bundle(N, sb.u, sb.b0, sb.inc, False, False, N // 2, reuse=sb)
+        m = zone_beams(sb.nb, segs[0], seed % 2 == 0, segs[1:], -1, opt.nb, z.nb, 3)
+        o = [z.beam, z.along, z.to_line, z.kind, z.reflected, z.measured]
+        res.append((m, [a[3:3 + m].copy() for a in o]))
     assert res[0][0] == res[1][0]
     for a, b in zip(res[0][1], res[1][1]):
         assert np.array_equal(a[np.isfinite(a)] if a.dtype.kind == "f" else a,
