@@ -66,6 +66,11 @@ ZONE_FIELDS = ["beam", "along", "to_line", "kind", "reflected", "measured", "off
                "rows", "surface_hits", "passes"]
 POINT_FIELDS = ["xy"]
 FOLD_FIELDS = ["tol", "max_bounces", "want_ends", "drop"]
+# one scan's work buffers and the step options, each one structref holding the per-step ones
+# (one argument for the detection drivers: a structref costs about 1 us to dispatch)
+WORK_FIELDS = ["tracks", "cand", "refl", "refl_refined", "refine", "verdict", "zones",
+               "points"]
+STEP_FIELDS = ["gaps", "reflect", "verify", "measure", "grow"]
 # the tracker's options (track_kernels.TPAR, all float64)
 TRACKER_FIELDS = ["gate_angle", "gate_distance", "max_end_gap", "gate_chi2", "q_aa", "q_rr",
                   "evidence_hit", "evidence_max", "segment_tol", "confirm_scans",
@@ -88,6 +93,8 @@ VerdictsType, VerdictsNb = _define("Verdicts", VERDICT_FIELDS)
 ZonesType, ZonesNb = _define("Zones", ZONE_FIELDS)
 PointsType, PointsNb = _define("Points", POINT_FIELDS)
 FoldOptionsType, FoldOptionsNb = _define("FoldOptions", FOLD_FIELDS)
+DetectionWorkType, DetectionWorkNb = _define("DetectionWork", WORK_FIELDS)
+StepOptionsType, StepOptionsNb = _define("StepOptions", STEP_FIELDS)
 TrackerOptionsType, TrackerOptionsNb = _define("TrackerOptions", TRACKER_FIELDS)
 
 
@@ -179,6 +186,16 @@ def _new_zones(beam, along, to_line, kind, reflected, measured, offsets, passing
 @njit(cache=True)
 def _new_points(xy):
     return PointsNb(xy)
+
+
+@njit(cache=True)
+def _new_work(tracks, cand, refl, refl_refined, refine, verdict, zones, points):
+    return DetectionWorkNb(tracks, cand, refl, refl_refined, refine, verdict, zones, points)
+
+
+@njit(cache=True)
+def _new_step_options(gaps, reflect, verify, measure, grow):
+    return StepOptionsNb(gaps, reflect, verify, measure, grow)
 
 
 @njit(cache=True)
@@ -302,10 +319,14 @@ class ScanWork:
                             rows=np.empty((2 * nt1, 8)), surface_hits=np.empty(nt1, i64),
                             passes=np.empty(nt1, i64))
         self.fold_ends = np.empty((n, 2))
+        # all of them as one structref (detection.before_scoring, after_scoring)
+        self.nb = _new_work(self.tracks.nb, self.cand.nb, self.refl.nb, self.refl_refined.nb,
+                            self.refine.nb, self.verdict.nb, self.zones.nb, self.points.nb)
 
 
-def options_bundles(o, max_refine_cap: int | None = None) -> dict:
-    """The per-step option bundles of MirrorOptions ``o`` (angles as cosines or radians)."""
+def options_bundles(o) -> dict:
+    """The per-step option bundles of MirrorOptions ``o`` (angles as cosines or radians) by
+    step name, and "all": bundles.StepOptions holding them."""
     import math
 
     cos_gate = math.cos(math.radians(o.gate_angle_deg))
@@ -339,8 +360,12 @@ def options_bundles(o, max_refine_cap: int | None = None) -> dict:
                   cos_normal=cos_normal, max_bounces=int(o.max_bounces),
                   min_depth=float(o.min_depth), direct_max=float(o.direct_max),
                   direct_margin=float(o.direct_margin))
-    return {"gaps": gaps, "reflect": reflect, "verify": verify, "measure": measure,
-            "grow": grow}
+    steps = {"gaps": gaps, "reflect": reflect, "verify": verify, "measure": measure,
+             "grow": grow}
+    # all of them as one structref (bundles.StepOptions: the detection drivers' argument)
+    steps["all"] = Bundle(_new_step_options, STEP_FIELDS,
+                          **{k: steps[k].nb for k in STEP_FIELDS})
+    return steps
 
 
 def fold_options(o) -> Bundle:

@@ -52,10 +52,9 @@ import weakref
 
 import numpy as np
 
-from . import folding, gaps, growth, measurement, reflection, verification
+from . import detection, folding
 from . import track_kernels as TK
 from .bundles import Bundle, ScanWork, fold_options, grid_bundle, options_bundles, scan_bundle
-from .common import section_starts
 from .measurement import M_FINITE, M_I, M_J, M_SCORE, M_SEG
 from .mirrors_file import load_mirrors
 from .options import MirrorOptions
@@ -228,21 +227,18 @@ class MirrorStage:
 
     # -- steps 1-5 ------------------------------------------------------------------------
     def _detect(self, sb: Bundle, score, stamp: float, scan_no: int):
-        """Steps 1-5 for one scan (the kernels of one module per step, around one call of
-        the scoring function): gaps, reflection, the beams beside the tracks, the ICP of
-        the tracks' sightings, scoring, verification, the beam-by-beam verification and
-        growth beside the tracks, the ICP of the other chosen candidates, measurements and
-        track updates. Returns (candidates, accepted, whether zones.fold_range holds beams
-        to fold)."""
-        o = self.step_options
+        """Steps 1-5 for one scan (mirror_pre.detection drives the kernels of one module per
+        step, around one call of the scoring function): gaps, reflection, the beams beside
+        the tracks, the ICP of the tracks' sightings, scoring, verification, the
+        beam-by-beam verification and growth beside the tracks, the ICP of the other chosen
+        candidates, measurements and track updates. Returns (candidates, accepted, whether
+        zones.fold_range holds beams to fold)."""
         tracker = self.tracker
         st = tracker.store
         act = tracker.act()
         nt = act.size
         w = self._buffers(sb.ranges.size, nt)
-        S, T, P = sb.nb, w.tracks.nb, w.points.nb
-        cand, refl, zones = w.cand.nb, w.refl.nb, w.zones.nb
-        refine, refl_refined, verdict = w.refine.nb, w.refl_refined.nb, w.verdict.nb
+        opts = self.step_options["all"].nb
         w.tracks.count[0] = nt
         if nt:  # the tracks in the robot frame; mature ones need no measurement every scan
             TK.scan_tracks(st.F, st.I, st.E, st.EC, st.O, act,
@@ -250,48 +246,25 @@ class MirrorStage:
                            sb.pose, w.tracks.segs[:nt], w.tracks.confirmed[:nt],
                            w.tracks.skip[:nt])
         self._support_shift(sb)
-        # 1. gaps: the candidates and their initial lines
-        cnt = gaps.find_candidates(S, T, o["gaps"].nb, cand)
-        # 2. reflection: the candidates' returns reflected (and as measured) to be scored
-        m1 = reflection.reflect_candidates(S, T, cand, o["reflect"].nb, refl, P)
-        # beside the tracks: the beams to verify one by one, the surface evidence
-        mz = growth.observe_tracks(S, T, o["grow"].nb, refl, zones, P)
-        nthru = int(w.zones.passing_count[0])
-        if nt:
+        # 1. gaps, 2. their reflections, the beams beside the tracks, 3. the ICP of the
+        # tracks' sightings (mirror_pre.detection.before_scoring)
+        cnt, mz, npts = detection.before_scoring(sb.nb, w.nb, opts)
+        if nt:  # surface evidence: this scan's beams return from a track's surface
             tracker.surface_rows(act, w.zones.surface_hits[:nt], w.zones.passes[:nt])
-        verification.support_points(S, cand, refl, zones, P)
-        # 3. the ICP of the tracks' sightings now, so that one scoring serves the scan
-        m2 = measurement.refine_sightings(S, T, cand, refl, zones, o["verify"].nb,
-                                          o["measure"].nb, o["reflect"].nb, refine,
-                                          refl_refined, P)
-        _, _, refined_at = section_starts(m1, nthru, cnt)
-        npts = refined_at + m2
         if npts == 0:
             return cnt, [], False
+        # the likelihood field's scores of every point, in one call
         scores = self._score(score, w.points.xy[:npts])
-        grid = self._map_grid(score).nb
-        # 2. verification by mirror symmetry
-        any_plausible = verification.judge_candidates(S, cand, refl, zones, o["verify"].nb,
-                                                      grid, scores, verdict)
-        # 4./5. beside the tracks: beams verified one by one, runs that grow the tracks
-        growth.verify_beside_tracks(S, T, o["grow"].nb, refl, zones, grid, scores)
+        # 2. verification, 4./5. the beams beside the tracks verified one by one and the
+        # runs that grow the tracks, 3. the ICP of the chosen candidates, measurements
+        na, _, m2 = detection.after_scoring(sb.nb, w.nb, opts, self._map_grid(score).nb,
+                                            scores)
         if mz:
             tracker.grow_rows(act, w.zones.rows)
-        na = 0
-        if any_plausible:
-            # 3. the ICP of the best plausible candidates, then the final verification
-            late = verification.choose_for_refinement(S, cand, verdict, refine,
-                                                      o["measure"].nb)
-            if late:
-                m2b = measurement.refine_chosen(S, T, cand, refl, verdict, o["measure"].nb,
-                                                o["reflect"].nb, refine, refl_refined)
-                refined_scores = (self._score(score, w.refl_refined.points[:m2b]) if m2b
-                                  else np.zeros(0))
-            else:
-                refined_scores = scores[refined_at:]
-            na = verification.verify_and_measure(S, cand, refine, refl_refined, verdict,
-                                                 o["verify"].nb, o["measure"].nb,
-                                                 refined_scores)
+        if m2 >= 0:  # corrected lines that were not refined before the scoring
+            refined = (self._score(score, w.refl_refined.points[:m2]) if m2
+                       else np.zeros(0))
+            na = detection.finish(sb.nb, w.nb, opts, refined)
         accepted = []
         if na:
             # 4. tracking: the measurements update (or start) tracks
