@@ -95,7 +95,9 @@ PointsType, PointsNb = _define("Points", POINT_FIELDS)
 FoldOptionsType, FoldOptionsNb = _define("FoldOptions", FOLD_FIELDS)
 DetectionWorkType, DetectionWorkNb = _define("DetectionWork", WORK_FIELDS)
 StepOptionsType, StepOptionsNb = _define("StepOptions", STEP_FIELDS)
-TrackerOptionsType, TrackerOptionsNb = _define("TrackerOptions", TRACKER_FIELDS)
+# the tracker's options as one record (a structured array of one element: it costs the
+# dispatch of an array, the tracker's kernels are called many times per scan)
+TRACKER_DTYPE = np.dtype([(k, np.float64) for k in TRACKER_FIELDS])
 
 
 # -- cached factories (one per bundle; argument order = the field lists above) -------------
@@ -201,19 +203,6 @@ def _new_step_options(gaps, reflect, verify, measure, grow):
 @njit(cache=True)
 def _new_fold_options(tol, max_bounces, want_ends, drop):
     return FoldOptionsNb(tol, max_bounces, want_ends, drop)
-
-
-@njit(cache=True)
-def _new_tracker_options(gate_angle, gate_distance, max_end_gap, gate_chi2, q_aa, q_rr,
-                         evidence_hit, evidence_max, segment_tol, confirm_scans,
-                         confirm_sigma_alpha, confirm_sigma_rho, evidence_miss, bracket_max,
-                         robust_k, mid_near, end_good, end_quality, measure_every, mature_scans,
-                         fold_min_scans, evidence_min, drop_after_scans):
-    return TrackerOptionsNb(gate_angle, gate_distance, max_end_gap, gate_chi2, q_aa, q_rr,
-                            evidence_hit, evidence_max, segment_tol, confirm_scans,
-                            confirm_sigma_alpha, confirm_sigma_rho, evidence_miss, bracket_max,
-                            robust_k, mid_near, end_good, end_quality, measure_every, mature_scans,
-                            fold_min_scans, evidence_min, drop_after_scans)
 
 
 class Bundle:
@@ -375,10 +364,13 @@ def fold_options(o) -> Bundle:
                   drop=o.fold == "drop")
 
 
-def tracker_options(values: dict) -> Bundle:
-    """The tracker's options (bundles.TrackerOptions) from ``values`` (TRACKER_FIELDS)."""
-    return Bundle(_new_tracker_options, TRACKER_FIELDS,
-                  **{k: float(values[k]) for k in TRACKER_FIELDS})
+def tracker_options(values: dict) -> np.ndarray:
+    """The tracker's options from ``values`` (TRACKER_FIELDS): a record array (1,) of
+    TRACKER_DTYPE (the kernels read ``tp[0].gate_angle``)."""
+    tp = np.zeros(1, dtype=TRACKER_DTYPE)
+    for k in TRACKER_FIELDS:
+        tp[0][k] = float(values[k])
+    return tp
 
 
 def reflections_bundle(cap: int, n_candidates: int = MAX_CANDIDATES) -> Bundle:

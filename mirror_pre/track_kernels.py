@@ -119,16 +119,16 @@ def gate(F, k, m, tp) -> float:
     a, r, ca, cb, cd = _flip(m, F[k, F_ALPHA])
     na = _wrap(a - F[k, F_ALPHA])
     nr = r - F[k, F_RHO]
-    if abs(na) > tp.gate_angle:
+    if abs(na) > tp[0].gate_angle:
         return -1.0
-    if max(_dist(F, k, m[5], m[6]), _dist(F, k, m[7], m[8])) > tp.gate_distance:
+    if max(_dist(F, k, m[5], m[6]), _dist(F, k, m[7], m[8])) > tp[0].gate_distance:
         return -1.0
     sa = _s_of(F, k, m[5], m[6])
     sb = _s_of(F, k, m[7], m[8])
     if sa > sb:
         sa, sb = sb, sa
     lo, hi = _span(F, k)
-    if max(0.0, sa - hi, lo - sb) > tp.max_end_gap:
+    if max(0.0, sa - hi, lo - sb) > tp[0].max_end_gap:
         return -1.0
     s11 = F[k, F_P_AA] + ca
     s12 = F[k, F_P_AR] + cb
@@ -140,7 +140,7 @@ def gate(F, k, m, tp) -> float:
     ib = -s12 / det
     id_ = s11 / det
     d2 = na * na * ia + 2.0 * na * nr * ib + nr * nr * id_
-    return d2 if d2 <= tp.gate_chi2 else -1.0
+    return d2 if d2 <= tp[0].gate_chi2 else -1.0
 
 
 @njit(cache=True)
@@ -189,7 +189,7 @@ def extend(F, I, E, EC, k, m, tp) -> None:
     F[k, F_LO_X], F[k, F_LO_Y] = _point(F, k, s[i_lo])
     F[k, F_HI_X], F[k, F_HI_Y] = _point(F, k, s[i_hi])
     a_first = s[2] <= s[3]
-    tol = tp.segment_tol
+    tol = tp[0].segment_tol
     for e in range(2):
         lo_side = e == 0
         # the measurement's end on this side: a (with outer_a) when a has the smaller s
@@ -203,7 +203,7 @@ def extend(F, I, E, EC, k, m, tp) -> None:
         if not has_p or _dist(F, k, px, py) > tol:
             continue
         g = sign * (_s_of(F, k, px, py) - _s_of(F, k, qx, qy))
-        if 0.0 < g <= tp.bracket_max:
+        if 0.0 < g <= tp[0].bracket_max:
             append(E, EC, k, MID_LO if lo_side else MID_HI, px, py, w)
 
 
@@ -220,9 +220,9 @@ def confirm(F, I, k, tp) -> None:
     the confirm thresholds."""
     if I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0:
         return
-    if (I[k, I_N_SCANS] >= tp.confirm_scans and F[k, F_EVIDENCE] > 0.0
-            and math.sqrt(F[k, F_P_AA]) <= tp.confirm_sigma_alpha
-            and normal_sigma(F, k) <= tp.confirm_sigma_rho):
+    if (I[k, I_N_SCANS] >= tp[0].confirm_scans and F[k, F_EVIDENCE] > 0.0
+            and math.sqrt(F[k, F_P_AA]) <= tp[0].confirm_sigma_alpha
+            and normal_sigma(F, k) <= tp[0].confirm_sigma_rho):
         I[k, I_CONFIRMED] = 1
 
 
@@ -255,7 +255,7 @@ def init_track(F, I, EC, k, m, tid, scan, known, tp) -> None:
         I[k, I_CREATED] = -1
         I[k, I_LAST_SEEN] = -1
         I[k, I_N_SCANS] = 0
-        F[k, F_EVIDENCE] = tp.evidence_max
+        F[k, F_EVIDENCE] = tp[0].evidence_max
         F[k, F_FIRST_STAMP] = 0.0
         F[k, F_LAST_STAMP] = 0.0
         I[k, I_CONFIRMED] = 1
@@ -264,7 +264,7 @@ def init_track(F, I, EC, k, m, tid, scan, known, tp) -> None:
         I[k, I_CREATED] = scan
         I[k, I_LAST_SEEN] = scan
         I[k, I_N_SCANS] = 1
-        F[k, F_EVIDENCE] = tp.evidence_hit
+        F[k, F_EVIDENCE] = tp[0].evidence_hit
 
 
 @njit(cache=True)
@@ -318,13 +318,13 @@ def update_track(F, I, E, EC, k, m, scan, tp) -> None:
         extend(F, I, E, EC, k, m, tp)
         return
     a, r, ca, cb, cd = _flip(m, F[k, F_ALPHA])
-    if _ekf_step(F, k, a, r, F[k, F_P_AA] + tp.q_aa, F[k, F_P_AR], F[k, F_P_RR] + tp.q_rr,
+    if _ekf_step(F, k, a, r, F[k, F_P_AA] + tp[0].q_aa, F[k, F_P_AR], F[k, F_P_RR] + tp[0].q_rr,
                  ca, cb, cd, True):
         I[k, I_VERSION] += 1
     I[k, I_N_SCANS] += 1
     I[k, I_LAST_SEEN] = scan
     F[k, F_LAST_STAMP] = m[15]
-    F[k, F_EVIDENCE] = min(F[k, F_EVIDENCE] + tp.evidence_hit, tp.evidence_max)
+    F[k, F_EVIDENCE] = min(F[k, F_EVIDENCE] + tp[0].evidence_hit, tp[0].evidence_max)
     extend(F, I, E, EC, k, m, tp)
     confirm(F, I, k, tp)
 
@@ -386,9 +386,9 @@ def grow(F, I, E, EC, k, side, ix, iy, has_out, ox, oy, w, tp) -> None:
             F[k, F_LO_X] = px
             F[k, F_LO_Y] = py
         lst = MID_LO
-    if has_out and _dist(F, k, ox, oy) <= tp.segment_tol:
+    if has_out and _dist(F, k, ox, oy) <= tp[0].segment_tol:
         g = side * (_s_of(F, k, ox, oy) - s_in)
-        if 0.0 < g <= tp.bracket_max:
+        if 0.0 < g <= tp[0].bracket_max:
             append(E, EC, k, lst, ox, oy, w)
 
 
@@ -408,9 +408,10 @@ def _end(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
     if nq == 0:
         return fallback
     npp = EC[k, outer, 0]
+    o = tp[0]
     v = robust_end_ordered(E[k, inner, :nq], O[k, inner], EC[k, inner, 2], E[k, outer, :npp],
-                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback, int(tp.robust_k),
-                           tp.mid_near, tp.end_good, tp.end_quality)
+                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback,
+                           int(o.robust_k), o.mid_near, o.end_good, o.end_quality)
     EC[k, inner, 2] = nq
     EC[k, outer, 2] = npp
     return v
@@ -445,7 +446,7 @@ def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
     confirmed (or known), 2 to fold (those and the unconfirmed ones seen in fold_min_scans
     scans, the last at most 2 scans before ``scan``). Returns how many."""
     m = 0
-    kf = tp.fold_min_scans
+    kf = tp[0].fold_min_scans
     for q in range(act.shape[0]):
         k = act[q]
         conf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
@@ -480,8 +481,8 @@ def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) 
             segs[q, 2 * e + 1] = -s * dx + c * dy
         cf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
         conf[q] = cf
-        every = int(tp.measure_every)
-        skip[q] = (every > 1 and cf and I[k, I_N_SCANS] >= tp.mature_scans
+        every = int(tp[0].measure_every)
+        skip[q] = (every > 1 and cf and I[k, I_N_SCANS] >= tp[0].mature_scans
                    and (scan + I[k, I_ID]) % every != 0)
 
 
@@ -493,7 +494,7 @@ def surface(F, I, act, surf, thru, tp) -> None:
         if surf[q] >= 5 and surf[q] > 2 * thru[q]:
             k = act[q]
             I[k, I_SURFACE_SCANS] += 1
-            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp.evidence_miss, -1e9)
+            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp[0].evidence_miss, -1e9)
 
 
 @njit(cache=True, inline="always")
@@ -532,7 +533,7 @@ def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
     I[ka, I_LAST_SEEN] = max(I[ka, I_LAST_SEEN], I[kb, I_LAST_SEEN])
     F[ka, F_FIRST_STAMP] = min(F[ka, F_FIRST_STAMP], F[kb, F_FIRST_STAMP])
     F[ka, F_LAST_STAMP] = max(F[ka, F_LAST_STAMP], F[kb, F_LAST_STAMP])
-    F[ka, F_EVIDENCE] = min(max(F[ka, F_EVIDENCE], F[kb, F_EVIDENCE]), tp.evidence_max)
+    F[ka, F_EVIDENCE] = min(max(F[ka, F_EVIDENCE], F[kb, F_EVIDENCE]), tp[0].evidence_max)
     I[ka, I_CONFIRMED] = 1 if (I[ka, I_CONFIRMED] != 0 or I[kb, I_CONFIRMED] != 0) else 0
     I[ka, I_KNOWN] = 1 if (I[ka, I_KNOWN] != 0 or I[kb, I_KNOWN] != 0) else 0
     confirm(F, I, ka, tp)
@@ -580,9 +581,9 @@ def removable(F, I, act, scan, tp, out) -> int:
     for q in range(act.shape[0]):
         k = act[q]
         soft = I[k, I_CONFIRMED] == 0 and I[k, I_KNOWN] == 0
-        stale = soft and scan - I[k, I_LAST_SEEN] > tp.drop_after_scans
-        uncertain = soft and I[k, I_N_SCANS] >= 4 * max(tp.confirm_scans, 1.0)
-        lost = F[k, F_EVIDENCE] < tp.evidence_min and I[k, I_KNOWN] == 0
+        stale = soft and scan - I[k, I_LAST_SEEN] > tp[0].drop_after_scans
+        uncertain = soft and I[k, I_N_SCANS] >= 4 * max(tp[0].confirm_scans, 1.0)
+        lost = F[k, F_EVIDENCE] < tp[0].evidence_min and I[k, I_KNOWN] == 0
         out[q] = stale or uncertain or lost
         if out[q]:
             cnt += 1

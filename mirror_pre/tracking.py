@@ -274,9 +274,9 @@ def end_weight(range_m: float, cos_inc: float) -> float:
     return 1.0 / (0.02 ** 2 + a * a)
 
 
-def tracker_params(o: MirrorOptions):
-    """The tracker's options as the kernels take them (bundles.TrackerOptions, the fields of
-    track_kernels.TPAR; angles in radians, variances)."""
+def tracker_params(o: MirrorOptions) -> np.ndarray:
+    """The tracker's options as the kernels take them (bundles.tracker_options: a record of
+    the fields of track_kernels.TPAR; angles in radians, variances)."""
     v = {"gate_angle": math.radians(o.gate_angle_deg), "gate_distance": o.gate_distance,
          "max_end_gap": o.max_end_gap, "gate_chi2": o.gate_chi2,
          "q_aa": math.radians(o.process_noise_alpha_deg) ** 2,
@@ -289,7 +289,7 @@ def tracker_params(o: MirrorOptions):
          "end_good": END_GOOD, "end_quality": END_QUALITY, "measure_every": o.measure_every,
          "mature_scans": o.mature_scans, "fold_min_scans": o.fold_min_scans,
          "evidence_min": o.evidence_min, "drop_after_scans": o.drop_after_scans}
-    return tracker_options(v).nb
+    return tracker_options(v)
 
 
 _TP_ENDS = tracker_params(MirrorOptions())  # ends() reads only the fixed constants
