@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import track_kernels as TK
+from .bundles import tracker_options
 from .geometry import wrap
 from .options import MirrorOptions
 
@@ -229,7 +230,7 @@ class Track:
         return beside the gap lies on the line (the wall or frame), that outer point p
         (p >= e). With noise no e satisfies all brackets; e is where the violations balance:
         as many inner points beyond e as outer points short of it (a median-like crossing,
-        robust to stray sightings; kernels.robust_end). Outer points well inside the k-th
+        robust to stray sightings; endpoints.robust_end). Outer points well inside the k-th
         most extreme inner point (k = 3) are surface returns in the middle of the mirror, not
         ends, and are left out. Without outer points: that inner bound. Only sightings that
         place an end well count: a yaw error of the pose moves a crossing along the line by
@@ -274,7 +275,8 @@ def end_weight(range_m: float, cos_inc: float) -> float:
 
 
 def tracker_params(o: MirrorOptions) -> np.ndarray:
-    """The tracker's options as track_kernels.TPAR."""
+    """The tracker's options as the kernels take them (bundles.tracker_options: a record of
+    the fields of track_kernels.TPAR; angles in radians, variances)."""
     v = {"gate_angle": math.radians(o.gate_angle_deg), "gate_distance": o.gate_distance,
          "max_end_gap": o.max_end_gap, "gate_chi2": o.gate_chi2,
          "q_aa": math.radians(o.process_noise_alpha_deg) ** 2,
@@ -287,7 +289,7 @@ def tracker_params(o: MirrorOptions) -> np.ndarray:
          "end_good": END_GOOD, "end_quality": END_QUALITY, "measure_every": o.measure_every,
          "mature_scans": o.mature_scans, "fold_min_scans": o.fold_min_scans,
          "evidence_min": o.evidence_min, "drop_after_scans": o.drop_after_scans}
-    return np.array([float(v[k]) for k in TK.TPAR])
+    return tracker_options(v)
 
 
 _TP_ENDS = tracker_params(MirrorOptions())  # ends() reads only the fixed constants
@@ -363,7 +365,7 @@ class Tracker:
         return self._by_slot(k)
 
     def update_rows(self, rows: np.ndarray, stamp: float, scan: int) -> None:
-        """update() for a scan's measurement rows (pipeline.MEAS; those not finite are
+        """update() for a scan's measurement rows (measurement.MEAS; those not finite are
         skipped), in order."""
         st = self.store
         q = 0
@@ -398,7 +400,7 @@ class Tracker:
                 self.tp)
 
     def grow_rows(self, act: np.ndarray, rows: np.ndarray) -> None:
-        """grow() for the rows of pipeline._grow_out (per track of ``act`` and side)."""
+        """grow() for the rows of growth.grow_out (per track of ``act`` and side)."""
         st = self.store
         TK.grow_all(st.F, st.I, st.E, st.EC, act, rows, self.tp)
 
