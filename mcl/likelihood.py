@@ -58,8 +58,15 @@ class LikelihoodField:
         self.blocked = blocked.astype(np.uint8)
         self._dist_m: np.ndarray | None = None
         self._skip: np.ndarray | None = None
-        self._tables: dict[tuple[str, float], tuple[np.ndarray, float]] = {}
+        self._tables: dict[tuple[str, float], tuple[np.ndarray, np.ndarray, float]] = {}
         self._scorer: GridScore | None = None
+
+    @property
+    def grid_frame(self) -> tuple[float, float, float, float]:
+        """(origin x, origin y, origin yaw, 1 / resolution): how the likelihood-field kernel
+        puts a map-frame point into a cell (``OccupancyMap.world_to_grid``, then floor)."""
+        ox, oy, oyaw = self.map.origin
+        return (float(ox), float(oy), float(oyaw), 1.0 / float(self.map.resolution))
 
     @property
     def dist_m(self) -> np.ndarray:
@@ -84,11 +91,18 @@ class LikelihoodField:
 
     def table(self, kind: str, range_max: float) -> tuple[np.ndarray, float]:
         """(per-cell term float32 (H, W), term for off-map end points) for ``kind`` in
-        {"log", "cube"}; cached per range_max (z_rand / range_max enters every cell)."""
+        {"log", "cube"}; cached per range_max (z_rand / range_max enters every cell). The
+        array is the interior (a view) of :meth:`padded`."""
+        self.padded(kind, range_max)
+        return self._tables[(kind, float(range_max))][1:]
+
+    def padded(self, kind: str, range_max: float) -> tuple[np.ndarray, float]:
+        """(per-cell term float32 (H + 2, W + 2) with a one-cell border holding the off-map
+        term, that term): what the likelihood-field kernel reads. Cached per range_max."""
         key = (kind, float(range_max))
         hit = self._tables.get(key)
         if hit is not None:
-            return hit
+            return hit[0], hit[2]
         if len(self._tables) > 4:  # a recording with varying range_max: keep memory bounded
             self._tables.clear()
         p_lut = self.pz(self._d_lut, range_max)
@@ -99,12 +113,14 @@ class LikelihoodField:
             lut, off = p_lut ** 3, p_off ** 3
         else:
             raise ValueError(kind)
-        t = lut_gather(self._index, lut.astype(np.float32))
+        h, w = self._index.shape
+        padded = np.full((h + 2, w + 2), np.float32(off), dtype=np.float32)
+        t = padded[1:-1, 1:-1]
+        t[...] = lut_gather(self._index, lut.astype(np.float32))
         if self.penalize_unknown:
             t[self.map.unknown] = off
-        out = (np.ascontiguousarray(t, dtype=np.float32), float(off))
-        self._tables[key] = out
-        return out
+        self._tables[key] = (padded, t, float(off))
+        return padded, float(off)
 
     def distance_at(self, xy_map: np.ndarray) -> np.ndarray:
         """Capped obstacle distance (m) at map-frame points (K, 2); off-map points get the cap

@@ -5,12 +5,23 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from .beams import BeamSet
 from .config import LaserConfig
-from .kernels.sensor import beam_model_terms, count_near_endpoints, sum_field_at_endpoints
+from .kernels.sensor import (
+    beam_model_terms,
+    count_near_endpoints,
+    sum_field_at_endpoints,
+    sum_field_at_endpoints_serial,
+)
 from .likelihood import TERM_CUBE, TERM_LOG, LikelihoodField
+
+
+# Particle-beams below which the likelihood-field sum runs on the calling thread: a thread-pool
+# launch costs ~10-30 us, more than a second core gains on 2 x 128 k particle-beams.
+SERIAL_WORK = 256_000
 
 
 def particles_to_grid(particles: np.ndarray, field: LikelihoodField) -> np.ndarray:
@@ -56,12 +67,13 @@ class LikelihoodFieldModel(SensorModel):
 
     def _sum(self, particles: np.ndarray, beams: BeamSet, kind: str,
              endpoints: np.ndarray | None = None) -> np.ndarray:
-        table, off = self.field.table(kind, beams.range_max)
+        padded, _ = self.field.padded(kind, beams.range_max)
         ends = beams.endpoints if endpoints is None else endpoints
-        pg = particles_to_grid(particles, self.field)
         out = np.empty(len(particles), dtype=np.float64)
-        sum_field_at_endpoints(pg, np.ascontiguousarray(ends / self.field.map.resolution),
-                               table, off, out)
+        kernel = (sum_field_at_endpoints_serial if len(particles) * len(ends) < SERIAL_WORK
+                  or numba.get_num_threads() == 1 else sum_field_at_endpoints)
+        kernel(np.ascontiguousarray(particles, dtype=np.float64),
+               np.ascontiguousarray(ends, dtype=np.float64), self.field.grid_frame, padded, out)
         return out
 
     def log_likelihood(self, particles, beams, converged=False):

@@ -60,7 +60,12 @@ def test_tables_log_and_cube(range_max):
     pz = ref_pz(d, laser, range_max)
     t_log, off_log = lf.table(TERM_LOG, range_max)
     t_cube, off_cube = lf.table(TERM_CUBE, range_max)
-    assert t_log.dtype == np.float32 and t_log.flags.c_contiguous
+    assert t_log.dtype == np.float32
+    padded, off_pad = lf.padded(TERM_LOG, range_max)  # what the kernel reads: C order,
+    assert padded.flags.c_contiguous and off_pad == off_log  # a border of the off-map term
+    np.testing.assert_array_equal(padded[1:-1, 1:-1], t_log)
+    assert (padded[[0, -1], :] == np.float32(off_log)).all()
+    assert (padded[:, [0, -1]] == np.float32(off_log)).all()
     np.testing.assert_allclose(t_log, np.log(pz), rtol=1e-6)
     np.testing.assert_allclose(t_cube, pz ** 3, rtol=1e-6)
     # off the map: the term at the cap

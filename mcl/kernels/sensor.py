@@ -1,9 +1,11 @@
 """Per-beam sensor kernels: likelihood-field gather, beam-skip counting, beam model.
 
-Coordinates: particles come in *grid units* (cells) in the grid frame, i.e. map-frame poses
-already transformed by the map origin and divided by the resolution; beam end points come in
-cells in the base frame. The hot loop then does two FMAs, a bounds check and one gather per
-beam (Thrun et al., Probabilistic Robotics, Table 6.3, with the per-cell term precomputed).
+Coordinates: the likelihood-field sum takes map-frame particles and base-frame end points in
+metres and the map's grid frame (it does the map->grid transform itself, per particle, so a
+call has no NumPy work around it); the other kernels take particles in *grid units* (cells) in
+the grid frame and beam end points in cells in the base frame. The hot loop does four FMAs, a
+clamp into a padded table and one load per beam (Thrun et al., Probabilistic Robotics,
+Table 6.3, with the per-cell term precomputed).
 """
 
 from __future__ import annotations
@@ -22,52 +24,107 @@ def _gather(table: np.ndarray, gx: float, gy: float, off: float) -> float:
     return off
 
 
-CHUNK = 256  # particles per work item: their poses stay in L1 while the beams stream by
+CHUNK = 256  # particles per work item: their poses and cell indices stay in L1
+FAR = 1.0e7  # cells: poses and end points are clamped to +-FAR (NaN -> -FAR), i.e. off the grid
+# Not fastmath=True: no-NaN / no-inf flags would let LLVM drop the NaN guard below. Contraction
+# (FMA) and the rest are what the vectoriser needs.
+_FM = {"contract", "nsz", "arcp", "afn"}
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def sum_field_at_endpoints(particles: np.ndarray, endpoints: np.ndarray, table: np.ndarray,
-                           off_value: float, out: np.ndarray) -> None:
-    """out[i] = sum_k table[cell of particle i's beam end point k].
+@njit(cache=True, fastmath=_FM)
+def _finite_or_far(v: float) -> float:
+    if v < FAR and v > -FAR:
+        return v
+    return FAR if v >= FAR else -FAR  # NaN fails both tests above and lands at -FAR
 
-    particles: (N, 3) float64 grid-frame poses (x, y in cells, yaw rad).
-    endpoints: (M, 2) float64 beam end points in the base frame, in cells.
-    table: (H, W) float32 per-cell term; off_value: the term for end points off the grid.
 
-    Work is split into chunks of particles; inside a chunk the loop runs beam-major, so the
-    inner loop is a straight gather over neighbouring particles (whose end points for the same
-    beam lie close together in the table once the filter has converged).
+@njit(cache=True, fastmath=_FM)
+def _field_sum_block(particles: np.ndarray, i0: int, i1: int, ends: np.ndarray, frame,
+                     padded: np.ndarray, out: np.ndarray) -> None:
+    """out[i] for particles i0..i1-1; see sum_field_at_endpoints.
+
+    Per beam two passes over the block: (1) the end point's cell index, computed branch-free
+    (the point is clamped into the padded grid, whose one-cell border holds the off-grid
+    term), int32 arithmetic: this vectorises on AVX2 (4 lanes) and AVX-512 (8) without needing
+    a gather; (2) the loads and the sums, which LLVM turns into vector gathers where its cost
+    model allows (AVX-512) and into unrolled scalar loads where it does not (AMD Zen with AVX2,
+    where LLVM refuses AVX2 gathers). A single fused loop needs a masked gather with 64-bit
+    float-to-int conversions (AVX-512DQ) to vectorise at all; without AVX-512 it ran scalar
+    with four data-dependent branches per particle-beam.
+    """
+    ox, oy, oyaw, inv = frame
+    hp, wp = padded.shape
+    flat = padded.ravel()
+    wf = float(wp)
+    xmax = wp - 0.5
+    ymax = hp - 0.5
+    c0 = math.cos(oyaw)
+    s0 = math.sin(oyaw)
+    k = i1 - i0
+    m = ends.shape[0]
+    px = np.empty(k)
+    py = np.empty(k)
+    c = np.empty(k)
+    s = np.empty(k)
+    acc = np.zeros(k)
+    idx = np.empty(k, dtype=np.int32)
+    for j in range(k):
+        dx = particles[i0 + j, 0] - ox
+        dy = particles[i0 + j, 1] - oy
+        # grid frame, shifted by the one-cell border of the padded table
+        px[j] = _finite_or_far((c0 * dx + s0 * dy) * inv) + 1.0
+        py[j] = _finite_or_far((-s0 * dx + c0 * dy) * inv) + 1.0
+        a = particles[i0 + j, 2] - oyaw
+        if not (a < FAR and a > -FAR):  # NaN / inf heading: the particle is off the grid
+            a = 0.0
+            px[j] = -FAR
+        c[j] = math.cos(a) * inv
+        s[j] = math.sin(a) * inv
+    for b in range(m):
+        bx = _finite_or_far(ends[b, 0])
+        by = _finite_or_far(ends[b, 1])
+        for j in range(k):
+            gx = min(max(px[j] + c[j] * bx - s[j] * by, 0.5), xmax)
+            gy = min(max(py[j] + s[j] * bx + c[j] * by, 0.5), ymax)
+            # both >= 0.5, so truncation is floor: cell (ix, iy) -> flat iy * wp + ix, exact
+            idx[j] = np.int32(math.trunc(gy) * wf + gx)
+        for j in range(k):
+            acc[j] += flat[idx[j]]
+    for j in range(k):
+        out[i0 + j] = acc[j]
+
+
+@njit(cache=True, parallel=True)
+def sum_field_at_endpoints(particles: np.ndarray, endpoints: np.ndarray, frame,
+                           padded: np.ndarray, out: np.ndarray) -> None:
+    """out[i] = sum_k padded[cell of particle i's beam end point k].
+
+    particles: (N, 3) float64 map-frame poses (m, m, rad).
+    endpoints: (M, 2) float64 beam end points in the base frame (m).
+    frame: (origin x, origin y, origin yaw, 1 / resolution), the map's grid frame: a point
+    lies in cell (floor(gx), floor(gy)) of the grid frame (``OccupancyMap.world_to_grid``).
+    padded: (H + 2, W + 2) float32 per-cell term with a one-cell border holding the term for
+    end points off the grid (``LikelihoodField.padded``): cell (ix, iy) is padded[iy + 1,
+    ix + 1]. Non-finite poses or end points count as off the grid.
+
+    Work is split into chunks of CHUNK particles (one work item each); inside a chunk the loop
+    runs beam-major (see _field_sum_block). Results do not depend on the number of threads.
     """
     n = particles.shape[0]
-    m = endpoints.shape[0]
-    h, w = table.shape
     n_chunks = (n + CHUNK - 1) // CHUNK
     for ch in prange(n_chunks):
         i0 = ch * CHUNK
-        i1 = min(n, i0 + CHUNK)
-        k = i1 - i0
-        px = np.empty(k)
-        py = np.empty(k)
-        c = np.empty(k)
-        s = np.empty(k)
-        acc = np.zeros(k)
-        for j in range(k):
-            px[j] = particles[i0 + j, 0]
-            py[j] = particles[i0 + j, 1]
-            c[j] = math.cos(particles[i0 + j, 2])
-            s[j] = math.sin(particles[i0 + j, 2])
-        for b in range(m):
-            bx = endpoints[b, 0]
-            by = endpoints[b, 1]
-            for j in range(k):
-                gx = px[j] + c[j] * bx - s[j] * by
-                gy = py[j] + s[j] * bx + c[j] * by
-                if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h:
-                    acc[j] += table[int(gy), int(gx)]
-                else:
-                    acc[j] += off_value
-        for j in range(k):
-            out[i0 + j] = acc[j]
+        _field_sum_block(particles, i0, min(n, i0 + CHUNK), endpoints, frame, padded, out)
+
+
+@njit(cache=True)
+def sum_field_at_endpoints_serial(particles: np.ndarray, endpoints: np.ndarray, frame,
+                                  padded: np.ndarray, out: np.ndarray) -> None:
+    """sum_field_at_endpoints on the calling thread (no thread-pool launch: for small sets,
+    where the launch costs more than a second thread gains). Same results."""
+    n = particles.shape[0]
+    for i0 in range(0, n, CHUNK):
+        _field_sum_block(particles, i0, min(n, i0 + CHUNK), endpoints, frame, padded, out)
 
 
 @njit(cache=True, parallel=True)

@@ -21,6 +21,7 @@ from mcl.kernels.sensor import (
     cast_rays,
     count_near_endpoints,
     sum_field_at_endpoints,
+    sum_field_at_endpoints_serial,
 )
 
 
@@ -115,6 +116,28 @@ def _random_blocked(rng, h, w, density):
 
 
 # -- sum_field_at_endpoints ---------------------------------------------------------------
+GRID = (0.0, 0.0, 0.0, 1.0)  # frame whose grid coordinates are the map coordinates
+
+
+def _pad(table: np.ndarray, off: float) -> np.ndarray:
+    """What LikelihoodField.padded builds: the table inside a one-cell border of ``off``."""
+    h, w = table.shape
+    out = np.full((h + 2, w + 2), off, dtype=np.float32)
+    out[1:-1, 1:-1] = table
+    return out
+
+
+def _to_grid(particles, endpoints, frame):
+    """Map-frame particles and metric end points -> grid-frame particles and end points in
+    cells, the way OccupancyMap.world_to_grid states it."""
+    ox, oy, oyaw, inv = frame
+    c, s = math.cos(oyaw), math.sin(oyaw)
+    dx, dy = particles[:, 0] - ox, particles[:, 1] - oy
+    pg = np.column_stack([(c * dx + s * dy) * inv, (-s * dx + c * dy) * inv,
+                          particles[:, 2] - oyaw])
+    return pg, endpoints * inv
+
+
 @pytest.mark.parametrize("n", [1, 2, CHUNK - 1, CHUNK, CHUNK + 1, 2 * CHUNK + 3, 777])
 def test_sum_field_matches_loop(n):
     rng = np.random.default_rng(n)
@@ -123,15 +146,36 @@ def test_sum_field_matches_loop(n):
     particles = np.column_stack([rng.uniform(-5, 36, n), rng.uniform(-5, 28, n),
                                  rng.uniform(-math.pi, math.pi, n)])
     endpoints = rng.uniform(-12, 12, size=(17, 2))
-    out = np.full(n, np.nan)
-    sum_field_at_endpoints(particles, endpoints, table, -3.25, out)
-    np.testing.assert_allclose(out, ref_sum_field(particles, endpoints, table, -3.25),
-                               rtol=1e-12, atol=1e-9)
+    ref = ref_sum_field(particles, endpoints, table, -3.25)
+    for kernel in (sum_field_at_endpoints, sum_field_at_endpoints_serial):
+        out = np.full(n, np.nan)
+        kernel(particles, endpoints, GRID, _pad(table, -3.25), out)
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("frame", [(-3.0, 2.5, 0.0, 20.0), (1.25, -0.75, 0.7, 10.0),
+                                   (0.0, 0.0, -2.9, 4.0)])
+def test_sum_field_map_frame_matches_loop(frame):
+    """The kernel does the map -> grid transform itself (origin, yaw, resolution)."""
+    rng = np.random.default_rng(7)
+    table = rng.normal(size=(30, 40)).astype(np.float32)
+    ox, oy, oyaw, inv = frame
+    # particles around the map's area, in metres
+    g = np.column_stack([rng.uniform(-4, 44, 600), rng.uniform(-4, 34, 600)]) / inv
+    c, s = math.cos(oyaw), math.sin(oyaw)
+    particles = np.column_stack([ox + c * g[:, 0] - s * g[:, 1], oy + s * g[:, 0] + c * g[:, 1],
+                                 rng.uniform(-math.pi, math.pi, 600)])
+    endpoints = rng.uniform(-8, 8, size=(23, 2)) / inv
+    pg, eg = _to_grid(particles, endpoints, frame)
+    out = np.empty(600)
+    sum_field_at_endpoints(particles, endpoints, frame, _pad(table, 0.5), out)
+    np.testing.assert_allclose(out, ref_sum_field(pg, eg, table, 0.5), rtol=1e-12, atol=1e-9)
 
 
 def test_sum_field_off_grid_and_negative_coordinates():
     table = np.arange(12, dtype=np.float32).reshape(3, 4) + 1.0
     off = -100.0
+    padded = _pad(table, off)
     particles = np.array([[0.5, 0.5, 0.0]])
     cases = {
         (-0.7, 0.0): off,  # gx = -0.2: int() would truncate to 0; it is off the grid
@@ -142,24 +186,40 @@ def test_sum_field_off_grid_and_negative_coordinates():
         (0.0, 2.49): table[2, 0],
         (0.0, 2.5): off,  # gy = 3.0 = height
         (1.6, 1.2): table[1, 2],
+        (-1e30, 0.0): off,
+        (0.0, 1e30): off,
     }
     for (bx, by), expected in cases.items():
         out = np.empty(1)
-        sum_field_at_endpoints(particles, np.array([[bx, by]]), table, off, out)
+        sum_field_at_endpoints(particles, np.array([[bx, by]]), GRID, padded, out)
         assert out[0] == expected, (bx, by)
     # all particles far off the grid: every beam gets off_value
     rng = np.random.default_rng(5)
     far = np.column_stack([rng.uniform(-1e4, -1e3, 300), rng.uniform(-50, 50, 300),
                            rng.uniform(-3, 3, 300)])
     out = np.empty(300)
-    sum_field_at_endpoints(far, np.zeros((7, 2)), table, off, out)
+    sum_field_at_endpoints(far, np.zeros((7, 2)), GRID, padded, out)
     np.testing.assert_array_equal(out, np.full(300, 7 * off))
+
+
+def test_sum_field_non_finite_inputs_count_as_off_grid():
+    """NaN / inf poses or end points never index outside the table: they are off the grid."""
+    table = np.arange(12, dtype=np.float32).reshape(3, 4) + 1.0
+    off = -7.0
+    particles = np.full((9, 3), 0.5)
+    particles[:7] = [[np.nan, 0.5, 0], [np.inf, 0.5, 0], [0.5, -np.inf, 0], [1e300, 1e300, 0],
+                     [0.5, 0.5, np.nan], [0.5, 0.5, np.inf], [-1e300, 0.5, 1e300]]
+    ends = np.array([[0.0, 0.0], [np.nan, 0.0], [1e300, 0.0], [0.0, -np.inf]])
+    out = np.empty(9)
+    sum_field_at_endpoints(particles, ends, GRID, _pad(table, off), out)
+    np.testing.assert_array_equal(out[:7], np.full(7, 4 * off))
+    np.testing.assert_array_equal(out[7:], np.full(2, table[0, 0] + 3 * off))
 
 
 def test_sum_field_no_beams_gives_zero():
     out = np.full(3, np.nan)
-    sum_field_at_endpoints(np.zeros((3, 3)), np.zeros((0, 2)), np.ones((2, 2), np.float32),
-                           1.0, out)
+    sum_field_at_endpoints(np.zeros((3, 3)), np.zeros((0, 2)), GRID,
+                           np.ones((4, 4), np.float32), out)
     np.testing.assert_array_equal(out, np.zeros(3))
 
 
