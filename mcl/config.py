@@ -193,8 +193,14 @@ class LaserConfig:
     combination: str = "tempered_log"
     laser_tempering: float = 0.2
     unknown_space: str = "free"  # "penalized": end points in unknown cells score as off-map
+    # "exact": map_server's cells ([i, i+1) x resolution from the origin), exact distance field;
+    # "nav2": nav2_amcl's (cells centred on i x resolution, its wavefront distance field), for
+    # like-for-like comparisons with nav2_amcl
+    field_grid: str = "exact"
 
     def __post_init__(self) -> None:
+        _check(self.field_grid in ("exact", "nav2"),
+               f"unknown field_grid '{self.field_grid}' (choices: exact, nav2)")
         _check(self.laser_model_type in LASER_MODELS,
                f"unknown laser_model_type '{self.laser_model_type}' "
                f"(choices: {', '.join(LASER_MODELS)})")

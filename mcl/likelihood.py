@@ -14,7 +14,12 @@ import math
 import numpy as np
 
 from .config import LaserConfig
-from .kernels.edt import capped_distance_index, distance_transform, lut_gather
+from .kernels.edt import (
+    capped_distance_index,
+    distance_transform,
+    lut_gather,
+    nav2_wavefront_index,
+)
 from .maps import OccupancyMap
 
 # What the per-cell table holds, by how beams are combined.
@@ -25,8 +30,9 @@ TERM_CUBE = "cube"  # pz^3     (nav2's ad-hoc 1 + sum pz^3)
 class LikelihoodField:
     """Distance field and per-cell terms of an OccupancyMap.
 
-    The exact EDT is computed once as squared cell distances, capped and stored as an int32
-    index into per-distance lookup tables (a cell's squared distance is an integer, so a term
+    The exact EDT (or, with ``field_grid: nav2``, nav2_amcl's wavefront field on nav2's cell
+    placement, see :attr:`grid_frame`) is computed once as squared cell distances, capped and
+    stored as an int32 index into per-distance lookup tables (a cell's squared distance is an integer, so a term
     for every cell is one gather from a table of cap^2 + 2 entries).
 
     ``dist_m``: float32 (H, W) capped distance (metres) from each cell centre to the nearest
@@ -46,7 +52,12 @@ class LikelihoodField:
         occ = omap.occupied
         res = omap.resolution
         cap_cells = self.max_dist / res
-        if occ.any():
+        # nav2_amcl's grid: cells centred half a cell off map_server's, its wavefront field
+        self.nav2_grid = laser.field_grid == "nav2"
+        if self.nav2_grid:
+            self._index, cap_sq = nav2_wavefront_index(np.ascontiguousarray(occ), float(res),
+                                                       self.max_dist)
+        elif occ.any():
             self._index, cap_sq = capped_distance_index(occ, cap_cells)
         else:
             cap_sq = int(math.floor(cap_cells * cap_cells))
@@ -66,7 +77,11 @@ class LikelihoodField:
         """(origin x, origin y, origin yaw, 1 / resolution): how the likelihood-field kernel
         puts a map-frame point into a cell (``OccupancyMap.world_to_grid``, then floor)."""
         ox, oy, oyaw = self.map.origin
-        return (float(ox), float(oy), float(oyaw), 1.0 / float(self.map.resolution))
+        res = float(self.map.resolution)
+        if self.nav2_grid:  # nav2 (MAP_GXWX): cell i spans [i - 1/2, i + 1/2) resolutions
+            c, s = math.cos(oyaw), math.sin(oyaw)
+            ox, oy = ox - 0.5 * res * (c - s), oy - 0.5 * res * (s + c)
+        return (float(ox), float(oy), float(oyaw), 1.0 / res)
 
     @property
     def dist_m(self) -> np.ndarray:
@@ -126,6 +141,8 @@ class LikelihoodField:
         """Capped obstacle distance (m) at map-frame points (K, 2); off-map points get the cap
         (and unknown cells too when unknown space is penalized)."""
         g = self.map.world_to_grid(np.asarray(xy_map, dtype=np.float64).reshape(-1, 2))
+        if self.nav2_grid:
+            g = g + 0.5
         finite = np.isfinite(g).all(axis=1)
         g = np.where(finite[:, None], g, -1.0)  # NaN / inf points count as off the map
         g = np.clip(g, -1.0, float(max(self.map.width, self.map.height)))  # no int overflow
@@ -183,7 +200,8 @@ class GridScore:
             index = index.copy()
             index[omap.unknown] = self.grid_lut.size - 1
         self.grid_index = np.ascontiguousarray(index, dtype=np.int32)
-        self.origin = tuple(float(v) for v in omap.origin)
+        ox, oy, oyaw, _ = field.grid_frame  # map_server's origin (nav2's when field_grid: nav2)
+        self.origin = (ox, oy, oyaw)
         self.resolution = float(omap.resolution)
 
     def __call__(self, xy_map: np.ndarray) -> np.ndarray:

@@ -26,8 +26,7 @@ SERIAL_WORK = 256_000
 
 def particles_to_grid(particles: np.ndarray, field: LikelihoodField) -> np.ndarray:
     """Map-frame particles (N, 3) -> grid-frame particles in cells (N, 3)."""
-    ox, oy, oyaw = field.map.origin
-    inv = 1.0 / field.map.resolution
+    ox, oy, oyaw, inv = field.grid_frame
     out = np.empty_like(particles)
     dx = particles[:, 0] - ox
     dy = particles[:, 1] - oy

@@ -228,3 +228,24 @@ def test_mirror_stage_same_with_the_grid_or_the_call():
         np.testing.assert_array_equal(x, y)
     assert a.inner.summary()["mirrors"] == b.inner.summary()["mirrors"]
     assert a.inner.summary()["candidates"] > 0
+
+
+def test_field_grid_nav2_places_cells_as_nav2_amcl():
+    """field_grid: nav2: cell i spans [i - 1/2, i + 1/2) resolutions from the origin (nav2's
+    MAP_GXWX) and holds nav2's wavefront distance, never below the exact one."""
+    from mcl.errors import ConfigError
+
+    omap = _map()
+    exact = LikelihoodField(omap, _laser())
+    nav2 = LikelihoodField(omap, _laser(field_grid="nav2"))
+    assert (nav2.dist_m >= exact.dist_m - 1e-7).all()
+    res, (ox, oy, _) = omap.resolution, omap.origin
+    iy, ix = 7, 11
+    # just below / above the boundary at (ix + 1/2) cells: map_server's cell ix for both,
+    # nav2's cells ix and ix + 1
+    for dx, (ex_cell, nav2_cell) in {0.49: (ix, ix), 0.51: (ix, ix + 1)}.items():
+        p = np.array([[ox + (ix + dx) * res, oy + (iy + 0.2) * res]])
+        assert exact.distance_at(p)[0] == pytest.approx(exact.dist_m[iy, ex_cell], abs=1e-6)
+        assert nav2.distance_at(p)[0] == pytest.approx(nav2.dist_m[iy, nav2_cell], abs=1e-6)
+    with pytest.raises((ConfigError, ValueError)):
+        _laser(field_grid="centred")

@@ -7,6 +7,8 @@ but is single-threaded and holds the GIL: about 7 s for a 12000 x 4000 map here.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -118,3 +120,125 @@ def distance_transform(obstacle: np.ndarray) -> np.ndarray:
     cell centre. ``obstacle``: bool (H, W). Cells farther than the map diagonal (no obstacle at
     all) get a value larger than the diagonal."""
     return np.sqrt(squared_distance_transform(obstacle))
+
+
+@njit(cache=True)
+def _heap_push(key, cell, src, n, k, c, s):
+    """std::push_heap on a max-heap by priority (smaller key = higher priority)."""
+    hole = n
+    while hole > 0:
+        parent = (hole - 1) // 2
+        if not key[parent] > k:  # std::less on nav2's CellData: a < b iff a.dist > b.dist
+            break
+        key[hole] = key[parent]
+        cell[hole] = cell[parent]
+        src[hole] = src[parent]
+        hole = parent
+    key[hole] = k
+    cell[hole] = c
+    src[hole] = s
+
+
+@njit(cache=True)
+def _heap_pop(key, cell, src, n):
+    """std::pop_heap (libstdc++ __adjust_heap then __push_heap) on n > 0 entries."""
+    last = n - 1
+    k, c, s = key[last], cell[last], src[last]
+    length = last
+    hole = 0
+    child = 0
+    while child < (length - 1) // 2:
+        child = 2 * (child + 1)
+        if key[child] > key[child - 1]:  # comp(first[right], first[left]): left wins
+            child -= 1
+        key[hole] = key[child]
+        cell[hole] = cell[child]
+        src[hole] = src[child]
+        hole = child
+    if (length & 1) == 0 and child == (length - 2) // 2:
+        child = 2 * (child + 1)
+        key[hole] = key[child - 1]
+        cell[hole] = cell[child - 1]
+        src[hole] = src[child - 1]
+        hole = child - 1
+    while hole > 0:
+        parent = (hole - 1) // 2
+        if not key[parent] > k:
+            break
+        key[hole] = key[parent]
+        cell[hole] = cell[parent]
+        src[hole] = src[parent]
+        hole = parent
+    key[hole] = k
+    cell[hole] = c
+    src[hole] = s
+
+
+@njit(cache=True)
+def nav2_wavefront_index(occupied: np.ndarray, resolution: float, max_dist: float
+                         ) -> tuple[np.ndarray, int]:
+    """nav2_amcl's distance field (map_update_cspace), as (int32 squared-distance index per
+    cell, cap index) like :func:`capped_distance_index`.
+
+    nav2 does not compute the nearest obstacle: a wavefront from all occupied cells (a
+    priority queue by distance, 4-neighbour expansion) gives each cell the distance to the
+    obstacle cell whose front reached it first, which over-estimates the true distance in
+    some cells (8 % of the cells of the quickmcl lab map). This reproduces it step for step,
+    queue order and ties included (libstdc++'s binary heap, obstacles pushed column by column,
+    neighbours pushed before the current cell is popped), so that a comparison with nav2_amcl
+    can use its exact field. Distances beyond int(max_dist / resolution) cells are not
+    propagated (index cap + 1, "at the cap"); cap = int(max_dist / resolution)^2.
+    """
+    h, w = occupied.shape
+    radius = int(max_dist / resolution)
+    cap_sq = radius * radius
+    index = np.full((h, w), cap_sq + 1, dtype=np.int32)
+    marked = np.zeros((h, w), dtype=np.uint8)
+    n_cells = h * w
+    key = np.empty(n_cells + 1, dtype=np.float32)
+    cell = np.empty(n_cells + 1, dtype=np.int64)
+    src = np.empty(n_cells + 1, dtype=np.int64)
+    n = 0
+    for i in range(w):  # nav2: for i in size_x, for j in size_y
+        for j in range(h):
+            if occupied[j, i]:
+                index[j, i] = 0
+                marked[j, i] = 1
+                _heap_push(key, cell, src, n, np.float32(0.0), j * w + i, j * w + i)
+                n += 1
+    while n > 0:
+        cj = cell[0] // w
+        ci = cell[0] - cj * w
+        sj = src[0] // w
+        si = src[0] - sj * w
+        s0 = src[0]
+        for step in range(4):
+            if step == 0:
+                ni, nj = ci - 1, cj
+                ok = ci > 0
+            elif step == 1:
+                ni, nj = ci, cj - 1
+                ok = cj > 0
+            elif step == 2:
+                ni, nj = ci + 1, cj
+                ok = ci < w - 1
+            else:
+                ni, nj = ci, cj + 1
+                ok = cj < h - 1
+            if not ok or marked[nj, ni]:
+                continue
+            di = abs(ni - si)
+            dj = abs(nj - sj)
+            if di > radius + 1 or dj > radius + 1:
+                continue  # beyond nav2's cached table; its distance exceeds the radius anyway
+            d2 = di * di + dj * dj
+            dist = math.sqrt(d2)
+            if dist > radius:
+                continue
+            index[nj, ni] = d2
+            marked[nj, ni] = 1
+            _heap_push(key, cell, src, n, np.float32(dist * resolution), nj * w + ni, s0)
+            n += 1
+        _heap_pop(key, cell, src, n)
+        n -= 1
+    return index, cap_sq

@@ -108,3 +108,65 @@ def test_accepts_non_bool_non_contiguous_input():
     base[0, 0] = 1
     view = base[::2, ::3]  # non-contiguous, uint8
     np.testing.assert_array_equal(distance_transform(view), _scipy(view.astype(bool)))
+
+
+# -- nav2_amcl's wavefront field ------------------------------------------------------------
+class _Cell:
+    """nav2's CellData in a heapq: ordered by distance only (heapq's sift is libstdc++'s)."""
+
+    def __init__(self, dist, i, j, si, sj):
+        self.dist, self.i, self.j, self.si, self.sj = np.float32(dist), i, j, si, sj
+
+    def __lt__(self, other):
+        return self.dist < other.dist
+
+
+def _nav2_cspace(occupied: np.ndarray, res: float, max_dist: float) -> np.ndarray:
+    """map_update_cspace as nav2_amcl's map_cspace.cpp describes it, in plain Python: squared
+    cell distance to the obstacle whose front reached the cell first; -1 = not reached."""
+    import heapq
+
+    h, w = occupied.shape
+    radius = int(max_dist / res)
+    out = np.full((h, w), -1, dtype=np.int64)
+    marked = np.zeros((h, w), dtype=bool)
+    q = []
+    for i in range(w):
+        for j in range(h):
+            if occupied[j, i]:
+                out[j, i] = 0
+                marked[j, i] = True
+                heapq.heappush(q, _Cell(0.0, i, j, i, j))
+    while q:
+        c = q[0]
+        for ni, nj, ok in ((c.i - 1, c.j, c.i > 0), (c.i, c.j - 1, c.j > 0),
+                           (c.i + 1, c.j, c.i < w - 1), (c.i, c.j + 1, c.j < h - 1)):
+            if not ok or marked[nj, ni]:
+                continue
+            d2 = (ni - c.si) ** 2 + (nj - c.sj) ** 2
+            if np.sqrt(d2) > radius:
+                continue
+            out[nj, ni] = d2
+            marked[nj, ni] = True
+            heapq.heappush(q, _Cell(np.sqrt(d2) * res, ni, nj, c.si, c.sj))
+        heapq.heappop(q)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nav2_wavefront_matches_reference(seed):
+    from mcl.kernels.edt import nav2_wavefront_index
+
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(5, 45, size=2)
+    occ = rng.random((h, w)) < [0.02, 0.05, 0.15, 0.3][seed]
+    occ[rng.integers(h), rng.integers(w)] = True
+    index, cap_sq = nav2_wavefront_index(occ, 0.05, 0.4)  # 8 cells
+    ref = _nav2_cspace(occ, 0.05, 0.4)
+    assert cap_sq == 64
+    np.testing.assert_array_equal(index, np.where(ref < 0, cap_sq + 1, ref))
+    # it never under-estimates the exact distance, and is exact on the obstacles
+    exact = _brute_force(occ) ** 2
+    reached = ref >= 0
+    assert (index[reached] >= np.round(exact[reached])).all()
+    assert (index[occ] == 0).all()
