@@ -557,13 +557,17 @@ def bench_field(lib: Nav2Lib, cfg, sizes) -> list:
         else:
             h, w = (int(v) for v in name.split("x"))
             omap = synthetic_map(h, w)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         lf = LikelihoodField(omap, cfg.laser)
         lf.padded(TERM_LOG, 30.0)
-        t_mcl = time.perf_counter() - t0
+        t_mcl, c_mcl = time.perf_counter() - t0, time.process_time() - c0
+        c0 = time.process_time()
         nv = Nav2Filter(lib, omap, cfg.laser, 16, 60)
+        c_nav2 = time.process_time() - c0
         rows.append({"map": name if name != "lab" else f"lab {omap.height}x{omap.width}",
-                     "nav2_s": nv.build_s, "mcl_s": t_mcl, "ratio": nv.build_s / t_mcl})
+                     "nav2_s": nv.build_s, "mcl_s": t_mcl, "nav2_cpu_s": c_nav2,
+                     "mcl_cpu_s": c_mcl, "ratio": nv.build_s / t_mcl,
+                     "ratio_cpu": c_nav2 / c_mcl})
     return rows
 
 
@@ -611,11 +615,14 @@ def report(res: dict) -> str:
     for r in res["resample"]:
         lines.append(f"| {r['n']:,} | {r['nav2_ms']:.2f} ms | {r['mcl_ms']:.2f} ms | "
                      f"{r['ratio']:.0f}x |")
-    lines += ["", "## Distance field build (1 thread for nav2; mcl as shipped)", "",
-              "| map | nav2 convertMap + map_update_cspace | mcl LikelihoodField + table | ratio |",
-              "|---|---|---|---|"]
+    lines += ["", "## Distance field build", "",
+              "CPU seconds (process time: all of mcl's threads summed, nav2 is single-threaded) "
+              "and wall seconds; the lab map's mcl figure includes no compilation (warm).", "",
+              "| map | nav2 convertMap + map_update_cspace, CPU / wall | mcl LikelihoodField + "
+              "table, CPU / wall | ratio CPU / wall |", "|---|---|---|---|"]
     for r in res["field"]:
-        lines.append(f"| {r['map']} | {r['nav2_s']:.3f} s | {r['mcl_s']:.3f} s | "
+        lines.append(f"| {r['map']} | {r['nav2_cpu_s']:.3f} / {r['nav2_s']:.3f} s | "
+                     f"{r['mcl_cpu_s']:.3f} / {r['mcl_s']:.3f} s | {r['ratio_cpu']:.1f}x / "
                      f"{r['ratio']:.1f}x |")
     return "\n".join(lines) + "\n"
 
