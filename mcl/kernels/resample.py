@@ -9,8 +9,6 @@ import math
 
 import numpy as np
 from numba import njit
-from numba.core import types
-from numba.typed import Dict
 
 
 @njit(cache=True)
@@ -78,20 +76,47 @@ def bin_key(x: float, y: float, yaw: float, bin_xy: float, bin_theta: float,
 
 
 @njit(cache=True)
+def _table_size(n: int) -> int:
+    """Power of two >= 2 n (load factor <= 1/2)."""
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    return size
+
+
+@njit(cache=True, inline="always")
+def _slot(table: np.ndarray, used: np.ndarray, key: np.int64) -> tuple[int, bool]:
+    """Open addressing, linear probing, Fibonacci hashing: (slot of key, whether it was
+    there). A flat array instead of a numba typed Dict: same O(1), and a fraction of the
+    compile time (a typed Dict costs seconds of JIT on a fresh install)."""
+    mask = table.shape[0] - 1
+    h = (np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
+    i = np.int64(h & np.uint64(mask))
+    while used[i]:
+        if table[i] == key:
+            return i, True
+        i = (i + 1) & mask
+    return i, False
+
+
+@njit(cache=True)
 def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_err: float,
                      z: float, n_min: int, n_max: int) -> int:
     """Walk the (randomly ordered) candidate particles, counting occupied histogram bins, and
     stop as soon as the count reaches the KLD bound for the bins seen so far."""
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
-    seen = Dict.empty(key_type=types.int64, value_type=types.int64)
+    n = min(particles.shape[0], n_max)
+    table = np.empty(_table_size(n), dtype=np.int64)
+    used = np.zeros(table.shape[0], dtype=np.uint8)
     k = 0
     limit = 0.0
-    n = min(particles.shape[0], n_max)
     for i in range(n):
         key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
                       n_theta)
-        if key not in seen:
-            seen[key] = 1
+        slot, seen = _slot(table, used, key)
+        if not seen:
+            table[slot] = key
+            used[slot] = 1
             k += 1
             limit = kld_limit(k, pf_err, z)
         if i + 1 >= n_min and i + 1 >= limit:
@@ -111,19 +136,33 @@ def _find(parent: np.ndarray, a: int) -> int:
 def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np.ndarray:
     """Connected components of occupied (x, y, yaw) histogram bins, 26-neighbourhood with the
     yaw axis wrapped (nav2's pf_cluster_stats does the same on its kd-tree leaves).
-    Returns a label in 0..n_clusters-1 for each particle."""
+    Returns a label in 0..n_clusters-1 for each particle (numbered by first particle).
+
+    Bins are found through a flat hash table (no sort, no np.unique: O(N), and little to
+    compile)."""
     n = particles.shape[0]
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
-    keys = np.empty(n, dtype=np.int64)
+    table = np.empty(_table_size(n), dtype=np.int64)
+    used = np.zeros(table.shape[0], dtype=np.uint8)
+    bin_of_slot = np.empty(table.shape[0], dtype=np.int64)
+    bins = np.empty(n, dtype=np.int64)  # key per bin, in order of first particle
+    bin_of = np.empty(n, dtype=np.int64)
+    nb = 0
     for i in range(n):
-        keys[i] = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
-                          n_theta)
-    uniq = np.unique(keys)
-    nb = uniq.shape[0]
+        key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
+                      n_theta)
+        slot, seen = _slot(table, used, key)
+        if not seen:
+            table[slot] = key
+            used[slot] = 1
+            bin_of_slot[slot] = nb
+            bins[nb] = key
+            nb += 1
+        bin_of[i] = bin_of_slot[slot]
     parent = np.arange(nb)
     mask21 = (np.int64(1) << 21) - 1
     for b in range(nb):
-        key = uniq[b]
+        key = bins[b]
         ix = (key >> 42) & mask21
         iy = (key >> 21) & mask21
         it = key & mask21
@@ -134,23 +173,19 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
                         continue
                     jt = (it + ddt) % n_theta
                     nkey = ((ix + ddx) << 42) | ((iy + ddy) << 21) | jt
-                    j = np.searchsorted(uniq, nkey)
-                    if j < nb and uniq[j] == nkey:
+                    slot, seen = _slot(table, used, nkey)
+                    if seen:
                         ra = _find(parent, b)
-                        rb = _find(parent, j)
+                        rb = _find(parent, bin_of_slot[slot])
                         if ra != rb:
                             parent[ra] = rb
     root_label = np.full(nb, -1, dtype=np.int64)
     n_labels = 0
-    bin_label = np.empty(nb, dtype=np.int64)
-    for b in range(nb):
-        r = _find(parent, b)
+    labels = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        r = _find(parent, bin_of[i])
         if root_label[r] < 0:
             root_label[r] = n_labels
             n_labels += 1
-        bin_label[b] = root_label[r]
-    labels = np.empty(n, dtype=np.int64)
-    idx = np.searchsorted(uniq, keys)
-    for i in range(n):
-        labels[i] = bin_label[idx[i]]
+        labels[i] = root_label[r]
     return labels
