@@ -436,7 +436,8 @@ def bench_sensor(d: DemoData, quick: bool, rep: Report) -> dict:
     snaps = filter_snapshots(d, 10_000, targets)
     snap_s = time.perf_counter() - t
     model = LikelihoodFieldModel(d.field, d.config.laser)
-    table, off = d.field.table(TERM_LOG, snaps[0]["frame"].scan.range_max)
+    table, off = d.field.padded(TERM_LOG, snaps[0]["frame"].scan.range_max)
+    frame = d.field.grid_frame
     ns = [1_000, 10_000, 100_000]
     results = {"snapshots": len(snaps), "snapshot_updates": [s["update"] for s in snaps],
                "snapshot_run_s": snap_s, "rows": [], "inputs": {}}
@@ -451,7 +452,7 @@ def bench_sensor(d: DemoData, quick: bool, rep: Report) -> dict:
 
             def kernel_all(inputs=inputs, outs=outs):
                 for x, o in zip(inputs, outs):
-                    sum_field_at_endpoints(x["pg"], x["ends"], table, off, o)
+                    sum_field_at_endpoints(x["p"], x["beams"].endpoints, frame, table, o)
 
             def model_all(inputs=inputs):
                 for x in inputs:
@@ -584,7 +585,7 @@ def contention_test(d: DemoData, snaps: list[dict], table, off) -> dict:
     out = np.empty(len(x["p"]))
 
     def kern():
-        sum_field_at_endpoints(x["pg"], x["ends"], table, off, out)
+        sum_field_at_endpoints(x["p"], x["beams"].endpoints, d.field.grid_frame, table, out)
 
     def prep_threads(n):
         return lambda: (set_threads(n), blas.set(None))
