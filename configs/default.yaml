@@ -63,6 +63,7 @@ laser:
   combination: tempered_log
   laser_tempering: 0.2
   unknown_space: free
+  field_grid: exact    # nav2: nav2_amcl's cell placement and distance field (exact comparisons)
 recording:
   scan_topic: ''
   odom_topic: ''

@@ -1,0 +1,112 @@
+#!/usr/bin/env python
+"""First run on a fresh install: what numba compiles during one `localize` run, and how long.
+
+    python benchmarks/bench_coldstart.py [--no-mirror] [RECORDING MAP]
+
+Runs ``mcl.jobs.localize.localize`` on the quickmcl lab bag (default) twice, each in a fresh
+subprocess: first with NUMBA_CACHE_DIR pointing at an empty temp dir (cold: every kernel is
+compiled), then with the same dir again (warm: loaded from the cache). In the cold run every
+numba compilation is recorded through numba's event API (``numba:compile``): per top-level
+function the CPU seconds of the compiling thread (CPU time, because on a shared machine wall
+time mostly measures the scheduler) and the number of specialisations compiled, grouped by
+package (mcl vs mirror_pre). Prints both runs' process CPU and wall seconds and the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LAB = ROOT / ".." / "shared" / "data" / "quickmcl_lab"
+if not LAB.exists():
+    LAB = Path("/work/shared/data/quickmcl_lab")
+
+
+def worker(recording: str, map_path: str, mirror: bool) -> dict:
+    t0 = time.perf_counter()
+    from numba.core import event
+
+    rec = []
+
+    class Timer(event.Listener):
+        def __init__(self):
+            self.stack = []
+
+        def on_start(self, ev):
+            self.stack.append((ev.data.get("dispatcher"), time.thread_time()))
+
+        def on_end(self, ev):
+            d, c = self.stack.pop()
+            f = getattr(d, "py_func", None)
+            rec.append({"fn": f"{getattr(f, '__module__', '?')}.{getattr(f, '__qualname__', d)}",
+                        "cpu": time.thread_time() - c, "depth": len(self.stack)})
+
+    event.register("numba:compile", Timer())
+    from mcl.jobs.localize import localize
+
+    with tempfile.TemporaryDirectory() as out:
+        localize(recording, map_path, out, mirror=mirror)
+    per = {}
+    for r in rec:
+        if r["depth"] == 0:
+            e = per.setdefault(r["fn"], {"cpu_s": 0.0, "count": 0})
+            e["cpu_s"] += r["cpu"]
+            e["count"] += 1
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time(), "compiled": per}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("recording", nargs="?", default=str(LAB / "test_drive.bag"))
+    ap.add_argument("map", nargs="?", default=str(LAB / "lab.yaml"))
+    ap.add_argument("--no-mirror", action="store_true", help="without the mirror stage")
+    ap.add_argument("--_worker", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    mirror = not a.no_mirror
+    if a._worker:
+        print(json.dumps(worker(a.recording, a.map, mirror)))
+        return 0
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_nav2 import cpu_info, cpu_line
+
+    print(cpu_line(cpu_info()))
+    print(f"load average at start: {os.getloadavg()}")
+    runs = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(ROOT))
+        for name in ("cold", "warm"):
+            cmd = [sys.executable, __file__, "--_worker", a.recording, a.map]
+            p = subprocess.run(cmd + ([] if mirror else ["--no-mirror"]), env=env,
+                               capture_output=True, text=True)
+            if p.returncode != 0:
+                print(f"{name} run failed:\n{p.stderr[-3000:]}")
+                return 1
+            runs[name] = json.loads(p.stdout.strip().splitlines()[-1])
+    c, w = runs["cold"], runs["warm"]
+    print(f"load average at end: {os.getloadavg()}")
+    print(f"\nmirror stage: {'on' if mirror else 'off'}; cold: {c['cpu_s']:.1f} s CPU, "
+          f"{c['wall_s']:.1f} s wall; warm: {w['cpu_s']:.1f} s CPU, {w['wall_s']:.1f} s wall; "
+          f"cold - warm: {c['cpu_s'] - w['cpu_s']:.1f} s CPU\n")
+    groups = {}
+    for fn, e in c["compiled"].items():
+        groups.setdefault(fn.split(".")[0], 0.0)
+        groups[fn.split(".")[0]] += e["cpu_s"]
+    print("| package | compile CPU s | share |\n|---|---|---|")
+    tot = sum(groups.values()) or 1.0
+    for g, v in sorted(groups.items(), key=lambda kv: -kv[1]):
+        print(f"| {g} | {v:.1f} | {100 * v / tot:.0f} % |")
+    print("\n| function | compile CPU s | specialisations |\n|---|---|---|")
+    for fn, e in sorted(c["compiled"].items(), key=lambda kv: -kv[1]["cpu_s"]):
+        print(f"| {fn} | {e['cpu_s']:.2f} | {e['count']} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
