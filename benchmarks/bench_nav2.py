@@ -484,6 +484,40 @@ def bench_overhead(field, cfg, scans, reps: int) -> dict:
             "min_us": float(np.min(xs))}
 
 
+def bench_threads(field, scans, ns, rounds: int) -> list:
+    """2 vs 1 numba threads, back to back: the threaded kernel on one scan's inputs, 1 and 2
+    threads alternating call by call (no nav2 call in between, so OpenMP's worker is awake:
+    the figure an otherwise idle machine gives). Wall clock, medians and minima."""
+    import numba
+
+    from mcl.kernels.sensor import sum_field_at_endpoints
+    from mcl.likelihood import TERM_LOG
+
+    rows = []
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        return rows
+    s = scans[len(scans) // 2]
+    padded, _ = field.padded(TERM_LOG, s["beams"].range_max)
+    ends = np.ascontiguousarray(s["beams"].endpoints)
+    for n in ns:
+        p = cloud(s["pose"], n, np.random.default_rng(n))
+        out = np.empty(n)
+        t = {1: [], 2: []}
+        fg = Foreign()
+        for _ in range(rounds):
+            for k in (1, 2):
+                numba.set_num_threads(k)
+                t0 = time.perf_counter()
+                sum_field_at_endpoints(p, ends, field.grid_frame, padded, out)
+                t[k].append(time.perf_counter() - t0)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        rows.append({"n": n, "rounds": rounds, "t1_ms": med(t[1]) * 1e3,
+                     "t2_ms": med(t[2]) * 1e3, "speedup_median": med(t[1]) / med(t[2]),
+                     "speedup_min": float(np.min(t[1]) / np.min(t[2])),
+                     "foreign_cores": fg.cores()})
+    return rows
+
+
 def bench_agreement(nav2: Nav2Filter, field, cfg, scans, n: int) -> dict:
     """nav2's weights vs mcl's nav2 combination on the same particles (relative difference
     of the per-particle factor p = 1 + sum pz^3), and the two distance fields."""
@@ -594,6 +628,20 @@ def report(res: dict) -> str:
             f"{r['ratio_mcl_nav2']:.1f}x | {r['nav2_prob_ns_pb']:.1f} | {r['mcl_log_ns_pb']:.2f} "
             f"| {r['ratio_mcl_log_vs_nav2_prob']:.1f}x | {r['kernel_1t_ns_pb']:.2f} | {two} | "
             f"{r['foreign_cores']:.2f} cores |")
+    if res.get("threads"):
+        lines += ["", "2 vs 1 numba threads, back to back (no nav2 call between, OpenMP's worker "
+                  "awake): the threaded kernel, wall clock", "",
+                  "| N | 1 thread | 2 threads | speed-up median / min-based | other processes |",
+                  "|---|---|---|---|---|"]
+        for r in res["threads"]:
+            lines.append(f"| {r['n']:,} | {r['t1_ms']:.2f} ms | {r['t2_ms']:.2f} ms | "
+                         f"{r['speedup_median']:.2f}x / {r['speedup_min']:.2f}x | "
+                         f"{r['foreign_cores']:.2f} cores |")
+        lines.append("")
+        lines.append("In the interleaved rounds above the worker sleeps through nav2's call and "
+                     "has to be woken for each threaded call; on a loaded core that wake-up "
+                     "waits for the scheduler (milliseconds), which is what the 2T column there "
+                     "shows.")
     o = res["overhead"]
     lines += ["", f"Per-call overhead (`LikelihoodFieldModel.log_likelihood`, {o['particles']} "
               f"particles x {o['beams']} beams, 1 thread): median {o['median_us']:.1f} us, "
@@ -670,6 +718,7 @@ def main(argv=None) -> int:
     bench_sensor(nav2, field, cfg, scans[:3], [1_000], True, 0.0)
     res["sensor"] = bench_sensor(nav2, field, cfg, scans, ns, a.quick,
                                  8.0 if a.quick else 40.0)
+    res["threads"] = bench_threads(field, scans, [20_000, 100_000], 10 if a.quick else 30)
     res["overhead"] = bench_overhead(field, cfg, scans, 300 if a.quick else 2000)
     res["agreement"] = bench_agreement(nav2, field, cfg, scans, 2000)
     from mcl.likelihood import LikelihoodField

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
@@ -28,9 +28,7 @@ def _sigma(variance: float, corrected: bool) -> float:
     return math.sqrt(variance) if corrected else variance
 
 
-# Serial: ~15 ns per particle, below the cost of drawing its noise; a parallel variant saved
-# ~0.5 ms at 100k particles but cost seconds of JIT on a fresh install (parfor lowering).
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float,
                         alphas: np.ndarray, corrected: bool, noise: np.ndarray) -> None:
     """Move particles (N, 3) in place by the odometry increment ``delta`` = (dx, dy, dyaw) of
@@ -49,7 +47,7 @@ def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float
     s_rot1 = _sigma(a1 * rot1_n * rot1_n + a2 * trans * trans, corrected)
     s_trans = _sigma(a3 * trans * trans + a4 * rot1_n * rot1_n + a4 * rot2_n * rot2_n, corrected)
     s_rot2 = _sigma(a1 * rot2_n * rot2_n + a2 * trans * trans, corrected)
-    for i in range(particles.shape[0]):
+    for i in prange(particles.shape[0]):
         r1 = angle_diff(rot1, s_rot1 * noise[i, 0])
         tr = trans - s_trans * noise[i, 1]
         r2 = angle_diff(rot2, s_rot2 * noise[i, 2])
@@ -59,7 +57,7 @@ def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float
         particles[i, 2] = angle_diff(th + r1 + r2, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas: np.ndarray,
                 corrected: bool, noise: np.ndarray) -> None:
     """Omnidirectional model. ``corrected``: nav2_amcl's OmniMotionModel (standard deviations
@@ -81,7 +79,7 @@ def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas
         s_rot = a4 * t2 + a2 * r2
         s_strafe = a1 * r2 + a5 * t2
     bearing0 = angle_diff(math.atan2(dy, dx), old_yaw)
-    for i in range(particles.shape[0]):
+    for i in prange(particles.shape[0]):
         b = bearing0 + particles[i, 2]
         cb = math.cos(b)
         sb = math.sin(b)
