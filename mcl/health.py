@@ -227,8 +227,9 @@ class HealthMonitor:
                       and suspect_for >= cfg.lost_after
                       and (self.last_probe_t is None
                            or t - self.last_probe_t >= cfg.probe_every))
-        if self.status == LOST and probe is not None and (
-                self.last_reset is None or t - self.last_reset >= cfg.reset_every):
+        if self.status == LOST and probe is not None and cfg.recovery and (
+                self.last_reset is None or t - self.last_reset >= cfg.reset_every) and (
+                self.last_probe_t is None or t - self.last_probe_t >= cfg.probe_every):
             want_probe = True  # fresh candidates for the recovery
         # a better match found earlier: does it still fit better, moved with the estimate?
         confirmed = False

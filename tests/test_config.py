@@ -288,7 +288,8 @@ def test_dump_load_roundtrip(tmp_path):
         out = tmp_path / f"effective_{i}.yaml"
         dump_config(cfg, out)
         doc = yaml.safe_load(out.read_text())
-        assert set(doc) == {"particle_filter", "motion", "laser", "recording", "mirror"}
+        assert set(doc) == {"particle_filter", "motion", "laser", "recording", "health",
+                            "mirror"}
         back = load_config(out)
         assert back == cfg
         assert back.to_dict() == cfg.to_dict()
