@@ -121,7 +121,12 @@ def cmd_localize(args) -> int:
     print(line)
     if "ate_error" in s:
         print(f"mcl localize: warning: no ATE: {s['ate_error']}", file=sys.stderr)
-    print(f"results in {args.out}/ (trajectory.tum, summary.json, config.yaml, trajectory.png)")
+    if "health" in s:
+        h = s["health"]
+        print(f"health: lost {h['lost_share']:.1%} ({len(h['lost_episodes'])} episodes), "
+              f"uncertain {h['uncertain_share']:.1%}")
+    print(f"results in {args.out}/ (trajectory.tum, health.csv, summary.json, config.yaml, "
+          f"trajectory.png)")
     if result.error is not None:
         raise result.error
     return 0
@@ -165,6 +170,14 @@ def cmd_evaluate(args) -> int:
     est = read_tum(args.estimate)
     ref = read_poses(args.reference)
     report = evaluate(est, ref, max_dt=args.max_dt)
+    from pathlib import Path as _Path
+
+    health_csv = args.health or _Path(args.estimate).with_name("health.csv")
+    if args.health or _Path(health_csv).is_file():  # mcl localize writes it beside the TUM
+        from .recorder import health_summary, read_health_csv
+
+        report["health"] = health_summary(*read_health_csv(health_csv))
+        report["lost_share"] = report["health"]["lost_share"]
     text = json.dumps(jsonable(report), indent=2, allow_nan=False)
     if args.out:
         from pathlib import Path
@@ -214,6 +227,8 @@ def cmd_ab(args) -> int:
                      f"{m['fail_share']:.1%},")
         line += (f" update {m['update_ms_median'] or 0:.2f} ms median, mirror beams "
                  f"{m['mirror_beam_share']:.1%}")
+        if m.get("lost_share") is not None:
+            line += f", lost {m['lost_share']:.1%}"
         print(line)
     d = doc["difference"]
     if "trajectory_distance_mean_m" in d:
@@ -299,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="stamp tolerance when pairing poses (s, 0.02)")
     ev.add_argument("--out", help="write the report as JSON here")
     ev.add_argument("--plot", metavar="PNG", help="plot errors over time")
+    ev.add_argument("--health", metavar="CSV",
+                    help="health.csv of the run, for the lost share (default: health.csv "
+                    "beside the estimate, when there is one)")
     ev.set_defaults(func=cmd_evaluate)
 
     mp = sub.add_parser("map", help="build maps from recordings",
@@ -421,9 +439,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"mcl {args.command}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        # SIGINT, or SIGTERM/SIGHUP turned into RunInterrupted by a job (results written)
+        signum = getattr(e, "signum", 2)
         print(f"mcl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signum
     except BrokenPipeError:
         # stdout closed by the reader (``mcl ... | head``): the results are written already;
         # point stdout at devnull so the interpreter's final flush does not fail again
