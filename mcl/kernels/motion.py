@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 
 @njit(cache=True, inline="always")
@@ -28,7 +28,10 @@ def _sigma(variance: float, corrected: bool) -> float:
     return math.sqrt(variance) if corrected else variance
 
 
-@njit(cache=True, parallel=True)
+# Serial: tens of ns per particle, less than drawing its noise. A parallel variant wakes
+# OpenMP's worker once per update: on a core shared with other processes that wake-up waited
+# ~7 ms for the scheduler (median, 2k and 20k particles, against 0.14 / 1.1 ms serial).
+@njit(cache=True)
 def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float,
                         alphas: np.ndarray, corrected: bool, noise: np.ndarray) -> None:
     """Move particles (N, 3) in place by the odometry increment ``delta`` = (dx, dy, dyaw) of
@@ -47,7 +50,7 @@ def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float
     s_rot1 = _sigma(a1 * rot1_n * rot1_n + a2 * trans * trans, corrected)
     s_trans = _sigma(a3 * trans * trans + a4 * rot1_n * rot1_n + a4 * rot2_n * rot2_n, corrected)
     s_rot2 = _sigma(a1 * rot2_n * rot2_n + a2 * trans * trans, corrected)
-    for i in prange(particles.shape[0]):
+    for i in range(particles.shape[0]):
         r1 = angle_diff(rot1, s_rot1 * noise[i, 0])
         tr = trans - s_trans * noise[i, 1]
         r2 = angle_diff(rot2, s_rot2 * noise[i, 2])
@@ -57,7 +60,7 @@ def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float
         particles[i, 2] = angle_diff(th + r1 + r2, 0.0)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas: np.ndarray,
                 corrected: bool, noise: np.ndarray) -> None:
     """Omnidirectional model. ``corrected``: nav2_amcl's OmniMotionModel (standard deviations
@@ -79,7 +82,7 @@ def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas
         s_rot = a4 * t2 + a2 * r2
         s_strafe = a1 * r2 + a5 * t2
     bearing0 = angle_diff(math.atan2(dy, dx), old_yaw)
-    for i in prange(particles.shape[0]):
+    for i in range(particles.shape[0]):
         b = bearing0 + particles[i, 2]
         cb = math.cos(b)
         sb = math.sin(b)
