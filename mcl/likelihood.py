@@ -14,7 +14,12 @@ import math
 import numpy as np
 
 from .config import LaserConfig
-from .kernels.edt import capped_distance_index, distance_transform, lut_gather
+from .kernels.edt import (
+    capped_distance_index,
+    distance_transform,
+    lut_gather,
+    nav2_wavefront_index,
+)
 from .maps import OccupancyMap
 
 # What the per-cell table holds, by how beams are combined.
@@ -25,8 +30,9 @@ TERM_CUBE = "cube"  # pz^3     (nav2's ad-hoc 1 + sum pz^3)
 class LikelihoodField:
     """Distance field and per-cell terms of an OccupancyMap.
 
-    The exact EDT is computed once as squared cell distances, capped and stored as an int32
-    index into per-distance lookup tables (a cell's squared distance is an integer, so a term
+    The exact EDT (or, with ``field_grid: nav2``, nav2_amcl's wavefront field on nav2's cell
+    placement, see :attr:`grid_frame`) is computed once as squared cell distances, capped and
+    stored as an int32 index into per-distance lookup tables (a cell's squared distance is an integer, so a term
     for every cell is one gather from a table of cap^2 + 2 entries).
 
     ``dist_m``: float32 (H, W) capped distance (metres) from each cell centre to the nearest
@@ -46,7 +52,12 @@ class LikelihoodField:
         occ = omap.occupied
         res = omap.resolution
         cap_cells = self.max_dist / res
-        if occ.any():
+        # nav2_amcl's grid: cells centred half a cell off map_server's, its wavefront field
+        self.nav2_grid = laser.field_grid == "nav2"
+        if self.nav2_grid:
+            self._index, cap_sq = nav2_wavefront_index(np.ascontiguousarray(occ), float(res),
+                                                       self.max_dist)
+        elif occ.any():
             self._index, cap_sq = capped_distance_index(occ, cap_cells)
         else:
             cap_sq = int(math.floor(cap_cells * cap_cells))
@@ -58,8 +69,19 @@ class LikelihoodField:
         self.blocked = blocked.astype(np.uint8)
         self._dist_m: np.ndarray | None = None
         self._skip: np.ndarray | None = None
-        self._tables: dict[tuple[str, float], tuple[np.ndarray, float]] = {}
+        self._tables: dict[tuple[str, float], tuple[np.ndarray, np.ndarray, float]] = {}
         self._scorer: GridScore | None = None
+
+    @property
+    def grid_frame(self) -> tuple[float, float, float, float]:
+        """(origin x, origin y, origin yaw, 1 / resolution): how the likelihood-field kernel
+        puts a map-frame point into a cell (``OccupancyMap.world_to_grid``, then floor)."""
+        ox, oy, oyaw = self.map.origin
+        res = float(self.map.resolution)
+        if self.nav2_grid:  # nav2 (MAP_GXWX): cell i spans [i - 1/2, i + 1/2) resolutions
+            c, s = math.cos(oyaw), math.sin(oyaw)
+            ox, oy = ox - 0.5 * res * (c - s), oy - 0.5 * res * (s + c)
+        return (float(ox), float(oy), float(oyaw), 1.0 / res)
 
     @property
     def dist_m(self) -> np.ndarray:
@@ -84,11 +106,18 @@ class LikelihoodField:
 
     def table(self, kind: str, range_max: float) -> tuple[np.ndarray, float]:
         """(per-cell term float32 (H, W), term for off-map end points) for ``kind`` in
-        {"log", "cube"}; cached per range_max (z_rand / range_max enters every cell)."""
+        {"log", "cube"}; cached per range_max (z_rand / range_max enters every cell). The
+        array is the interior (a view) of :meth:`padded`."""
+        self.padded(kind, range_max)
+        return self._tables[(kind, float(range_max))][1:]
+
+    def padded(self, kind: str, range_max: float) -> tuple[np.ndarray, float]:
+        """(per-cell term float32 (H + 2, W + 2) with a one-cell border holding the off-map
+        term, that term): what the likelihood-field kernel reads. Cached per range_max."""
         key = (kind, float(range_max))
         hit = self._tables.get(key)
         if hit is not None:
-            return hit
+            return hit[0], hit[2]
         if len(self._tables) > 4:  # a recording with varying range_max: keep memory bounded
             self._tables.clear()
         p_lut = self.pz(self._d_lut, range_max)
@@ -99,17 +128,21 @@ class LikelihoodField:
             lut, off = p_lut ** 3, p_off ** 3
         else:
             raise ValueError(kind)
-        t = lut_gather(self._index, lut.astype(np.float32))
+        h, w = self._index.shape
+        padded = np.full((h + 2, w + 2), np.float32(off), dtype=np.float32)
+        t = padded[1:-1, 1:-1]
+        t[...] = lut_gather(self._index, lut.astype(np.float32))
         if self.penalize_unknown:
             t[self.map.unknown] = off
-        out = (np.ascontiguousarray(t, dtype=np.float32), float(off))
-        self._tables[key] = out
-        return out
+        self._tables[key] = (padded, t, float(off))
+        return padded, float(off)
 
     def distance_at(self, xy_map: np.ndarray) -> np.ndarray:
         """Capped obstacle distance (m) at map-frame points (K, 2); off-map points get the cap
         (and unknown cells too when unknown space is penalized)."""
         g = self.map.world_to_grid(np.asarray(xy_map, dtype=np.float64).reshape(-1, 2))
+        if self.nav2_grid:
+            g = g + 0.5
         finite = np.isfinite(g).all(axis=1)
         g = np.where(finite[:, None], g, -1.0)  # NaN / inf points count as off the map
         g = np.clip(g, -1.0, float(max(self.map.width, self.map.height)))  # no int overflow
@@ -167,7 +200,8 @@ class GridScore:
             index = index.copy()
             index[omap.unknown] = self.grid_lut.size - 1
         self.grid_index = np.ascontiguousarray(index, dtype=np.int32)
-        self.origin = tuple(float(v) for v in omap.origin)
+        ox, oy, oyaw, _ = field.grid_frame  # map_server's origin (nav2's when field_grid: nav2)
+        self.origin = (ox, oy, oyaw)
         self.resolution = float(omap.resolution)
 
     def __call__(self, xy_map: np.ndarray) -> np.ndarray:
