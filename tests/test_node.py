@@ -29,7 +29,6 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from conftest import DEMO_MAP, mcl_command  # noqa: E402
 
 from mcl.io import open_recording  # noqa: E402
 from mcl.jobs.localize import localize  # noqa: E402
@@ -38,6 +37,17 @@ from mcl.ros2 import msgs as m  # noqa: E402
 from mcl.ros2 import qos as Q  # noqa: E402
 from mcl.ros2.transport import Participant  # noqa: E402
 from mcl.types import Pose2D  # noqa: E402
+
+DEMO_MAP = Path(__file__).resolve().parents[1] / "maps" / "demo_office.yaml"
+
+
+def mcl_command() -> list[str]:
+    """The console script when installed, else the module (as tests/conftest.py)."""
+    import shutil
+    import sys
+
+    exe = shutil.which("mcl")
+    return [exe] if exe else [sys.executable, "-m", "mcl.cli"]
 
 LOOPBACK = ("<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/>"
             "</Interfaces><AllowMulticast>true</AllowMulticast></General></Domain></CycloneDDS>")
