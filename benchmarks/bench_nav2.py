@@ -389,7 +389,7 @@ def bench_sensor(nav2: Nav2Filter, field, cfg, scans, ns, quick: bool, budget_s:
     import numba
 
     from mcl.kernels.sensor import sum_field_at_endpoints, sum_field_at_endpoints_serial
-    from mcl.likelihood import TERM_CUBE, TERM_LOG
+    from mcl.likelihood import TERM_LOG
     from mcl.sensor import LikelihoodFieldModel
 
     m_nav2 = LikelihoodFieldModel(field, dc_replace(cfg.laser, combination="nav2"))
@@ -648,7 +648,8 @@ def report(res: dict) -> str:
               f"min {o['min_us']:.1f} us.", ""]
     a = res["agreement"]
     lines += ["## Agreement with nav2 (combination: nav2, same particles)", "",
-              f"Per-particle factor p = 1 + sum pz^3: median relative difference {a['weight_rel_diff_median']:.2e},"
+              f"Per-particle factor p = 1 + sum pz^3: median relative difference "
+              f"{a['weight_rel_diff_median']:.2e},"
               f" max {a['weight_rel_diff_max']:.2e} ({a['scans']} scans x "
               f"{a['particles_per_scan']} particles). nav2's distance field exceeds the exact "
               f"one in {100 * a['dist_cells_nav2_over']:.1f} % of cells (by up to "

@@ -32,8 +32,8 @@ class LikelihoodField:
 
     The exact EDT (or, with ``field_grid: nav2``, nav2_amcl's wavefront field on nav2's cell
     placement, see :attr:`grid_frame`) is computed once as squared cell distances, capped and
-    stored as an int32 index into per-distance lookup tables (a cell's squared distance is an integer, so a term
-    for every cell is one gather from a table of cap^2 + 2 entries).
+    stored as an int32 index into per-distance lookup tables (a cell's squared distance is an
+    integer, so a term for every cell is one gather from a table of cap^2 + 2 entries).
 
     ``dist_m``: float32 (H, W) capped distance (metres) from each cell centre to the nearest
     occupied cell centre. ``blocked``: uint8 (H, W) cells that stop a ray (occupied, plus unknown

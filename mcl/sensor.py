@@ -18,7 +18,6 @@ from .kernels.sensor import (
 )
 from .likelihood import TERM_CUBE, TERM_LOG, LikelihoodField
 
-
 # Particle-beams below which the likelihood-field sum runs on the calling thread: a thread-pool
 # launch costs ~10-30 us, more than a second core gains on 2 x 128 k particle-beams.
 SERIAL_WORK = 256_000

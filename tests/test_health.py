@@ -16,7 +16,6 @@ import time
 
 import numpy as np
 import pytest
-from mcl.simulate import scene_from_dict, simulate
 
 from mcl.beams import BeamSet
 from mcl.config import Config, HealthConfig, from_dict
@@ -26,6 +25,7 @@ from mcl.kidnap import kidnap_metrics, splice
 from mcl.likelihood import LikelihoodField
 from mcl.localizer import Localizer
 from mcl.recorder import HEALTH_COLUMNS, health_summary
+from mcl.sim import scene_from_dict, simulate
 from mcl.types import Estimate, Pose2D, Scan
 
 
