@@ -30,7 +30,7 @@ from .kernels.resample import systematic_indices
 from .likelihood import LikelihoodField
 from .maps import OccupancyMap
 from .motion import MotionModel
-from .preprocess import NoPreprocessing
+from .preprocess import NoPreprocessing, require_stage
 from .sensor import make_sensor_model
 from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
 
@@ -78,7 +78,8 @@ class Localizer:
         self.config = config or Config()
         self.map = omap
         self.mount = mount or LaserMount()
-        self.stage = preprocessor if preprocessor is not None else NoPreprocessing()
+        self.stage = require_stage(preprocessor if preprocessor is not None
+                                   else NoPreprocessing())
         pf = self.config.particle_filter
         self.field = field or LikelihoodField(omap, self.config.laser)
         free = np.flatnonzero(omap.free.ravel())
@@ -335,8 +336,7 @@ class Localizer:
         self._skipped_odom = None
         self._last_good = None
         self.health.reset()
-        if hasattr(self.stage, "reset"):
-            self.stage.reset()
+        self.stage.reset()
 
     def _uniform_free(self, k: int) -> np.ndarray:
         cells = self.rng.choice(self._free_index, size=k)
@@ -480,7 +480,7 @@ class Localizer:
     def _preprocess(self, scan: Scan, odom: Pose2D) -> tuple[np.ndarray, dict]:
         ranges = scan.ranges.astype(np.float64)
         if isinstance(self.stage, NoPreprocessing):
-            return ranges, {}
+            return ranges, {}  # the null stage needs no pose: skip computing one (~50 us at 2k)
         st = weighted_stats(self.particles.poses, self.particles.weights)
         out, report = self.stage.process(
             ranges, base_bearings(scan, self.mount), np.array([self.mount.x, self.mount.y]),

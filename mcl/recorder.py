@@ -283,7 +283,7 @@ class RunRecorder:
                 s["fail_share"] = s["ate"]["fail_share"]
             except MclError as e:
                 s["ate_error"] = str(e)
-        if self.stage is not None and hasattr(self.stage, "summary"):
+        if self.stage is not None:
             try:
                 info = self.stage.summary()
             except Exception as e:  # a stage failing must not lose the summary

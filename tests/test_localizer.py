@@ -499,6 +499,9 @@ class ProbeStage:
     def reset(self):
         self.resets += 1
 
+    def summary(self):
+        return {"probe_calls": len(self.calls)}
+
 
 def test_stage_is_called_with_the_documented_arguments(make_loc, small, demo_map):
     stage = ProbeStage()

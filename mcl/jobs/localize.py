@@ -38,18 +38,21 @@ class LocalizeResult:
 
 
 def make_stage(config: Config, enabled: bool):
-    """The preprocessing stage for a run: the mirror stage when enabled and available,
-    else the null stage."""
-    from ..preprocess import NoPreprocessing
+    """The preprocessing stage for a run (a :class:`mcl.preprocess.ScanStage`): the mirror
+    stage when enabled, else the null stage. A mirror stage that fails to import is a
+    :class:`mcl.errors.StageError` (an import bug must not turn the feature off silently)."""
+    from ..errors import StageError
+    from ..preprocess import NoPreprocessing, require_stage
 
     if not enabled:
         return NoPreprocessing()
     try:
         from mirror_pre import make_stage as make_mirror_stage
-    except ImportError:
-        return NoPreprocessing()
+    except ImportError as e:
+        raise StageError(f"the mirror stage was asked for but mirror_pre cannot be imported: "
+                         f"{type(e).__name__}: {e}") from e
     try:
-        return make_mirror_stage(config.mirror)
+        return require_stage(make_mirror_stage(config.mirror))
     except ValueError as e:
         raise ConfigError(f"mirror section: {e}") from None
 
@@ -126,7 +129,7 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
         "config_source": config_path,
         "init": init,
         "seed_used": loc.config.particle_filter.random_seed,  # resolved (negative: entropy)
-        "preprocessing": getattr(stage, "name", type(stage).__name__),
+        "preprocessing": stage.name,
         "counts": rec.stats.to_dict(),
         "timing": {"map_load_s": t_map - t_start, "startup_s": t_ready - t_start,
                    "wall_s": t_end - t_start},

@@ -298,7 +298,7 @@ class NodeCore:
         self.pending.clear()
         self.loc = None
         self._init = self._start_init
-        if self.stage is not None and hasattr(self.stage, "reset"):
+        if self.stage is not None:
             self.stage.reset()
 
     def process(self) -> Outputs:
