@@ -197,9 +197,17 @@ def test_mirror_stage_same_with_the_grid_or_the_call():
     run = simulate(scene, omap)
 
     class Plain:  # hands the stage a plain function
+        name = "plain"
+
         def __init__(self):
             self.inner = make_stage({})
             self.outs = []
+
+        def reset(self):
+            self.inner.reset()
+
+        def summary(self):
+            return self.inner.summary()
 
         def process(self, r, b, lxy, pose, cov, score, stamp):
             out = self.inner.process(r, b, lxy, pose, cov, lambda p: score(p), stamp)
