@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import yaml  # noqa: E402
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
 
 from mcl.jobs.batch import batch  # noqa: E402
 from mcl.jobs.simulate import simulate  # noqa: E402
@@ -43,16 +44,6 @@ ROUTES = {
     "corridor": [[2.0, 9.5], [9.0, 9.5], [10.5, 10.2], [10.5, 13.5], [14.2, 13.5]],
     "east": [[10.5, 9.5], [21.5, 9.5], [21.5, 7.0], [25.0, 5.0]],
 }
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def loadavg() -> list[float]:

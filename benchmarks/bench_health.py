@@ -37,6 +37,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
+
 from mcl.config import Config  # noqa: E402
 from mcl.io import open_recording  # noqa: E402
 from mcl.io.poses import read_poses  # noqa: E402
@@ -62,16 +64,6 @@ PEOPLE = {"unmapped_objects": {
                {"position": [18.5, 8.7], "radius": 0.3}],
     "where": [[11.0, 13.0, 0.4], [22.5, 5.5, 0.4], [4.0, 3.0, 0.5]], "wander_m": 1.0,
     "speed": 0.6}}
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 class Source:

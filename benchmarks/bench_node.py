@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -44,16 +45,6 @@ LOOPBACK = ("<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"l
             "</Interfaces><AllowMulticast>true</AllowMulticast></General></Domain></CycloneDDS>")
 TARGET_P50, TARGET_P99 = 10.0, 50.0
 SETTLE_S = 15.0  # seconds of recording excluded from the "settled" latencies
-
-
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def load() -> float:

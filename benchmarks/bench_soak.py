@@ -29,6 +29,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
+
 from mcl.config import Config  # noqa: E402
 from mcl.localizer import Localizer  # noqa: E402
 from mcl.maps import OccupancyMap  # noqa: E402
@@ -36,16 +38,6 @@ from mcl.types import Pose2D, Scan  # noqa: E402
 
 SIZE_M, RES = 6.0, 0.05
 N_BEAMS = 60
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def rss_mb() -> float:
