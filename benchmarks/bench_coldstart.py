@@ -24,9 +24,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = ROOT / ".." / "shared" / "data" / "quickmcl_lab"
-if not LAB.exists():
-    LAB = Path("/work/shared/data/quickmcl_lab")
+LAB = ROOT.parent / "shared" / "data" / "quickmcl_lab"  # ../shared beside the checkout
 
 
 def worker(recording: str, map_path: str, mirror: bool) -> dict:

@@ -36,9 +36,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-LAB_DIR = ROOT / ".." / "shared" / "data" / "quickmcl_lab"
-if not LAB_DIR.exists():
-    LAB_DIR = Path("/work/shared/data/quickmcl_lab")
+LAB_DIR = ROOT.parent / "shared" / "data" / "quickmcl_lab"  # ../shared beside the checkout
 DEFAULT_LIB = Path(os.environ.get("MCL_NAV2_LIB",
                                   Path.home() / ".cache" / "mcl" / "nav2c" / "libnav2amcl.so"))
 

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = Path("/work/shared/data")
+DATA = ROOT.parent / "shared" / "data"  # ../shared beside the checkout
 SCENES = ["mirror_room", "mirror_office", "corridor_mirror", "corridor_end_mirror",
           "glass_office", "control", "corner_mirror", "hall_side_mirror", "demo_office"]
 SEED = 7
