@@ -123,9 +123,9 @@ def distance_transform(obstacle: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _heap_push(key, cell, src, n, k, c, s):
-    """std::push_heap on a max-heap by priority (smaller key = higher priority)."""
-    hole = n
+def _sift_up(key, cell, src, hole, k, c, s):
+    """std::__push_heap: move the hole up to where (k, c, s) belongs (a max-heap by priority,
+    smaller key = higher priority) and put it there."""
     while hole > 0:
         parent = (hole - 1) // 2
         if not key[parent] > k:  # std::less on nav2's CellData: a < b iff a.dist > b.dist
@@ -137,6 +137,12 @@ def _heap_push(key, cell, src, n, k, c, s):
     key[hole] = k
     cell[hole] = c
     src[hole] = s
+
+
+@njit(cache=True)
+def _heap_push(key, cell, src, n, k, c, s):
+    """std::push_heap of (k, c, s) onto the n entries."""
+    _sift_up(key, cell, src, n, k, c, s)
 
 
 @njit(cache=True)
@@ -161,17 +167,7 @@ def _heap_pop(key, cell, src, n):
         cell[hole] = cell[child - 1]
         src[hole] = src[child - 1]
         hole = child - 1
-    while hole > 0:
-        parent = (hole - 1) // 2
-        if not key[parent] > k:
-            break
-        key[hole] = key[parent]
-        cell[hole] = cell[parent]
-        src[hole] = src[parent]
-        hole = parent
-    key[hole] = k
-    cell[hole] = c
-    src[hole] = s
+    _sift_up(key, cell, src, hole, k, c, s)
 
 
 @njit(cache=True)
