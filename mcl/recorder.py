@@ -25,6 +25,15 @@ reference was given, ``interrupted``, ``error``, merged with ``extra``), ``mirro
 over the map, with the reference). ``close`` is idempotent and returns the summary dict;
 it never raises for a failing plot or evaluation (the reason goes into the summary).
 
+With ``mcap=True`` the recorder also streams ``run.mcap`` (:mod:`mcl.io.rosbag.runfile`: the
+scan, the estimate, the health, TF map -> odom -> base_link -> laser, the map once, and on
+filter updates a particle subsample, the tracked mirrors and the folded beams; the reference
+on /ground_truth), for Foxglove, RViz (``ros2 bag play``) and evo. It needs from ``add`` the
+``scan``, ``odom`` (the base in the odometry frame), ``mount`` and ``particles`` (an object
+with ``poses`` and ``weights``, e.g. the localizer's particle set). The file is finished by
+``close`` (summary and footer written however the run stops); a failure to write it is
+reported in ``summary["run_file"]["error"]`` and stops only the run file.
+
 ``add`` arguments: ``scan_stamp`` (s), ``est`` an :class:`mcl.types.Estimate`; ``n_beams``
 the scan's beam count (for the mirror-beam share). An estimate whose ``health.skipped`` is set
 (a frame the localizer refused, e.g. absurd odometry) is not written as a pose: it is counted
@@ -123,7 +132,8 @@ class RunRecorder:
     """
 
     def __init__(self, out_dir: str | Path, omap: OccupancyMap | None = None, reference=None,
-                 stage=None, title: str = "", plot: bool = True, flush_s: float = 1.0) -> None:
+                 stage=None, title: str = "", plot: bool = True, flush_s: float = 1.0,
+                 mcap: bool = False, frames: dict | None = None) -> None:
         self.out = Path(out_dir)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -157,6 +167,51 @@ class RunRecorder:
         self.mirror_beams = self.beams_total = 0
         self.last: Estimate | None = None
         self.summary: dict | None = None
+        self._run = None  # the run.mcap writer (None: not written, or stopped by an error)
+        self._run_info: dict | None = None
+        self._run_ms: list[float] = []
+        if mcap:
+            self._open_run_file(frames)
+
+    def _open_run_file(self, frames: dict | None) -> None:
+        from .io.rosbag.runfile import RunFileWriter
+
+        ref = None
+        if self.reference is not None:
+            ref = (self.reference.stamps, self.reference.poses)
+        self._run_info = {"path": "run.mcap"}
+        try:
+            self._run = RunFileWriter(self.out / "run.mcap", frames=frames, reference=ref)
+        except MclError as e:
+            self._run_info["error"] = str(e)
+
+    def _run_frame(self, scan_stamp, est, scan, odom, mount, particles) -> None:
+        from .runview import RunFrame, stage_view, subsample_particles
+        from .types import LaserMount
+
+        t = time.perf_counter()
+        run = self._run
+        try:
+            if self.omap is not None:
+                run.write_map(self.omap, scan_stamp)
+            parts = folded = mirrors = None
+            if est.updated:
+                if particles is not None:
+                    parts = subsample_particles(particles.poses)
+                if self.stage is not None:
+                    folded, mirrors = stage_view(self.stage, scan_stamp)
+            run.add(RunFrame(float(scan_stamp), est, scan, odom,
+                             mount if mount is not None else LaserMount(), parts, folded,
+                             mirrors))
+        except Exception as e:  # the run file must not cost the run's other outputs
+            self._run_info["error"] = f"{type(e).__name__}: {e}"
+            self._run = None
+            try:
+                run.close()
+            except Exception:
+                pass
+            return
+        self._run_ms.append((time.perf_counter() - t) * 1e3)
 
     # -- while running ---------------------------------------------------------------------
     def note(self, text: str) -> None:
@@ -164,8 +219,10 @@ class RunRecorder:
         if text in self.notes or len(self.notes) < MAX_NOTES:
             self.notes[text] = self.notes.get(text, 0) + 1
 
-    def add(self, scan_stamp: float, est: Estimate, n_beams: int = 0) -> None:
-        """Record the estimate of one processed scan (see the module docstring)."""
+    def add(self, scan_stamp: float, est: Estimate, n_beams: int = 0, scan=None, odom=None,
+            mount=None, particles=None) -> None:
+        """Record the estimate of one processed scan (see the module docstring; ``scan``,
+        ``odom``, ``mount`` and ``particles`` are for run.mcap)."""
         if self.summary is not None:
             raise RuntimeError("RunRecorder.add after close")
         from .io.tum import write_tum_line
@@ -203,6 +260,8 @@ class RunRecorder:
             self.mirror_beams += int(est.preprocess.get("mirror_beams", 0))
             self.beams_total += int(n_beams)
         self.last = est
+        if self._run is not None:
+            self._run_frame(scan_stamp, est, scan, odom, mount, particles)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
             self._flush()
@@ -239,6 +298,7 @@ class RunRecorder:
                 fh.close()
             except OSError:
                 pass
+        run_info = self._close_run_file()
         loop_s = t_end - self.t_open
         s: dict = {
             "interrupted": bool(interrupted),
@@ -257,6 +317,8 @@ class RunRecorder:
                                   if self.beams_total else 0.0),
             "health": health_summary(self.stamps, self.statuses),
         }
+        if run_info is not None:
+            s["run_file"] = run_info
         est = self.last
         if est is not None:
             s["final"] = {
@@ -315,6 +377,25 @@ class RunRecorder:
                                                           allow_nan=False))
         self.summary = s
         return s
+
+    def _close_run_file(self) -> dict | None:
+        info = self._run_info
+        if info is None:
+            return None
+        run, self._run = self._run, None
+        if run is not None:
+            try:
+                run.close()
+            except MclError as e:
+                info["error"] = str(e)
+            info["messages"] = dict(run.counts)
+        info["write_ms_median"] = _percentile(self._run_ms, 50)
+        info["write_ms_p99"] = _percentile(self._run_ms, 99)
+        try:
+            info["bytes"] = (self.out / "run.mcap").stat().st_size
+        except OSError:
+            pass
+        return info
 
     def _plot(self, ps: np.ndarray, s: dict) -> None:
         from .plotting import plot_trajectory

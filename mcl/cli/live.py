@@ -116,7 +116,8 @@ def cmd_node(args) -> int:
 
         summary = run_node(config, options, map_path=args.map, mirror=not args.no_mirror,
                            domain_id=domain, record=args.record, stop=stopper, log=_node_log,
-                           on_ready=ready, params_report=report)
+                           on_ready=ready, params_report=report,
+                           mcap=not getattr(args, "no_mcap", False))
     except _Stopped:
         print("mcl node: stopped before ready", file=sys.stderr)
         return 0

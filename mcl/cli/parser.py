@@ -50,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     lo.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
     lo.add_argument("--threads", type=int, help="numba threads (default: all cores)")
     lo.add_argument("--quiet", action="store_true", help="no progress bar")
+    lo.add_argument("--no-mcap", action="store_true",
+                    help="do not write DIR/run.mcap (the run for Foxglove / RViz / evo)")
     lo.set_defaults(func=cmd_localize)
 
     si = sub.add_parser(
@@ -212,7 +214,10 @@ def build_parser() -> argparse.ArgumentParser:
     nd.add_argument("--no-mirror", action="store_true",
                     help="run without the mirror preprocessing stage")
     nd.add_argument("--record", metavar="DIR",
-                    help="write trajectory.tum, health.csv, summary.json, mirrors.json here")
+                    help="write trajectory.tum, health.csv, summary.json, mirrors.json, "
+                    "run.mcap here")
+    nd.add_argument("--no-mcap", action="store_true",
+                    help="with --record: do not write run.mcap")
     nd.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
     nd.set_defaults(func=cmd_node)
 

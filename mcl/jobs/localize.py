@@ -61,14 +61,15 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
              config: Config | None = None, initial_pose: Pose2D | None = None,
              global_localization: bool = False, gt: str | Path | None = None,
              mirror: bool = True, config_path: str | None = None,
-             progress: Progress | None = None, omap: OccupancyMap | None = None
-             ) -> LocalizeResult:
+             progress: Progress | None = None, omap: OccupancyMap | None = None,
+             mcap: bool = True) -> LocalizeResult:
     """Replay ``recording`` against the map and write the results into ``out_dir``.
 
     Initialisation: ``initial_pose`` (map frame) if given, else global localization (also
     when ``global_localization`` is set). Raises MclError subclasses on bad input; when the
     recording breaks off mid-way the results so far are written first and the error is
-    returned in ``LocalizeResult.error`` (the CLI exits non-zero).
+    returned in ``LocalizeResult.error`` (the CLI exits non-zero). ``mcap``: also write
+    ``run.mcap`` (the run for Foxglove / RViz / evo: :mod:`mcl.io.rosbag.runfile`).
     """
     from ..io import open_recording
     from ..io.poses import pose_file_kind, read_poses
@@ -98,7 +99,7 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
     from ..recorder import RunRecorder
 
     recorder = RunRecorder(out, omap, reference=reference, stage=stage,
-                           title=Path(str(recording)).name)
+                           title=Path(str(recording)).name, mcap=mcap)
     error: MclError | None = None
     stop: BaseException | None = None
     finished = False
@@ -108,7 +109,9 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
         try:
             for frame in compensate_latency(rec.frames(), config.recording.scan_latency):
                 est = loc.update(frame.odom, frame.scan)
-                recorder.add(frame.scan.stamp, est, n_beams=frame.scan.n_beams)
+                recorder.add(frame.scan.stamp, est, n_beams=frame.scan.n_beams,
+                             scan=frame.scan, odom=frame.odom, mount=rec.laser_mount,
+                             particles=loc.particles)
                 n_frames += 1
                 if progress is not None:
                     progress(n_frames, total)

@@ -2,8 +2,9 @@
 
 With ``record`` the run writes what ``mcl localize`` writes for a replay, through the same
 :class:`mcl.recorder.RunRecorder`: trajectory.tum and health.csv (one line per processed scan,
-streamed), summary.json, mirrors.json (when the mirror stage tracked any) and config.yaml (the
-effective config); no trajectory.png (plotting at exit would not fit the 2 s stop).
+streamed), summary.json, mirrors.json (when the mirror stage tracked any), config.yaml (the
+effective config) and run.mcap (unless ``mcap`` is False; mcl.io.rosbag.runfile); no
+trajectory.png (plotting at exit would not fit the 2 s stop).
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
              stop: Callable[[], bool] = lambda: False,
              log: Callable[[str, str], None] = lambda level, text: None,
              on_ready: Callable[[dict], None] = lambda info: None,
-             params_report: dict | None = None) -> dict:
+             params_report: dict | None = None, mcap: bool = True) -> dict:
     """Load, warm up, announce ready, spin until ``stop()``; returns the run summary."""
     from ..likelihood import LikelihoodField
     from ..ros2.node import NodeCore, RosNode
@@ -99,12 +100,22 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
         from ..recorder import RunRecorder
 
         # no trajectory.png: matplotlib at exit would break the 2 s stop of SIGINT / SIGTERM
-        recorder = RunRecorder(record, omap, title="mcl node", plot=False)
+        recorder = RunRecorder(record, omap, title="mcl node", plot=False, mcap=mcap,
+                               frames={"map": options.global_frame_id,
+                                       "odom": options.odom_frame_id,
+                                       "base": options.base_frame_id})
         dump_config(config, Path(record) / "config.yaml")
 
     def on_estimate(scan: Scan, est: Estimate) -> None:
         if recorder is not None:
-            recorder.add(scan.stamp, est, n_beams=scan.n_beams)
+            # run.mcap: the odometry pose from the map -> odom the node just computed
+            mo = core.last_map_odom
+            recorder.omap = recorder.omap or core.map
+            recorder.stage = core.stage
+            recorder.add(scan.stamp, est, n_beams=scan.n_beams, scan=scan,
+                         odom=mo.inverse().compose(est.pose) if mo is not None else None,
+                         mount=core.mount,
+                         particles=core.loc.particles if core.loc is not None else None)
 
     core = NodeCore(config, options, None, stage_factory, log, on_estimate=on_estimate)
     if omap is not None:
