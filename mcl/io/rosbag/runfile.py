@@ -26,8 +26,10 @@ topic              type                                   when
 /mirrors           visualization_msgs/msg/MarkerArray     filter updates where the tracks changed
                                                           (else at least every 1 s): tracked
                                                           mirrors, 2-sigma band, ids (map frame)
-/mirror_beams      visualization_msgs/msg/MarkerArray     filter updates: the folded beams before
-                                                          (red) and after (green) (base_link)
+/mirror_beams      visualization_msgs/msg/MarkerArray     filter updates that folded beams (and the
+                                                          next one, to clear them): the folded
+                                                          beams before (red) and after (green)
+                                                          (base_link)
 /ground_truth      geometry_msgs/msg/PoseStamped          the reference poses (``--gt``), in order
 =================  =====================================  ==========================================
 """
@@ -125,6 +127,7 @@ class RunFileWriter:
         self._mount: LaserMount | None = None
         self._map_written = False
         self._mirror_sig = None
+        self._beams_shown = True  # (the first update writes its folded beams, even none)
         self._mirror_ns = -MIRROR_REFRESH_NS
         self._ref = None
         self._ref_i = 0
@@ -222,9 +225,13 @@ class RunFileWriter:
                 self._put("mirrors", ns, cdr.encode_marker_array(
                     ns, f["map"], self._mirror_markers(fr.mirrors)))
                 self._mirror_sig, self._mirror_ns = sig, ns
-        if fr.folded is not None:
-            self._put("beams", ns, cdr.encode_marker_array(ns, f["base"],
-                                                           self._beam_markers(fr.folded)))
+        fb = fr.folded
+        if fb is not None:
+            some = fb.before.shape[0] > 0 or fb.after.shape[0] > 0
+            if some or self._beams_shown:  # nothing folded twice running: nothing to clear
+                self._put("beams", ns, cdr.encode_marker_array(ns, f["base"],
+                                                               self._beam_markers(fb)))
+            self._beams_shown = some
 
     def _health(self, est) -> tuple:
         h = est.health
