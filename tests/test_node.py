@@ -286,6 +286,27 @@ def _same(ours, theirs, path="msg") -> None:
         assert ours == theirs, f"{path}: {ours!r} != {theirs!r}"
 
 
+def test_record_run_mcap_after_sigint(replay):
+    """--record also leaves run.mcap, finished on SIGINT: the poses of `mcl localize`'s."""
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    path = replay["dir"] / "rec" / "run.mcap"
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics is not None  # footer written
+    ref = replay["ref"]
+    with Reader(path) as r:
+        assert r.topics["/scan"].msgcount == len(ref.stamps)
+        assert r.topics["/map"].msgcount == 1 and r.topics["/particlecloud"].msgcount > 0
+        poses = [ts.deserialize_cdr(raw, c.msgtype) for c, _, raw in
+                 r.messages(connections=[c for c in r.connections if c.topic == "/amcl_pose"])]
+    xy = np.array([[p.pose.pose.position.x, p.pose.pose.position.y] for p in poses])
+    assert np.abs(xy - ref.poses[:, :2]).max() < 1e-9
+
+
 def test_wire_every_published_type_reads_in_rosbags(replay):
     ts = _rosbags_store()
     got = replay["got"]
