@@ -56,6 +56,7 @@ def main(argv=None) -> int:
                                    "updates": s["counts"]["updates"],
                                    "write_ms": rf.get("write_ms_median"),
                                    "write_ms_p99": rf.get("write_ms_p99"),
+                                   "write_s": rf.get("write_s_total"),
                                    "bytes": rf.get("bytes"), "error": rf.get("error")})
                 print(f"repeat {r} mcap={mcap}: {rows[mcap][-1]}", flush=True)
 
@@ -71,15 +72,18 @@ def main(argv=None) -> int:
         f"{rows[True][0]['updates']} updates), mirror stage {'off' if a.no_mirror else 'on'},"
         f" {a.repeats} runs each, alternating; medians.",
         "",
-        "| | replay loop s | update ms | write ms / scan (p99) | run.mcap |",
+        "| | replay loop s | update ms | writing run.mcap: s in all, ms / scan median (p99) "
+        "| run.mcap |",
         "|---|---|---|---|---|",
         f"| with run.mcap | {with_s:.2f} | {med(True, 'update_ms'):.3f} | "
-        f"{med(True, 'write_ms'):.3f} ({med(True, 'write_ms_p99'):.2f}) | "
-        f"{med(True, 'bytes') / 1e6:.1f} MB |",
+        f"{med(True, 'write_s'):.2f}, {med(True, 'write_ms'):.3f} "
+        f"({med(True, 'write_ms_p99'):.2f}) | {med(True, 'bytes') / 1e6:.1f} MB |",
         f"| --no-mcap | {without_s:.2f} | {med(False, 'update_ms'):.3f} | - | - |",
         "",
-        f"Slowdown of the replay loop: x{with_s / without_s:.3f} "
-        f"({(with_s - without_s) / frames * 1e3:+.3f} ms per scan).",
+        f"Slowdown of the replay loop, run against run: x{with_s / without_s:.3f} "
+        f"({(with_s - without_s) / frames * 1e3:+.3f} ms per scan). Time spent in the run "
+        f"file's writer, measured inside the runs: {med(True, 'write_s'):.2f} s = "
+        f"{med(True, 'write_s') / without_s:.1%} of the loop without it.",
         "",
         "Command: `python benchmarks/bench_runfile.py" + (" --no-mirror" if a.no_mirror else "")
         + f" --repeats {a.repeats}`",

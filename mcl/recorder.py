@@ -186,7 +186,7 @@ class RunRecorder:
             self._run_info["error"] = str(e)
 
     def _run_frame(self, scan_stamp, est, scan, odom, mount, particles) -> None:
-        from .runview import RunFrame, stage_view, subsample_particles
+        from . import runview as _rv
         from .types import LaserMount
 
         t = time.perf_counter()
@@ -197,10 +197,10 @@ class RunRecorder:
             parts = folded = mirrors = None
             if est.updated:
                 if particles is not None:
-                    parts = subsample_particles(particles.poses)
+                    parts = _rv.subsample_particles(particles.poses)
                 if self.stage is not None:
-                    folded, mirrors = stage_view(self.stage, scan_stamp)
-            run.add(RunFrame(float(scan_stamp), est, scan, odom,
+                    folded, mirrors = _rv.stage_view(self.stage, scan_stamp)
+            run.add(_rv.RunFrame(float(scan_stamp), est, scan, odom,
                              mount if mount is not None else LaserMount(), parts, folded,
                              mirrors))
         except Exception as e:  # the run file must not cost the run's other outputs
@@ -391,6 +391,7 @@ class RunRecorder:
             info["messages"] = dict(run.counts)
         info["write_ms_median"] = _percentile(self._run_ms, 50)
         info["write_ms_p99"] = _percentile(self._run_ms, 99)
+        info["write_s_total"] = float(sum(self._run_ms)) * 1e-3
         try:
             info["bytes"] = (self.out / "run.mcap").stat().st_size
         except OSError:

@@ -27,7 +27,8 @@ from .types import Estimate, LaserMount, Pose2D, Scan
 __all__ = ["RunFrame", "FoldedBeams", "MirrorView", "subsample_particles", "stage_view",
            "mirror_band", "MAX_PARTICLES"]
 
-MAX_PARTICLES = 200  # particles written per filter update (a systematic subsample)
+MAX_PARTICLES = 200  # particles written per filter update (an even stride through the set)
+_NO_POINTS = np.zeros((0, 2))
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,15 @@ def subsample_particles(poses: np.ndarray, k: int = MAX_PARTICLES) -> np.ndarray
     n = p.shape[0]
     if n <= k:
         return p.copy()
-    return p[(np.arange(k) * n) // k]
+    idx = _STRIDES.get((n, k))
+    if idx is None:
+        if len(_STRIDES) > 64:
+            _STRIDES.clear()
+        idx = _STRIDES[(n, k)] = (np.arange(k) * n) // k
+    return p[idx]
+
+
+_STRIDES: dict[tuple[int, int], np.ndarray] = {}
 
 
 def stage_view(stage, stamp: float) -> tuple[FoldedBeams | None, list[MirrorView] | None]:
@@ -110,7 +119,9 @@ def stage_view(stage, stamp: float) -> tuple[FoldedBeams | None, list[MirrorView
         out = np.asarray(last["out"], dtype=np.float64)
         b = np.asarray(last["bearings"], dtype=np.float64)
         ox, oy = (float(v) for v in last.get("laser_xy", (0.0, 0.0)))
-        if mask.shape == r.shape == out.shape == b.shape:
+        if not mask.any():
+            folded = FoldedBeams(_NO_POINTS, _NO_POINTS, (ox, oy))
+        elif mask.shape == r.shape == out.shape == b.shape:
             c, s = np.cos(b[mask]), np.sin(b[mask])
             rb, ra = r[mask], out[mask]
             ok_b, ok_a = np.isfinite(rb), np.isfinite(ra)

@@ -57,7 +57,7 @@ def _read(path):
 
 def _mcap_summary(path):
     with open(path, "rb") as fh:
-        r = make_reader(fh)
+        r = make_reader(fh, validate_crcs=True)
         header = r.get_header()
         summary = r.get_summary()
         meta = {m.name: m.metadata for m in r.iter_metadata()}

@@ -27,6 +27,8 @@ _F64x3 = struct.Struct("<3d")
 _F64x7 = struct.Struct("<7d")
 _F64x4 = struct.Struct("<4d")
 _TIME = struct.Struct("<iI")
+_ZEROS = [b"\x00" * k for k in range(8)]
+_HEADERS: dict[tuple[int, str], bytes] = {}
 _I32x3 = struct.Struct("<3i")
 _F32x4 = struct.Struct("<4f")
 
@@ -40,20 +42,26 @@ class Cdr:
         self.buf = bytearray(b"\x00\x01\x00\x00")
 
     def align(self, a: int) -> None:
-        pad = (-(len(self.buf) - 4)) % a
+        pad = (4 - len(self.buf)) % a  # offsets count from after the 4-byte header
         if pad:
-            self.buf += b"\x00" * pad
+            self.buf += _ZEROS[pad]
 
     def u8(self, v: int) -> None:
         self.buf.append(int(v) & 0xFF)
 
     def i32(self, v: int) -> None:
-        self.align(4)
-        self.buf += _I32.pack(int(v))
+        buf = self.buf
+        pad = -len(buf) % 4
+        if pad:
+            buf += _ZEROS[pad]
+        buf += _I32.pack(int(v))
 
     def u32(self, v: int) -> None:
-        self.align(4)
-        self.buf += _U32.pack(int(v))
+        buf = self.buf
+        pad = -len(buf) % 4
+        if pad:
+            buf += _ZEROS[pad]
+        buf += _U32.pack(int(v))
 
     def f32s(self, a) -> None:
         """Consecutive float32 values (no length)."""
@@ -67,8 +75,13 @@ class Cdr:
 
     def string(self, s: str) -> None:
         b = s.encode("utf-8")
-        self.u32(len(b) + 1)
-        self.buf += b + b"\x00"
+        buf = self.buf
+        pad = -len(buf) % 4
+        if pad:
+            buf += _ZEROS[pad]
+        buf += _U32.pack(len(b) + 1)
+        buf += b
+        buf.append(0)
 
     def time(self, ns: int) -> None:
         sec, nsec = divmod(int(ns), NS)
@@ -76,8 +89,21 @@ class Cdr:
         self.buf += _TIME.pack(sec, nsec)
 
     def header(self, ns: int, frame: str) -> None:
-        self.time(ns)
-        self.string(frame)
+        if len(self.buf) != 4:  # inside a message: where the alignment falls
+            self.time(ns)
+            self.string(frame)
+            return
+        # a message's own header, the same bytes for every message of a scan's stamp
+        key = (ns, frame)
+        b = _HEADERS.get(key)
+        if b is None:
+            if len(_HEADERS) > 32:
+                _HEADERS.clear()
+            c = Cdr()
+            c.time(ns)
+            c.string(frame)
+            b = _HEADERS[key] = bytes(c.buf[4:])
+        self.buf += b
 
     def pose(self, p: Pose2D, z: float = 0.0, q: tuple | None = None) -> None:
         qx, qy, qz, qw = q if q is not None else quat_yaw(p.yaw)

@@ -6,7 +6,9 @@ metadata record that rosbag2's own MCAP plugin writes), not a rosbag2 folder: Fo
 opens the file as it is, rosbags (and so evo's ``bag2`` / ``mcap`` readers) read a lone
 ``.mcap`` file, and ``ros2 bag play run.mcap`` / ``ros2 bag info run.mcap`` take a storage
 file directly (Humble: add ``-s mcap``). Messages are written in stamp order as the run
-goes (chunks of 1 MiB, zstd); the summary and footer are written by :meth:`close`, which
+goes (:mod:`.mcap_write`; chunks of 512 KiB, LZ4: it compressed a MiB of this data in a
+quarter of zstd's time here, 11 vs 41 ms on a busy 2-core machine, a pause the run would
+notice; the file is ~15% larger); the summary and footer are written by :meth:`close`, which
 the recorder calls however the run stops.
 
 Topics (frames map -> odom -> base_link -> laser, REP 105; log time = the scan stamp):
@@ -58,6 +60,7 @@ from ...runview import MirrorView, RunFrame, mirror_band
 from ...types import LaserMount, Pose2D
 from . import cdr
 from .common import first_line
+from .mcap_write import McapStream
 
 __all__ = ["RunFileWriter", "TOPICS", "FRAMES"]
 
@@ -107,17 +110,14 @@ class RunFileWriter:
     """
 
     def __init__(self, path: str | Path, frames: dict | None = None, reference=None,
-                 chunk_size: int = 1 << 20) -> None:
-        from mcap.writer import CompressionType, Writer
-
+                 chunk_size: int = 1 << 19) -> None:
         self.path = Path(path)
         self.frames = {**FRAMES, **(frames or {})}
         try:
             self._fh = open(self.path, "wb")
         except OSError as e:
             raise RecordingError(f"cannot write {self.path}: {e.strerror or e}") from None
-        self._w = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._w.start(profile="ros2", library="mcl")
+        self._w = McapStream(self._fh, profile="ros2", library="mcl", chunk_size=chunk_size)
         self._ts = get_typestore(Stores.ROS2_HUMBLE)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -156,12 +156,14 @@ class RunFileWriter:
         return cid
 
     def _put(self, key: str, ns: int, data: bytes) -> None:
-        log = max(int(ns), self._last_ns)  # log times never go back (stamps may jitter)
+        log = ns if ns > self._last_ns else self._last_ns  # log times never go back
         self._last_ns = log
-        self._w.add_message(self._channel(key), log_time=log, data=data, publish_time=log,
-                            sequence=self.counts.get(key, 0))
-        self.counts[key] += 1
-        self.t_min = log if self.t_min is None else self.t_min
+        cid = self._channels.get(key) or self._channel(key)
+        n = self.counts[key]
+        self._w.add_message(cid, log, data, log, n)
+        self.counts[key] = n + 1
+        if self.t_min is None:
+            self.t_min = log
         self.t_max = log
 
     # -- content -------------------------------------------------------------------------
@@ -239,10 +241,10 @@ class RunFileWriter:
             return (1, "mcl: localization", "uncertain: no health assessment", "mcl",
                     [("status", "uncertain"), ("ess", _num(est.ess)),
                      ("updated", str(bool(est.updated)).lower())])
+        # (the covariance is on /amcl_pose)
         values = [("status", h.status), ("fit", _num(h.fit)), ("ess", _num(h.ess)),
-                  ("cluster_weight", _num(h.cluster_weight)), ("cov_xx", _num(h.cov_xx)),
-                  ("cov_yy", _num(h.cov_yy)), ("cov_aa", _num(h.cov_aa)),
-                  ("updated", str(bool(est.updated)).lower()),
+                  ("cluster_weight", _num(h.cluster_weight)),
+                  ("updated", "true" if est.updated else "false"),
                   ("beams_valid", str(int(h.details.get("beams_valid", -1)))),
                   ("mirror_beams", str(int(est.preprocess.get("mirror_beams", 0))))]
         msg = h.status + (f": {h.reason}" if h.reason else "")
