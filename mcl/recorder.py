@@ -32,7 +32,9 @@ on /ground_truth), for Foxglove, RViz (``ros2 bag play``) and evo. It needs from
 ``scan``, ``odom`` (the base in the odometry frame), ``mount`` and ``particles`` (an object
 with ``poses`` and ``weights``, e.g. the localizer's particle set). The file is finished by
 ``close`` (summary and footer written however the run stops); a failure to write it is
-reported in ``summary["run_file"]["error"]`` and stops only the run file.
+reported in ``summary["run_file"]["error"]`` and stops only the run file. ``viz="rerun"``
+streams the same frames to ``run.rrd`` for the rerun viewer (:mod:`mcl.io.rerun_run`; needs
+rerun-sdk), reported in ``summary["rerun_file"]``.
 
 ``add`` arguments: ``scan_stamp`` (s), ``est`` an :class:`mcl.types.Estimate`; ``n_beams``
 the scan's beam count (for the mirror-beam share). An estimate whose ``health.skipped`` is set
@@ -133,7 +135,8 @@ class RunRecorder:
 
     def __init__(self, out_dir: str | Path, omap: OccupancyMap | None = None, reference=None,
                  stage=None, title: str = "", plot: bool = True, flush_s: float = 1.0,
-                 mcap: bool = False, frames: dict | None = None) -> None:
+                 mcap: bool = False, frames: dict | None = None, viz: str | None = None
+                 ) -> None:
         self.out = Path(out_dir)
         try:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -167,51 +170,76 @@ class RunRecorder:
         self.mirror_beams = self.beams_total = 0
         self.last: Estimate | None = None
         self.summary: dict | None = None
-        self._run = None  # the run.mcap writer (None: not written, or stopped by an error)
-        self._run_info: dict | None = None
-        self._run_ms: list[float] = []
-        if mcap:
-            self._open_run_file(frames)
-
-    def _open_run_file(self, frames: dict | None) -> None:
-        from .io.rosbag.runfile import RunFileWriter
-
+        # the run files: name -> [writer (None once stopped by an error), summary info, ms]
+        self._sinks: dict[str, list] = {}
         ref = None
         if self.reference is not None:
             ref = (self.reference.stamps, self.reference.poses)
-        self._run_info = {"path": "run.mcap"}
+        if mcap:
+            from .io.rosbag.runfile import RunFileWriter
+
+            self._open_sink("run.mcap", lambda: RunFileWriter(self.out / "run.mcap",
+                                                             frames=frames, reference=ref))
+        if viz == "rerun":
+            from .io.rerun_run import RerunRunWriter
+
+            self._open_sink("run.rrd", lambda: RerunRunWriter(self.out / "run.rrd",
+                                                             title=title, reference=ref))
+        elif viz is not None:
+            raise ValueError(f"unknown viz {viz!r} (choices: rerun)")
+
+    def _open_sink(self, name: str, make) -> None:
+        info = {"path": name}
         try:
-            self._run = RunFileWriter(self.out / "run.mcap", frames=frames, reference=ref)
+            self._sinks[name] = [make(), info, []]
         except MclError as e:
-            self._run_info["error"] = str(e)
+            info["error"] = str(e)
+            self._sinks[name] = [None, info, []]
 
     def _run_frame(self, scan_stamp, est, scan, odom, mount, particles) -> None:
         from . import runview as _rv
         from .types import LaserMount
 
         t = time.perf_counter()
-        run = self._run
+        parts = folded = mirrors = None
         try:
-            if self.omap is not None:
-                run.write_map(self.omap, scan_stamp)
-            parts = folded = mirrors = None
             if est.updated:
                 if particles is not None:
                     parts = _rv.subsample_particles(particles.poses)
                 if self.stage is not None:
                     folded, mirrors = _rv.stage_view(self.stage, scan_stamp)
-            run.add(_rv.RunFrame(float(scan_stamp), est, scan, odom,
-                             mount if mount is not None else LaserMount(), parts, folded,
-                             mirrors))
-        except Exception as e:  # the run file must not cost the run's other outputs
-            self._run_info["error"] = f"{type(e).__name__}: {e}"
-            self._run = None
-            try:
-                run.close()
-            except Exception:
-                pass
+            frame = _rv.RunFrame(float(scan_stamp), est, scan, odom,
+                                 mount if mount is not None else LaserMount(), parts, folded,
+                                 mirrors)
+        except Exception as e:  # the run files must not cost the run's other outputs
+            for sink in self._sinks.values():
+                self._stop_sink(sink, e)
             return
-        self._run_ms.append((time.perf_counter() - t) * 1e3)
+        t_frame = time.perf_counter() - t
+        for sink in self._sinks.values():
+            w = sink[0]
+            if w is None:
+                continue
+            t = time.perf_counter()
+            try:
+                if self.omap is not None:
+                    w.write_map(self.omap, scan_stamp)
+                w.add(frame)
+            except Exception as e:
+                self._stop_sink(sink, e)
+                continue
+            sink[2].append((time.perf_counter() - t + t_frame) * 1e3)
+
+    @staticmethod
+    def _stop_sink(sink: list, e: BaseException) -> None:
+        w, sink[0] = sink[0], None
+        if w is None:
+            return
+        sink[1]["error"] = f"{type(e).__name__}: {e}"
+        try:
+            w.close()
+        except Exception:
+            pass
 
     # -- while running ---------------------------------------------------------------------
     def note(self, text: str) -> None:
@@ -260,7 +288,7 @@ class RunRecorder:
             self.mirror_beams += int(est.preprocess.get("mirror_beams", 0))
             self.beams_total += int(n_beams)
         self.last = est
-        if self._run is not None:
+        if self._sinks:
             self._run_frame(scan_stamp, est, scan, odom, mount, particles)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
@@ -298,7 +326,7 @@ class RunRecorder:
                 fh.close()
             except OSError:
                 pass
-        run_info = self._close_run_file()
+        run_files = self._close_run_files()
         loop_s = t_end - self.t_open
         s: dict = {
             "interrupted": bool(interrupted),
@@ -317,8 +345,10 @@ class RunRecorder:
                                   if self.beams_total else 0.0),
             "health": health_summary(self.stamps, self.statuses),
         }
-        if run_info is not None:
-            s["run_file"] = run_info
+        if "run.mcap" in run_files:
+            s["run_file"] = run_files["run.mcap"]
+        if "run.rrd" in run_files:
+            s["rerun_file"] = run_files["run.rrd"]
         est = self.last
         if est is not None:
             s["final"] = {
@@ -378,25 +408,25 @@ class RunRecorder:
         self.summary = s
         return s
 
-    def _close_run_file(self) -> dict | None:
-        info = self._run_info
-        if info is None:
-            return None
-        run, self._run = self._run, None
-        if run is not None:
+    def _close_run_files(self) -> dict:
+        out = {}
+        for name, (w, info, ms) in self._sinks.items():
+            if w is not None:
+                try:
+                    w.close()
+                except MclError as e:
+                    info["error"] = str(e)
+                if hasattr(w, "counts"):
+                    info["messages"] = dict(w.counts)
+            info["write_ms_median"] = _percentile(ms, 50)
+            info["write_ms_p99"] = _percentile(ms, 99)
+            info["write_s_total"] = float(sum(ms)) * 1e-3
             try:
-                run.close()
-            except MclError as e:
-                info["error"] = str(e)
-            info["messages"] = dict(run.counts)
-        info["write_ms_median"] = _percentile(self._run_ms, 50)
-        info["write_ms_p99"] = _percentile(self._run_ms, 99)
-        info["write_s_total"] = float(sum(self._run_ms)) * 1e-3
-        try:
-            info["bytes"] = (self.out / "run.mcap").stat().st_size
-        except OSError:
-            pass
-        return info
+                info["bytes"] = (self.out / name).stat().st_size
+            except OSError:
+                pass
+            out[name] = info
+        return out
 
     def _plot(self, ps: np.ndarray, s: dict) -> None:
         from .plotting import plot_trajectory

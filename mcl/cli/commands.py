@@ -22,7 +22,7 @@ def cmd_localize(args) -> int:
         result = localize(args.recording, args.map, args.out, config=config,
                                initial_pose=pose, global_localization=args.global_localization,
                                gt=args.gt, mirror=not args.no_mirror, config_path=args.config,
-                               progress=bar, mcap=not args.no_mcap)
+                               progress=bar, mcap=not args.no_mcap, viz=args.viz)
     s = result.summary
     t = s["timing"]
     line = (f"{s['counts']['frames']} scans, {s['counts']['updates']} updates, "
@@ -41,12 +41,13 @@ def cmd_localize(args) -> int:
         h = s["health"]
         print(f"health: lost {h['lost_share']:.1%} ({len(h['lost_episodes'])} episodes), "
               f"uncertain {h['uncertain_share']:.1%}")
-    run_file = s.get("run_file") or {}
-    if run_file.get("error"):
-        print(f"mcl localize: warning: run.mcap incomplete: {run_file['error']}",
-              file=sys.stderr)
+    for key, name in (("run_file", "run.mcap"), ("rerun_file", "run.rrd")):
+        if (s.get(key) or {}).get("error"):
+            print(f"mcl localize: warning: {name} incomplete: {s[key]['error']}",
+                  file=sys.stderr)
     print(f"results in {args.out}/ (trajectory.tum, health.csv, summary.json, config.yaml, "
-          f"trajectory.png{', run.mcap' if 'run_file' in s else ''})")
+          f"trajectory.png{', run.mcap' if 'run_file' in s else ''}"
+          f"{', run.rrd' if 'rerun_file' in s else ''})")
     if result.error is not None:
         raise result.error
     return 0

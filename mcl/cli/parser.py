@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     lo.add_argument("--quiet", action="store_true", help="no progress bar")
     lo.add_argument("--no-mcap", action="store_true",
                     help="do not write DIR/run.mcap (the run for Foxglove / RViz / evo)")
+    lo.add_argument("--viz", choices=["rerun"],
+                    help="also log the run to DIR/run.rrd for the rerun viewer (needs the "
+                    "rerun-sdk package: the 'rerun' extra)")
     lo.set_defaults(func=cmd_localize)
 
     si = sub.add_parser(

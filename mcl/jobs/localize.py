@@ -62,19 +62,26 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
              global_localization: bool = False, gt: str | Path | None = None,
              mirror: bool = True, config_path: str | None = None,
              progress: Progress | None = None, omap: OccupancyMap | None = None,
-             mcap: bool = True) -> LocalizeResult:
+             mcap: bool = True, viz: str | None = None) -> LocalizeResult:
     """Replay ``recording`` against the map and write the results into ``out_dir``.
 
     Initialisation: ``initial_pose`` (map frame) if given, else global localization (also
     when ``global_localization`` is set). Raises MclError subclasses on bad input; when the
     recording breaks off mid-way the results so far are written first and the error is
     returned in ``LocalizeResult.error`` (the CLI exits non-zero). ``mcap``: also write
-    ``run.mcap`` (the run for Foxglove / RViz / evo: :mod:`mcl.io.rosbag.runfile`).
+    ``run.mcap`` (the run for Foxglove / RViz / evo: :mod:`mcl.io.rosbag.runfile`); ``viz``
+    "rerun": also ``run.rrd`` (:mod:`mcl.io.rerun_run`; ConfigError when rerun-sdk is absent).
     """
     from ..io import open_recording
     from ..io.poses import pose_file_kind, read_poses
 
     t_start = time.perf_counter()
+    if viz == "rerun":
+        from ..io.rerun_run import require_rerun
+
+        require_rerun()  # before any work: a clear error when rerun-sdk is not installed
+    elif viz is not None:
+        raise ConfigError(f"unknown viz '{viz}' (choices: rerun)")
     config = config or Config()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -99,7 +106,7 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
     from ..recorder import RunRecorder
 
     recorder = RunRecorder(out, omap, reference=reference, stage=stage,
-                           title=Path(str(recording)).name, mcap=mcap)
+                           title=Path(str(recording)).name, mcap=mcap, viz=viz)
     error: MclError | None = None
     stop: BaseException | None = None
     finished = False
