@@ -62,15 +62,17 @@ def localize(recording: str | Path, map_path: str | Path, out_dir: str | Path,
              global_localization: bool = False, gt: str | Path | None = None,
              mirror: bool = True, config_path: str | None = None,
              progress: Progress | None = None, omap: OccupancyMap | None = None,
-             mcap: bool = True, viz: str | None = None) -> LocalizeResult:
+             mcap: bool = False, viz: str | None = None) -> LocalizeResult:
     """Replay ``recording`` against the map and write the results into ``out_dir``.
 
     Initialisation: ``initial_pose`` (map frame) if given, else global localization (also
     when ``global_localization`` is set). Raises MclError subclasses on bad input; when the
     recording breaks off mid-way the results so far are written first and the error is
     returned in ``LocalizeResult.error`` (the CLI exits non-zero). ``mcap``: also write
-    ``run.mcap`` (the run for Foxglove / RViz / evo: :mod:`mcl.io.rosbag.runfile`); ``viz``
-    "rerun": also ``run.rrd`` (:mod:`mcl.io.rerun_run`; ConfigError when rerun-sdk is absent).
+    ``run.mcap``, the run for Foxglove / RViz / evo (:mod:`mcl.io.rosbag.runfile`); ``mcl
+    localize`` does unless ``--no-mcap``, off by default here so that each job built on
+    localize (ab, batch, diagnose) chooses. ``viz`` "rerun": also ``run.rrd``
+    (:mod:`mcl.io.rerun_run`; ConfigError when rerun-sdk is absent).
     """
     from ..io import open_recording
     from ..io.poses import pose_file_kind, read_poses
