@@ -5,10 +5,11 @@ Humble from rosbags' typestore, per-channel ``offered_qos_profiles``, and the ``
 metadata record that rosbag2's own MCAP plugin writes), not a rosbag2 folder: Foxglove
 opens the file as it is, rosbags (and so evo's ``bag2`` / ``mcap`` readers) read a lone
 ``.mcap`` file, and ``ros2 bag play run.mcap`` / ``ros2 bag info run.mcap`` take a storage
-file directly (Humble: add ``-s mcap``). Messages are written in stamp order as the run
-goes (:mod:`.mcap_write`; chunks of 512 KiB, LZ4: it compressed a MiB of this data in a
-quarter of zstd's time here, 11 vs 41 ms on a busy 2-core machine, a pause the run would
-notice; the file is ~15% larger); the summary and footer are written by :meth:`close`, which
+file directly (add ``-s mcap`` where rosbag2 does not detect the storage). rosbags' own
+Writer writes MCAP only inside a rosbag2 folder, hence :mod:`.mcap_write`. Messages are
+written in stamp order as the run goes (chunks of 512 KiB, LZ4: it compressed a MiB of this
+data in a quarter of zstd's time here, 11 vs 41 ms on a busy 2-core machine, a pause the run
+would notice; the file is ~15% larger); the summary and footer are written by :meth:`close`, which
 the recorder calls however the run stops.
 
 Topics (frames map -> odom -> base_link -> laser, REP 105; log time = the scan stamp):
