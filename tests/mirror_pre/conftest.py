@@ -257,14 +257,15 @@ def room():
 
 @pytest.fixture(scope="session")
 def corridor_localized(corridor_bag, tmp_path_factory):
-    """``mcl.jobs.localize.localize`` of the corridor recording with the stage (its outputs)."""
+    """``mcl.jobs.localize.localize`` of the corridor recording with the stage (its outputs,
+    run.mcap included)."""
     from mcl.jobs.localize import localize as run_localize
     from mcl.types import Pose2D
 
     out = tmp_path_factory.mktemp("corridor_loc")
     res = run_localize(corridor_bag.recording, corridor_bag.map_yaml, out,
                         initial_pose=Pose2D(*corridor_bag.info["initial_pose"]),
-                        gt=corridor_bag.truth_tum, mirror=True)
+                        gt=corridor_bag.truth_tum, mirror=True, mcap=True)
     return out, res
 
 
