@@ -2,15 +2,12 @@
 reader evo's ``bag2`` uses): the CDR bytes against rosbags' serializer, message counts per topic,
 decoded fields, the TF chain map -> odom -> base_link -> laser against /amcl_pose and the
 recording's mount, monotonic stamps, the ground truth, the mirrors' 2-sigma band, and a
-``mcl localize`` stopped by SIGINT (the file still has its summary and footer)."""
+localize run stopped by a real SIGINT (the file still has its summary and footer)."""
 
 from __future__ import annotations
 
 import math
 import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -46,13 +43,25 @@ def _compose(a, b):
             (a[2] + b[2] + math.pi) % (2 * math.pi) - math.pi)
 
 
-def _read(path):
-    """{topic: [(log time ns, decoded message)]} through rosbags."""
+def _read(path, topics=None):
+    """{topic: [(log time ns, decoded message)]} through rosbags (``topics``: only those)."""
     out: dict[str, list] = {}
     with Reader(path) as r:
-        for con, t, raw in r.messages():
+        cons = [c for c in r.connections if topics is None or c.topic in topics]
+        for con, t, raw in r.messages(connections=cons):
             out.setdefault(con.topic, []).append((t, TS.deserialize_cdr(raw, con.msgtype)))
     return out
+
+
+def _log_times(path):
+    """({topic: [log time ns]}, [all log times in the reader's order]) without decoding."""
+    out: dict[str, list] = {}
+    every = []
+    with Reader(path) as r:
+        for con, t, _ in r.messages():
+            out.setdefault(con.topic, []).append(t)
+            every.append(t)
+    return out, every
 
 
 def _mcap_summary(path):
@@ -246,14 +255,15 @@ def test_localize_run_mcap(demo_cli_run, demo, helpers):
     span = (ref.stamps >= 0) & (ref.stamps <= traj.stamps[-1] + 1e-9)
     assert counts["/ground_truth"] == int(span.sum())
 
-    got = _read(path)
+    got = _read(path, {"/scan", "/tf", "/amcl_pose", "/tf_static", "/diagnostics"})
     scan_t = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
                        for _, m in got["/scan"]])
     np.testing.assert_allclose(scan_t, traj.stamps, atol=2e-9)
     assert np.all(np.diff(scan_t) > 0)
-    for v in got.values():
-        t = np.array([x[0] for x in v])
-        assert np.all(np.diff(t) >= 0)
+    log, every = _log_times(path)
+    for v in log.values():
+        assert np.all(np.diff(np.array(v)) >= 0)
+    assert np.all(np.diff(np.array(every)) >= 0) and len(every) == sum(counts.values())
     # TF chain: map->odom * odom->base_link == /amcl_pose == trajectory.tum, per scan
     k = 0
     for (_, tfm), (_, pm) in zip(got["/tf"], got["/amcl_pose"]):
@@ -273,7 +283,12 @@ def test_localize_run_mcap(demo_cli_run, demo, helpers):
     assert c[0, 0] > 0 and c[5, 5] > 0 and c[2, 2] == 0
     st = got["/tf_static"][0][1].transforms[0]
     assert (st.header.frame_id, st.child_frame_id) == ("base_link", "laser")
-    pc = got["/particlecloud"][-1][1]
+    with Reader(path) as r:
+        last = None
+        for con, _, raw in r.messages(
+                connections=[c for c in r.connections if c.topic == "/particlecloud"]):
+            last = (con, raw)
+    pc = TS.deserialize_cdr(last[1], last[0].msgtype)
     assert 0 < len(pc.poses) <= 200 and pc.header.frame_id == "map"
     lvl = {m.status[0].level for _, m in got["/diagnostics"]}
     assert lvl <= {0, 1, 2}
@@ -292,33 +307,27 @@ def test_recorder_without_mcap_writes_no_run_file(tmp_path):
 
 
 def test_sigint_mid_run_leaves_a_readable_run_mcap(demo, helpers, tmp_path):
+    """A real SIGINT to this process after 40 scans (from the progress callback): localize
+    closes its outputs and re-raises KeyboardInterrupt; run.mcap has its summary and footer."""
+    import os
+
+    from mcl.jobs.localize import localize
+
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "mcl.cli", "localize", str(demo.recording), "--map",
-           str(helpers.DEMO_MAP), "--out", str(out), "--initial-pose", demo.initial_pose_arg,
-           "--quiet", "--no-mirror"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120.0
-        tum = out / "trajectory.tum"
-        # a few flushed poses (the recorder flushes every second): some scans are in run.mcap
-        while not (tum.exists() and tum.stat().st_size > 400) and time.monotonic() < deadline:
-            if p.poll() is not None:
-                pytest.fail(f"mcl localize ended early: {p.stderr.read()}")
-            time.sleep(0.05)
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60.0)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode != 0, err
+
+    def progress(n, total):
+        if n == 40:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        localize(demo.recording, helpers.DEMO_MAP, out, initial_pose=demo.initial_pose,
+                 mirror=False, mcap=True, progress=progress)
     s = helpers.read_summary(out)
-    assert s["interrupted"] is True
+    assert s["interrupted"] is True and "SIGINT" in s["error"]
     n = s["counts"]["frames"]
-    assert 0 < n < demo.info["scans"]
+    assert 40 <= n < demo.info["scans"]
     _, counts = _mcap_summary(out / "run.mcap")
-    # the signal may land while a scan's messages are being written: that scan may be short
-    assert n - 1 <= counts["/scan"] <= n and n - 1 <= counts["/amcl_pose"] <= n
+    assert counts["/scan"] == counts["/amcl_pose"] == counts["/tf"] == n
     with Reader(out / "run.mcap") as r:
-        assert r.topics["/scan"].msgcount == counts["/scan"] > 1
+        assert r.topics["/scan"].msgcount == n
         assert sum(1 for _ in r.messages()) == sum(counts.values())
