@@ -283,6 +283,10 @@ def test_localize_run_mcap(demo_cli_run, demo, helpers):
     assert c[0, 0] > 0 and c[5, 5] > 0 and c[2, 2] == 0
     st = got["/tf_static"][0][1].transforms[0]
     assert (st.header.frame_id, st.child_frame_id) == ("base_link", "laser")
+    mx, my, myaw = demo.info["laser_mount"]
+    tr = st.transform.translation
+    assert abs(tr.x - mx) < 1e-9 and abs(tr.y - my) < 1e-9
+    assert abs(_yaw(st.transform.rotation) - myaw) < 1e-9
     with Reader(path) as r:
         last = None
         for con, _, raw in r.messages(
