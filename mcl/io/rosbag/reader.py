@@ -14,7 +14,7 @@ import numpy as np
 from ...config import RecordingConfig
 from ...errors import RecordingError, ScanError
 from ...recording import Frame, Recording, RecordingStats
-from ...types import LaserMount, Pose2D, Scan, wrap_angle
+from ...types import Pose2D, Scan, wrap_angle
 from .common import (
     LASERSCAN_TYPES,
     ODOMETRY_TYPES,
@@ -23,6 +23,7 @@ from .common import (
     TF_TYPES,
     first_line,
 )
+from .mount import laser_mount
 from .ros1_raw import Ros1Sequential, Truncated
 from .ros2_salvage import McapSequential, SqliteSalvage
 from .storage import AnyBackend, resolve_bag
@@ -36,7 +37,6 @@ from .tf import (
     planar,
     tf_chain,
     tf_from_parts,
-    z_axis_z,
 )
 
 # --------------------------------------------------------------------------- the reader
@@ -323,52 +323,10 @@ class RosbagRecording(Recording):
             self._open_notes.append(f"odometry from {topic} ({tf_desc})")
 
     def _setup_mount(self, mount_steps) -> None:
-        cfg = self.cfg
-        base, laser = self._base, self.scan_frame_id
-        flip = cfg.laser_upside_down
-        if cfg.laser_pose is not None:
-            x, y, yaw = cfg.laser_pose
-            self.laser_mount = LaserMount(x, y, wrap_angle(yaw), bool(flip))
-            self.laser_mount_source = "config"
-            return
-        if laser in ("", base):
-            self.laser_mount = LaserMount(0.0, 0.0, 0.0, bool(flip))
-            self.laser_mount_source = "identity"
-            if laser == "":
-                self._open_notes.append("the scans have no frame_id: laser mount taken as the "
-                                        "base frame")
-            return
-        static_parents = {c: p for c, (p, _) in self._static.edges.items()}
-        steps = tf_chain(static_parents, base, laser)
-        values = {c: tf for c, (_p, tf) in self._static.edges.items()}
-        self.laser_mount_source = "/tf_static"
-        if steps is None and mount_steps is not None:
-            steps = mount_steps
-            values.update({c: tf for c, (_p, tf) in self._dynamic.edges.items()})
-            self.laser_mount_source = "/tf"
-            self._open_notes.append(f"laser mount {base}->{laser} taken from /tf (first "
-                                    f"transforms), not /tf_static")
-        if steps is None:
-            raise RecordingError(
-                f"{self.path}: no transform from the base frame '{base}' to the laser frame "
-                f"'{laser}' in /tf_static or /tf (/tf_static edges: "
-                f"{self._static.describe()}); set the recording.laser_pose config key "
-                f"([x, y, yaw] of the laser in the base frame) or pass --laser-pose x,y,yaw "
-                f"(or fix recording.base_frame_id)")
-        tf = evaluate_chain(steps, values)
-        zz = z_axis_z(tf)
-        if abs(zz) < 0.5:
-            raise RecordingError(
-                f"{self.path}: the laser frame '{laser}' is tilted more than 60 degrees from "
-                f"the base frame '{base}' plane: not a planar scan; set recording.laser_pose "
-                f"(--laser-pose) if the transform is wrong")
-        if abs(zz) < math.cos(math.radians(5.0)):
-            self._open_notes.append(f"laser frame '{laser}' is tilted "
-                                    f"{math.degrees(math.acos(min(1.0, abs(zz)))):.1f} deg; "
-                                    f"projected to the base plane")
-        p = planar(tf)
-        upside = zz < 0.0 if flip is None else bool(flip)
-        self.laser_mount = LaserMount(p.x, p.y, p.yaw, upside)
+        self.laser_mount, self.laser_mount_source, notes = laser_mount(
+            self.cfg, self._base, self.scan_frame_id, self._static, self._dynamic, mount_steps,
+            self.path)
+        self._open_notes.extend(notes)
 
     # -- streaming -----------------------------------------------------------------------
 
