@@ -78,7 +78,8 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
              params_report: dict | None = None) -> dict:
     """Load, warm up, announce ready, spin until ``stop()``; returns the run summary."""
     from ..likelihood import LikelihoodField
-    from ..ros2.node import NodeCore, RosNode
+    from ..ros2.dds_node import RosNode
+    from ..ros2.node import NodeCore
     from .localize import make_stage
 
     t0 = time.perf_counter()
