@@ -6,15 +6,15 @@ from __future__ import annotations
 import json
 import sys
 
-from .common import CliError, Progress, _load_config, _triple
+from .common import CliError, Progress, config_from_args, pose_triple
 
 
 def cmd_localize(args) -> int:
     from ..jobs.localize import localize
     from ..types import Pose2D
 
-    config = _load_config(args)
-    pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+    config = config_from_args(args)
+    pose = (Pose2D(*pose_triple(args.initial_pose, "--initial-pose"))
             if args.initial_pose is not None else None)
     if pose is not None and args.global_localization:
         raise CliError("give either --initial-pose or --global, not both")
@@ -66,7 +66,7 @@ def cmd_simulate(args) -> int:
 def cmd_map_build(args) -> int:
     from ..jobs.mapping import build_map
 
-    config = _load_config(args)
+    config = config_from_args(args)
     with Progress("map build", not args.quiet) as bar:
         info = build_map(args.recording, args.poses, args.out, config=config,
                               resolution=args.resolution, max_dt=args.max_dt, progress=bar,
@@ -114,8 +114,8 @@ def cmd_diagnose(args) -> int:
     from ..jobs.diagnose import diagnose
     from ..types import Pose2D
 
-    config = _load_config(args)
-    pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+    config = config_from_args(args)
+    pose = (Pose2D(*pose_triple(args.initial_pose, "--initial-pose"))
             if args.initial_pose is not None else None)
     with Progress("diagnose", not args.quiet) as bar:
         doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
@@ -129,8 +129,8 @@ def cmd_diagnose(args) -> int:
 def cmd_ab(args) -> int:
     from ..jobs import ab as ab_job
 
-    config = _load_config(args)
-    pose = _triple(args.initial_pose, "--initial-pose") if args.initial_pose is not None \
+    config = config_from_args(args)
+    pose = pose_triple(args.initial_pose, "--initial-pose") if args.initial_pose is not None \
         else None
     doc = ab_job.run_ab(args.recording, args.map, args.out, gt=args.gt, initial_pose=pose,
                         config_path=args.config, config=config,

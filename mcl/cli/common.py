@@ -14,7 +14,7 @@ class CliError(Exception):
     """A usage problem found by the CLI itself (exit code 2)."""
 
 
-def _triple(text: str, what: str) -> tuple[float, float, float]:
+def pose_triple(text: str, what: str) -> tuple[float, float, float]:
     import math
 
     try:
@@ -81,7 +81,7 @@ class Progress:
             sys.stderr.flush()
 
 
-def _load_config(args):
+def config_from_args(args):
     from ..config import load_config
 
     overrides: dict[str, dict] = {}
@@ -91,7 +91,7 @@ def _load_config(args):
         overrides.setdefault("particle_filter", {})["num_threads"] = args.threads
     if getattr(args, "laser_pose", None):
         overrides.setdefault("recording", {})["laser_pose"] = list(
-            _triple(args.laser_pose, "--laser-pose"))
+            pose_triple(args.laser_pose, "--laser-pose"))
     if getattr(args, "scan_topic", None):
         overrides.setdefault("recording", {})["scan_topic"] = args.scan_topic
     return load_config(args.config, overrides or None)

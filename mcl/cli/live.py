@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .common import CliError, Progress, _triple
+from .common import CliError, Progress, pose_triple
 
 
 class _Stopper:
@@ -93,7 +93,7 @@ def _node_setup(args):
     if args.seed is not None:
         config = config.replace(particle_filter={"random_seed": args.seed})
     if args.initial_pose is not None:
-        opts["initial_pose"] = Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+        opts["initial_pose"] = Pose2D(*pose_triple(args.initial_pose, "--initial-pose"))
     if args.global_localization:
         opts.pop("initial_pose", None)
         opts["global_localization"] = True

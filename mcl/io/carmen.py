@@ -97,21 +97,21 @@ from ..errors import RecordingError, ScanError, TrajectoryError
 from ..recording import Frame, Recording, RecordingStats
 from ..types import LaserMount, Pose2D, Scan
 from .carmen_records import (
-    _MIN_REVERSING,
-    _MIN_STEP,
-    _PARAMS,
-    _PARSERS,
-    _REVERSE_TV,
     DEFAULT_FOV,
     LASER_TYPES,
+    MIN_REVERSING,
+    MIN_STEP,
+    PARAMS,
+    PARSERS,
     RANGE_MIN,
+    REVERSE_TV,
     SICK_NO_RETURN,
-    _differs,
-    _lines,
-    _no_return,
-    _OdomSign,
-    _parse_odom,
-    _relative,
+    OdomSign,
+    log_lines,
+    mount_differs,
+    no_return_range,
+    parse_odom,
+    relative_pose,
 )
 
 __all__ = [
@@ -177,19 +177,19 @@ class CarmenRecording(Recording):
         last_odom: Pose2D | None = None
         self._reversing = self._reversing_backwards = 0
         try:
-            for lineno, line in _lines(self._path, binary=True):
+            for lineno, line in log_lines(self._path, binary=True):
                 head = line[:16].split(None, 1)
                 if not head:
                     continue
                 tag = head[0]
                 name = laser_tags.get(tag)
                 if tag == b"ODOM":
-                    got = _parse_odom(line.split())
+                    got = parse_odom(line.split())
                     if got is not None:
                         pose, tv = got
-                        if last_odom is not None and tv < -_REVERSE_TV:
+                        if last_odom is not None and tv < -REVERSE_TV:
                             step = pose.relative_to(last_odom).x
-                            if abs(step) > _MIN_STEP:
+                            if abs(step) > MIN_STEP:
                                 self._reversing += 1
                                 self._reversing_backwards += step < 0.0
                         last_odom = pose
@@ -262,20 +262,20 @@ class CarmenRecording(Recording):
     def _setup_geometry(self) -> None:
         tag = self.laser_record
         lineno, parts = self._first[tag]
-        first = _PARSERS[tag](parts, self._path, lineno)
-        logged = _relative(first.laser, first.odom)
+        first = PARSERS[tag](parts, self._path, lineno)
+        logged = relative_pose(first.laser, first.odom)
         if not logged.is_finite():
             self._notes.append(f"line {lineno}: the first {tag} record's poses are not finite; "
                                "its laser pose is not used for the mount")
             logged = Pose2D(0.0, 0.0, 0.0)
         self._fov = DEFAULT_FOV
-        self._no_return_value = _no_return(SICK_NO_RETURN)
+        self._no_return_value = no_return_range(SICK_NO_RETURN)
         self._beams_cache: dict[int, tuple[float, float]] = {}
         if tag == "ROBOTLASER1":
             mount = logged
             origin = f"ROBOTLASER1 laser pose relative to robot pose (line {lineno})"
         else:
-            names = _PARAMS[tag]
+            names = PARAMS[tag]
             fov = self._param_float(*names["fov"])
             if fov is not None:
                 v = fov[1] if fov[1] <= 2.0 * math.pi + 1e-6 else math.radians(fov[1])
@@ -284,8 +284,8 @@ class CarmenRecording(Recording):
                                          "usable field of view")
                 self._fov = v
             mx = self._param_float(*names["max"])
-            if mx is not None and _no_return(mx[1]) is not None:
-                self._no_return_value = _no_return(mx[1])
+            if mx is not None and no_return_range(mx[1]) is not None:
+                self._no_return_value = no_return_range(mx[1])
             off = self._param_float(names["offset"])
             if off is not None:
                 side = self._param_float(names["side"])
@@ -295,7 +295,7 @@ class CarmenRecording(Recording):
                 else:
                     mount = Pose2D(-off[1], 0.0, -math.pi)
                 origin = f"PARAM {off[0]}"
-                if _differs(mount, logged) and not (logged.x == logged.y == logged.yaw == 0.0):
+                if mount_differs(mount, logged) and not (logged.x == logged.y == logged.yaw == 0.0):
                     self._notes.append(
                         f"PARAM {off[0]} gives laser mount ({mount.x:g}, {mount.y:g}, "
                         f"{mount.yaw:g}) but the first {tag} record's laser pose is at "
@@ -318,7 +318,7 @@ class CarmenRecording(Recording):
     def _choose_odom_sign(self) -> None:
         mode = self.cfg.carmen_odom_sign
         n, back = self._reversing, self._reversing_backwards
-        defect = n >= _MIN_REVERSING and back == 0
+        defect = n >= MIN_REVERSING and back == 0
         self.odom_sign_fixed = mode == "tv" or (mode == "auto" and defect)
         if self.odom_sign_fixed:
             self._notes.append(
@@ -363,7 +363,7 @@ class CarmenRecording(Recording):
     def _stream(self) -> Iterator[tuple[int, Frame]]:
         stats = self.stats = self._new_stats()
         sel = self.laser_record
-        parse = _PARSERS[sel]
+        parse = PARSERS[sel]
         robot = sel == "ROBOTLASER1"
         default_max = self._no_return_value
         first_mount = self._first_mount
@@ -373,8 +373,8 @@ class CarmenRecording(Recording):
         index = 0
         mount_varies = 0
         bad_first: str | None = None
-        sign = _OdomSign() if self.odom_sign_fixed else None
-        for lineno, line in _lines(self._path):
+        sign = OdomSign() if self.odom_sign_fixed else None
+        for lineno, line in log_lines(self._path):
             parts = line.split()
             if not parts:
                 continue
@@ -387,8 +387,8 @@ class CarmenRecording(Recording):
                 rec = parse(parts, self._path, lineno)
                 if robot:
                     angle_min, inc = rec.angle_min, rec.angle_increment
-                    range_max = _no_return(rec.max_range) or default_max
-                    if _differs(_relative(rec.laser, rec.odom), first_mount):
+                    range_max = no_return_range(rec.max_range) or default_max
+                    if mount_differs(relative_pose(rec.laser, rec.odom), first_mount):
                         mount_varies += 1
                 else:
                     angle_min, inc = self._beams(rec.ranges.size)
@@ -420,14 +420,14 @@ class CarmenRecording(Recording):
             elif tag == "ODOM":
                 stats.odom_read += 1
                 if sign is not None:
-                    got = _parse_odom(parts)
+                    got = parse_odom(parts)
                     if got is not None:
                         sign.odom(*got)
             elif tag == "PARAM":
                 stats.params_read += 1
             elif tag[0] == "#":
                 continue
-            elif tag in _PARSERS:
+            elif tag in PARSERS:
                 stats.other_laser_records += 1
                 if tag == "RLASER":
                     stats.rlaser_records += 1
@@ -501,7 +501,7 @@ def read_reference_poses(path: str | Path) -> ReferencePoses:
     idx: list[int] = []
     vals: list[list[float]] = []
     try:
-        for lineno, line in _lines(path):
+        for lineno, line in log_lines(path):
             s = line.strip()
             if not s or s[0] == "#":
                 continue

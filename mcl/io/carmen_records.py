@@ -24,7 +24,7 @@ _SICK_CODE_BAND = (81.83, 81.92)
 RANGE_MIN = 1e-3
 DEFAULT_FOV = math.pi
 
-_PARAMS = {
+PARAMS = {
     "FLASER": {
         "offset": "robot_frontlaser_offset",
         "side": "robot_frontlaser_side_offset",
@@ -46,9 +46,9 @@ _MOUNT_TOL_YAW = 0.01
 
 _DECOMPRESS_ERRORS = (EOFError, OSError, zlib.error)
 
-_REVERSE_TV = 0.01  # m/s: an ODOM tv below minus this is driving backwards
-_MIN_STEP = 1e-4  # m: smaller pose increments do not count as evidence
-_MIN_REVERSING = 5  # backing-up increments needed before "auto" decides the poses lose the sign
+REVERSE_TV = 0.01  # m/s: an ODOM tv below minus this is driving backwards
+MIN_STEP = 1e-4  # m: smaller pose increments do not count as evidence
+MIN_REVERSING = 5  # backing-up increments needed before "auto" decides the poses lose the sign
 
 
 # --------------------------------------------------------------------------------------------
@@ -73,7 +73,7 @@ def _open(path: Path, binary: bool):
     return io.TextIOWrapper(raw, encoding="latin-1", newline=None)
 
 
-def _lines(path: Path, binary: bool = False) -> Iterator[tuple[int, str | bytes]]:
+def log_lines(path: Path, binary: bool = False) -> Iterator[tuple[int, str | bytes]]:
     """(1-based line number, line) for each line; a broken compressed stream -> RecordingError."""
     fh = _open(path, binary)
     lineno = 0
@@ -160,10 +160,10 @@ def _parse_robotlaser(parts: list, path: Path, lineno: int) -> _Record:
                    angle_min=start, angle_increment=res, max_range=max_range)
 
 
-_PARSERS = {"FLASER": _parse_flaser, "RLASER": _parse_flaser, "ROBOTLASER1": _parse_robotlaser}
+PARSERS = {"FLASER": _parse_flaser, "RLASER": _parse_flaser, "ROBOTLASER1": _parse_robotlaser}
 
 
-def _no_return(value: float | None) -> float | None:
+def no_return_range(value: float | None) -> float | None:
     """The range_max for a declared no-return value (None if unusable)."""
     if value is None or not math.isfinite(value) or value <= RANGE_MIN:
         return None
@@ -172,17 +172,17 @@ def _no_return(value: float | None) -> float | None:
     return float(np.float32(value))
 
 
-def _relative(laser: Pose2D, base: Pose2D) -> Pose2D:
+def relative_pose(laser: Pose2D, base: Pose2D) -> Pose2D:
     rel = laser.relative_to(base)
     return Pose2D(round(rel.x, 4) + 0.0, round(rel.y, 4) + 0.0, round(rel.yaw, 4) + 0.0)
 
 
-def _differs(a: Pose2D, b: Pose2D) -> bool:
+def mount_differs(a: Pose2D, b: Pose2D) -> bool:
     return (math.hypot(a.x - b.x, a.y - b.y) > _MOUNT_TOL_XY
             or abs(wrap_angle(a.yaw - b.yaw)) > _MOUNT_TOL_YAW)
 
 
-def _parse_odom(parts: list) -> tuple[Pose2D, float] | None:
+def parse_odom(parts: list) -> tuple[Pose2D, float] | None:
     """(pose, tv) of an ODOM line, None if it does not parse (ODOM lines are not required)."""
     try:
         x, y, th, tv = (float(v) for v in parts[1:5])
@@ -192,7 +192,7 @@ def _parse_odom(parts: list) -> tuple[Pose2D, float] | None:
     return (pose, tv) if pose.is_finite() and math.isfinite(tv) else None
 
 
-class _OdomSign:
+class OdomSign:
     """Re-integrates logged odometry with the translation of backing-up increments reversed
     (``carmen_odom_sign: tv``): the logged rotation is kept, the increment's translation
     (forward and sideways, in the frame of its start) changes sign where tv < 0 but the logged
@@ -206,7 +206,7 @@ class _OdomSign:
 
     def _step(self, pose: Pose2D, tv: float) -> tuple[Pose2D, bool]:
         d = pose.relative_to(self.logged)
-        if tv < -_REVERSE_TV and d.x > 0.0:
+        if tv < -REVERSE_TV and d.x > 0.0:
             return self.fixed.compose(Pose2D(-d.x, -d.y, d.yaw)), True
         return self.fixed.compose(d), False
 
