@@ -5,7 +5,7 @@ the A/B and diagnosis headline figures, then bookkeeping). Empty fields are valu
 not have (no ground truth: no ATE; ``lost_share`` where the summary has no health section).
 For an ``ab`` cell the common columns are those of its run with the mirror stage.
 
-``report.md``:
+``report.md`` (and the same as one page, ``report.html``: mcl.reports.batch):
 
 * ``error_by_config.png``: the distribution of the translation ATE per config (every
   localize cell with ground truth, else every ab cell's run with the mirror stage; one dot
@@ -302,6 +302,10 @@ def write_report(out: Path, rows: list[dict], manifest, res) -> dict:
                 "A/B: ATE with - without the mirror stage (mean, 95 % bootstrap CI)",
                 "ATE difference [m]")}
     (out / "report.md").write_text(markdown(rows, manifest, res, figs))
-    files = {"results": str(out / "results.csv"), "report": str(out / "report.md")}
+    from ..reports import write_batch_html
+
+    write_batch_html(out, rows, manifest, res, figs)
+    files = {"results": str(out / "results.csv"), "report": str(out / "report.md"),
+             "report_html": str(out / "report.html")}
     files.update({k: str(out / v) for k, v in figs.items() if v})
     return files

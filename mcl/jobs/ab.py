@@ -15,7 +15,8 @@ not fork-safe), each with half the cores for numba. Output in ``out_dir``:
   mirror summary;
 * ``mirrors_map.png`` (the map, the mirror estimates with their 2-sigma ellipses and both
   paths), ``mirror_scan.png`` (the scan with the most mirror-image beams, those coloured
-  apart), ``errors.png`` (with ground truth), and ``report.md`` showing them side by side.
+  apart), ``errors.png`` (with ground truth), and ``report.md`` showing them side by side;
+  ``report.html``: the same on one self-contained page with a scan scrubber (mcl.reports.ab).
 
 Without ground truth the difference section still gives the distance between the two
 trajectories (mean / max), a cheap check that the stage did no harm on mirror-free data.
@@ -176,11 +177,15 @@ def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path
     ab["map"] = str(map_path)
     ab["gt"] = str(gt) if gt is not None else None
     ab["config"] = config_doc
-    figures = _figures(out, recording, map_path, gt, config, ab)
+    scrub: dict = {}  # the replayed scans, for report.html's scan scrubber
+    figures = _figures(out, recording, map_path, gt, config, ab, scrub)
     ab["figures"] = figures
     ab["wall_s"] = time.perf_counter() - t0
     (out / "ab.json").write_text(json.dumps(jsonable(ab), indent=2, allow_nan=False))
     (out / "report.md").write_text(_report(ab, figures))
+    from ..reports import write_ab_html
+
+    write_ab_html(out, jsonable(ab), figures, scrub)
     return jsonable(ab)
 
 
@@ -210,8 +215,9 @@ def _difference(out: Path, ab: dict) -> dict:
     return d
 
 
-def _figures(out: Path, recording, map_path, gt, config, ab) -> dict:
-    """The A/B figures; a figure that cannot be made is left out (with the reason)."""
+def _figures(out: Path, recording, map_path, gt, config, ab, scrub: dict | None = None) -> dict:
+    """The A/B figures; a figure that cannot be made is left out (with the reason).
+    ``scrub``: filled with the replayed scans (see _scan_figure)."""
     from ..io.tum import read_tum
     from ..maps import load_map
     from ..plotting import map_rgb
@@ -265,7 +271,7 @@ def _figures(out: Path, recording, map_path, gt, config, ab) -> dict:
     figs["mirrors_map"] = "mirrors_map.png"
     try:
         if _scan_figure(out, recording, map_path, config, paths.get("with_mirror"), mirrors,
-                        img, ext):
+                        img, ext, scrub):
             figs["mirror_scan"] = "mirror_scan.png"
     except (MclError, ValueError) as e:
         figs["mirror_scan_error"] = str(e)
@@ -289,9 +295,12 @@ def _zoom_to(ax, paths, mirrors, ext) -> None:
     ax.set_ylim(max(ext[2], lo[1] - m), min(ext[3], hi[1] + m))
 
 
-def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext) -> bool:
+def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext,
+                 scrub: dict | None = None) -> bool:
     """Replay the scans at the with-mirror trajectory through a mirror stage primed with the
-    run's mirrors; draw the scan whose folded beams are most."""
+    run's mirrors; draw the scan whose folded beams are most. ``scrub``: gets ``bearings``,
+    ``laser_xy`` and ``scans`` [(stamp, pose, ranges, ranges out)] of every replayed scan
+    (also without a confirmed mirror: then nothing is folded)."""
     if traj is None or len(traj) == 0:
         return False
     from mirror_pre import make_stage
@@ -303,13 +312,13 @@ def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext
     from ..maps import load_map
 
     confirmed = [m for m in mirrors if m.get("confirmed")]
-    if not confirmed:
+    if not confirmed and scrub is None:
         return False
     opts = dict(config.mirror)
     opts.pop("known_mirrors", None)
     prior = out / "with_mirror" / "mirrors.json"
-    stage = make_stage({**opts, "known_mirrors": str(prior)})
-    field = LikelihoodField(load_map(map_path), config.laser)
+    stage = make_stage({**opts, "known_mirrors": str(prior)}) if confirmed else None
+    field = LikelihoodField(load_map(map_path), config.laser) if confirmed else None
     idx = {round(float(t), 6): k for k, t in enumerate(traj.stamps)}
     cov = np.diag([0.02 ** 2, 0.02 ** 2, math.radians(0.5) ** 2])
     best = None
@@ -322,7 +331,15 @@ def _scan_figure(out: Path, recording, map_path, config, traj, mirrors, img, ext
             r = f.scan.ranges.astype(np.float64)
             b = base_bearings(f.scan, rec.laser_mount)
             pose = traj.poses[j]
-            ro, rep = stage.process(r, b, lxy, pose, cov, field.score_points, f.scan.stamp)
+            if stage is None:
+                ro, rep = r, {"mirror_beams": 0}
+            else:
+                ro, rep = stage.process(r, b, lxy, pose, cov, field.score_points, f.scan.stamp)
+            if scrub is not None:
+                scrub.setdefault("bearings", np.asarray(b, np.float64))
+                scrub.setdefault("laser_xy", lxy)
+                scrub.setdefault("scans", []).append((float(f.scan.stamp), pose.copy(), r,
+                                                      np.array(ro, np.float64)))
             if best is None or rep["mirror_beams"] > best[0]:
                 best = (rep["mirror_beams"], r, ro, b, pose.copy(), f.scan.stamp)
     if best is None or best[0] == 0:

@@ -301,6 +301,9 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
 
     (out / "diagnosis.json").write_text(json.dumps(jsonable(doc), indent=2, allow_nan=False))
     (out / "report.md").write_text(rep.markdown(doc, figs))
+    from ..reports import write_diagnose_html
+
+    write_diagnose_html(out, jsonable(doc), figs)
     doc["wall_s"] = time.perf_counter() - t0
     return doc
 
