@@ -87,20 +87,24 @@ class Page:
     def collect(self) -> None:
         """File the events that arrived so far (console errors, requests) on this page."""
         for ev in self.browser.drain(self.session):
-            m, p = ev["method"], ev.get("params", {})
-            if m == "Runtime.exceptionThrown":
-                d = p.get("exceptionDetails", {})
-                self.console_errors.append(
-                    f"exception: {d.get('exception', {}).get('description') or d.get('text')}")
-            elif m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "assert"):
-                self.console_errors.append("console.error: " + " ".join(
-                    str(a.get("value", a.get("description", ""))) for a in p.get("args", [])))
-            elif m == "Log.entryAdded" and p.get("entry", {}).get("level") == "error":
-                e = p["entry"]
-                self.console_errors.append(f"log ({e.get('source')}): {e.get('text')} "
-                                           f"{e.get('url', '')}")
-            elif m == "Network.requestWillBeSent":
-                self.requests.append(p.get("request", {}).get("url", ""))
+            self.handle(ev)
+
+    def handle(self, ev: dict) -> None:
+        """File one event of this page's session."""
+        m, p = ev["method"], ev.get("params", {})
+        if m == "Runtime.exceptionThrown":
+            d = p.get("exceptionDetails", {})
+            self.console_errors.append(
+                f"exception: {d.get('exception', {}).get('description') or d.get('text')}")
+        elif m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "assert"):
+            self.console_errors.append("console.error: " + " ".join(
+                str(a.get("value", a.get("description", ""))) for a in p.get("args", [])))
+        elif m == "Log.entryAdded" and p.get("entry", {}).get("level") == "error":
+            e = p["entry"]
+            self.console_errors.append(f"log ({e.get('source')}): {e.get('text')} "
+                                       f"{e.get('url', '')}")
+        elif m == "Network.requestWillBeSent":
+            self.requests.append(p.get("request", {}).get("url", ""))
 
     @property
     def external_requests(self) -> list[str]:
@@ -203,10 +207,9 @@ class Browser:
                 continue
             if ev.get("sessionId") != session:
                 continue
+            page.handle(ev)
             if ev["method"] == method:
                 return
-            self.events.put(ev)
-            page.collect()
         raise CdpError(f"no {method} in {timeout} s")
 
     def load(self, path: Path, width: int = 1280, height: int = 900) -> Page:

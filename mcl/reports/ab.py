@@ -54,11 +54,19 @@ SCRUB_JS = r"""
   var sl = document.getElementById('scan-slider'), out = document.getElementById('scan-info');
   var showRaw = document.getElementById('show-raw');
   var showFold = document.getElementById('show-folded');
-  var v = D.view, img = new Image(), ready = false, W = 0, H = 0, timer = null;
+  var follow = document.getElementById('follow');
+  var F = D.view, v = F, img = new Image(), ready = false, W = 0, H = 0, timer = null;
+  follow.checked = (window.innerWidth || 1000) < 600 && (F[1] - F[0]) > 2 * D.zoom;
+  function pickView(){
+    if (!follow.checked) { v = F; return; }
+    var p = D.scans[Number(sl.value)].p, z = D.zoom;
+    v = [p[0] - z, p[0] + z, p[1] - z, p[1] + z];
+  }
   sl.max = String(D.scans.length - 1); sl.value = String(D.best);
   function X(x){ return (x - v[0]) / (v[1] - v[0]) * W; }
   function Y(y){ return (v[3] - y) / (v[3] - v[2]) * H; }
   function size(){
+    pickView();
     var aspect = (v[3] - v[2]) / (v[1] - v[0]);
     var w = box.clientWidth || 600, maxH = Math.max(240, (window.innerHeight || 800) * 0.75);
     if (w * aspect > maxH) w = maxH / aspect;
@@ -77,9 +85,16 @@ SCRUB_JS = r"""
   }
   function draw(){
     if (!W) return;
+    pickView();
     var k = Number(sl.value), s = D.scans[k], px = Math.max(1.5, W / 500);
-    ctx.clearRect(0, 0, W, H);
-    if (ready) { ctx.globalAlpha = 0.7; ctx.drawImage(img, 0, 0, W, H); ctx.globalAlpha = 1; }
+    ctx.fillStyle = '#ddd'; ctx.fillRect(0, 0, W, H);
+    if (ready) {
+      var iw = img.width / (F[1] - F[0]), ih = img.height / (F[3] - F[2]);
+      ctx.globalAlpha = 0.7;
+      ctx.drawImage(img, (v[0] - F[0]) * iw, (F[3] - v[3]) * ih, (v[1] - v[0]) * iw,
+                    (v[3] - v[2]) * ih, 0, 0, W, H);
+      ctx.globalAlpha = 1;
+    }
     if (D.truth) line(D.truth, '#777', px * 0.8, [4 * px, 3 * px]);
     line(D.path, '#1f77b4', px * 0.8);
     D.mirrors.forEach(function(m){
@@ -130,8 +145,9 @@ SCRUB_JS = r"""
     ctx.lineTo(hx + R * 0.6 * Math.cos(s.p[2] + 2.4), hy - R * 0.6 * Math.sin(s.p[2] + 2.4));
     ctx.lineTo(hx + R * 0.6 * Math.cos(s.p[2] - 2.4), hy - R * 0.6 * Math.sin(s.p[2] - 2.4));
     ctx.closePath(); ctx.fill(); ctx.stroke();
-    out.textContent = 'scan ' + (k + 1) + ' / ' + D.scans.length + ' \u00b7 t = ' +
-      s.t.toFixed(2) + ' s \u00b7 ' + nf + ' of ' + s.n + ' beams folded \u00b7 pose (' +
+    out.textContent = 'scan ' + (k + 1) + ' / ' + D.scans.length + ' \u00b7 t = +' +
+      (s.t - D.t0).toFixed(2) + ' s (stamp ' + s.t.toFixed(2) + ') \u00b7 ' + nf + ' of ' +
+      s.n + ' beams folded \u00b7 pose (' +
       s.p[0].toFixed(2) + ', ' + s.p[1].toFixed(2) + ', ' +
       (s.p[2] * 180 / Math.PI).toFixed(1) + '\u00b0)';
     cv.setAttribute('data-scan', String(k)); cv.setAttribute('data-folded', String(nf));
@@ -143,6 +159,7 @@ SCRUB_JS = r"""
   }
   sl.addEventListener('input', draw);
   showRaw.addEventListener('change', draw); showFold.addEventListener('change', draw);
+  follow.addEventListener('change', size);
   document.getElementById('scan-prev').addEventListener('click', function(){ step(-1); });
   document.getElementById('scan-next').addEventListener('click', function(){ step(1); });
   document.getElementById('scan-best').addEventListener('click', function(){
@@ -184,12 +201,19 @@ def _map_crop(omap, lo, hi) -> tuple[str, list]:
 
     x0, x1, y0, y1 = omap.extent()
     res = (x1 - x0) / omap.width
-    i0 = int(np.clip(math.floor((lo[0] - x0) / res), 0, omap.width - 1))
-    i1 = int(np.clip(math.ceil((hi[0] - x0) / res), i0 + 1, omap.width))
-    j0 = int(np.clip(math.floor((lo[1] - y0) / res), 0, omap.height - 1))
-    j1 = int(np.clip(math.ceil((hi[1] - y0) / res), j0 + 1, omap.height))
-    rgb = map_rgb(omap.data[j0:j1, i0:i1])[::-1]
-    im = Image.fromarray(np.ascontiguousarray(rgb))
+    # cells of the view, which may reach past the map (unknown there: the mirror images of
+    # a scan lie behind the mirror, often off the map)
+    i0, i1 = math.floor((lo[0] - x0) / res), math.ceil((hi[0] - x0) / res)
+    j0, j1 = math.floor((lo[1] - y0) / res), math.ceil((hi[1] - y0) / res)
+    i1, j1 = max(i1, i0 + 1), max(j1, j0 + 1)
+    full = map_rgb(omap.data)
+    rgb = np.empty((j1 - j0, i1 - i0, 3), np.uint8)
+    rgb[...] = map_rgb(np.full((1, 1), -1, np.int8))[0, 0]
+    a0, a1 = max(i0, 0), min(i1, omap.width)
+    b0, b1 = max(j0, 0), min(j1, omap.height)
+    if a1 > a0 and b1 > b0:
+        rgb[b0 - j0:b1 - j0, a0 - i0:a1 - i0] = full[b0:b1, a0:a1]
+    im = Image.fromarray(np.ascontiguousarray(rgb[::-1]))
     side = max(im.size)
     if side > MAX_MAP_PX:
         f = MAX_MAP_PX / side
@@ -267,11 +291,16 @@ def scrub_data(scrub: dict, omap, mirrors: list, path=None, truth=None) -> dict 
     a = np.concatenate(pts)
     a = a[np.all(np.isfinite(a), axis=1)]
     lo, hi = a.min(axis=0) - 0.5, a.max(axis=0) + 0.5
+    # a few far returns (long corridors, glass) must not shrink the rest to a speck: at most
+    # 2 m past the 1st / 99th percentile of the end points
+    lo = np.maximum(lo, np.percentile(a, 1, axis=0) - 2.0)
+    hi = np.minimum(hi, np.percentile(a, 99, axis=0) + 2.0)
     src, view = _map_crop(omap, lo, hi)
     return {"map": src, "view": view, "bearings": np.round(b, 5).tolist(),
             "laser": np.round(lxy, 4).tolist(), "mirrors": _mirror_bands(mirrors),
             "path": _path_xy(path), "truth": _path_xy(truth) or None,
-            "best": int(np.searchsorted(keep, best)), "scans": out}
+            "best": int(np.searchsorted(keep, best)), "t0": out[0]["t"],
+            "zoom": 5.0, "scans": out}
 
 
 def _changed(r, ro) -> np.ndarray:
@@ -297,7 +326,8 @@ def _scrubber(data: dict | None, any_confirmed: bool) -> str:
             'aria-label="next scan">&#9654;</button><button type="button" id="scan-play">'
             'play</button><button type="button" id="scan-best">most folded</button>'
             '<label><input type="checkbox" id="show-raw" checked> raw beams</label>'
-            '<label><input type="checkbox" id="show-folded" checked> folded beams</label></div>'
+            '<label><input type="checkbox" id="show-folded" checked> folded beams</label>'
+            '<label><input type="checkbox" id="follow"> follow the robot</label></div>'
             '<div id="scan-info" class="muted" aria-live="polite"></div>'
             '<div class="legend"><span><i style="background:#1f77b4"></i>raw end points'
             '</span><span><i style="background:#d62728"></i>mirror-image end points (folded)'
@@ -309,21 +339,19 @@ def _scrubber(data: dict | None, any_confirmed: bool) -> str:
 def _mirror_table(mirrors: list) -> str:
     if not mirrors:
         return note("The run with the mirror stage tracked no mirror.")
+    bands = {k: b for k, b in enumerate(_mirror_bands(mirrors))}
     rows = []
     for k, m in enumerate(mirrors):
         p1, p2 = m.get("p1", [math.nan] * 2), m.get("p2", [math.nan] * 2)
         length = float(np.hypot(p2[0] - p1[0], p2[1] - p1[1]))
-        cov = np.asarray(m.get("cov", [[math.nan] * 2] * 2), dtype=np.float64)
-        sa = math.degrees(math.sqrt(cov[0, 0])) if cov.shape == (2, 2) and cov[0, 0] >= 0 \
-            else math.nan
-        sr = math.sqrt(cov[1, 1]) if cov.shape == (2, 2) and cov[1, 1] >= 0 else math.nan
+        b1, b2 = (1000 * bands[k][4], 1000 * bands[k][5]) if k in bands else (None, None)
         rows.append([k, "yes" if m.get("confirmed") else "no",
                      f"({p1[0]:.3f}, {p1[1]:.3f})", f"({p2[0]:.3f}, {p2[1]:.3f})",
-                     (fmt(length, ".3f"), length), (fmt(sa, ".3f"), sa),
-                     (fmt(1000 * sr, ".1f"), 1000 * sr), m.get("n_scans")])
-    return table(["#", "confirmed", "p1 [m]", "p2 [m]", "length [m]", "sigma normal [deg]",
-                  "sigma offset [mm]", "scans"], rows, sortable=True, table_id="mirror-table",
-                 numeric={0, 4, 5, 6, 7})
+                     (fmt(length, ".3f"), length), (fmt(b1, ".1f"), b1), (fmt(b2, ".1f"), b2),
+                     m.get("n_scans")])
+    return table(["#", "confirmed", "p1 [m]", "p2 [m]", "length [m]",
+                  "2-sigma across at p1 [mm]", "at p2 [mm]", "scans"], rows, sortable=True,
+                 table_id="mirror-table", numeric={0, 4, 5, 6, 7})
 
 
 def ab_html(out_dir, ab: dict, figures: dict, scrub: dict | None = None) -> str:
@@ -391,8 +419,9 @@ def ab_html(out_dir, ab: dict, figures: dict, scrub: dict | None = None) -> str:
         if scrub else None
     parts = [_scrubber(data, any(m.get("confirmed") for m in mirrors))]
     if "mirror_scan" in figures:
-        parts.append(figure(out / figures["mirror_scan"], "the scan with the most "
-                            "mirror-image beams (static figure)"))
+        parts.append("<details><summary>The scan with the most mirror-image beams, as a "
+                     "static figure</summary>" + figure(out / figures["mirror_scan"], "the "
+                     "scan with the most mirror-image beams (mirror_scan.png)") + "</details>")
     page.section("Scan scrubber: raw and folded beams", *parts, id="scans")
     if data is not None:
         page.embed(data, "scan-data")
