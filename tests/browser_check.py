@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import queue
+import re
 import shutil
 import subprocess
 import threading
@@ -131,16 +132,23 @@ class Browser:
         profile = Path(tmp) / "chromium-profile"
         profile.mkdir(parents=True, exist_ok=True)
         args = [exe, *FLAGS, f"--user-data-dir={profile}", "about:blank"]
-        # the protocol's fds 3 (commands in) and 4 (answers out), set up by the shell
+        # the protocol's fds 3 (commands in) and 4 (answers out), set up by bash (dash takes
+        # single-digit fds only)
+        bash = shutil.which("bash") or "/bin/bash"
         proc = subprocess.Popen(
-            ["/bin/sh", "-c", f'exec "$@" 3<&{to_chrome_r} 4>&{from_chrome_w}', "sh", *args],
+            [bash, "-c", f'exec "$@" 3<&{to_chrome_r} 4>&{from_chrome_w}', "bash", *args],
             pass_fds=(to_chrome_r, from_chrome_w), stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=open(profile / "stderr.log", "wb"),
             env={**os.environ, "HOME": str(profile)})
         os.close(to_chrome_r)
         os.close(from_chrome_w)
         b = cls(proc, from_chrome_r, to_chrome_w)
-        b.send("Browser.getVersion", timeout=30.0)
+        try:
+            b.send("Browser.getVersion", timeout=30.0)
+        except (CdpError, OSError) as e:
+            b.close()
+            log = (profile / "stderr.log").read_text(errors="replace")[-2000:]
+            raise CdpError(f"chromium did not start ({e}): {log}") from None
         return b
 
     def _read(self) -> None:
@@ -232,7 +240,7 @@ class Browser:
     def close(self) -> None:
         try:
             self.send("Browser.close", timeout=5.0)
-        except CdpError:
+        except (CdpError, OSError):  # OSError: chromium is gone already (broken pipe)
             pass
         try:
             self.proc.wait(timeout=10)
@@ -265,3 +273,58 @@ def image_stats(png: bytes) -> dict:
     return {"width": im.shape[1], "height": im.shape[0],
             "colours": int(len(np.unique(flat[:: max(1, len(flat) // 200000)], axis=0))),
             "ink": float(np.mean(np.any(flat != bg, axis=1)))}
+
+
+# ------------------------------------------------------------------------------ report checks
+
+URL = re.compile(r"https?://", re.I)
+WIDTHS = (390, 1280)  # a phone, a laptop
+
+
+def self_contained(path: Path) -> str:
+    """The page's text, after asserting it needs nothing outside itself: no http(s) URL, no
+    external script, style sheet, frame or image, a viewport for phones."""
+    text = Path(path).read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>")
+    assert not URL.search(text), URL.search(text)
+    assert not re.search(r"<(link|iframe|object|embed)\b", text, re.I)
+    assert not re.search(r"<script[^>]*\bsrc=", text, re.I)
+    for m in re.finditer(r"\b(?:src|href)\s*=\s*\"([^\"]*)\"", text):
+        assert m.group(1).startswith(("data:", "#")), m.group(1)[:80]
+    assert "url(" not in text and "@import" not in text
+    assert 'name="viewport"' in text
+    return text
+
+
+def check_page(browser: Browser, html: Path, name: str, tmp: Path) -> Page:
+    """Load a report; assert screenshots at :data:`WIDTHS` that are not blank and do not
+    scroll sideways, no console error, no request leaving the file. ``MCL_REPORT_SHOTS=DIR``
+    keeps the screenshots there."""
+    page = browser.load(html)
+    keep = os.environ.get("MCL_REPORT_SHOTS")
+    for w in WIDTHS:
+        png = page.screenshot(w)
+        st = image_stats(png)
+        assert st["width"] == w
+        assert st["ink"] > 0.05 and st["colours"] > 16, (name, w, st)  # not a blank page
+        sw = page.eval("document.documentElement.scrollWidth")
+        assert sw <= w + 1, f"{name}: the page scrolls sideways at {w} px ({sw} px wide)"
+        (Path(tmp) / f"{name}_{w}.png").write_bytes(png)
+        if keep:
+            Path(keep).mkdir(parents=True, exist_ok=True)
+            (Path(keep) / f"{name}_{w}.png").write_bytes(png)
+    page.collect()
+    assert page.console_errors == [], page.console_errors
+    assert page.external_requests == [], page.external_requests
+    return page
+
+
+def browser_or_skip(tmp: Path):
+    """A started Browser, or pytest.skip with the reason."""
+    import pytest
+
+    exe = chromium()
+    if exe is None:
+        pytest.skip("Chromium not found (Debian: apt-get install chromium; .ci/run does): "
+                    "the reports are not checked in a browser")
+    return Browser.start(tmp, exe)

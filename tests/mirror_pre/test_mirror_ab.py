@@ -86,3 +86,51 @@ def test_ab_library_one_worker(corridor_bag, tmp_path):
     assert doc["with_mirror"]["ate_m"] == pytest.approx(
         json.loads((tmp_path / "o" / "ab.json").read_text())["with_mirror"]["ate_m"])
     assert doc["with_mirror"]["mirrors_confirmed"] == 1
+
+
+def test_ab_report_html_in_chromium(ab_out, tmp_path):
+    """report.html (mcl.reports.ab): self-contained; in headless Chromium (skipped without
+    it, tests/browser_check.py) no console error or request, readable at 390 and 1280 px;
+    the scan scrubber draws the chosen scan, with the folded beams of the mirror."""
+    import re
+
+    from browser_check import browser_or_skip, check_page, self_contained
+
+    _, out = ab_out
+    text = self_contained(out / "report.html")
+    data = json.loads(re.search(r'id="scan-data">(.*?)</script>', text, re.S).group(1)
+                      .replace("<\\/", "</"))
+    assert len(data["scans"]) >= 100 and len(data["bearings"]) == len(data["scans"][0]["r"])
+    assert max(len(s["f"]) for s in data["scans"]) > 10 and len(data["mirrors"]) >= 1
+    assert 'id="metrics"' in text and 'id="mirror-table"' in text and 'id="errors"' in text
+    b = browser_or_skip(tmp_path / "chromium")
+    try:
+        page = check_page(b, out / "report.html", "ab", tmp_path)
+        dom = page.dom()
+        for key in ('id="scan-canvas"', 'id="scan-slider"', 'id="scan-info"'):
+            assert key in dom, key
+        n = len(data["scans"])
+        seen = []
+        for k in (0, n // 2, n - 1):  # the slider scrubs: the readout and the canvas follow
+            r = page.eval(f"""(() => {{ const s = document.getElementById('scan-slider');
+                s.value = '{k}'; s.dispatchEvent(new Event('input'));
+                const c = document.getElementById('scan-canvas');
+                const px = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+                let ink = 0;
+                for (let i = 0; i < px.length; i += 4) ink += px[i] < 120 || px[i + 2] < 120;
+                return [c.dataset.scan, c.dataset.rawDrawn,
+                        document.getElementById('scan-info').textContent, ink]; }})()""")
+            assert r[0] == str(k) and int(r[1]) > 20, r
+            assert r[2].startswith(f"scan {k + 1} / {n}"), r[2]
+            assert r[3] > 300, r
+            seen.append(r[2])
+        assert len(set(seen)) == 3
+        folded = page.eval("(() => { document.getElementById('scan-best').click(); return "
+                           "Number(document.getElementById('scan-canvas').dataset.folded) })()")
+        assert folded == max(len(s["f"]) for s in data["scans"])
+        page.eval("(() => { const f = document.getElementById('follow'); f.checked = true;"
+                  " f.dispatchEvent(new Event('change')); return 1; })()")
+        page.collect()
+        assert page.console_errors == []
+    finally:
+        b.close()
