@@ -122,7 +122,7 @@ def cmd_diagnose(args) -> int:
                        config=config, progress=bar)
     found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
     print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
-          f"(diagnosis.json, report.md, profile.yaml)")
+          f"(diagnosis.json, report.md, report.html, profile.yaml)")
     return 0
 
 
@@ -150,7 +150,8 @@ def cmd_ab(args) -> int:
     if "trajectory_distance_mean_m" in d:
         print(f"trajectories {d['trajectory_distance_mean_m']:.3f} m apart on average "
               f"(max {d['trajectory_distance_max_m']:.3f} m)")
-    print(f"results in {args.out}/ (ab.json, report.md, with_mirror/, without_mirror/)")
+    print(f"results in {args.out}/ (ab.json, report.md, report.html, with_mirror/, "
+          f"without_mirror/)")
     return 0
 
 
@@ -176,7 +177,8 @@ def cmd_batch(args) -> int:
         if r.get("status") != "ok":
             print(f"mcl batch: failed: {r['name']}/{r['config']}/seed{r['seed']}/{r['job']}: "
                   f"{r.get('error')}", file=sys.stderr)
-    print(f"results in {args.out}/ (results.csv, report.md, <name>/<config>/seed<seed>/<job>/)")
+    print(f"results in {args.out}/ (results.csv, report.md, report.html, "
+          f"<name>/<config>/seed<seed>/<job>/)")
     return 0 if res.n_failed == 0 else 1
 
 
