@@ -102,6 +102,8 @@ def _rewrite(md: str, here: str, anchors: dict, figures: set) -> str:
             return f"[{text}]({os.path.relpath(page, os.path.dirname(here))}{target})" \
                 if page != here else m.group(0)
         path = target.split("#")[0]
+        if path.startswith("docs/") and path.endswith(".md") and (ROOT / path).is_file():
+            return f"[{text}]({os.path.relpath(path[5:], os.path.dirname(here))})"
         if path.startswith("benchmarks/results/") and path.endswith((".png", ".svg")) \
                 and (ROOT / path).is_file():
             name = Path(path).name

@@ -9,8 +9,9 @@
   segments and unmapped-object regions);
 * each finding as a card (``article.finding``): what it means, its parameters with their
   uncertainty, where to look, and its evidence: the held-out gain per beam with the gain of
-  every cross-validation fold (an inline SVG bar chart; a bar below zero is a fold the
-  effect did not help), the residual RMSE before -> after and the share it explains;
+  every cross-validation fold (an inline SVG bar chart, nats summed over the fold's held-out
+  beams; a bar below zero is a fold the effect did not help), the residual RMSE before ->
+  after and the share it explains;
 * the residuals before / after (histogram, scan x beam image) and the specular / clutter
   figures where the diagnosis drew them;
 * the rejected candidates (sortable: by gain) with the reason, the notes, the rounds of
@@ -44,11 +45,20 @@ def _num(v) -> float | None:
     return f if math.isfinite(f) else None
 
 
-def gain_svg(gains: list, mean: float | None, width: int = 320, height: int = 90) -> str:
-    """Bars of the held-out gain of each fold (nats/beam), the mean as a line, zero as the
-    axis; a fold below zero in red."""
+def _short(v: float) -> str:
+    a = abs(v)
+    if a >= 1e6:
+        return f"{v / 1e6:.3g}M"
+    if a >= 1e3:
+        return f"{v / 1e3:.3g}k"
+    return f"{v:.3g}"
+
+
+def gain_svg(gains: list, width: int = 320, height: int = 90) -> str:
+    """Bars of the held-out log-likelihood gain of each cross-validation fold (nats, summed
+    over the fold's held-out beams), zero as the axis; a fold below zero in red."""
     vals = [g for g in (_num(x) for x in gains)]
-    fin = [g for g in vals if g is not None] + ([mean] if _num(mean) is not None else [])
+    fin = [g for g in vals if g is not None]
     if not fin:
         return ""
     lo, hi = min(0.0, *fin), max(0.0, *fin)
@@ -66,9 +76,9 @@ def gain_svg(gains: list, mean: float | None, width: int = 320, height: int = 90
              f'<line x1="{pad_l}" x2="{width - pad_r}" y1="{y(0):.1f}" y2="{y(0):.1f}" '
              f'stroke="#555" stroke-width="1"/>',
              f'<text x="{pad_l - 4}" y="{y(hi) + 8:.1f}" font-size="9" text-anchor="end">'
-             f'{hi:.3g}</text>',
+             f'{_short(hi)}</text>',
              f'<text x="{pad_l - 4}" y="{y(lo):.1f}" font-size="9" text-anchor="end">'
-             f'{lo:.3g}</text>']
+             f'{_short(lo)}</text>']
     for k, g in enumerate(vals):
         if g is None:
             continue
@@ -79,9 +89,6 @@ def gain_svg(gains: list, mean: float | None, width: int = 320, height: int = 90
                      f'fill="{colour}"><title>fold {k + 1}: {g:.4g} nats/beam</title></rect>')
         parts.append(f'<text x="{pad_l + (k + 0.5) * bw:.1f}" y="{height - 4}" font-size="9" '
                      f'text-anchor="middle">{k + 1}</text>')
-    if _num(mean) is not None:
-        parts.append(f'<line x1="{pad_l}" x2="{width - pad_r}" y1="{y(mean):.1f}" '
-                     f'y2="{y(mean):.1f}" stroke="#1f6fb2" stroke-dasharray="4 3"/>')
     parts.append("</svg>")
     return "".join(parts)
 
@@ -134,7 +141,8 @@ def finding_card(f: dict, k: int) -> str:
             f"<dt>explained</dt><dd>{esc(fmt(_num(f.get('explained_share')), '.0%'))}</dd>"
             + (f"<dt>where</dt><dd>{esc(look)}</dd>" if look else "")
             + "</dl>"
-            + svg_figure(gain_svg(folds, gain), "evidence: " + ev)
+            + svg_figure(gain_svg(folds), "evidence: the held-out log-likelihood gain of "
+                         "each fold (nats over its held-out beams); " + ev)
             + svg_figure(rmse_svg(f.get("residual_rmse_before_m"),
                                   f.get("residual_rmse_after_m")),
                          "residual RMSE before / after this effect")
