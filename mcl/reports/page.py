@@ -202,8 +202,8 @@ def table(headers: list[str], rows: list[list], sortable: bool = False,
             elif sortable and isinstance(text, (int, float)) and not isinstance(text, bool):
                 attrs += f' data-v="{esc(repr(float(text)) if math.isfinite(text) else "")}"'
             cells.append(f"<td{attrs}>{shown}</td>")
-        body.append(f'<tr{f" class={chr(34)}{esc(rc)}{chr(34)}" if rc else ""}>'
-                    + "".join(cells) + "</tr>")
+        cls_attr = f' class="{esc(rc)}"' if rc else ""
+        body.append(f"<tr{cls_attr}>" + "".join(cells) + "</tr>")
     return (f'<div class="tablebox"><table{cls}{ident}><thead><tr>{head}</tr></thead>'
             f'<tbody>{"".join(body)}</tbody></table></div>')
 
