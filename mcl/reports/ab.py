@@ -257,7 +257,8 @@ def scrub_data(scrub: dict, omap, mirrors: list, path=None, truth=None) -> dict 
         return None
     b = np.asarray(scrub["bearings"], dtype=np.float64)
     n = b.size
-    scans = [s for s in scans if np.asarray(s[2]).size == n]
+    scans = [s for s in scans if np.asarray(s[2]).size == n
+             and np.all(np.isfinite(np.asarray(s[1], dtype=np.float64)))]
     if not scans:
         return None
     nf = [int(np.sum(_changed(s[2], s[3]))) for s in scans]
