@@ -13,6 +13,7 @@ hooks:
   - docs/hooks.py
 theme:
   name: material
+  font: false  # system fonts: the site loads nothing from other hosts
   features:
     - navigation.sections
     - navigation.top

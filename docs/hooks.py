@@ -176,7 +176,8 @@ def on_config(config):
     sections, pages, _ = _generated(config)
     config["nav"] = [
         {"Home": "index.md"},
-        {"How-to": ["howto/index.md"] + [{t: page_name(t)} for t, _ in sections]},
+        {"How-to": ["howto/index.md"] + [{t.replace("`", ""): page_name(t)}
+                                         for t, _ in sections]},
         {"CLI reference": "cli.md"},
         {"Reports": "reports.md"},
         {"API reference": ["api/index.md"] + [{t: "api/" + slug(t).strip("-") + ".md"}
