@@ -126,3 +126,35 @@ def test_reports_are_written_next_to_report_md(batch_report):
     """The job writes report.html beside report.md (the Markdown report stays)."""
     for name in ("report.md", "report.html", "results.csv"):
         assert (Path(batch_report.out) / name).is_file(), name
+
+
+# ------------------------------------------------------------------------------ mcl ab, plain
+
+
+@pytest.fixture(scope="module")
+def ab_plain(small_bag, helpers, tmp_path_factory):
+    """``mcl ab`` where nothing is a mirror and there is no ground truth (the demo office)."""
+    from mcl.config import Config
+    from mcl.jobs.ab import run_ab
+
+    out = tmp_path_factory.mktemp("ab_plain")
+    p = small_bag.drive.initial_pose
+    ab = run_ab(small_bag.bag, helpers.DEMO_MAP, out, initial_pose=(p.x, p.y, p.yaw),
+                config=Config().replace(**FAST), workers=1)
+    return SimpleNamespace(out=out, html=out / "report.html", ab=ab)
+
+
+def test_ab_report_without_mirrors_or_ground_truth(browser, ab_plain, tmp_path):
+    """No confirmed mirror, no --gt: the page says so, and the scrubber shows the raw scans."""
+    text = self_contained(ab_plain.html)
+    assert "No ground truth (--gt)" in text
+    assert ab_plain.ab["with_mirror"]["mirror_beam_share"] == 0.0
+    assert "folded no beam" in text
+    page = check_page(browser, ab_plain.html, "ab_plain", tmp_path)
+    r = page.eval("""(() => { const s = document.getElementById('scan-slider');
+        s.value = '3'; s.dispatchEvent(new Event('input'));
+        const c = document.getElementById('scan-canvas');
+        return [c.dataset.scan, Number(c.dataset.rawDrawn), Number(c.dataset.folded)]; })()""")
+    assert r[0] == "3" and r[1] > 100 and r[2] == 0, r
+    page.collect()
+    assert page.console_errors == []
