@@ -86,7 +86,7 @@ SCRUB_JS = r"""
   function draw(){
     if (!W) return;
     pickView();
-    var k = Number(sl.value), s = D.scans[k], px = Math.max(1.5, W / 500);
+    var k = Number(sl.value), s = D.scans[k], px = Math.max(2, W / 380);
     ctx.fillStyle = '#ddd'; ctx.fillRect(0, 0, W, H);
     if (ready) {
       var iw = img.width / (F[1] - F[0]), ih = img.height / (F[3] - F[2]);
