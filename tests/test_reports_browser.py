@@ -86,17 +86,21 @@ def test_pages_of_degenerate_runs(tmp_path, helpers):
                           seeds=[0], jobs=["localize"])
     row = {"name": "x", "config": "a", "seed": 0, "job": "localize", "status": "failed",
            "error": "boom <b>"}
+    pages = []
     h = batch_html(tmp_path, [row], man, SimpleNamespace(n_skipped=0, workers=0, notes=[]), {})
     assert "boom &lt;b&gt;" in h and "No cell with ground truth" in h
+    pages.append(h)
     h = diagnose_html(tmp_path, {"findings": [], "rejected": [], "notes": [],
                                  "fit": {"before": {"residual_rmse_m": float("nan")},
                                          "after": {}}}, [])
     assert "Nothing significant is missing" in h
+    pages.append(h)
     ab = {"with_mirror": {"ate_m": None, "error": "x"}, "without_mirror": {},
           "difference": {}, "map": str(helpers.DEMO_MAP), "recording": "r", "gt": None}
     h = ab_html(tmp_path, ab, {}, {})
     assert "nothing to scrub" in h and "No ground truth" in h and "with mirror run: x" in h
-    for k, text in enumerate((h,)):
+    pages.append(h)
+    for k, text in enumerate(pages):
         (tmp_path / f"p{k}.html").write_text(text)
         self_contained(tmp_path / f"p{k}.html")
 
