@@ -6,15 +6,15 @@ from __future__ import annotations
 import json
 import sys
 
-from .common import CliError, Progress, _load_config, _triple
+from .common import CliError, Progress, config_from_args, pose_triple
 
 
 def cmd_localize(args) -> int:
     from ..jobs.localize import localize
     from ..types import Pose2D
 
-    config = _load_config(args)
-    pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+    config = config_from_args(args)
+    pose = (Pose2D(*pose_triple(args.initial_pose, "--initial-pose"))
             if args.initial_pose is not None else None)
     if pose is not None and args.global_localization:
         raise CliError("give either --initial-pose or --global, not both")
@@ -71,7 +71,7 @@ def cmd_simulate(args) -> int:
 def cmd_map_build(args) -> int:
     from ..jobs.mapping import build_map
 
-    config = _load_config(args)
+    config = config_from_args(args)
     with Progress("map build", not args.quiet) as bar:
         info = build_map(args.recording, args.poses, args.out, config=config,
                               resolution=args.resolution, max_dt=args.max_dt, progress=bar,
@@ -119,23 +119,23 @@ def cmd_diagnose(args) -> int:
     from ..jobs.diagnose import diagnose
     from ..types import Pose2D
 
-    config = _load_config(args)
-    pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
+    config = config_from_args(args)
+    pose = (Pose2D(*pose_triple(args.initial_pose, "--initial-pose"))
             if args.initial_pose is not None else None)
     with Progress("diagnose", not args.quiet) as bar:
         doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
                        config=config, progress=bar)
     found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
     print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
-          f"(diagnosis.json, report.md, profile.yaml)")
+          f"(diagnosis.json, report.md, report.html, profile.yaml)")
     return 0
 
 
 def cmd_ab(args) -> int:
     from ..jobs import ab as ab_job
 
-    config = _load_config(args)
-    pose = _triple(args.initial_pose, "--initial-pose") if args.initial_pose is not None \
+    config = config_from_args(args)
+    pose = pose_triple(args.initial_pose, "--initial-pose") if args.initial_pose is not None \
         else None
     doc = ab_job.run_ab(args.recording, args.map, args.out, gt=args.gt, initial_pose=pose,
                         config_path=args.config, config=config,
@@ -155,7 +155,8 @@ def cmd_ab(args) -> int:
     if "trajectory_distance_mean_m" in d:
         print(f"trajectories {d['trajectory_distance_mean_m']:.3f} m apart on average "
               f"(max {d['trajectory_distance_max_m']:.3f} m)")
-    print(f"results in {args.out}/ (ab.json, report.md, with_mirror/, without_mirror/)")
+    print(f"results in {args.out}/ (ab.json, report.md, report.html, with_mirror/, "
+          f"without_mirror/)")
     return 0
 
 
@@ -181,7 +182,8 @@ def cmd_batch(args) -> int:
         if r.get("status") != "ok":
             print(f"mcl batch: failed: {r['name']}/{r['config']}/seed{r['seed']}/{r['job']}: "
                   f"{r.get('error')}", file=sys.stderr)
-    print(f"results in {args.out}/ (results.csv, report.md, <name>/<config>/seed<seed>/<job>/)")
+    print(f"results in {args.out}/ (results.csv, report.md, report.html, "
+          f"<name>/<config>/seed<seed>/<job>/)")
     return 0 if res.n_failed == 0 else 1
 
 

@@ -84,12 +84,8 @@ Rules (the choices this reader makes):
 
 from __future__ import annotations
 
-import bz2
-import gzip
-import io
 import math
 import weakref
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,7 +95,24 @@ import numpy as np
 from ..config import RecordingConfig
 from ..errors import RecordingError, ScanError, TrajectoryError
 from ..recording import Frame, Recording, RecordingStats
-from ..types import LaserMount, Pose2D, Scan, wrap_angle
+from ..types import LaserMount, Pose2D, Scan
+from .carmen_records import (
+    DEFAULT_FOV,
+    LASER_TYPES,
+    MIN_REVERSING,
+    MIN_STEP,
+    PARAMS,
+    PARSERS,
+    RANGE_MIN,
+    REVERSE_TV,
+    SICK_NO_RETURN,
+    OdomSign,
+    log_lines,
+    mount_differs,
+    no_return_range,
+    parse_odom,
+    relative_pose,
+)
 
 __all__ = [
     "CarmenRecording",
@@ -109,39 +122,6 @@ __all__ = [
     "read_reference_poses",
 ]
 
-LASER_TYPES = ("ROBOTLASER1", "FLASER", "RLASER")  # in order of preference
-SICK_NO_RETURN = 81.83  # start of the SICK LMS 80 m-mode error-code band (8183..8191 cm)
-_SICK_CODE_BAND = (81.83, 81.92)
-RANGE_MIN = 1e-3
-DEFAULT_FOV = math.pi
-
-_PARAMS = {
-    "FLASER": {
-        "offset": "robot_frontlaser_offset",
-        "side": "robot_frontlaser_side_offset",
-        "angular": "robot_frontlaser_angular_offset",
-        "max": ("robot_front_laser_max",),
-        "fov": ("laser_front_laser_fov", "laser_laser1_fov"),
-    },
-    "RLASER": {
-        "offset": "robot_rearlaser_offset",
-        "side": None,
-        "angular": None,
-        "max": ("robot_rear_laser_max",),
-        "fov": ("laser_rear_laser_fov", "laser_laser2_fov"),
-    },
-}
-
-_MOUNT_TOL_XY = 0.01
-_MOUNT_TOL_YAW = 0.01
-
-_DECOMPRESS_ERRORS = (EOFError, OSError, zlib.error)
-
-_REVERSE_TV = 0.01  # m/s: an ODOM tv below minus this is driving backwards
-_MIN_STEP = 1e-4  # m: smaller pose increments do not count as evidence
-_MIN_REVERSING = 5  # backing-up increments needed before "auto" decides the poses lose the sign
-
-
 @dataclass
 class CarmenStats(RecordingStats):
     """RecordingStats plus the CARMEN-specific counters."""
@@ -150,180 +130,6 @@ class CarmenStats(RecordingStats):
     rlaser_records: int = 0  # RLASER lines seen, whether read or not
     other_laser_records: int = 0  # laser lines of a type other than laser_record (not read)
     params_read: int = 0  # PARAM lines
-
-
-# --------------------------------------------------------------------------------------------
-# File access
-
-
-def _open(path: Path, binary: bool):
-    """Open a plain, gzip or bzip2 file (chosen by its magic bytes), as bytes or latin-1 text."""
-    try:
-        with open(path, "rb") as fh:
-            magic = fh.read(3)
-        if magic[:3] == b"BZh":
-            raw = bz2.open(path, "rb")
-        elif magic[:2] == b"\x1f\x8b":
-            raw = gzip.open(path, "rb")
-        else:
-            raw = open(path, "rb")  # closed by the caller
-    except OSError as e:
-        raise RecordingError(f"cannot open CARMEN log {path}: {e.strerror or e}") from None
-    if binary:
-        return raw
-    return io.TextIOWrapper(raw, encoding="latin-1", newline=None)
-
-
-def _lines(path: Path, binary: bool = False) -> Iterator[tuple[int, str | bytes]]:
-    """(1-based line number, line) for each line; a broken compressed stream -> RecordingError."""
-    fh = _open(path, binary)
-    lineno = 0
-    try:
-        try:
-            for line in fh:
-                lineno += 1
-                yield lineno, line
-        except _DECOMPRESS_ERRORS as e:
-            raise RecordingError(
-                f"{path}:{lineno + 1}: compressed stream is truncated or corrupt "
-                f"after line {lineno} ({e})") from None
-    finally:
-        fh.close()
-
-
-# --------------------------------------------------------------------------------------------
-# Record parsing
-
-
-@dataclass
-class _Record:
-    stamp: float
-    ranges: np.ndarray
-    odom: Pose2D  # base in odom
-    laser: Pose2D  # laser in odom (as logged)
-    angle_min: float | None = None  # ROBOTLASER1 only
-    angle_increment: float | None = None
-    max_range: float | None = None
-
-
-def _bad(path: Path, lineno: int, tag: str, why: str) -> RecordingError:
-    return RecordingError(f"{path}:{lineno}: malformed {tag} record: {why}")
-
-
-def _parse_flaser(parts: list, path: Path, lineno: int) -> _Record:
-    tag = parts[0]
-    try:
-        n = int(parts[1])
-    except (IndexError, ValueError):
-        raise _bad(path, lineno, tag, "the beam count is missing or not an integer") from None
-    if n < 0:
-        raise _bad(path, lineno, tag, f"negative beam count {n}")
-    # n ranges, 6 pose values, ipc_timestamp [host [logger_timestamp]]
-    if not n + 9 <= len(parts) <= n + 11:
-        raise _bad(path, lineno, tag, f"{len(parts)} fields, expected {n + 11} for {n} beams "
-                   "(truncated line?)")
-    try:
-        ranges = np.array(parts[2:2 + n], dtype=np.float32)
-        x, y, th, ox, oy, oth, stamp = (float(v) for v in parts[2 + n:9 + n])
-    except ValueError as e:
-        raise _bad(path, lineno, tag, str(e)) from None
-    return _Record(stamp, ranges, Pose2D(ox, oy, oth), Pose2D(x, y, th))
-
-
-def _parse_robotlaser(parts: list, path: Path, lineno: int) -> _Record:
-    tag = parts[0]
-    if len(parts) < 10:
-        raise _bad(path, lineno, tag, f"only {len(parts)} fields (truncated line?)")
-    try:
-        n = int(parts[8])
-        if n < 0:
-            raise _bad(path, lineno, tag, f"negative beam count {n}")
-        if len(parts) < 10 + n:
-            raise _bad(path, lineno, tag, f"{len(parts)} fields, too few for {n} beams "
-                       "(truncated line?)")
-        m = int(parts[9 + n])
-    except ValueError:
-        raise _bad(path, lineno, tag, "a beam or remission count is not an integer") from None
-    if m < 0:
-        raise _bad(path, lineno, tag, f"negative remission count {m}")
-    tail = 10 + n + m  # 6 poses, tv rv forward_safety side_safety turn_axis, ipc [host [logger]]
-    if not tail + 12 <= len(parts) <= tail + 14:
-        raise _bad(path, lineno, tag, f"{len(parts)} fields, expected {tail + 14} for {n} beams "
-                   f"and {m} remissions (truncated line?)")
-    try:
-        start, _fov, res, max_range = (float(v) for v in parts[2:6])
-        ranges = np.array(parts[9:9 + n], dtype=np.float32)
-        lx, ly, lth, rx, ry, rth = (float(v) for v in parts[tail:tail + 6])
-        stamp = float(parts[tail + 11])
-    except ValueError as e:
-        raise _bad(path, lineno, tag, str(e)) from None
-    return _Record(stamp, ranges, Pose2D(rx, ry, rth), Pose2D(lx, ly, lth),
-                   angle_min=start, angle_increment=res, max_range=max_range)
-
-
-_PARSERS = {"FLASER": _parse_flaser, "RLASER": _parse_flaser, "ROBOTLASER1": _parse_robotlaser}
-
-
-def _no_return(value: float | None) -> float | None:
-    """The range_max for a declared no-return value (None if unusable)."""
-    if value is None or not math.isfinite(value) or value <= RANGE_MIN:
-        return None
-    if _SICK_CODE_BAND[0] <= value < _SICK_CODE_BAND[1]:
-        value = SICK_NO_RETURN
-    return float(np.float32(value))
-
-
-def _relative(laser: Pose2D, base: Pose2D) -> Pose2D:
-    rel = laser.relative_to(base)
-    return Pose2D(round(rel.x, 4) + 0.0, round(rel.y, 4) + 0.0, round(rel.yaw, 4) + 0.0)
-
-
-def _differs(a: Pose2D, b: Pose2D) -> bool:
-    return (math.hypot(a.x - b.x, a.y - b.y) > _MOUNT_TOL_XY
-            or abs(wrap_angle(a.yaw - b.yaw)) > _MOUNT_TOL_YAW)
-
-
-def _parse_odom(parts: list) -> tuple[Pose2D, float] | None:
-    """(pose, tv) of an ODOM line, None if it does not parse (ODOM lines are not required)."""
-    try:
-        x, y, th, tv = (float(v) for v in parts[1:5])
-    except (ValueError, IndexError):
-        return None
-    pose = Pose2D(x, y, th)
-    return (pose, tv) if pose.is_finite() and math.isfinite(tv) else None
-
-
-class _OdomSign:
-    """Re-integrates logged odometry with the translation of backing-up increments reversed
-    (``carmen_odom_sign: tv``): the logged rotation is kept, the increment's translation
-    (forward and sideways, in the frame of its start) changes sign where tv < 0 but the logged
-    pose moved forward."""
-
-    def __init__(self) -> None:
-        self.logged: Pose2D | None = None  # last ODOM pose as logged
-        self.fixed: Pose2D | None = None  # the same pose, re-integrated
-        self.tv = 0.0
-        self.reversed = 0
-
-    def _step(self, pose: Pose2D, tv: float) -> tuple[Pose2D, bool]:
-        d = pose.relative_to(self.logged)
-        if tv < -_REVERSE_TV and d.x > 0.0:
-            return self.fixed.compose(Pose2D(-d.x, -d.y, d.yaw)), True
-        return self.fixed.compose(d), False
-
-    def odom(self, pose: Pose2D, tv: float) -> None:
-        if self.logged is None:
-            self.fixed = pose
-        else:
-            self.fixed, flipped = self._step(pose, tv)
-            self.reversed += flipped
-        self.logged, self.tv = pose, tv
-
-    def at(self, pose: Pose2D) -> Pose2D:
-        """A laser record's logged odometry, re-integrated from the last ODOM record."""
-        if self.logged is None:
-            return pose
-        return self._step(pose, self.tv)[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,19 +177,19 @@ class CarmenRecording(Recording):
         last_odom: Pose2D | None = None
         self._reversing = self._reversing_backwards = 0
         try:
-            for lineno, line in _lines(self._path, binary=True):
+            for lineno, line in log_lines(self._path, binary=True):
                 head = line[:16].split(None, 1)
                 if not head:
                     continue
                 tag = head[0]
                 name = laser_tags.get(tag)
                 if tag == b"ODOM":
-                    got = _parse_odom(line.split())
+                    got = parse_odom(line.split())
                     if got is not None:
                         pose, tv = got
-                        if last_odom is not None and tv < -_REVERSE_TV:
+                        if last_odom is not None and tv < -REVERSE_TV:
                             step = pose.relative_to(last_odom).x
-                            if abs(step) > _MIN_STEP:
+                            if abs(step) > MIN_STEP:
                                 self._reversing += 1
                                 self._reversing_backwards += step < 0.0
                         last_odom = pose
@@ -456,20 +262,20 @@ class CarmenRecording(Recording):
     def _setup_geometry(self) -> None:
         tag = self.laser_record
         lineno, parts = self._first[tag]
-        first = _PARSERS[tag](parts, self._path, lineno)
-        logged = _relative(first.laser, first.odom)
+        first = PARSERS[tag](parts, self._path, lineno)
+        logged = relative_pose(first.laser, first.odom)
         if not logged.is_finite():
             self._notes.append(f"line {lineno}: the first {tag} record's poses are not finite; "
                                "its laser pose is not used for the mount")
             logged = Pose2D(0.0, 0.0, 0.0)
         self._fov = DEFAULT_FOV
-        self._no_return_value = _no_return(SICK_NO_RETURN)
+        self._no_return_value = no_return_range(SICK_NO_RETURN)
         self._beams_cache: dict[int, tuple[float, float]] = {}
         if tag == "ROBOTLASER1":
             mount = logged
             origin = f"ROBOTLASER1 laser pose relative to robot pose (line {lineno})"
         else:
-            names = _PARAMS[tag]
+            names = PARAMS[tag]
             fov = self._param_float(*names["fov"])
             if fov is not None:
                 v = fov[1] if fov[1] <= 2.0 * math.pi + 1e-6 else math.radians(fov[1])
@@ -478,8 +284,8 @@ class CarmenRecording(Recording):
                                          "usable field of view")
                 self._fov = v
             mx = self._param_float(*names["max"])
-            if mx is not None and _no_return(mx[1]) is not None:
-                self._no_return_value = _no_return(mx[1])
+            if mx is not None and no_return_range(mx[1]) is not None:
+                self._no_return_value = no_return_range(mx[1])
             off = self._param_float(names["offset"])
             if off is not None:
                 side = self._param_float(names["side"])
@@ -489,7 +295,7 @@ class CarmenRecording(Recording):
                 else:
                     mount = Pose2D(-off[1], 0.0, -math.pi)
                 origin = f"PARAM {off[0]}"
-                if _differs(mount, logged) and not (logged.x == logged.y == logged.yaw == 0.0):
+                if mount_differs(mount, logged) and not (logged.x == logged.y == logged.yaw == 0.0):
                     self._notes.append(
                         f"PARAM {off[0]} gives laser mount ({mount.x:g}, {mount.y:g}, "
                         f"{mount.yaw:g}) but the first {tag} record's laser pose is at "
@@ -512,7 +318,7 @@ class CarmenRecording(Recording):
     def _choose_odom_sign(self) -> None:
         mode = self.cfg.carmen_odom_sign
         n, back = self._reversing, self._reversing_backwards
-        defect = n >= _MIN_REVERSING and back == 0
+        defect = n >= MIN_REVERSING and back == 0
         self.odom_sign_fixed = mode == "tv" or (mode == "auto" and defect)
         if self.odom_sign_fixed:
             self._notes.append(
@@ -557,7 +363,7 @@ class CarmenRecording(Recording):
     def _stream(self) -> Iterator[tuple[int, Frame]]:
         stats = self.stats = self._new_stats()
         sel = self.laser_record
-        parse = _PARSERS[sel]
+        parse = PARSERS[sel]
         robot = sel == "ROBOTLASER1"
         default_max = self._no_return_value
         first_mount = self._first_mount
@@ -567,8 +373,8 @@ class CarmenRecording(Recording):
         index = 0
         mount_varies = 0
         bad_first: str | None = None
-        sign = _OdomSign() if self.odom_sign_fixed else None
-        for lineno, line in _lines(self._path):
+        sign = OdomSign() if self.odom_sign_fixed else None
+        for lineno, line in log_lines(self._path):
             parts = line.split()
             if not parts:
                 continue
@@ -581,8 +387,8 @@ class CarmenRecording(Recording):
                 rec = parse(parts, self._path, lineno)
                 if robot:
                     angle_min, inc = rec.angle_min, rec.angle_increment
-                    range_max = _no_return(rec.max_range) or default_max
-                    if _differs(_relative(rec.laser, rec.odom), first_mount):
+                    range_max = no_return_range(rec.max_range) or default_max
+                    if mount_differs(relative_pose(rec.laser, rec.odom), first_mount):
                         mount_varies += 1
                 else:
                     angle_min, inc = self._beams(rec.ranges.size)
@@ -614,14 +420,14 @@ class CarmenRecording(Recording):
             elif tag == "ODOM":
                 stats.odom_read += 1
                 if sign is not None:
-                    got = _parse_odom(parts)
+                    got = parse_odom(parts)
                     if got is not None:
                         sign.odom(*got)
             elif tag == "PARAM":
                 stats.params_read += 1
             elif tag[0] == "#":
                 continue
-            elif tag in _PARSERS:
+            elif tag in PARSERS:
                 stats.other_laser_records += 1
                 if tag == "RLASER":
                     stats.rlaser_records += 1
@@ -695,7 +501,7 @@ def read_reference_poses(path: str | Path) -> ReferencePoses:
     idx: list[int] = []
     vals: list[list[float]] = []
     try:
-        for lineno, line in _lines(path):
+        for lineno, line in log_lines(path):
             s = line.strip()
             if not s or s[0] == "#":
                 continue
