@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import MotionConfig
-from .kernels.motion import sample_differential, sample_omni
+from .kernels.motion import sample_differential, sample_omni, slip_and_check
 from .types import Pose2D, wrap_angle
 
 KERNELS = {"differential": sample_differential, "omni": sample_omni}
@@ -24,17 +24,20 @@ class MotionModel:
         self.cfg = cfg
         self._kernel = KERNELS[cfg.kind]
         self._alphas = np.array([cfg.alpha1, cfg.alpha2, cfg.alpha3, cfg.alpha4, cfg.alpha5])
+        self._slip_scale = np.array([cfg.slip_xy, cfg.slip_xy, cfg.slip_yaw])
+        self._no_draws = np.zeros(0)
 
     def apply(self, particles: np.ndarray, old: Pose2D, new: Pose2D,
-              rng: np.random.Generator) -> None:
-        noise = rng.standard_normal((len(particles), 3))
-        self._kernel(particles, odom_delta(old, new), old.yaw, self._alphas, self.cfg.corrected,
-                     noise)
+              rng: np.random.Generator) -> bool:
+        """Move ``particles`` (N, 3) in place; with slip_ratio > 0 a share of them also gets
+        the slip noise. Returns whether every particle is still finite."""
         cfg = self.cfg
+        n = len(particles)
+        self._kernel(particles, odom_delta(old, new), old.yaw, self._alphas, cfg.corrected,
+                     rng.standard_normal((n, 3)))
+        u = jolt = self._no_draws
         if cfg.slip_ratio > 0.0:
-            slip = np.flatnonzero(rng.random(len(particles)) < cfg.slip_ratio)
-            if slip.size:
-                jolt = rng.standard_normal((slip.size, 3)) * (cfg.slip_xy, cfg.slip_xy,
-                                                               cfg.slip_yaw)
-                particles[slip] += jolt
-                particles[slip, 2] = (particles[slip, 2] + np.pi) % (2 * np.pi) - np.pi
+            u = rng.random(n)
+            jolt = rng.standard_normal((int(np.count_nonzero(u < cfg.slip_ratio)), 3))
+        return slip_and_check(particles, u, cfg.slip_ratio, jolt.reshape(-1, 3),
+                              self._slip_scale)

@@ -8,17 +8,30 @@ import math
 import numpy as np
 from numba import njit
 
+from .trig import sincos
+
 
 @njit(cache=True, inline="always")
 def wrap(a: float) -> float:
-    """a wrapped to [-pi, pi) by arithmetic (atan2(sin, cos) costs three libm calls)."""
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+    """a wrapped to [-pi, pi) by arithmetic (atan2(sin, cos) costs three libm calls; np.floor
+    stays float where math.floor converts to int64 and back, so the loops vectorise)."""
+    return a - 2.0 * math.pi * np.floor((a + math.pi) / (2.0 * math.pi))
 
 
 @njit(cache=True, inline="always")
 def angle_diff(a: float, b: float) -> float:
     """Smallest signed difference a - b, in [-pi, pi) (nav2's angleutils::angle_diff)."""
     return wrap(wrap(a) - wrap(b))
+
+
+@njit(cache=True, inline="always")
+def _flat(a: np.ndarray) -> np.ndarray:
+    """The (N, 3) C-contiguous array ``a`` as a flat view: rows at 3 i, 3 i + 1, 3 i + 2. With
+    that constant stride LLVM vectorises the loops (interleaved loads and stores); through
+    the 2-D index it did not (scalar code, ~9x slower at 2k particles)."""
+    if not a.flags.c_contiguous:
+        raise ValueError("motion kernels need C-contiguous (N, 3) particles and noise")
+    return a.ravel()
 
 
 @njit(cache=True)
@@ -28,9 +41,10 @@ def _sigma(variance: float, corrected: bool) -> float:
     return math.sqrt(variance) if corrected else variance
 
 
-# Serial: tens of ns per particle, less than drawing its noise. A parallel variant wakes
-# OpenMP's worker once per update: on a core shared with other processes that wake-up waited
-# ~7 ms for the scheduler (median, 2k and 20k particles, against 0.14 / 1.1 ms serial).
+# Serial: a few ns per particle (the loops vectorise: polynomial sincos, no libm call), less
+# than drawing its noise. A parallel variant wakes OpenMP's worker once per update: on a core
+# shared with other processes that wake-up waited ~7 ms for the scheduler (median, 2k and 20k
+# particles, against 0.14 / 1.1 ms serial).
 @njit(cache=True)
 def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float,
                         alphas: np.ndarray, corrected: bool, noise: np.ndarray) -> None:
@@ -50,14 +64,19 @@ def sample_differential(particles: np.ndarray, delta: np.ndarray, old_yaw: float
     s_rot1 = _sigma(a1 * rot1_n * rot1_n + a2 * trans * trans, corrected)
     s_trans = _sigma(a3 * trans * trans + a4 * rot1_n * rot1_n + a4 * rot2_n * rot2_n, corrected)
     s_rot2 = _sigma(a1 * rot2_n * rot2_n + a2 * trans * trans, corrected)
+    # rot1, rot2 are in [-pi, pi): angle_diff(rot, d) = wrap(rot - d), one wrap instead of
+    # three (the same angle; nav2 normalises each argument first)
+    p = _flat(particles)
+    z = _flat(noise)
     for i in range(particles.shape[0]):
-        r1 = angle_diff(rot1, s_rot1 * noise[i, 0])
-        tr = trans - s_trans * noise[i, 1]
-        r2 = angle_diff(rot2, s_rot2 * noise[i, 2])
-        th = particles[i, 2]
-        particles[i, 0] += tr * math.cos(th + r1)
-        particles[i, 1] += tr * math.sin(th + r1)
-        particles[i, 2] = angle_diff(th + r1 + r2, 0.0)
+        r1 = wrap(rot1 - s_rot1 * z[3 * i])
+        tr = trans - s_trans * z[3 * i + 1]
+        r2 = wrap(rot2 - s_rot2 * z[3 * i + 2])
+        th = p[3 * i + 2]
+        sn, cs = sincos(th + r1)
+        p[3 * i] += tr * cs
+        p[3 * i + 1] += tr * sn
+        p[3 * i + 2] = wrap(th + r1 + r2)
 
 
 @njit(cache=True)
@@ -82,13 +101,38 @@ def sample_omni(particles: np.ndarray, delta: np.ndarray, old_yaw: float, alphas
         s_rot = a4 * t2 + a2 * r2
         s_strafe = a1 * r2 + a5 * t2
     bearing0 = angle_diff(math.atan2(dy, dx), old_yaw)
+    p = _flat(particles)
+    z = _flat(noise)
     for i in range(particles.shape[0]):
-        b = bearing0 + particles[i, 2]
-        cb = math.cos(b)
-        sb = math.sin(b)
-        tr = trans + s_trans * noise[i, 0]
-        ro = rot + s_rot * noise[i, 1]
-        st = s_strafe * noise[i, 2]
-        particles[i, 0] += tr * cb + st * sb
-        particles[i, 1] += tr * sb - st * cb
-        particles[i, 2] = angle_diff(particles[i, 2] + ro, 0.0)
+        th = p[3 * i + 2]
+        sb, cb = sincos(bearing0 + th)
+        tr = trans + s_trans * z[3 * i]
+        ro = rot + s_rot * z[3 * i + 1]
+        st = s_strafe * z[3 * i + 2]
+        p[3 * i] += tr * cb + st * sb
+        p[3 * i + 1] += tr * sb - st * cb
+        p[3 * i + 2] = wrap(th + ro)
+
+
+@njit(cache=True)
+def slip_and_check(particles: np.ndarray, u: np.ndarray, ratio: float, jolt: np.ndarray,
+                   scale: np.ndarray) -> bool:
+    """The slip term after a motion step, and the set's finiteness, in one pass.
+
+    Particle i slips when ``u[i] < ratio`` (u: (N,) uniform draws, or empty for no slip term):
+    the k-th slipping particle moves by ``jolt[k] * scale`` (jolt (K, 3) N(0, 1), K the number
+    of slipping particles; scale (3,) standard deviations x, y, yaw) and its yaw is wrapped to
+    [-pi, pi). Returns whether every pose is finite afterwards."""
+    k = 0
+    finite = True
+    for i in range(particles.shape[0]):
+        if u.shape[0] > 0 and u[i] < ratio:
+            particles[i, 0] += jolt[k, 0] * scale[0]
+            particles[i, 1] += jolt[k, 1] * scale[1]
+            particles[i, 2] = (particles[i, 2] + jolt[k, 2] * scale[2] + math.pi) % (
+                2.0 * math.pi) - math.pi
+            k += 1
+        x, y, a = particles[i, 0], particles[i, 1], particles[i, 2]
+        if not (abs(x) < math.inf and abs(y) < math.inf and abs(a) < math.inf):
+            finite = False
+    return finite

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from mcl.kernels.motion import angle_diff, sample_differential, sample_omni
+from mcl.kernels.motion import angle_diff, sample_differential, sample_omni, slip_and_check
 
 
 # -- nav2 transcription (nav2_amcl/angleutils.hpp, motion_model/*.cpp) ---------------------
@@ -276,3 +276,39 @@ def test_omni_moments_in_the_robot_frame():
     for x, mean, var in ((fwd, trans, var_t), (side, 0.0, var_s), (dyaw, rot, var_r)):
         assert x.mean() == pytest.approx(mean, abs=4 * math.sqrt(var / n))
         assert x.var() == pytest.approx(var, rel=0.03)
+
+
+def ref_slip(particles, u, ratio, jolt, scale):
+    """The slip term as NumPy did it before the kernel: the slipping rows in order."""
+    out = particles.copy()
+    slip = np.flatnonzero(u < ratio)
+    out[slip] += jolt * scale
+    out[slip, 2] = (out[slip, 2] + np.pi) % (2 * np.pi) - np.pi
+    return out
+
+
+def test_slip_and_check_matches_numpy():
+    rng = np.random.default_rng(23)
+    p = rng.normal(0.0, 2.0, size=(5000, 3))
+    u = rng.random(5000)
+    jolt = rng.standard_normal((int(np.count_nonzero(u < 0.05)), 3))
+    scale = np.array([0.05, 0.05, 0.15])
+    expected = ref_slip(p, u, 0.05, jolt, scale)
+    q = p.copy()
+    assert slip_and_check(q, u, 0.05, jolt, scale)
+    np.testing.assert_array_equal(q, expected)
+    # no slip term (empty draws): only the check
+    q = p.copy()
+    assert slip_and_check(q, np.zeros(0), 0.0, np.zeros((0, 3)), scale)
+    np.testing.assert_array_equal(q, p)
+    for bad in (np.nan, np.inf, -np.inf):
+        q = p.copy()
+        q[1234, 1] = bad
+        assert not slip_and_check(q, u, 0.05, jolt, scale)
+
+
+def test_motion_kernels_refuse_non_contiguous_particles():
+    p = np.zeros((10, 6))[:, ::2]
+    with pytest.raises(ValueError, match="C-contiguous"):
+        sample_differential(p, np.array([0.1, 0.0, 0.0]), 0.0, np.zeros(5), True,
+                            np.zeros((10, 3)))
