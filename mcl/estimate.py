@@ -7,8 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels.resample import cluster_labels
-from .kernels.stats import weighted_pose_stats
+from .kernels.stats import set_estimate, weighted_pose_stats
 
 
 @dataclass(frozen=True)
@@ -26,18 +25,19 @@ def weighted_stats(p: np.ndarray, w: np.ndarray) -> SetStats:
     return SetStats(mean, cov, float(total))
 
 
-def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float,
-                 whole: SetStats | None = None) -> tuple[SetStats, int]:
+def estimate_set(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
+                 ) -> tuple[SetStats, SetStats, int]:
+    """(whole set's stats, heaviest cluster's stats with its weight as a share of the total,
+    number of clusters) in one kernel call: what the localizer reports per update."""
+    mean, cov, total, b_mean, b_cov, share, n = set_estimate(
+        np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
+        float(bin_xy), float(bin_theta))
+    return SetStats(mean, cov, float(total)), SetStats(b_mean, b_cov, float(share)), int(n)
+
+
+def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
+                 ) -> tuple[SetStats, int]:
     """Stats of the heaviest cluster (its weight as a share of the total) and the number of
-    clusters. ``whole``: the whole set's stats if already computed (returned for one
-    cluster)."""
-    labels = cluster_labels(p, bin_xy, bin_theta)
-    n_clusters = int(labels.max()) + 1
-    if n_clusters == 1:
-        st = whole if whole is not None else weighted_stats(p, w)
-        return SetStats(st.mean, st.cov, 1.0), 1
-    cw = np.bincount(labels, weights=w, minlength=n_clusters)
-    best = int(np.argmax(cw))
-    sel = labels == best
-    st = weighted_stats(p[sel], w[sel])
-    return SetStats(st.mean, st.cov, float(cw[best] / max(cw.sum(), 1e-300))), n_clusters
+    clusters."""
+    _, best, n_clusters = estimate_set(p, w, bin_xy, bin_theta)
+    return best, n_clusters
