@@ -10,7 +10,8 @@ from statistics import NormalDist
 import numpy as np
 
 from .config import ParticleFilterConfig
-from .kernels.resample import kld_sample_count, multinomial_indices, systematic_indices
+from .kernels.resample import kld_resample, multinomial_indices, systematic_indices
+from .kernels.weights import reweigh
 
 
 class ParticleSet:
@@ -53,23 +54,22 @@ class ParticleSet:
         initialisation, is not collapsed by one scan onto whichever particle happens to lie
         nearest; later scans sharpen the posterior). ``self.last_beta`` keeps the value.
         """
-        log_lik = np.where(np.isfinite(log_lik), log_lik, -np.inf)
-        log_prior = np.log(np.maximum(self.weights, 1e-300))
-        lw = log_prior + log_lik
-        top = float(np.max(lw))
+        n = len(self.weights)
+        w = np.empty(n)
+        top, s, ess = reweigh(self.weights, np.ascontiguousarray(log_lik, dtype=np.float64), w)
         if not math.isfinite(top):  # every particle impossible: keep the prior weights
             self.last_beta = 0.0
             return -math.inf
-        w = np.exp(lw - top)
-        s = float(w.sum())
         log_w_avg = top + math.log(s)
         beta = 1.0
-        floor = self.cfg.min_ess_ratio * len(w)
-        if floor > 0.0 and (s * s) / float(np.dot(w, w)) < floor:
+        floor = self.cfg.min_ess_ratio * n
+        if floor > 0.0 and ess < floor:
+            log_lik = np.where(np.isfinite(log_lik), log_lik, -np.inf)
+            log_prior = np.log(np.maximum(self.weights, 1e-300))
             beta, w = self._temper(log_prior, log_lik, floor)
-            s = float(w.sum())
+            w = w / float(w.sum())
         self.last_beta = beta
-        self.weights = w / s
+        self.weights = w
         self._track_recovery(log_w_avg)
         self.updates_since_resample += 1
         return log_w_avg
@@ -131,12 +131,12 @@ class ParticleSet:
             u = np.sort(self.rng.random(n_max))
             idx = multinomial_indices(self.weights, u)
         self.rng.shuffle(idx)  # the KLD count walks a random order of the candidates
-        cand = self.poses[idx]
-        n = kld_sample_count(cand, cfg.kld_bin_xy, cfg.kld_bin_theta, cfg.pf_err, self.kld_z,
-                             cfg.min_particles, n_max)
         if extra_share > 0.0:  # a recovery wants the whole set to search with
-            n = n_max
-        new = cand[:n].copy()
+            new = self.poses[idx]
+        else:  # the first n candidates, n by KLD-sampling
+            new = kld_resample(self.poses, idx, cfg.kld_bin_xy, cfg.kld_bin_theta, cfg.pf_err,
+                               self.kld_z, cfg.min_particles, n_max)
+        n = len(new)
         n_rand = 0
         share = max(self.random_share(), float(extra_share))
         if share > 0.0:

@@ -70,9 +70,30 @@ def bin_key(x: float, y: float, yaw: float, bin_xy: float, bin_theta: float,
             n_theta: int) -> np.int64:
     ix = np.int64(math.floor(x / bin_xy)) + 1048576
     iy = np.int64(math.floor(y / bin_xy)) + 1048576
-    a = (yaw + math.pi) % (2.0 * math.pi)
-    it = np.int64(math.floor(a / bin_theta)) % n_theta
+    a = yaw + math.pi
+    a -= 2.0 * math.pi * np.floor(a / (2.0 * math.pi))  # [0, 2 pi] (fmod is ~10x slower)
+    it = np.int64(np.floor(a / bin_theta))
+    if it >= n_theta:  # a = 2 pi by rounding (an integer % would cost a division)
+        it -= n_theta
     return (ix << 42) | (iy << 21) | it
+
+
+@njit(cache=True)
+def bin_keys(particles: np.ndarray, bin_xy: float, bin_theta: float, n_theta: int
+             ) -> np.ndarray:
+    """bin_key of every particle (N,), in one vectorised pass."""
+    n = particles.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    if particles.flags.c_contiguous:
+        f = particles.ravel()
+        for i in range(n):
+            keys[i] = bin_key(f[3 * i], f[3 * i + 1], f[3 * i + 2], bin_xy, bin_theta,
+                              n_theta)
+    else:
+        for i in range(n):
+            keys[i] = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy,
+                              bin_theta, n_theta)
+    return keys
 
 
 @njit(cache=True)
@@ -82,6 +103,26 @@ def _table_size(n: int) -> int:
     while size < 2 * n:
         size *= 2
     return size
+
+
+FIRST_TABLE = 1024  # slots: a converged set's few hundred bins in 17 KiB, in L1
+
+
+@njit(cache=True)
+def _rehash(keys: np.ndarray, nb: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A hash table of ``size`` slots (table, used, bin_of_slot) holding keys[:nb] as bins
+    0..nb-1. The tables start small (FIRST_TABLE) and double when half full: a spread set
+    has up to N bins, a converged one a few hundred, and a table sized for N would not stay
+    in cache (20k particles: 1.1 MiB)."""
+    table = np.empty(size, dtype=np.int64)
+    used = np.zeros(size, dtype=np.uint8)
+    bin_of_slot = np.empty(size, dtype=np.int64)
+    for b in range(nb):
+        slot, _ = _slot(table, used, keys[b])
+        table[slot] = keys[b]
+        used[slot] = 1
+        bin_of_slot[slot] = b
+    return table, used, bin_of_slot
 
 
 @njit(cache=True, inline="always")
@@ -106,8 +147,8 @@ def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_
     stop as soon as the count reaches the KLD bound for the bins seen so far."""
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
     n = min(particles.shape[0], n_max)
-    table = np.empty(_table_size(n), dtype=np.int64)
-    used = np.zeros(table.shape[0], dtype=np.uint8)
+    keys = np.empty(n, dtype=np.int64)
+    table, used, _ = _rehash(keys, 0, min(FIRST_TABLE, _table_size(n)))
     k = 0
     limit = 0.0
     for i in range(n):
@@ -115,13 +156,54 @@ def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_
                       n_theta)
         slot, seen = _slot(table, used, key)
         if not seen:
-            table[slot] = key
-            used[slot] = 1
+            keys[k] = key
+            if 2 * (k + 1) > table.shape[0]:
+                table, used, _ = _rehash(keys, k + 1, 2 * table.shape[0])
+            else:
+                table[slot] = key
+                used[slot] = 1
             k += 1
             limit = kld_limit(k, pf_err, z)
         if i + 1 >= n_min and i + 1 >= limit:
             return i + 1
     return n
+
+
+@njit(cache=True)
+def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
+                 pf_err: float, z: float, n_min: int, n_max: int) -> np.ndarray:
+    """The resampled set: poses[idx[:n]] (n, 3), n = kld_sample_count(poses[idx], ...), without
+    building poses[idx] first (one pass to count along idx, one to copy the n rows)."""
+    n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
+    m = min(idx.shape[0], n_max)
+    keys = np.empty(m, dtype=np.int64)
+    table, used, _ = _rehash(keys, 0, min(FIRST_TABLE, _table_size(m)))
+    k = 0
+    limit = 0.0
+    n = m
+    for j in range(m):
+        i = idx[j]
+        key = bin_key(poses[i, 0], poses[i, 1], poses[i, 2], bin_xy, bin_theta, n_theta)
+        slot, seen = _slot(table, used, key)
+        if not seen:
+            keys[k] = key
+            if 2 * (k + 1) > table.shape[0]:
+                table, used, _ = _rehash(keys, k + 1, 2 * table.shape[0])
+            else:
+                table[slot] = key
+                used[slot] = 1
+            k += 1
+            limit = kld_limit(k, pf_err, z)
+        if j + 1 >= n_min and j + 1 >= limit:
+            n = j + 1
+            break
+    out = np.empty((n, 3))
+    for j in range(n):
+        i = idx[j]
+        out[j, 0] = poses[i, 0]
+        out[j, 1] = poses[i, 1]
+        out[j, 2] = poses[i, 2]
+    return out
 
 
 @njit(cache=True)
@@ -142,23 +224,26 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
     compile)."""
     n = particles.shape[0]
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
-    table = np.empty(_table_size(n), dtype=np.int64)
-    used = np.zeros(table.shape[0], dtype=np.uint8)
-    bin_of_slot = np.empty(table.shape[0], dtype=np.int64)
     bins = np.empty(n, dtype=np.int64)  # key per bin, in order of first particle
     bin_of = np.empty(n, dtype=np.int64)
+    table, used, bin_of_slot = _rehash(bins, 0, min(FIRST_TABLE, _table_size(n)))
+    keys = bin_keys(particles, bin_xy, bin_theta, n_theta)
     nb = 0
     for i in range(n):
-        key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
-                      n_theta)
+        key = keys[i]
         slot, seen = _slot(table, used, key)
-        if not seen:
+        if seen:
+            bin_of[i] = bin_of_slot[slot]
+            continue
+        bins[nb] = key
+        if 2 * (nb + 1) > table.shape[0]:
+            table, used, bin_of_slot = _rehash(bins, nb + 1, 2 * table.shape[0])
+        else:
             table[slot] = key
             used[slot] = 1
             bin_of_slot[slot] = nb
-            bins[nb] = key
-            nb += 1
-        bin_of[i] = bin_of_slot[slot]
+        bin_of[i] = nb
+        nb += 1
     parent = np.arange(nb)
     mask21 = (np.int64(1) << 21) - 1
     for b in range(nb):

@@ -13,6 +13,7 @@ from scipy.stats import norm
 from mcl.kernels.resample import (
     cluster_labels,
     kld_limit,
+    kld_resample,
     kld_sample_count,
     multinomial_indices,
     systematic_indices,
@@ -188,6 +189,20 @@ def test_kld_sample_count_matches_bin_walk(seed):
             assert min(n_min, n) <= got <= min(n_max, n)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_kld_resample_is_the_first_kld_count_of_the_gathered_set(seed):
+    rng = np.random.default_rng(40 + seed)
+    n = 4000
+    spread = [0.05, 2.0, 30.0][seed]  # 30 m: thousands of bins, the hash table grows
+    poses = np.column_stack([rng.normal(0.0, spread, n), rng.normal(1.0, spread, n),
+                             rng.uniform(-math.pi, math.pi, n)])
+    idx = rng.integers(0, n, size=n)
+    for n_min, n_max in ((1, n), (100, 2000), (500, 500)):
+        m = ref_kld_count(poses[idx], 0.25, math.radians(10), 0.05, Z99, n_min, n_max)
+        got = kld_resample(poses, idx, 0.25, math.radians(10), 0.05, Z99, n_min, n_max)
+        np.testing.assert_array_equal(got, poses[idx[:m]])
+
+
 def test_kld_sample_count_one_bin_gives_min():
     p = np.tile([0.1, 0.1, 0.0], (1000, 1))
     assert kld_sample_count(p, 0.5, 0.2, 0.05, Z99, 37, 1000) == 37
@@ -208,6 +223,17 @@ def test_cluster_labels_match_bfs(seed):
         assert labels.dtype == np.int64
         assert _same_partition(labels, ref), (bin_xy, bin_theta)
         assert set(labels.tolist()) == set(range(labels.max() + 1))
+
+
+def test_cluster_labels_with_more_bins_than_the_first_table():
+    # 3000 particles over 40 m: ~2900 bins, the table doubles twice from FIRST_TABLE
+    rng = np.random.default_rng(9)
+    p = np.column_stack([rng.uniform(-20, 20, 3000), rng.uniform(-20, 20, 3000),
+                         rng.uniform(-math.pi, math.pi, 3000)])
+    p[:600] = p[0] + rng.normal(0, 0.2, size=(600, 3))  # and one big cluster
+    got = cluster_labels(p, 0.5, math.radians(10))
+    assert _same_partition(got, ref_clusters(p, 0.5, math.radians(10)))
+    assert got.max() > 1000
 
 
 def test_cluster_yaw_wraps_around_pi():
