@@ -8,6 +8,7 @@ here the stride is over valid beams only and never below 1.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -76,9 +77,9 @@ def select_beams(scan: Scan, ranges: np.ndarray, mount: LaserMount, laser: Laser
     n_valid = int(idx.size)
     m = laser.max_beams
     if n_valid > m:
-        pick = np.unique(np.round(np.linspace(0.0, n_valid - 1, m)).astype(np.int64))
-        idx = idx[pick]
-    bearings = base_bearings(scan, mount)[idx]
+        idx = idx[_even_pick(n_valid, m)]
+    a = scan.angle_min + scan.angle_increment * idx.astype(np.float64)
+    bearings = mount.yaw - a if mount.upside_down else mount.yaw + a  # base_bearings()[idx]
     rr = r[idx]
     lx, ly = mount.x, mount.y
     ends = np.empty((idx.size, 2), dtype=np.float64)
@@ -86,6 +87,15 @@ def select_beams(scan: Scan, ranges: np.ndarray, mount: LaserMount, laser: Laser
     ends[:, 1] = ly + rr * np.sin(bearings)
     return BeamSet(idx, rr, bearings, ends, np.array([lx, ly]), rmin, rmax, n_valid,
                    scan.n_beams)
+
+
+@lru_cache(maxsize=64)
+def _even_pick(n_valid: int, m: int) -> np.ndarray:
+    """m indices spread evenly over 0..n_valid-1 (fewer where rounding repeats one), as a
+    read-only array: the same few (n_valid, m) pairs recur scan after scan."""
+    pick = np.unique(np.round(np.linspace(0.0, n_valid - 1, m)).astype(np.int64))
+    pick.flags.writeable = False
+    return pick
 
 
 def beam_stride_info(n_total: int, n_valid: int, m: int) -> str:

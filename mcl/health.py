@@ -127,6 +127,7 @@ class HealthMonitor:
         ox, oy, oyaw = self.map.origin
         self._frame = (float(ox), float(oy), math.cos(oyaw), math.sin(oyaw),
                        1.0 / self.map.resolution)
+        self._unknown = self.map.unknown  # (the property compares the whole grid per call)
         self.reset()
 
     def reset(self) -> None:
@@ -166,7 +167,7 @@ class HealthMonitor:
         ix, iy = int(gx), int(gy)
         if not (ix < self.map.width and iy < self.map.height):
             return "estimate outside the map"
-        if self.map.unknown[iy, ix]:
+        if self._unknown[iy, ix]:
             return "estimate in unknown space"
         return ""
 

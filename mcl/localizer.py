@@ -23,7 +23,7 @@ import numpy as np
 from .beams import BeamSet, base_bearings, select_beams
 from .config import Config
 from .errors import MapError, PoseError, StateError
-from .estimate import best_cluster, weighted_stats
+from .estimate import estimate_set, weighted_stats
 from .filter import ParticleSet
 from .health import HealthMonitor, Probe
 from .kernels.resample import systematic_indices
@@ -42,15 +42,20 @@ PARALLEL_MIN_WORK = 500_000
 
 def _set_threads(n: int) -> None:
     """numba threads for the next kernels: n, at most NUMBA_NUM_THREADS and the environment's
-    MCL_MAX_THREADS (set by ``mcl ab`` for its two worker processes)."""
+    MCL_MAX_THREADS (set by ``mcl ab`` for its two worker processes). Sets them only when they
+    differ (numba.set_num_threads costs more than the compare)."""
     import numba
 
     cap = numba.config.NUMBA_NUM_THREADS
-    try:
-        cap = min(cap, int(os.environ.get("MCL_MAX_THREADS", "0")) or cap)
-    except ValueError:
-        pass
-    numba.set_num_threads(max(1, min(n, cap)))
+    env = os.environ.get("MCL_MAX_THREADS")
+    if env:
+        try:
+            cap = min(cap, int(env) or cap)
+        except ValueError:
+            pass
+    n = max(1, min(n, cap))
+    if numba.get_num_threads() != n:
+        numba.set_num_threads(n)
 
 
 def threads_for(work: int, num_threads: int) -> int:
@@ -104,6 +109,8 @@ class Localizer:
         self._last_good: Estimate | None = None  # the last estimate with a finite set
         self.n_skipped = 0  # frames refused (absurd odometry)
         self.n_restored = 0  # times the particle set was restored from the last good estimate
+        self._bearings_key: tuple | None = None  # the scan geometry of _bearings_cache
+        self._bearings_cache = np.zeros(0)
 
     # -- initialisation ------------------------------------------------------------------
     def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
@@ -282,12 +289,15 @@ class Localizer:
                     preprocess={}, health=dataclasses.replace(h, skipped=why))
         return est
 
-    def _ensure_finite(self, force: bool = False) -> bool:
+    def _ensure_finite(self, force: bool = False, poses_finite: bool | None = None) -> bool:
         """If any particle is not finite (or ``force``), restore the set around the last good
         estimate (its covariance, at least 0.1 m / 0.1 rad), or over the free space when
-        there is none. Returns whether it restored."""
+        there is none. ``poses_finite``: whether the poses are known finite (the motion step
+        checks; None: check here). Returns whether it restored."""
         p = self.particles.poses
-        if not force and np.isfinite(p).all() and np.isfinite(self.particles.weights).all():
+        if poses_finite is None:
+            poses_finite = bool(np.isfinite(p).all())
+        if not force and poses_finite and np.isfinite(self.particles.weights).all():
             return False
         n = max(len(self.particles), self.config.particle_filter.min_particles)
         good = self._last_good
@@ -404,9 +414,10 @@ class Localizer:
         # (the slip term also when odometry says "still": a scan-change update means it was
         # not; not on the first update after (re)initialisation)
         slip = self.config.motion.slip_ratio > 0.0 and self._estimate is not None
+        finite = None
         if moved > 0.0 or turned > 0.0 or slip:
-            self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
-        restored = self._ensure_finite()
+            finite = self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
+        restored = self._ensure_finite(poses_finite=finite)
         timing["predict"] = _ms(t)
 
         # 3. preprocess: the stage may correct the scan (mirrors) given the predicted pose.
@@ -460,43 +471,50 @@ class Localizer:
         timing["resample"] = _ms(t)
         if restored:
             health = dataclasses.replace(health, restored=True)
-        est = _with(est, health=health)
-        if not restored:
-            self._last_good = est
         # A scan without one usable beam moved the particles but told nothing: the next scan
         # gets a sensor update whatever the distance travelled.
         self._force = not weighed
         self.n_updates += int(weighed)
         if weighed:
             self._last_ranges = np.array(scan.ranges, copy=True)
-        timing["total"] = _ms(t0)
         report = {**report, "tempering_beta": self.particles.last_beta} if weighed else report
-        est = _with(est, timing_ms=timing, preprocess={**est.preprocess, **report})
+        timing["total"] = _ms(t0)
+        est = _with(est, health=health, timing_ms=timing,
+                    preprocess={**est.preprocess, **report})
+        if not restored:
+            self._last_good = est
         self._estimate = est
         self._last_returned = est
         return est
 
     # -- helpers -------------------------------------------------------------------------
     def _preprocess(self, scan: Scan, odom: Pose2D) -> tuple[np.ndarray, dict]:
+        """The stage's ranges for this scan, given the predicted set's mean and covariance
+        (one path for every stage: the null stage costs the few us of the set's moments)."""
         ranges = scan.ranges.astype(np.float64)
-        if isinstance(self.stage, NoPreprocessing):
-            return ranges, {}  # the null stage needs no pose: skip computing one (~50 us at 2k)
         st = weighted_stats(self.particles.poses, self.particles.weights)
         out, report = self.stage.process(
-            ranges, base_bearings(scan, self.mount), np.array([self.mount.x, self.mount.y]),
-            st.mean, st.cov, self.field.score_points, scan.stamp)
+            ranges, self._bearings(scan), np.array([self.mount.x, self.mount.y]), st.mean, st.cov,
+            self.field.score_points, scan.stamp)
         out = np.asarray(out, dtype=np.float64)
         if out.shape != ranges.shape:
             raise StateError(f"preprocessing stage returned {out.shape} ranges for a scan of "
                              f"{ranges.shape}")
         return out, dict(report or {})
 
+    def _bearings(self, scan: Scan) -> np.ndarray:
+        """base_bearings(scan, mount), a fresh copy, computed once per scan geometry."""
+        key = (scan.n_beams, scan.angle_min, scan.angle_increment, self.mount)
+        if key != self._bearings_key:
+            self._bearings_cache = base_bearings(scan, self.mount)
+            self._bearings_key = key
+        return self._bearings_cache.copy()
+
     def _make_estimate(self, stamp: float, ess: float, updated: bool, beams: BeamSet | None,
                        report: dict) -> Estimate:
         p, w = self.particles.poses, self.particles.weights
         pf = self.config.particle_filter
-        whole = weighted_stats(p, w)
-        best, n_clusters = best_cluster(p, w, pf.kld_bin_xy, pf.kld_bin_theta, whole)
+        whole, best, n_clusters = estimate_set(p, w, pf.kld_bin_xy, pf.kld_bin_theta)
         cov = best.cov
         std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
         std_yaw = math.sqrt(max(cov[2, 2], 0.0))
