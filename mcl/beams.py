@@ -68,7 +68,7 @@ def select_beams(scan: Scan, ranges: np.ndarray, mount: LaserMount, laser: Laser
     """
     r = np.asarray(ranges, dtype=np.float64)
     rmin, rmax = effective_limits(scan, laser)
-    valid = np.isfinite(r) & (r >= rmin) & (r < rmax)
+    valid = (r >= rmin) & (r < rmax)  # finite limits: NaN and +-inf fail one of the two
     if keep_no_return:
         no_return = (r >= rmax) & ~np.isnan(r)
         valid |= no_return

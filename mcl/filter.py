@@ -29,6 +29,7 @@ class ParticleSet:
         self.kld_z = NormalDist().inv_cdf(cfg.pf_z)
         self.updates_since_resample = 0
         self.last_beta = 1.0
+        self._ess: tuple[np.ndarray, float] | None = None  # (the weights it is of, ESS)
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
@@ -41,6 +42,10 @@ class ParticleSet:
         self.updates_since_resample = 0
 
     def ess(self) -> float:
+        """Effective sample size 1 / sum w^2 (kept from the reweight kernel while the weights
+        are the array it made)."""
+        if self._ess is not None and self._ess[0] is self.weights:
+            return self._ess[1]
         return float(1.0 / np.sum(self.weights * self.weights))
 
     def reweight(self, log_lik: np.ndarray) -> float:
@@ -68,8 +73,10 @@ class ParticleSet:
             log_prior = np.log(np.maximum(self.weights, 1e-300))
             beta, w = self._temper(log_prior, log_lik, floor)
             w = w / float(w.sum())
+            ess = float(1.0 / np.sum(w * w))
         self.last_beta = beta
         self.weights = w
+        self._ess = (w, float(ess))
         self._track_recovery(log_w_avg)
         self.updates_since_resample += 1
         return log_w_avg

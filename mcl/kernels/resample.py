@@ -82,17 +82,13 @@ def bin_key(x: float, y: float, yaw: float, bin_xy: float, bin_theta: float,
 def bin_keys(particles: np.ndarray, bin_xy: float, bin_theta: float, n_theta: int
              ) -> np.ndarray:
     """bin_key of every particle (N,), in one vectorised pass."""
+    if not particles.flags.c_contiguous:
+        raise ValueError("histogram bins need C-contiguous (N, 3) particles")
     n = particles.shape[0]
     keys = np.empty(n, dtype=np.int64)
-    if particles.flags.c_contiguous:
-        f = particles.ravel()
-        for i in range(n):
-            keys[i] = bin_key(f[3 * i], f[3 * i + 1], f[3 * i + 2], bin_xy, bin_theta,
-                              n_theta)
-    else:
-        for i in range(n):
-            keys[i] = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy,
-                              bin_theta, n_theta)
+    f = particles.ravel()
+    for i in range(n):
+        keys[i] = bin_key(f[3 * i], f[3 * i + 1], f[3 * i + 2], bin_xy, bin_theta, n_theta)
     return keys
 
 

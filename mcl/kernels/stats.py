@@ -1,6 +1,6 @@
-"""Weighted pose statistics, and the filter's whole estimate (set and best cluster) in one
-call (no BLAS: numpy's dot products call OpenBLAS, whose threads fight the filter's own for the
-cores). Two passes per set, sin/cos by polynomial (kernels.trig) so the passes vectorise."""
+"""Weighted pose statistics of a particle set or of one of its clusters (no BLAS: numpy's dot
+products call OpenBLAS, whose threads fight the filter's own for the cores). Two passes per
+set, sin/cos by polynomial (kernels.trig) so the passes vectorise."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import math
 import numpy as np
 from numba import njit
 
-from .resample import cluster_labels
 from .trig import sincos
 
 _TWO_PI = 2.0 * math.pi
@@ -94,40 +93,20 @@ def _moments(f: np.ndarray, sn: np.ndarray, cs: np.ndarray, w: np.ndarray,
 
 
 @njit(cache=True)
-def weighted_pose_stats(p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """(mean (3,), covariance (3, 3), total weight) of poses p (N, 3) with weights w (N,).
+def pose_moments(p: np.ndarray, w: np.ndarray, labels: np.ndarray, which: int
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(mean (3,), covariance (3, 3), total weight) of the poses p (N, 3) with weights w (N,)
+    and ``labels[i] == which`` (every pose when which < 0; labels may then be empty).
 
     Mean: weighted x, y and the circular mean of yaw; covariance of the residuals with yaw
-    wrapped to [-pi, pi). Non-positive total weight counts every pose equally.
-    """
+    wrapped to [-pi, pi). Non-positive total weight counts every selected pose equally.
+    One kernel for the whole set and for a cluster: each top-level kernel compiles (and
+    vectorises) its callees again, so fewer of them is less JIT on a fresh install."""
     f, sn, cs = _yaw_sincos(p)
-    return _moments(f, sn, cs, w, np.empty(0, dtype=np.int64), -1)
+    return _moments(f, sn, cs, w, labels, which)
 
 
 @njit(cache=True)
-def set_estimate(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float):
-    """The estimate of a weighted particle set: (whole mean, whole cov, total weight, best
-    mean, best cov, best share, number of clusters).
-
-    Clusters: connected occupied (x, y, yaw) histogram bins (``cluster_labels``); the best is
-    the heaviest (the first of equal ones), its share its weight over the total (1 for one
-    cluster, where its stats are the whole set's)."""
-    labels = cluster_labels(p, bin_xy, bin_theta)
-    n_clusters = 0
-    for i in range(labels.shape[0]):
-        n_clusters = max(n_clusters, labels[i] + 1)
-    f, sn, cs = _yaw_sincos(p)
-    mean, cov, total = _moments(f, sn, cs, w, labels, -1)
-    if n_clusters <= 1:
-        return mean, cov, total, mean, cov, 1.0, max(n_clusters, 1)
-    cw = np.zeros(n_clusters)
-    for i in range(labels.shape[0]):
-        cw[labels[i]] += w[i]
-    best = 0
-    s = 0.0
-    for c in range(n_clusters):
-        s += cw[c]
-        if cw[c] > cw[best]:
-            best = c
-    b_mean, b_cov, _ = _moments(f, sn, cs, w, labels, best)
-    return mean, cov, total, b_mean, b_cov, cw[best] / max(s, 1e-300), n_clusters
+def weighted_pose_stats(p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """pose_moments of every pose (the localizer calls pose_moments itself)."""
+    return pose_moments(p, w, np.empty(0, dtype=np.int64), -1)

@@ -170,3 +170,15 @@ def test_nav2_wavefront_matches_reference(seed):
     reached = ref >= 0
     assert (index[reached] >= np.round(exact[reached])).all()
     assert (index[occ] == 0).all()
+
+
+def test_parallel_driver_equals_serial():
+    # maps of >= PARALLEL_MIN_CELLS take the parallel driver: the same numbers
+    from mcl.kernels.edt import _edt_parallel, _edt_serial
+
+    rng = np.random.default_rng(11)
+    obstacle = rng.random((150, 333)) < 0.01
+    big = float(150 + 333 + 1)
+    np.testing.assert_array_equal(_edt_parallel(obstacle, big), _edt_serial(obstacle, big))
+    np.testing.assert_array_equal(np.sqrt(_edt_serial(obstacle, big)),
+                                  distance_transform_edt(~obstacle))

@@ -1,5 +1,5 @@
-"""mcl.kernels.stats (weighted pose statistics, the set's estimate) against NumPy references on
-seeded inputs."""
+"""mcl.kernels.stats (weighted pose statistics of a set or a cluster) and the estimate built on
+it (mcl.estimate.estimate_set) against NumPy references on seeded inputs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from mcl.kernels.resample import cluster_labels
-from mcl.kernels.stats import set_estimate, weighted_pose_stats
+from mcl.estimate import estimate_set
+from mcl.kernels.stats import pose_moments, weighted_pose_stats
 
 
 def ref_stats(p, w):
@@ -50,13 +51,16 @@ def test_weighted_pose_stats_matches_numpy(seed):
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_set_estimate_matches_numpy(seed):
+def test_estimate_set_matches_numpy(seed):
     rng = np.random.default_rng(10 + seed)
     p = _set(rng, 3000, [1, 2, 3, 5][seed])
     w = rng.random(len(p)) ** 3
     bxy, bth = 0.5, math.radians(10)
-    mean, cov, total, b_mean, b_cov, share, n = set_estimate(p, w, bxy, bth)
+    whole, best_st, n = estimate_set(p, w, bxy, bth)
+    mean, cov, b_mean, b_cov, share = (whole.mean, whole.cov, best_st.mean, best_st.cov,
+                                       best_st.weight)
     r_mean, r_cov, r_total = ref_stats(p, w)
+    assert whole.weight == pytest.approx(r_total, rel=1e-12)
     np.testing.assert_allclose(mean, r_mean, rtol=0, atol=1e-12)
     np.testing.assert_allclose(cov, r_cov, rtol=1e-9, atol=1e-13)
     labels = cluster_labels(p, bxy, bth)
@@ -68,3 +72,16 @@ def test_set_estimate_matches_numpy(seed):
     np.testing.assert_allclose(b_mean, rb_mean, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b_cov, rb_cov, rtol=1e-9, atol=1e-13)
     assert share == pytest.approx(1.0 if n == 1 else cw[best] / cw.sum(), rel=1e-12)
+
+
+def test_pose_moments_of_one_cluster():
+    rng = np.random.default_rng(5)
+    p = _set(rng, 900, 3)
+    w = rng.random(len(p))
+    labels = np.repeat(np.arange(3), 300)
+    for c in range(3):
+        mean, cov, total = pose_moments(p, w, labels, c)
+        r_mean, r_cov, r_total = ref_stats(p[labels == c], w[labels == c])
+        assert total == pytest.approx(r_total, rel=1e-12)
+        np.testing.assert_allclose(mean, r_mean, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cov, r_cov, rtol=1e-9, atol=1e-13)
