@@ -79,20 +79,6 @@ def bin_key(x: float, y: float, yaw: float, bin_xy: float, bin_theta: float,
 
 
 @njit(cache=True)
-def bin_keys(particles: np.ndarray, bin_xy: float, bin_theta: float, n_theta: int
-             ) -> np.ndarray:
-    """bin_key of every particle (N,), in one vectorised pass."""
-    if not particles.flags.c_contiguous:
-        raise ValueError("histogram bins need C-contiguous (N, 3) particles")
-    n = particles.shape[0]
-    keys = np.empty(n, dtype=np.int64)
-    f = particles.ravel()
-    for i in range(n):
-        keys[i] = bin_key(f[3 * i], f[3 * i + 1], f[3 * i + 2], bin_xy, bin_theta, n_theta)
-    return keys
-
-
-@njit(cache=True)
 def _table_size(n: int) -> int:
     """Power of two >= 2 n (load factor <= 1/2)."""
     size = 16
@@ -223,10 +209,10 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
     bins = np.empty(n, dtype=np.int64)  # key per bin, in order of first particle
     bin_of = np.empty(n, dtype=np.int64)
     table, used, bin_of_slot = _rehash(bins, 0, min(FIRST_TABLE, _table_size(n)))
-    keys = bin_keys(particles, bin_xy, bin_theta, n_theta)
     nb = 0
     for i in range(n):
-        key = keys[i]
+        key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
+                      n_theta)
         slot, seen = _slot(table, used, key)
         if seen:
             bin_of[i] = bin_of_slot[slot]
