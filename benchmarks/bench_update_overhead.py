@@ -14,7 +14,11 @@ dropped. Two settings per N:
   little (they change the wall clock a lot);
 * ``auto, wall``: the localizer's own thread policy (``num_threads: 0``), wall clock.
 
-Ratio = median update / median bare call; per-stage medians from ``Estimate.timing_ms`` (wall).
+Ratio: the median of the per-update ratios update / bare call (each pair measured back to back,
+so a slow drift of the machine's load cancels: on a guest whose vCPUs share physical cores
+and caches with other jobs even CPU time depends on what runs beside it), and the ratio of the
+medians beside it; per-stage
+medians from ``Estimate.timing_ms`` (wall).
 
 ``--baseline REV``: the same measurement of git revision REV of this repository (extracted with
 ``git archive`` into ~/.cache/mcl/bench-trees/REV-SHA, its numba cache kept there), rounds of
@@ -124,8 +128,9 @@ def baseline_tree(rev: str) -> tuple[Path, str]:
 
 
 def table(name: str, rounds: list[dict]) -> tuple[list[str], dict]:
-    lines = [f"\n{name}\n", "| N | setting | numba threads | update p50 | bare sum p50 | ratio | "
-             "stage p50 (ms, wall) |", "|---|---|---|---|---|---|---|"]
+    lines = [f"\n{name}\n", "| N | setting | numba threads | update p50 | bare sum p50 | ratio "
+             "(paired p50) | ratio of p50s | stage p50 (ms, wall) |",
+             "|---|---|---|---|---|---|---|---|"]
     ratios = {}
     for key in rounds[0]:
         n, mode = key.split("|")
@@ -136,10 +141,11 @@ def table(name: str, rounds: list[dict]) -> tuple[list[str], dict]:
             for k, v in r[key]["stages"].items():
                 st.setdefault(k, []).extend(v)
         u, b = float(np.median(upd)), float(np.median(bare))
-        ratios[key] = u / b
+        paired = float(np.median(upd / bare))
+        ratios[key] = paired
         sts = ", ".join(f"{k} {np.median(v):.3f}" for k, v in st.items() if k != "total")
         lines.append(f"| {int(n):,} | {mode} | {rounds[0][key]['threads']} | {u:.3f} ms | "
-                     f"{b:.3f} ms | {u / b:.2f}x | {sts} |")
+                     f"{b:.3f} ms | {paired:.2f}x | {u / b:.2f}x | {sts} |")
     return lines, ratios
 
 
@@ -173,7 +179,8 @@ def main(argv=None) -> int:
         print("\n".join(lines))
     if a.baseline:
         (b, rb), (t, rt) = ratios.items()
-        print("\n| N | setting | ratio baseline | ratio this tree |\n|---|---|---|---|")
+        print("\n| N | setting | paired ratio, baseline | paired ratio, this tree |\n"
+              "|---|---|---|---|")
         for key in rt:
             n, mode = key.split("|")
             print(f"| {int(n):,} | {mode} | {rb[key]:.2f}x | {rt[key]:.2f}x |")
