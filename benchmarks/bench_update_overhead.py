@@ -12,13 +12,13 @@ dropped. Two settings per N:
 * ``1 thread, CPU``: ``num_threads: 1``; CPU time of the calling thread (``time.thread_time``)
   per update and per bare call: the work, which other processes on a shared machine change
   little (they change the wall clock a lot);
-* ``auto, wall``: the localizer's own thread policy (``num_threads: 0``), wall clock.
+* ``auto, wall``: the localizer's own thread policy (``num_threads: 0``), wall clock;
+* the per-call overhead of ``log_likelihood`` with 8 particles (1 thread, wall clock).
 
 Ratio: the median of the per-update ratios update / bare call (each pair measured back to back,
 so a slow drift of the machine's load cancels: on a guest whose vCPUs share physical cores
 and caches with other jobs even CPU time depends on what runs beside it), and the ratio of the
-medians beside it; per-stage
-medians from ``Estimate.timing_ms`` (wall).
+medians beside it; per-stage medians from ``Estimate.timing_ms`` (wall).
 
 ``--baseline REV``: the same measurement of git revision REV of this repository (extracted with
 ``git archive`` into ~/.cache/mcl/bench-trees/REV-SHA, its numba cache kept there), rounds of
@@ -101,6 +101,19 @@ def worker(scans: int) -> dict:
                     stages.setdefault(k, []).append(v)
             out[f"{n}|{mode}"] = {"update": upd, "bare": bare, "stages": stages,
                                   "threads": numba.get_num_threads()}
+    # per-call overhead of the sensor model: 8 particles (the work itself is < 0.5 us)
+    numba.set_num_threads(1)
+    f = frames[400]
+    beams = select_beams(f.scan, f.scan.ranges.astype(np.float64), mount, cfg.laser)
+    p8 = np.ascontiguousarray(loc.particles.poses[:8])
+    loc.sensor.log_likelihood(p8, beams)
+    calls = []
+    for _ in range(3000):
+        t = time.perf_counter()
+        loc.sensor.log_likelihood(p8, beams)
+        calls.append(time.perf_counter() - t)
+    out["overhead"] = {"beams": beams.size, "median_us": float(np.median(calls)) * 1e6,
+                       "min_us": float(np.min(calls)) * 1e6}
     return out
 
 
@@ -133,6 +146,13 @@ def table(name: str, rounds: list[dict]) -> tuple[list[str], dict]:
              "|---|---|---|---|---|---|---|---|"]
     ratios = {}
     for key in rounds[0]:
+        if key == "overhead":
+            o = [r[key] for r in rounds]
+            med = float(np.median([x["median_us"] for x in o]))
+            lines.append(f"\nPer-call overhead of `log_likelihood` (8 particles x "
+                         f"{o[0]['beams']} beams, 1 thread, wall): median {med:.1f} us, "
+                         f"min {min(x['min_us'] for x in o):.1f} us (target <= 20 us)")
+            continue
         n, mode = key.split("|")
         upd = np.concatenate([r[key]["update"] for r in rounds]) * 1e3
         bare = np.concatenate([r[key]["bare"] for r in rounds]) * 1e3
@@ -167,7 +187,7 @@ def main(argv=None) -> int:
     if a.baseline:
         tree, sha = baseline_tree(a.baseline)
         trees.insert(0, (f"baseline {a.baseline} ({sha})", tree, tree / "numba-cache"))
-    for name, tree, cache in trees:  # compile outside the measured rounds
+    for _name, tree, cache in trees:  # compile outside the measured rounds
         run_round(tree, 12, cache)
     results = {name: [] for name, _, _ in trees}
     for _ in range(a.rounds):
@@ -182,6 +202,8 @@ def main(argv=None) -> int:
         print("\n| N | setting | paired ratio, baseline | paired ratio, this tree |\n"
               "|---|---|---|---|")
         for key in rt:
+            if key == "overhead":
+                continue
             n, mode = key.split("|")
             print(f"| {int(n):,} | {mode} | {rb[key]:.2f}x | {rt[key]:.2f}x |")
     print(f"\nload average at end: {os.getloadavg()}")

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from mcl.kernels.resample import cluster_labels
 from mcl.estimate import estimate_set
+from mcl.kernels.resample import cluster_labels
 from mcl.kernels.stats import pose_moments, weighted_pose_stats
 
 
