@@ -117,12 +117,39 @@ def cmd_diagnose(args) -> int:
     config = _load_config(args)
     pose = (Pose2D(*_triple(args.initial_pose, "--initial-pose"))
             if args.initial_pose is not None else None)
+    if getattr(args, "sim", None) is not None:
+        return _diagnose_sim(args, config, pose)
+    if getattr(args, "sim_poses", None) is not None or getattr(args, "pair", None):
+        raise CliError("--sim-poses and --pair go with --sim SIM_RECORDING")
     with Progress("diagnose", not args.quiet) as bar:
         doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
                        config=config, progress=bar)
     found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
     print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
           f"(diagnosis.json, report.md, profile.yaml)")
+    return 0
+
+
+def _diagnose_sim(args, config, pose) -> int:
+    """``mcl diagnose REAL --sim SIM``: against the user's simulator recording."""
+    from pathlib import Path
+
+    from ..jobs.diagnose_sim import diagnose_sim
+
+    if not Path(args.sim).exists():
+        raise CliError(f"--sim {args.sim} does not exist")
+    with Progress("diagnose", not args.quiet) as bar:
+        doc = diagnose_sim(args.recording, args.map, args.out, args.sim, poses=args.poses,
+                           sim_poses=args.sim_poses, pair=args.pair, initial_pose=pose,
+                           config=config, progress=bar)
+    found = ", ".join(f"{f['effect']} ({f['relation'].replace('_', ' ')})"
+                      for f in doc["findings"]) or "nothing missing from your simulator"
+    imp = doc["improvement"]
+    print(f"{doc['pairing']['pairs']} pairs by {doc['pairing']['mode']} in {doc['wall_s']:.1f} "
+          f"s: {found}; held out per beam RMSE {imp['before']['residual_rmse_m']:.4f} -> "
+          f"{imp['after']['residual_rmse_m']:.4f} m, log-likelihood "
+          f"{imp['before']['loglik_per_beam']:.3f} -> {imp['after']['loglik_per_beam']:.3f}; "
+          f"results in {args.out}/ (diagnosis.json, report.md, profile.yaml)")
     return 0
 
 

@@ -152,6 +152,15 @@ def build_parser() -> argparse.ArgumentParser:
                     help="initial pose when localizing (default: global)")
     dg.add_argument("--config", help="YAML config (recording and localizer sections)")
     dg.add_argument("--quiet", action="store_true", help="no progress bar")
+    # against the user's own simulator (mcl.jobs.diagnose_sim)
+    dg.add_argument("--sim", metavar="SIM_RECORDING",
+                    help="diagnose against your simulator's recording of the same run instead "
+                    "of our simulation of the map: what your simulator leaves out")
+    dg.add_argument("--sim-poses", metavar="FILE.tum",
+                    help="with --sim: the poses your simulator rendered its recording at")
+    dg.add_argument("--pair", choices=("stamp", "pose"),
+                    help="with --sim: pair scans by stamp (default when the stamps overlap) "
+                    "or by nearest pose")
     dg.set_defaults(func=cmd_diagnose)
     abp = sub.add_parser(
         "ab", help="localize with and without the mirror stage, side by side",

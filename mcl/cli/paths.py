@@ -22,7 +22,8 @@ PATH_ARGS: dict[str, dict[str, tuple[str, str]]] = {
     "map clean": {"map": ("in", "MAP.yaml"), "mirrors": ("in", "--mirrors"),
                   "out": ("out_file", "--out")},
     "diagnose": {"map": ("in", "--map"), "poses": ("in", "--poses"),
-                 "config": ("in", "--config"), "out": ("out_dir", "--out")},
+                 "config": ("in", "--config"), "sim_poses": ("in", "--sim-poses"),
+                 "out": ("out_dir", "--out")},
     "ab": {"map": ("in", "--map"), "gt": ("in", "--gt"), "config": ("in", "--config"),
            "out": ("out_dir", "--out")},
 }
