@@ -163,10 +163,14 @@ def pair_scans(real: Observations, sim: Observations, mode: str | None = None) -
     notes: list = []
     if mode is None:
         if stamps_overlap(real, sim):
-            p = pair_scans(real, sim, "stamp")
-            if p.real.size >= max(MIN_PAIRS, 0.5 * p.candidates):
+            try:
+                p = pair_scans(real, sim, "stamp")
+                n_ok = p.real.size
+            except TrajectoryError:
+                p, n_ok = None, 0
+            if p is not None and n_ok >= max(MIN_PAIRS, 0.5 * p.candidates):
                 return p
-            notes.append(f"the stamps overlap but only {p.real.size} of {p.candidates} real "
+            notes.append(f"the stamps overlap but only {n_ok} of {real.n_scans} real "
                          f"scans have a simulator scan at the same time within "
                          f"{POSE_TOL_M:.2f} m / {math.degrees(POSE_TOL_RAD):.0f} deg of its "
                          f"pose: paired by nearest pose instead")
@@ -351,8 +355,12 @@ def compare_fits(real_doc: dict, sim_doc: dict, nominal_sigma: float = 0.01) -> 
                 real_m.raydrop = dict(pr, eps=1e-3)
             if fs is not None:
                 sim_m.raydrop = dict(ps, eps=1e-3)
-    nf = _compare_noise(real_doc, sim_doc, fr_all.get("noise"), fs_all.get("noise"),
-                        nominal_sigma)
+    localized = str(real_doc.get("poses_source", "")).startswith("localized")
+    nf = None if localized else _compare_noise(real_doc, sim_doc, fr_all.get("noise"),
+                                               fs_all.get("noise"), nominal_sigma)
+    if localized:
+        notes.append("noise was not compared: the real recording was localized by the "
+                     "diagnosis, so its spread holds the localization error (give --poses)")
     if nf is not None:
         (findings if nf.get("relation") else matched).append(nf)
     return Comparison(findings, matched, real_m, sim_m, notes)
@@ -536,6 +544,13 @@ def _nuisance(zr, z_pred, predicted_ret):
 
 def improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: BeamMap,
                 cmp: Comparison, n_folds: int = 2) -> dict:
+    """:func:`_improvement` (inf - inf of beams without a return is nan there, by design)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _improvement(ctx_real, ctx_sim, pairing, beams, cmp, n_folds)
+
+
+def _improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: BeamMap,
+                 cmp: Comparison, n_folds: int = 2) -> dict:
     """Held out, per beam: how much closer the simulator's scans get to the real ones with
     the fitted differences applied. The pairs are cut into ``n_folds`` contiguous blocks; on
     each held-out block the geometric differences (refitted on the other blocks of the real
@@ -558,11 +573,13 @@ def improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: Be
     folds = np.array_split(np.arange(n_p), max(2, min(n_folds, n_p // 5)))
     per_fold, ll_b_all, ll_a_all, rb_all, ra_all, scan_rmse = [], [], [], [], [], []
     predictions = {}
+    b = _cast(ctx_real, cmp.sim_model, ri)
+    # a simulator-only ray drop is undone by re-casting the beams the simulator dropped
+    recast_drops = cmp.sim_model.raydrop is not None
     for k, test in enumerate(folds):
         train = np.concatenate([f for i, f in enumerate(folds) if i != k])
         rm = _refit(ctx_real, cmp.real_model, ri[train])
         a = _cast(ctx_real, rm, ri)
-        b = _cast(ctx_real, cmp.sim_model, ri)
         # the differences as the map's difference with and without them, added to the
         # simulator's ranges; where a return appears or vanishes, the re-cast beam itself
         fin = (np.isfinite(a["za"]) & np.isfinite(b["za"]) & np.isfinite(z_before)
@@ -570,8 +587,9 @@ def improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: Be
         za = np.where(fin, z_before + (a["za"] - b["za"]), a["za"])
         zb = np.where(fin, z_before + (a["zb"] - b["zb"]), a["zb"])
         same = (a["za"] == b["za"]) & (a["zb"] == b["zb"]) & (a["pa"] == 1.0)
-        za = np.where(same & ~(np.isfinite(b["za"]) & ~np.isfinite(z_before)), z_before, za)
-        zb = np.where(same & ~(np.isfinite(b["za"]) & ~np.isfinite(z_before)), z_before, zb)
+        keep = same & ~(recast_drops & np.isfinite(b["za"]) & ~np.isfinite(z_before))
+        za = np.where(keep, z_before, za)
+        zb = np.where(keep, z_before, zb)
         pa = a["pa"]
         pd_after = np.zeros(zr.shape)
         if cmp.real_model.raydrop:

@@ -101,7 +101,7 @@ def profile(findings: list, source: str, sim: str) -> dict:
     eff = {}
     for f in findings:
         n = f["effect"]
-        if f["relation"] == "simulator_only":
+        if f["relation"] == "simulator_only" and n != "noise":
             eff[n] = {"enabled": False, "note": f"your simulator has it, the real sensor "
                                                 f"does not: take it out ({sentence(f)})"}
             continue
@@ -159,6 +159,7 @@ def markdown(doc: dict, figs: list) -> str:
         lines.append(f"- {m['effect']}: real {_brief(m['real'])}, simulator "
                      f"{_brief(m['simulator'])}")
     b, a = imp["before"], imp["after"]
+    sp = imp["spread"]
     lines += ["", "## The fit improves (held out, beam by beam against the real scans)", "",
               "| | your simulator | with the findings applied |", "|---|---|---|",
               f"| RMSE per beam (m, residuals under 0.5 m) | {b['residual_rmse_m']:.4f} | "
@@ -169,9 +170,15 @@ def markdown(doc: dict, figs: list) -> str:
               f"{a['loglik_per_beam']:.4f} |", "",
               f"{imp['compared_beams']} beams compared over {imp['folds']} held-out blocks; "
               f"{imp['left_out_geometry']} left out where the two poses see different "
-              f"geometry. Pair residual spread {1000 * imp['spread']['pair_residual_sigma_before_m']:.1f}"
-              f" -> {1000 * imp['spread']['pair_residual_sigma_after_m']:.1f} mm (noise is a "
+              f"geometry. Pair residual spread {1000 * sp['pair_residual_sigma_before_m']:.1f}"
+              f" -> {1000 * sp['pair_residual_sigma_after_m']:.1f} mm (noise is a "
               f"spread, not a shift: it does not move this comparison).", ""]
+    if "predicted_by_simulator_m" in sp:
+        lines += [f"Noise: the pair residual spreads "
+                  f"{1000 * sp['pair_residual_sigma_before_m']:.1f}"
+                  f" mm; your simulator's own noise predicts "
+                  f"{1000 * sp['predicted_by_simulator_m']:.1f} mm, with the finding "
+                  f"{1000 * sp['predicted_with_finding_m']:.1f} mm.", ""]
     lines += ["## Each recording against the map", "",
               "| | real | your simulator |", "|---|---|---|",
               f"| residual RMSE after its fit (m) | "

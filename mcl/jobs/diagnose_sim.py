@@ -21,6 +21,8 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ..diagnosis import against as ag
 from ..diagnosis import against_report as rep
 from ..diagnosis.model import Context
@@ -113,6 +115,14 @@ def diagnose_sim(recording, map_path, out_dir, sim, poses=None, sim_poses=None,
     ctx_s = Context(sim_obs, caster, nominal_sigma=nominal_sigma)
     imp = ag.improvement(ctx_r, ctx_s, pairing, beams, cmp)
     plot = imp.pop("plot")
+    nf = next((f for f in cmp.findings if f["effect"] == "noise"), None)
+    if nf is not None:
+        # noise is a spread, not a shift: its check is the spread of the pair residual
+        # real - simulator, sqrt(sr^2 + ss^2) for independent noise; the simulator as is
+        # claims the real sensor spreads like itself (sqrt(2) ss)
+        sr, ss = nf["real"]["sigma_m"], nf["simulator"]["sigma_m"]
+        imp["spread"].update(predicted_by_simulator_m=float(np.sqrt(2.0) * ss),
+                             predicted_with_finding_m=float(np.hypot(sr, ss)))
     figs = rep.improvement_figure(out, plot)
     for sub, d in (("real", real_doc), ("sim", sim_doc)):
         figs += [f"{sub}/{n}" for n in d.get("figures", []) if (out / sub / n).is_file()]
