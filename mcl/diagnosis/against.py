@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import RecordingError, TrajectoryError
 from .model import Context, Model, fit_geometric, fit_mixture, rmse
-from .raydrop import drop_probability
+from .raydrop import drop_probability, fit_raydrop
 from .residuals import Observations, simulate
 from .segments import Beams, overlay
 
@@ -591,11 +591,9 @@ def _improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: B
         za = np.where(keep, z_before, za)
         zb = np.where(keep, z_before, zb)
         pa = a["pa"]
-        pd_after = np.zeros(zr.shape)
-        if cmp.real_model.raydrop:
-            rd = cmp.real_model.raydrop
-            pd_after = drop_probability(np.nan_to_num(a["incidence"], nan=0.0), 0.0,
-                                        rd["incidence_deg"], rd["width_deg"])
+        rd = None
+        if cmp.real_model.raydrop:  # refitted on the training scans of the real recording
+            _, rd = fit_raydrop(ctx_real, ri[train])
         predictions[k] = (za, zb, pa)
         m_tr = allowed[train]
         nb = _nuisance(zr[train][m_tr], z_before[train][m_tr], np.isfinite(z_before[train])
@@ -605,7 +603,11 @@ def _improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: B
         m_te = allowed[test]
         ll_b = _beam_ll(zr[test], z_before[test], z_before[test], np.ones_like(zr[test]),
                         nb[2], nb[0], nb[1], nb[3], rmax)[m_te]
-        pd = np.clip(na[2] + (1 - na[2]) * pd_after[test], 1e-6, 1 - 1e-6)
+        if rd is not None:
+            inc_deg = np.degrees(np.nan_to_num(a["incidence"][test], nan=0.0))
+            pd = drop_probability(inc_deg, rd["eps"], rd["incidence_deg"], rd["width_deg"])
+        else:
+            pd = np.clip(np.full(zr[test].shape, na[2]), 1e-6, 1 - 1e-6)
         ll_a = _beam_ll(zr[test], za[test], zb[test], pa[test], pd, na[0], na[1], na[3],
                         rmax)[m_te]
         rb = (zr[test] - z_before[test])[m_te]
@@ -613,7 +615,8 @@ def _improvement(ctx_real: Context, ctx_sim: Context, pairing: Pairing, beams: B
         per_fold.append({"fold": k, "pairs": int(test.size), "beams": int(m_te.sum()),
                          "loglik_before": float(ll_b.mean()), "loglik_after":
                          float(ll_a.mean()), "rmse_before_m": rmse(rb), "rmse_after_m":
-                         rmse(ra), "geometric_refit": rm.geometric})
+                         rmse(ra), "geometric_refit": rm.geometric,
+                         "raydrop_refit": rd})
         ll_b_all.append(ll_b)
         ll_a_all.append(ll_a)
         rb_all.append(rb)
