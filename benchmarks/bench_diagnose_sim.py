@@ -3,8 +3,9 @@
     python benchmarks/bench_diagnose_sim.py [--route short|full] [--cases latency,mirror,...]
         [--out benchmarks/results/diagnose_sim.json]
 
-"Your simulator" is the control corridor's floor plan (mirror a plain wall, no people, the
-published mount, no sensor effects, nominal 1 cm noise) rendered with seed 5; "the real world"
+"Your simulator" is the control corridor's floor plan (mirror a plain wall, glass pane an
+opaque wall, no people, the published mount, no sensor effects, nominal 1 cm noise) rendered
+with seed 5; "the real world"
 is the same scene and route (seed 11) with one concealed effect. Each pair is run through the
 whole job (both recordings diagnosed against maps/control.yaml with their true poses, then
 compared, then the held-out beam-by-beam comparison). Prints the CPU model, per pair the
@@ -28,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "diagnosis"))
 
-from conftest import CONTROL_SCENE, PROFILES, SHORT_ROUTE, specular_scene  # noqa: E402
+from conftest import CONTROL_SCENE, GLASS, PROFILES, SHORT_ROUTE, specular_scene  # noqa: E402
 
 from benchmarks.machine import cpu_model  # noqa: E402
 from mcl.jobs.diagnose_sim import diagnose_sim  # noqa: E402
@@ -63,11 +64,17 @@ def scene_file(tmp: Path, route: str, kinds) -> Path:
     return p
 
 
-def render(tmp: Path, route: str, effects: dict, seed: int, kinds=()) -> Path:
+def render(tmp: Path, route: str, effects: dict, seed: int, kinds=(),
+           opaque_pane: bool = False) -> Path:
     tmp.mkdir(parents=True, exist_ok=True)
     prof = tmp / "effects.yaml"
     prof.write_text(yaml.safe_dump({"effects": effects}))
-    simulate(scene_file(tmp, route, kinds), tmp / "sim", effects=prof, seed=seed)
+    scene = scene_file(tmp, route, kinds)
+    if opaque_pane:  # the floor plan draws the pane as a wall
+        doc = yaml.safe_load(scene.read_text())
+        doc["world"]["walls"].append(list(GLASS))
+        scene.write_text(yaml.safe_dump(doc))
+    simulate(scene, tmp / "sim", effects=prof, seed=seed)
     return tmp / "sim"
 
 
@@ -86,7 +93,8 @@ def main() -> None:
         for name in a.cases.split(","):
             real_fx, sim_fx, kinds = CASES[name]
             real = render(td / name / "real", a.route, real_fx, 11, kinds)
-            sim = render(td / name / "yours", a.route, sim_fx, 5)
+            sim = render(td / name / "yours", a.route, sim_fx, 5,
+                         opaque_pane="glass" in kinds)
             t0 = time.perf_counter()
             doc = diagnose_sim(real / "recording", MAP, td / name / "out", sim / "recording",
                                poses=real / "truth.tum", sim_poses=sim / "truth.tum")

@@ -355,6 +355,7 @@ def compare_fits(real_doc: dict, sim_doc: dict, nominal_sigma: float = 0.01) -> 
                 real_m.raydrop = dict(pr, eps=1e-3)
             if fs is not None:
                 sim_m.raydrop = dict(ps, eps=1e-3)
+    _fold_opaque_panes(findings, notes)
     localized = str(real_doc.get("poses_source", "")).startswith("localized")
     nf = None if localized else _compare_noise(real_doc, sim_doc, fr_all.get("noise"),
                                                fs_all.get("noise"), nominal_sigma)
@@ -428,6 +429,40 @@ def _compare_segments(name, fr, fs, findings, matched, real_m, sim_m) -> None:
             p["transmission"] = [ss[j]["transmission"] for j in only_s]
         findings.append(_finding(name, "simulator_only", None, fs, {}, p, {}, {}))
         sim_m.specular += [ss[j] for j in only_s]
+
+
+def _point_segment(p, s) -> float:
+    a, b = np.asarray(s[:2], float), np.asarray(s[2:], float)
+    e = b - a
+    t = float(np.clip(np.dot(np.asarray(p, float) - a, e) / max(float(e @ e), 1e-12), 0, 1))
+    return float(np.hypot(*(np.asarray(p, float) - (a + t * e))))
+
+
+def _fold_opaque_panes(findings: list, notes: list) -> None:
+    """A simulator that renders a real glass pane as an opaque surface the map lacks shows, in
+    its own fit, a persistent unmapped object on the pane: that is the glass finding ("renders
+    it as opaque"), not a separate object the simulator adds."""
+    glass = next((f for f in findings if f["effect"] == "glass"
+                  and f["relation"] == "missing"), None)
+    uo = next((f for f in findings if f["effect"] == "unmapped_objects"
+               and f["relation"] == "simulator_only"), None)
+    if glass is None or uo is None:
+        return
+    panes = glass["parameters"]["segments"]
+    regions = (uo.get("simulator", {}).get("where") or [])
+    on_pane = [r for r in regions if r.get("persistent") and min(
+        _point_segment(r["center_xy"], s) for s in panes) < 0.3]
+    rest = [r for r in regions if r not in on_pane]
+    if not on_pane:
+        return
+    glass["simulator"] = {"renders": "opaque", "regions": on_pane}
+    notes.append(f"your simulator's own fit shows {len(on_pane)} opaque surface(s) the map "
+                 f"lacks on the real glass pane(s): read as the pane rendered opaque")
+    short = float(uo.get("simulator", {}).get("short_weight") or 0.0)
+    if rest or short > 0.01:
+        uo["simulator"] = dict(uo["simulator"], where=rest)
+    else:
+        findings.remove(uo)
 
 
 def _compare_presence(name, fr, fs, findings, matched) -> None:
