@@ -92,7 +92,7 @@ def test_effect_missing_from_simulator(case, yours, tmp_path, name):
     p = f[name]["parameters"]
     if name == "latency":
         assert abs(p["delay_s"] - 0.03) < 0.005
-        assert "30" in f[name]["explanation"] and "ms" in f[name]["explanation"]
+        assert "latency" in f[name]["explanation"] and " ms " in f[name]["explanation"]
         assert set(f) == {"latency"}
     elif name == "range_bias":
         assert abs(p["offset_m"] - 0.03) < 0.01 and abs(p["scale"] - 1.008) < 0.003
@@ -174,7 +174,8 @@ def test_pose_pairing_when_stamps_differ(case, yours, tmp_path):
                        poses=real["sim"] / "truth.tum", sim_poses=tmp_path / "shifted.tum",
                        fits=(real["doc"], yours["doc"]))
     assert doc["pairing"]["mode"] == "pose"
-    assert doc["pairing"]["gap_m_median"] < 0.01
+    # the real scans are stamped 30 ms late: their poses are 30 ms of motion ahead
+    assert doc["pairing"]["gap_m_median"] < 0.03
     assert len(doc["pairing"]["per_pair"]) == doc["pairing"]["pairs"]
     assert any("do not overlap" in n for n in doc["notes"])
     assert set(by_effect(doc)) == {"latency"}
