@@ -245,3 +245,36 @@ def test_pairing_by_stamp_and_pose():
     assert p.dropped > 0 and p.real.size + p.dropped == 50 and p.gap_m.max() <= 0.1
     with pytest.raises(TrajectoryError, match="overlap in time"):
         pair_scans(obs(t, poses), obs(t + 100.0, poses), "stamp")
+
+
+def _doc(findings, sigma=0.0105, rejected=()):
+    fs = [{"effect": n, "parameters": p, "uncertainty": u, "where": {},
+           "heldout_gain_per_beam": 0.1} for n, p, u in findings]
+    return {"findings": fs, "rejected": [{"effect": n, "parameters": p} for n, p in rejected],
+            "fit": {"after": {"sigma_m": sigma}}, "poses_source": "reference x"}
+
+
+def test_compare_fits_effect_by_effect():
+    """Present in both alike: no finding; both, by different amounts: the difference to add;
+    the simulator only: reported as such; segments matched by place."""
+    from mcl.diagnosis.against import compare_fits
+
+    lat = lambda d: ("latency", {"delay_s": d}, {"delay_s": 0.0005})  # noqa: E731
+    mir = ("mirror", {"segments": [[7.0, 2.4, 8.5, 2.4]]}, {})
+    c = compare_fits(_doc([lat(0.030), mir]), _doc([lat(0.0305), mir]))
+    assert c.findings == [] and {m["effect"] for m in c.matched} == {"latency", "mirror",
+                                                                      "noise"}
+    c = compare_fits(_doc([lat(0.030)]), _doc([lat(0.010)]))
+    (f,) = c.findings
+    assert f["relation"] == "differs" and abs(f["parameters"]["delay_s"] - 0.020) < 1e-9
+    c = compare_fits(_doc([]), _doc([lat(0.020)]))
+    (f,) = c.findings
+    assert f["relation"] == "simulator_only" and "lacks it" in __import__(
+        "mcl.diagnosis.against_report", fromlist=["x"]).sentence(f)
+    # accepted on one side, the other side's rejected fit agrees: present in both
+    c = compare_fits(_doc([lat(0.004)]), _doc([], rejected=[("latency", {"delay_s": 0.0035})]))
+    assert c.findings == []
+    # a mirror elsewhere is the simulator's own
+    c = compare_fits(_doc([mir]), _doc([("mirror", {"segments": [[1.0, 0.0, 2.0, 0.0]]}, {})]))
+    assert {(f["effect"], f["relation"]) for f in c.findings} == {("mirror", "missing"),
+                                                                  ("mirror", "simulator_only")}
