@@ -68,6 +68,25 @@ def noisy_sim(case, tmp_path_factory):
     return {"sim": tmp / "sim", "out": tmp / "out", "cli": p}
 
 
+@pytest.fixture(scope="module")
+def floor_plan(tmp_path_factory, scenes):
+    """Your simulator on the floor plan with the glass pane drawn as a wall (opaque; the
+    mirror is a wall in the control scene already), nominal noise, seed 5."""
+    from conftest import short_scene
+
+    from mcl.jobs.diagnose import diagnose
+    from mcl.jobs.simulate import simulate
+
+    tmp = tmp_path_factory.mktemp("dga_floor")
+    scene = short_scene(tmp)
+    doc = yaml.safe_load(scene.read_text())
+    doc["world"]["walls"].append(list(scenes.glass))
+    scene.write_text(yaml.safe_dump(doc))
+    simulate(scene, tmp / "sim", seed=5)
+    d = diagnose(tmp / "sim" / "recording", MAP, tmp / "diag", poses=tmp / "sim" / "truth.tum")
+    return {"sim": tmp / "sim", "doc": d}
+
+
 def test_identical_pair_no_finding(case, yours, tmp_path):
     """Same scene, no effect, same noise level (another seed), and the very same recording:
     no finding at all, not even noise."""
@@ -118,9 +137,13 @@ def test_effect_missing_from_simulator(case, yours, tmp_path, name):
     assert (tmp_path / "sim_fit.png").is_file()
 
 
-def test_mirror_and_glass_missing(specular_case, yours, tmp_path, scenes):
-    doc = against(specular_case, yours, tmp_path)
+def test_mirror_and_glass_missing(specular_case, floor_plan, tmp_path, scenes):
+    """The real world has a mirror and a pane (transmission 0.6) where your simulator's
+    floor plan has walls; its own fit sees the opaque pane as an object the map lacks, which
+    is read as the pane rendered opaque, not as an object it adds."""
+    doc = against(specular_case, floor_plan, tmp_path)
     f = by_effect(doc)
+    assert set(f) == {"mirror", "glass"}, doc["findings"]
     assert f["mirror"]["relation"] == "missing" and f["glass"]["relation"] == "missing"
     seg = np.asarray(f["mirror"]["parameters"]["segments"][0])
     m = np.asarray(scenes.mirror)
