@@ -91,8 +91,16 @@ def sentence(f: dict) -> str:
 
 
 def _params(p: dict) -> str:
-    return ", ".join(f"{k} = {_fmt(v)}" for k, v in p.items()
-                     if not isinstance(v, (list, dict)))
+    out = []
+    for k, v in p.items():
+        if isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v):
+            out.append(f"{k} = [{', '.join(_fmt(float(x)) for x in v)}]")
+        elif (isinstance(v, (list, tuple)) and v and all(isinstance(x, (list, tuple))
+                                                         and len(x) == 4 for x in v)):
+            out.append(f"{k} = {', '.join(_seg(x) for x in v)}")
+        elif not isinstance(v, (list, tuple, dict)):
+            out.append(f"{k} = {_fmt(v)}")
+    return ", ".join(out)
 
 
 def profile(findings: list, source: str, sim: str) -> dict:
