@@ -227,7 +227,7 @@ def improvement_figure(out: Path, plot: dict) -> list:
         ax[0].hist(np.clip(v, -lim, lim), bins=bins, histtype="step", lw=1.5,
                    label=f"{lab} (RMSE {np.sqrt(np.mean(v[np.abs(v) < 0.5] ** 2)):.3f} m)")
     ax[0].set_yscale("log")
-    ax[0].set_xlabel("real - simulated range (m), held out")
+    ax[0].set_xlabel("real - simulated range (m), held out, clipped at +-0.3 m")
     ax[0].set_ylabel("beams")
     ax[0].legend()
     sr = plot["scan_rmse"]
