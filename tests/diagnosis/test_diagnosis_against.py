@@ -25,6 +25,7 @@ from mcl.diagnosis.residuals import make_observations
 from mcl.errors import RecordingError, TrajectoryError
 from mcl.io.tum import read_tum, write_tum
 from mcl.jobs.diagnose_sim import diagnose_sim
+from mcl.types import OdomSample
 
 REPO = Path(__file__).resolve().parents[2]
 MAP = REPO / "maps" / "control.yaml"
@@ -188,7 +189,7 @@ def test_pose_pairing_when_stamps_differ(case, yours, tmp_path):
         mount = rec.laser_mount
     shift = 5000.0
     scans = [replace(fr.scan, stamp=fr.scan.stamp + shift) for fr in frames]
-    odom = [replace(fr.odom, stamp=fr.odom.stamp + shift) for fr in frames if fr.odom]
+    odom = [OdomSample(fr.scan.stamp + shift, fr.odom) for fr in frames if fr.odom]
     bag = write_rosbag(tmp_path / "shifted", scans, odom, mount, fmt="mcap")
     ref = read_tum(yours["sim"] / "truth.tum")
     write_tum(tmp_path / "shifted.tum", ref.stamps + shift, ref.poses)
