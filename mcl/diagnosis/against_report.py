@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .effects import profile_section
-from .report import _fmt, write_profile
+from .report import fmt_value, write_profile
 
 
 def _seg(s) -> str:
@@ -94,12 +94,12 @@ def _params(p: dict) -> str:
     out = []
     for k, v in p.items():
         if isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v):
-            out.append(f"{k} = [{', '.join(_fmt(float(x)) for x in v)}]")
+            out.append(f"{k} = [{', '.join(fmt_value(float(x)) for x in v)}]")
         elif (isinstance(v, (list, tuple)) and v and all(isinstance(x, (list, tuple))
                                                          and len(x) == 4 for x in v)):
             out.append(f"{k} = {', '.join(_seg(x) for x in v)}")
         elif not isinstance(v, (list, tuple, dict)):
-            out.append(f"{k} = {_fmt(v)}")
+            out.append(f"{k} = {fmt_value(v)}")
     return ", ".join(out)
 
 
@@ -147,7 +147,7 @@ def markdown(doc: dict, figs: list) -> str:
         lines.append("Nothing: the two recordings show the same effects against the map "
                      "(within their uncertainties).")
     for f in doc["findings"]:
-        ps = ", ".join(f"{k} = {_fmt(v)}" + (f" ± {_fmt(f['uncertainty'][k])}"
+        ps = ", ".join(f"{k} = {fmt_value(v)}" + (f" ± {fmt_value(f['uncertainty'][k])}"
                                              if k in f.get("uncertainty", {}) and not
                                              isinstance(f["uncertainty"][k], (list, dict))
                                              else "")

@@ -67,8 +67,8 @@ def markdown(doc: dict, figs: list[str]) -> str:
     if not doc["findings"]:
         lines.append("Nothing significant is missing from the simulation.")
     for f in doc["findings"]:
-        ps = ", ".join(f"{k} = {_fmt(v)} ± {_fmt(f['uncertainty'].get(k, float('nan')))}"
-                       if k in f["uncertainty"] else f"{k} = {_fmt(v)}"
+        ps = ", ".join(f"{k} = {fmt_value(v)} ± {fmt_value(f['uncertainty'].get(k, float('nan')))}"
+                       if k in f["uncertainty"] else f"{k} = {fmt_value(v)}"
                        for k, v in f["parameters"].items()
                        if k != "where")  # unmapped-object regions: see where / the figures
         lines += [f"### {f['effect']}", "", f["explanation"], "", f"- parameters: {ps}",
@@ -85,7 +85,7 @@ def markdown(doc: dict, figs: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _fmt(v) -> str:
+def fmt_value(v) -> str:
     if isinstance(v, float):
         return "nan" if not math.isfinite(v) else f"{v:.5g}"
     return str(v)

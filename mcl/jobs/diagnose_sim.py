@@ -25,6 +25,7 @@ import numpy as np
 
 from ..diagnosis import against as ag
 from ..diagnosis import against_report as rep
+from ..diagnosis import pairing as pr
 from ..diagnosis.model import Context
 from ..diagnosis.residuals import MapCaster, make_observations
 from ..errors import RecordingError, TrajectoryError
@@ -84,7 +85,7 @@ def diagnose_sim(recording, map_path, out_dir, sim, poses=None, sim_poses=None,
     omap = load_map(map_path)
     real_sc = _read(recording, config, "real")
     sim_sc = _read(sim, config, "simulator")
-    beams = ag.match_bearings(real_sc["bearings"], sim_sc["bearings"])
+    beams = pr.match_bearings(real_sc["bearings"], sim_sc["bearings"])
     notes = [beams.note] if beams.note else []
     if abs(real_sc["range_max"] - sim_sc["range_max"]) > 0.05:
         notes.append(f"the scanners' range_max differ (real {real_sc['range_max']:.1f} m, "
@@ -93,7 +94,7 @@ def diagnose_sim(recording, map_path, out_dir, sim, poses=None, sim_poses=None,
     real_obs = None
     if poses is not None:  # pair first: a pair that does not overlap fails before the fits
         real_obs = _observations(real_sc, poses, "real")
-        pairing = ag.pair_scans(real_obs, sim_obs, pair)
+        pairing = pr.pair_scans(real_obs, sim_obs, pair)
     if fits is not None:
         real_doc, sim_doc = fits
     else:
@@ -105,7 +106,7 @@ def diagnose_sim(recording, map_path, out_dir, sim, poses=None, sim_poses=None,
     if real_obs is None:
         loc = out / "real" / "localize" / "trajectory.tum"
         real_obs = _observations(real_sc, loc, "real (localized)")
-        pairing = ag.pair_scans(real_obs, sim_obs, pair)
+        pairing = pr.pair_scans(real_obs, sim_obs, pair)
     notes += pairing.notes
     cmp = ag.compare_fits(real_doc, sim_doc, nominal_sigma)
     for f in cmp.findings:

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mcl.diagnosis.against import match_bearings, pair_scans
+from mcl.diagnosis.pairing import match_bearings, pair_scans
 from mcl.diagnosis.residuals import make_observations
 from mcl.errors import RecordingError, TrajectoryError
 from mcl.io.tum import read_tum, write_tum
