@@ -1,10 +1,17 @@
 #!/usr/bin/env python
 """Cost of the mirror stage against the sensor update it precedes (2,000 particles x 60
 beams, mcl's LikelihoodFieldModel), side by side, on simulated recordings of the shipped
-scenes.
+scenes and (``--real``) on real recordings.
 
     python benchmarks/bench_mirror.py [--quick] [--scenes corridor_mirror,mirror_room,control]
+                                      [--real [fr079,intel,lab]] [--real-scans 600]
                                       [--out benchmarks/results/mirror.json] [--baseline DIR]
+
+Real recordings (``--real``): fr079 (ships, data/radish), intel (../shared/data/radish, the
+shipped maps/intel.yaml) and the quickmcl lab bag (../shared/data/quickmcl_lab), localized with
+the stage as ``mcl localize`` does (default config; fr079 and intel tracked from their first
+reference pose, the lab bag by global localization) for their first ``--real-scans`` scans;
+then timed as below. They hold no mirror: the stage's cost there is pure overhead.
 
 Per scene: the scene is simulated (mcl.sim, in memory), localized once with the stage to
 record the stage's inputs at every filter update (the scan, the predicted pose and
@@ -16,12 +23,13 @@ covariance), then replayed: for every recorded update, in the same loop, back to
   scores inside its kernels);
 * ``sensor 1T`` / ``sensor 2T``: ``LikelihoodFieldModel.log_likelihood`` for 2,000 particles
   drawn around the pose with the filter's spread, on the 60 beams ``mcl.beams.select_beams``
-  picks from the same scan (the stage's output), with numba on 1 and on 2 threads.
+  picked in the recording run from the stage's output, with numba on 1 and on 2 threads.
 
 Each is repeated ``--reps`` times per update and the minimum kept (the machine is shared: the
 minimum is the cost, the rest is other people's load); figures are medians over the updates,
 and ``ratio`` is the median of the per-update ratios stage / sensor. Writes a markdown report
-next to the JSON. Target: stage < sensor update.
+next to the JSON. Targets (issue 14): stage <= 0.5x the 1-thread sensor update on the
+real recordings, <= 1x in mirror_room.
 
 ``--baseline DIR``: DIR holds another version of the ``mirror_pre`` package (``DIR/mirror_pre``,
 e.g. ``git archive <commit> mirror_pre | tar -x -C DIR``); it is timed in the same loop on the
@@ -44,29 +52,59 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+class _Capture:
+    """While active: every ``MirrorStage.process`` call's inputs and the beams the localizer
+    then picks for its sensor update (``mcl.localizer.select_beams``), one entry per filter
+    update that ran the stage."""
+
+    def __enter__(self):
+        import mcl.localizer as loc_mod
+        from mirror_pre import stage as stage_mod
+
+        self.inputs, self.beams = [], []
+        self._stage_mod, self._loc_mod = stage_mod, loc_mod
+        orig_process = self._orig_process = stage_mod.MirrorStage.process
+        orig_select = self._orig_select = loc_mod.select_beams
+        cap = self
+
+        def process(stage, r, b, lxy, pose, cov, score, stamp):
+            cap.inputs.append((np.array(r), np.array(b), np.array(lxy), np.array(pose),
+                               np.array(cov), float(stamp)))
+            return orig_process(stage, r, b, lxy, pose, cov, score, stamp)
+
+        def select(*a, **k):
+            bs = orig_select(*a, **k)
+            if len(cap.beams) < len(cap.inputs):
+                cap.beams.append(bs)
+            return bs
+
+        stage_mod.MirrorStage.process = process
+        loc_mod.select_beams = select
+        return self
+
+    def __exit__(self, *exc):
+        self._stage_mod.MirrorStage.process = self._orig_process
+        self._loc_mod.select_beams = self._orig_select
+        n = min(len(self.inputs), len(self.beams))
+        self.inputs, self.beams = self.inputs[:n], self.beams[:n]
 
 
 def record_inputs(scene_name: str):
+    """A simulated scene localized once with the stage: (map, [(stage inputs), ...],
+    [the sensor update's BeamSet per update])."""
     from mcl.config import Config
     from mcl.localizer import Localizer
     from mcl.sim import load_scene, scene_map, simulate
     from mcl.types import Pose2D
     from mirror_pre import make_stage
-    from mirror_pre import stage as stage_mod
 
     scene = load_scene(ROOT / "configs" / "scenes" / f"{scene_name}.yaml")
     omap = scene_map(scene)
     run = simulate(scene, omap)
-    inputs = []
-    orig = stage_mod.MirrorStage.process
-
-    def spy(self, r, b, lxy, pose, cov, score, stamp):
-        inputs.append((np.array(r), np.array(b), np.array(lxy), np.array(pose),
-                       np.array(cov), float(stamp)))
-        return orig(self, r, b, lxy, pose, cov, score, stamp)
-
-    stage_mod.MirrorStage.process = spy
-    try:
+    with _Capture() as cap:
         stage = make_stage({})
         loc = Localizer(omap, Config(), run.mount, stage)
         loc.set_pose(Pose2D(*run.truth_poses[0]))
@@ -74,10 +112,53 @@ def record_inputs(scene_name: str):
         for scan in run.scans:
             i = int(np.argmin(np.abs(ot - scan.stamp)))
             loc.update(run.odom[i].pose, scan)
-    finally:
-        stage_mod.MirrorStage.process = orig
-    scans = {s.stamp: s for s in run.scans}
-    return omap, run, inputs, scans
+    return omap, cap.inputs, cap.beams, len(run.scans)
+
+
+SHARED = ROOT.parent / "shared" / "data"  # ../shared beside the checkout
+# the real recordings (--real): recording, map, reference poses for the start (None: global
+# localization, as `mcl localize` without --initial-pose)
+REAL = {
+    "fr079": (ROOT / "data/radish/fr079.clf.bz2", ROOT / "maps/fr079.yaml",
+              ROOT / "data/radish/fr079_reference_poses.txt"),
+    "intel": (SHARED / "radish/intel.clf.bz2", ROOT / "maps/intel.yaml",
+              SHARED / "radish/intel_reference_poses.txt"),
+    "lab": (SHARED / "quickmcl_lab/test_drive.bag", SHARED / "quickmcl_lab/lab.yaml", None),
+}
+
+
+def record_real(name: str, max_scans: int):
+    """A real recording (REAL) localized with the stage for its first ``max_scans`` scans
+    (0: all), as `mcl localize` does (default config, tracking from the first reference pose
+    or global localization): like record_inputs."""
+    from mcl.config import Config
+    from mcl.io import open_recording
+    from mcl.io.poses import read_poses
+    from mcl.localizer import Localizer
+    from mcl.maps import load_map
+    from mcl.recording import compensate_latency
+    from mcl.types import Pose2D
+    from mirror_pre import make_stage
+
+    log, map_path, refs = REAL[name]
+    if not log.exists():
+        raise SystemExit(f"bench_mirror: {name}: {log} not found (../shared/data beside the "
+                         "checkout)")
+    cfg = Config()
+    omap = load_map(map_path)
+    n = 0
+    with _Capture() as cap, open_recording(log, cfg.recording) as rec:
+        loc = Localizer(omap, cfg, rec.laser_mount, make_stage({}))
+        if refs is not None:
+            loc.set_pose(Pose2D(*read_poses(refs, rec.laser_mount).poses[0]))
+        else:
+            loc.start_global()
+        for frame in compensate_latency(rec.frames(), cfg.recording.scan_latency):
+            loc.update(frame.odom, frame.scan)
+            n += 1
+            if max_scans and n >= max_scans:
+                break
+    return omap, cap.inputs, cap.beams, n
 
 
 def load_baseline(path: str):
@@ -96,17 +177,23 @@ def load_baseline(path: str):
     return mod.make_stage
 
 
-def bench_scene(name: str, reps: int, n_particles: int = 2000, baseline=None) -> dict:
+def bench_scene(name: str, reps: int, n_particles: int = 2000, baseline=None,
+                real_scans: int | None = None) -> dict:
+    """One scene (simulated) or, with ``real_scans`` (0: all scans), one REAL recording."""
     import numba
 
-    from mcl.beams import select_beams
     from mcl.config import Config
     from mcl.likelihood import LikelihoodField
     from mcl.sensor import LikelihoodFieldModel
     from mirror_pre import make_stage
 
     t0 = time.perf_counter()
-    omap, run, inputs, scans = record_inputs(name)
+    if real_scans is None:
+        omap, inputs, beam_sets, n_scans = record_inputs(name)
+    else:
+        omap, inputs, beam_sets, n_scans = record_real(name, real_scans)
+    if not inputs:
+        raise SystemExit(f"bench_mirror: {name}: the stage never ran")
     cfg = Config()
     field = LikelihoodField(omap, cfg.laser)
     model = LikelihoodFieldModel(field, cfg.laser)
@@ -114,16 +201,13 @@ def bench_scene(name: str, reps: int, n_particles: int = 2000, baseline=None) ->
     stage = make_stage({})
     st_ms, s1_ms, s2_ms, ratio, ratio2 = [], [], [], [], []
     beams_per = []
-    for r, b, lxy, pose, cov, stamp in inputs:
-        scan = scans[stamp]
-        # the stage, once (it is stateful); its cost is taken as the min over replays of a
-        # clone is not possible, so time it once and repeat the sensor update
+    for (r, b, lxy, pose, cov, stamp), beams in zip(inputs, beam_sets):
+        # the stage, once (it is stateful): replayed from scratch below, the minimum kept
         numba.set_num_threads(1)
         t = time.perf_counter()
-        out, _ = stage.process(r, b, lxy, pose, cov, field.score_points, stamp)
+        stage.process(r, b, lxy, pose, cov, field.score_points, stamp)
         ts = (time.perf_counter() - t) * 1e3
-        beams = select_beams(scan, out, run.mount, cfg.laser)
-        beams_per.append(beams.size)
+        beams_per.append(beams.ranges.size)
         std = np.sqrt(np.clip(np.diag(cov), 1e-6, None))
         parts = pose + rng.normal(0.0, 1.0, size=(n_particles, 3)) * std
         best = {}
@@ -174,7 +258,8 @@ def bench_scene(name: str, reps: int, n_particles: int = 2000, baseline=None) ->
                  "baseline_ratio_1t_median": float(np.median(b_min / s1)),
                  "speedup_median": float(np.median(b_min / st_min))}
     return {
-        "scene": name, "updates": len(inputs), "scans": len(run.scans),
+        "scene": name, "real": real_scans is not None, "updates": len(inputs),
+        "scans": n_scans,
         "beams_per_scan": int(r.size), "beams_used_median": float(np.median(beams_per)),
         "particles": n_particles,
         "stage_ms_median": float(np.median(st_min)),
@@ -198,10 +283,11 @@ def report(results: list[dict], meta: dict) -> str:
              f"{meta['when']}; {meta['cpu']}, {meta['cores']} cores; Python "
              f"{meta['python']}, numpy {meta['numpy']}, numba {meta['numba']}; load average "
              f"at start {meta['load']}. Sensor update: LikelihoodFieldModel.log_likelihood, "
-             "2,000 particles x 60 beams; stage: MirrorStage.process on the full scan "
-             "(360 beams), one thread. Figures: medians over the filter updates of the "
-             "minimum over repetitions.", "",
-             "| scene | updates | candidates / scan | mirrors | stage ms (p90) | "
+             "2,000 particles x 60 beams (the beams the localizer picked); stage: "
+             "MirrorStage.process on the full scan, one thread; real recordings (name without "
+             "a scene file) localized as `mcl localize` does, their first scans. Figures: "
+             "medians over the filter updates of the minimum over repetitions.", "",
+             "| scene | updates | candidates / scan | confirmed mirrors | stage ms (p90) | "
              "sensor ms 1T | sensor ms 2T | stage / sensor 1T | stage / sensor 2T | "
              "updates with stage < sensor 1T |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -225,13 +311,20 @@ def report(results: list[dict], meta: dict) -> str:
                 f"({r['baseline_stage_ms_p90']:.3f}) | {r['stage_ms_median']:.3f} "
                 f"({r['stage_ms_p90']:.3f}) | {r['baseline_ratio_1t_median']:.2f} | "
                 f"{r['ratio_1t_median']:.2f} | {r['speedup_median']:.1f}x |")
-    lines += ["", "Target: stage < sensor update (ratio < 1).", ""]
+    lines += ["", "Targets (issue 14): stage <= 0.5x the 1-thread sensor update on the real "
+              "recordings, <= 1x in mirror_room.", ""]
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenes", default="corridor_mirror,mirror_room,control")
+    ap.add_argument("--scenes", default="corridor_mirror,mirror_room,control",
+                    help="simulated scenes (configs/scenes), comma-separated ('' for none)")
+    ap.add_argument("--real", nargs="?", const=",".join(REAL), default="",
+                    help="also the real recordings, comma-separated (default all of "
+                         f"{','.join(REAL)}; fr079 ships, the others from ../shared/data)")
+    ap.add_argument("--real-scans", type=int, default=600,
+                    help="scans per real recording (0: all; default 600)")
     ap.add_argument("--reps", type=int, default=9)
     ap.add_argument("--quick", action="store_true", help="3 repetitions")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mirror.json"))
@@ -242,15 +335,23 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     reps = 3 if args.quick else args.reps
     import numba
+    from machine import cpu_model
 
-    meta = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "cpu": platform.processor() or
-            platform.machine(), "cores": os.cpu_count(), "python": platform.python_version(),
+    meta = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "cpu": cpu_model(),
+            "cores": os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__, "numba": numba.__version__,
             "load": [round(v, 2) for v in os.getloadavg()],
             "baseline_label": args.baseline_label}
     baseline = load_baseline(args.baseline) if args.baseline else None
     results = [bench_scene(s.strip(), reps, baseline=baseline)
                for s in args.scenes.split(",") if s.strip()]
+    for name in (s.strip() for s in args.real.split(",") if s.strip()):
+        if name not in REAL:
+            ap.error(f"--real: unknown recording {name!r} (known: {', '.join(REAL)})")
+        results.append(bench_scene(name, reps, baseline=baseline,
+                                   real_scans=max(args.real_scans, 0)))
+    if not results:
+        ap.error("nothing to run: give --scenes and/or --real")
     text = report(results, meta)
     print(text)
     out = Path(args.out)
