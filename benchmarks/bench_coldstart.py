@@ -10,6 +10,11 @@ numba compilation is recorded through numba's event API (``numba:compile``): per
 function the CPU seconds of the compiling thread (CPU time, because on a shared machine wall
 time mostly measures the scheduler) and the number of specialisations compiled, grouped by
 package (mcl vs mirror_pre). Prints both runs' process CPU and wall seconds and the table.
+
+``--per-kernel``: also every function compiled at any depth (numba compiles a kernel's callees
+inside its compilation) with its exclusive CPU seconds (its own compilation, its callees'
+taken out: its typing, lowering and the LLVM optimisation of the module its callees are
+linked into) and how often it was compiled (more than once: several specialisations).
 """
 
 from __future__ import annotations
@@ -38,26 +43,33 @@ def worker(recording: str, map_path: str, mirror: bool) -> dict:
             self.stack = []
 
         def on_start(self, ev):
-            self.stack.append((ev.data.get("dispatcher"), time.thread_time()))
+            self.stack.append([ev.data.get("dispatcher"), time.thread_time(), 0.0])
 
         def on_end(self, ev):
-            d, c = self.stack.pop()
+            d, c, inner = self.stack.pop()
+            cpu = time.thread_time() - c
+            if self.stack:
+                self.stack[-1][2] += cpu
             f = getattr(d, "py_func", None)
             rec.append({"fn": f"{getattr(f, '__module__', '?')}.{getattr(f, '__qualname__', d)}",
-                        "cpu": time.thread_time() - c, "depth": len(self.stack)})
+                        "cpu": cpu, "own": cpu - inner, "depth": len(self.stack)})
 
     event.register("numba:compile", Timer())
     from mcl.jobs.localize import localize
 
     with tempfile.TemporaryDirectory() as out:
         localize(recording, map_path, out, mirror=mirror)
-    per = {}
+    per, own = {}, {}
     for r in rec:
         if r["depth"] == 0:
             e = per.setdefault(r["fn"], {"cpu_s": 0.0, "count": 0})
             e["cpu_s"] += r["cpu"]
             e["count"] += 1
-    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time(), "compiled": per}
+        e = own.setdefault(r["fn"], {"own_s": 0.0, "count": 0})
+        e["own_s"] += r["own"]
+        e["count"] += 1
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time(), "compiled": per,
+            "exclusive": own}
 
 
 def main(argv=None) -> int:
@@ -65,6 +77,8 @@ def main(argv=None) -> int:
     ap.add_argument("recording", nargs="?", default=str(LAB / "test_drive.bag"))
     ap.add_argument("map", nargs="?", default=str(LAB / "lab.yaml"))
     ap.add_argument("--no-mirror", action="store_true", help="without the mirror stage")
+    ap.add_argument("--per-kernel", action="store_true",
+                    help="also every function compiled, with its exclusive CPU seconds")
     ap.add_argument("--_worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     mirror = not a.no_mirror
@@ -103,6 +117,13 @@ def main(argv=None) -> int:
     print("\n| function | compile CPU s | specialisations |\n|---|---|---|")
     for fn, e in sorted(c["compiled"].items(), key=lambda kv: -kv[1]["cpu_s"]):
         print(f"| {fn} | {e['cpu_s']:.2f} | {e['count']} |")
+    if a.per_kernel:
+        ex = c["exclusive"]
+        print(f"\n{len(ex)} functions compiled, {sum(e['count'] for e in ex.values())} "
+              "compilations\n\n| function (any depth) | exclusive compile CPU s | compiled |"
+              "\n|---|---|---|")
+        for fn, e in sorted(ex.items(), key=lambda kv: -kv[1]["own_s"]):
+            print(f"| {fn} | {e['own_s']:.2f} | {e['count']} |")
     return 0
 
 
