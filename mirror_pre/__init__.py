@@ -12,10 +12,10 @@ and returns the corrected scan plus what it saw::
 
 The modules follow the method (../shared/docs/mirror-method.md): ``gaps`` (step 1),
 ``reflection`` and ``verification`` (step 2), ``measurement`` with ``icp`` (steps 3-4: the
-line and its ICP covariance), ``tracking`` with ``track_kernels`` (step 4, EKF per mirror),
-``growth`` (the beams beside the tracks, verified one by one), ``endpoints`` (step 5),
-``folding`` (step 6); ``detection`` drives steps 1-5 of a scan in three kernel calls,
-``stage`` runs it all per scan. Beside them: ``bundles`` (the named
+line and its ICP covariance), ``tracking`` with ``track_kernels`` and ``track_upkeep`` (step
+4, EKF per mirror), ``growth`` (the beams beside the tracks, verified one by one),
+``endpoints`` (step 5), ``folding`` (step 6); ``detection`` drives steps 1-5 of a scan in
+three kernel calls, ``stage`` runs it all per scan. Beside them: ``bundles`` (the named
 structures the kernels take), ``options``, ``common``, ``crossings`` and ``raycast``
 (geometry the steps share), ``stage_inputs``, ``geometry`` (lines in (alpha, rho), frames),
 ``mirrors_file`` (mirrors.json), ``evaluation`` and ``plotting``.

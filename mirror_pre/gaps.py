@@ -59,6 +59,7 @@ def find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_sp
     cnt = 0
     last = n if circular else n - 1
     max_span = min(max_span, n)  # a full turn at most (indices below stay under 2 n)
+    jb = _jump_backs(r, valid, d, circular)
     for i in range(last):
         if cnt >= kmax:
             break
@@ -67,12 +68,14 @@ def find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_sp
         # the jump away: to the first beam after i that returned (no-return beams in
         # between are skipped; a gap without any return inside is no candidate)
         k1 = -1
+        k1u = -1
         for ku in range(i + 1, i + max_span):
             if not circular and ku >= n:
                 break
             k = ku - n if ku >= n else ku
             if valid[k]:
                 k1 = k
+                k1u = ku
                 break
         if k1 < 0 or not (r[k1] - r[i] > d):
             continue
@@ -84,20 +87,14 @@ def find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_sp
         jmax = i + max_span
         if not circular and jmax > n - 1:
             jmax = n - 1
-        # the last beam before ju that returned, inside the gap
-        i1 = i + 1 - n if i + 1 >= n else i + 1
-        prev = i1 if valid[i1] else -1
-        for ju in range(i + 2, jmax + 1):
+        jmax = min(jmax, i + n - 1)  # back at i: a full turn
+        # the jump backs j after k1 (the last return before j, inside the gap, is more than
+        # d farther than j), in order (_jump_backs: the next one from each beam on)
+        next_ju = jb[k1u + 1]
+        while next_ju <= jmax:
+            ju = next_ju
+            next_ju = jb[ju + 1]
             j = ju - n if ju >= n else ju
-            if j == i:
-                break
-            if not valid[j]:
-                continue
-            jm = prev
-            prev = j
-            # the jump back: from the last return inside the gap (no-return beams skipped)
-            if jm < 0 or not (r[jm] - r[j] > d):
-                continue
             checks += 1
             if checks > max_checks:
                 break
@@ -150,6 +147,38 @@ def find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_sp
                 if cnt >= kmax:
                     break
     return cnt
+
+
+@njit(cache=True)
+def _jump_backs(r, valid, d, circular) -> np.ndarray:
+    """The jump backs of a scan as find_gaps_filtered walks them: ``out[ku]`` (ku in 0..2 n)
+    is the first unwrapped beam ju >= ku (ju < 2 n when ``circular``, else < n) that
+    returned and whose previous return (cyclically when circular) is more than ``d``
+    farther; 2 n when there is none."""
+    n = r.shape[0]
+    isjb = np.zeros(n, dtype=np.bool_)
+    pv = -1
+    if circular:
+        for k in range(n - 1, -1, -1):
+            if valid[k]:
+                pv = k
+                break
+    for k in range(n):
+        if not valid[k]:
+            continue
+        if pv >= 0 and r[pv] - r[k] > d:
+            isjb[k] = True
+        pv = k
+    out = np.empty(2 * n + 1, dtype=np.int64)
+    out[2 * n] = 2 * n
+    for ku in range(2 * n - 1, -1, -1):
+        if ku >= n and not circular:
+            out[ku] = 2 * n
+        elif isjb[ku - n if ku >= n else ku]:
+            out[ku] = ku
+        else:
+            out[ku] = out[ku + 1]
+    return out
 
 
 @njit(cache=True)

@@ -53,7 +53,7 @@ import weakref
 import numpy as np
 
 from . import detection, folding
-from . import track_kernels as TK
+from . import track_upkeep as TU
 from .bundles import Bundle, ScanWork, fold_options, grid_bundle, options_bundles, scan_bundle
 from .measurement import M_FINITE, M_I, M_J, M_SCORE, M_SEG
 from .mirrors_file import load_mirrors
@@ -167,11 +167,18 @@ class MirrorStage:
         extra = (np.array([a[1] for a in accepted], dtype=np.float64).reshape(-1, 4)
                  if o.fold_unconfirmed and accepted else NO_SEGS)
         segs = self.tracker.fold_segments(pose, o.end_margin, extra, scan_no, o.endpoint_mode)
-        out = np.empty(n)
-        folded = np.empty(n, dtype=np.bool_)
         ends = w.fold_ends
-        nm = folding.fold_beams(sb.nb, segs, self.fold_options.nb, grown,
-                                w.zones.fold_range, w.zones.fold_end, out, folded, ends)
+        if segs.shape[0] or grown:
+            out = np.empty(n)
+            folded = np.empty(n, dtype=np.bool_)
+            nm = folding.fold_beams(sb.nb, segs, self.fold_options.nb, grown,
+                                    w.zones.fold_range, w.zones.fold_end, out, folded, ends)
+        else:  # nothing to fold with: what fold_beams returns then, without the call
+            out = r.copy()
+            folded = np.zeros(n, dtype=np.bool_)
+            nm = 0
+            if o.fold == "reflect":
+                ends.fill(np.nan)
         if nm and o.fold == "surface" and o.surface_from == "scan":
             # a folded beam gets the range to the mirror surface where this scan measured it
             # (folding.surface_from_segments); a surface placed from a track and the
@@ -241,7 +248,7 @@ class MirrorStage:
         opts = self.step_options["all"].nb
         w.tracks.count[0] = nt
         if nt:  # the tracks in the robot frame; mature ones need no measurement every scan
-            TK.scan_tracks(st.F, st.I, st.E, st.EC, st.O, act,
+            TU.scan_tracks(st.F, st.I, st.E, st.EC, st.O, act,
                            self.opts.endpoint_mode == "bounded", scan_no, tracker.tp,
                            sb.pose, w.tracks.segs[:nt], w.tracks.confirmed[:nt],
                            w.tracks.skip[:nt])

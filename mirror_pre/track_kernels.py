@@ -20,6 +20,10 @@ Measurement rows ``m`` (:data:`MCOLS`): the line in the map frame with its covar
 d), the inner ends a and b, the outer ends (with flags), stamp, score, end weights. Tracker
 options travel in ``tp`` (:data:`TPAR`). Lines are n . x = rho, n = (cos alpha, sin alpha);
 s = t . x with the tangent t = (-sin alpha, cos alpha).
+
+Here: the store's layout, gating and association, the EKF update, new tracks, the end
+observations and growth. The upkeep (ends, segments, surface evidence, merging, removal) is
+:mod:`mirror_pre.track_upkeep`.
 """
 
 from __future__ import annotations
@@ -30,8 +34,6 @@ import numpy as np
 from numba import njit
 
 from .bundles import TRACKER_FIELDS
-from .common import segs_to_robot_into
-from .endpoints import robust_end_ordered
 
 FCOLS = ("alpha", "rho", "p_aa", "p_ar", "p_rr", "lo_x", "lo_y", "hi_x", "hi_y", "evidence",
          "first_stamp", "last_stamp", "b1_x", "b1_y", "b2_x", "b2_y")
@@ -80,13 +82,13 @@ def _wrap(a: float) -> float:
 
 
 @njit(cache=True)
-def _s_of(F, k, x, y) -> float:
+def s_of(F, k, x, y) -> float:
     a = F[k, F_ALPHA]
     return math.cos(a) * y - math.sin(a) * x
 
 
 @njit(cache=True)
-def _point(F, k, s):
+def point(F, k, s):
     a = F[k, F_ALPHA]
     c = math.cos(a)
     si = math.sin(a)
@@ -100,12 +102,12 @@ def _dist(F, k, x, y) -> float:
 
 
 @njit(cache=True)
-def _span(F, k):
-    return _s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y]), _s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
+def span(F, k):
+    return s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y]), s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
 
 
 @njit(cache=True)
-def _flip(m, ref_alpha):
+def flip(m, ref_alpha):
     """The measurement's line on the orientation of ref_alpha (normal within 90 deg)."""
     if abs(_wrap(m[0] - ref_alpha)) > 0.5 * math.pi:
         return _wrap(m[0] + math.pi), -m[1], m[2], -m[3], m[4]
@@ -116,18 +118,18 @@ def _flip(m, ref_alpha):
 def gate(F, k, m, tp) -> float:
     """Mahalanobis distance^2 of measurement m to track k, -1 when outside the gates (angle,
     distance of the measurement's ends from the line, gap along it, chi2)."""
-    a, r, ca, cb, cd = _flip(m, F[k, F_ALPHA])
+    a, r, ca, cb, cd = flip(m, F[k, F_ALPHA])
     na = _wrap(a - F[k, F_ALPHA])
     nr = r - F[k, F_RHO]
     if abs(na) > tp[0].gate_angle:
         return -1.0
     if max(_dist(F, k, m[5], m[6]), _dist(F, k, m[7], m[8])) > tp[0].gate_distance:
         return -1.0
-    sa = _s_of(F, k, m[5], m[6])
-    sb = _s_of(F, k, m[7], m[8])
+    sa = s_of(F, k, m[5], m[6])
+    sb = s_of(F, k, m[7], m[8])
     if sa > sb:
         sa, sb = sb, sa
-    lo, hi = _span(F, k)
+    lo, hi = span(F, k)
     if max(0.0, sa - hi, lo - sb) > tp[0].max_end_gap:
         return -1.0
     s11 = F[k, F_P_AA] + ca
@@ -175,10 +177,10 @@ def extend(F, I, E, EC, k, m, tp) -> None:
     it lies on the line just beyond the inner one)."""
     I[k, I_VERSION] += 1
     s = np.empty(4)
-    s[0] = _s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y])
-    s[1] = _s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
-    s[2] = _s_of(F, k, m[5], m[6])
-    s[3] = _s_of(F, k, m[7], m[8])
+    s[0] = s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y])
+    s[1] = s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
+    s[2] = s_of(F, k, m[5], m[6])
+    s[3] = s_of(F, k, m[7], m[8])
     i_lo = 0
     i_hi = 0
     for q in range(1, 4):
@@ -186,8 +188,8 @@ def extend(F, I, E, EC, k, m, tp) -> None:
             i_lo = q
         if s[q] > s[i_hi]:
             i_hi = q
-    F[k, F_LO_X], F[k, F_LO_Y] = _point(F, k, s[i_lo])
-    F[k, F_HI_X], F[k, F_HI_Y] = _point(F, k, s[i_hi])
+    F[k, F_LO_X], F[k, F_LO_Y] = point(F, k, s[i_lo])
+    F[k, F_HI_X], F[k, F_HI_Y] = point(F, k, s[i_hi])
     a_first = s[2] <= s[3]
     tol = tp[0].segment_tol
     for e in range(2):
@@ -202,14 +204,14 @@ def extend(F, I, E, EC, k, m, tp) -> None:
         append(E, EC, k, INNER_LO if lo_side else INNER_HI, qx, qy, w)
         if not has_p or _dist(F, k, px, py) > tol:
             continue
-        g = sign * (_s_of(F, k, px, py) - _s_of(F, k, qx, qy))
+        g = sign * (s_of(F, k, px, py) - s_of(F, k, qx, qy))
         if 0.0 < g <= tp[0].bracket_max:
             append(E, EC, k, MID_LO if lo_side else MID_HI, px, py, w)
 
 
 @njit(cache=True)
 def normal_sigma(F, k) -> float:
-    lo, hi = _span(F, k)
+    lo, hi = span(F, k)
     s = 0.5 * (lo + hi)
     return math.sqrt(max(s * s * F[k, F_P_AA] - 2.0 * s * F[k, F_P_AR] + F[k, F_P_RR], 0.0))
 
@@ -276,7 +278,7 @@ def new_track(F, I, E, EC, k, m, tid, scan, tp) -> None:
 
 
 @njit(cache=True)
-def _ekf_step(F, k, a, r, paa, par, prr, ca, cb, cd, symmetric) -> bool:
+def ekf_step(F, k, a, r, paa, par, prr, ca, cb, cd, symmetric) -> bool:
     """The (alpha, rho) EKF update of row k (H = I) with prior covariance (paa, par, prr) and
     measurement (a, r) of covariance (ca, cb, cd); the off-diagonal of the posterior is the
     mean of both (``symmetric``) or its upper one. False (nothing changed) when S is
@@ -317,8 +319,8 @@ def update_track(F, I, E, EC, k, m, scan, tp) -> None:
     if I[k, I_LAST_SEEN] == scan:
         extend(F, I, E, EC, k, m, tp)
         return
-    a, r, ca, cb, cd = _flip(m, F[k, F_ALPHA])
-    if _ekf_step(F, k, a, r, F[k, F_P_AA] + tp[0].q_aa, F[k, F_P_AR], F[k, F_P_RR] + tp[0].q_rr,
+    a, r, ca, cb, cd = flip(m, F[k, F_ALPHA])
+    if ekf_step(F, k, a, r, F[k, F_P_AA] + tp[0].q_aa, F[k, F_P_AR], F[k, F_P_RR] + tp[0].q_rr,
                  ca, cb, cd, True):
         I[k, I_VERSION] += 1
     I[k, I_N_SCANS] += 1
@@ -371,9 +373,9 @@ def grow(F, I, E, EC, k, side, ix, iy, has_out, ox, oy, w, tp) -> None:
     reaches the inner point; the outer one (on the line) is where a wall returned the beam
     after them."""
     I[k, I_VERSION] += 1
-    s_in = _s_of(F, k, ix, iy)
-    lo, hi = _span(F, k)
-    px, py = _point(F, k, s_in)
+    s_in = s_of(F, k, ix, iy)
+    lo, hi = span(F, k)
+    px, py = point(F, k, s_in)
     if side > 0:
         append(E, EC, k, INNER_HI, px, py, w)
         if s_in > hi:
@@ -387,7 +389,7 @@ def grow(F, I, E, EC, k, side, ix, iy, has_out, ox, oy, w, tp) -> None:
             F[k, F_LO_Y] = py
         lst = MID_LO
     if has_out and _dist(F, k, ox, oy) <= tp[0].segment_tol:
-        g = side * (_s_of(F, k, ox, oy) - s_in)
+        g = side * (s_of(F, k, ox, oy) - s_in)
         if 0.0 < g <= tp[0].bracket_max:
             append(E, EC, k, lst, ox, oy, w)
 
@@ -400,216 +402,3 @@ def grow_all(F, I, E, EC, act, rows, tp) -> None:
             continue
         grow(F, I, E, EC, act[row // 2], rows[row, 1], rows[row, 2], rows[row, 3],
              rows[row, 5] != 0.0, rows[row, 6], rows[row, 7], rows[row, 4], tp)
-
-
-@njit(cache=True)
-def _end(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
-    nq = EC[k, inner, 0]
-    if nq == 0:
-        return fallback
-    npp = EC[k, outer, 0]
-    o = tp[0]
-    v = robust_end_ordered(E[k, inner, :nq], O[k, inner], EC[k, inner, 2], E[k, outer, :npp],
-                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback,
-                           int(o.robust_k), o.mid_near, o.end_good, o.end_quality)
-    EC[k, inner, 2] = nq
-    EC[k, outer, 2] = npp
-    return v
-
-
-@njit(cache=True)
-def ends(F, I, E, EC, O, k, bounded, tp):
-    """The endpoint estimates (x1, y1, x2, y2) on the current line: ``bounded`` where the
-    sightings' brackets balance (endpoints.robust_end, on the end observations kept sorted in
-    O between calls; cached in F until the next change), else the farthest pair (the inner
-    extremes)."""
-    s_lo, s_hi = _span(F, k)
-    if not bounded:
-        x1, y1 = _point(F, k, s_lo)
-        x2, y2 = _point(F, k, s_hi)
-        return x1, y1, x2, y2
-    if I[k, I_ENDS_VERSION] != I[k, I_VERSION]:
-        a = F[k, F_ALPHA]
-        tx = -math.sin(a)
-        ty = math.cos(a)
-        lo = -_end(E, EC, O, k, INNER_LO, MID_LO, tx, ty, -1.0, -s_lo, tp)
-        hi = _end(E, EC, O, k, INNER_HI, MID_HI, tx, ty, 1.0, s_hi, tp)
-        F[k, F_B1_X], F[k, F_B1_Y] = _point(F, k, lo)
-        F[k, F_B2_X], F[k, F_B2_Y] = _point(F, k, hi)
-        I[k, I_ENDS_VERSION] = I[k, I_VERSION]
-    return F[k, F_B1_X], F[k, F_B1_Y], F[k, F_B2_X], F[k, F_B2_Y]
-
-
-@njit(cache=True)
-def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
-    """Map-frame segments (x1, y1, x2, y2) into ``out`` of the tracks of act: which 0 all, 1
-    confirmed (or known), 2 to fold (those and the unconfirmed ones seen in fold_min_scans
-    scans, the last at most 2 scans before ``scan``). Returns how many."""
-    m = 0
-    kf = tp[0].fold_min_scans
-    for q in range(act.shape[0]):
-        k = act[q]
-        conf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
-        if which == 1 and not conf:
-            continue
-        if which == 2 and not (conf or (kf > 0 and I[k, I_N_SCANS] >= kf
-                                        and scan - I[k, I_LAST_SEEN] <= 2)):
-            continue
-        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
-        out[m, 0] = x1
-        out[m, 1] = y1
-        out[m, 2] = x2
-        out[m, 3] = y2
-        m += 1
-    return m
-
-
-@njit(cache=True)
-def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) -> None:
-    """At the start of a scan: every track's segment in the robot frame of ``pose``, whether
-    it is confirmed (or known) and whether it skips its measurement this scan (mature
-    tracks, measure_every)."""
-    c = math.cos(pose[2])
-    s = math.sin(pose[2])
-    for q in range(act.shape[0]):
-        k = act[q]
-        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
-        for e in range(2):
-            dx = (x1 if e == 0 else x2) - pose[0]
-            dy = (y1 if e == 0 else y2) - pose[1]
-            segs[q, 2 * e] = c * dx + s * dy
-            segs[q, 2 * e + 1] = -s * dx + c * dy
-        cf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
-        conf[q] = cf
-        every = int(tp[0].measure_every)
-        skip[q] = (every > 1 and cf and I[k, I_N_SCANS] >= tp[0].mature_scans
-                   and (scan + I[k, I_ID]) % every != 0)
-
-
-@njit(cache=True)
-def surface(F, I, act, surf, thru, tp) -> None:
-    """Surface evidence: a track whose surface this scan's beams returned from (at least 5,
-    more than twice those that passed it) loses evidence_miss (a wall, not a mirror)."""
-    for q in range(act.shape[0]):
-        if surf[q] >= 5 and surf[q] > 2 * thru[q]:
-            k = act[q]
-            I[k, I_SURFACE_SCANS] += 1
-            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp[0].evidence_miss, -1e9)
-
-
-@njit(cache=True, inline="always")
-def _line_as_measurement(F, kb, m) -> None:
-    """Track kb's line, covariance and ends (F[kb, 0:9]) into the measurement row m."""
-    for q in range(9):
-        m[q] = F[kb, q]
-
-
-@njit(cache=True)
-def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
-    """Merge track kb into ka: kb's line as a measurement of ka (no process noise), its ends
-    and end observations, counts, stamps, evidence, flags. ``m``: (NM,) with kb's line in
-    m[0:9] (_line_as_measurement, as merge gated it)."""
-    m[13] = 0.0
-    m[14] = 0.0
-    m[15] = 0.0
-    m[16] = 0.0
-    m[17] = 1.0
-    m[18] = 1.0
-    al, r, ca, cb, cd = _flip(m, F[ka, F_ALPHA])
-    _ekf_step(F, ka, al, r, F[ka, F_P_AA], F[ka, F_P_AR], F[ka, F_P_RR], ca, cb, cd, False)
-    extend(F, I, E, EC, ka, m, tp)
-    # kb's sides may be the other way round along ka's line
-    same = (_s_of(F, ka, F[kb, F_HI_X], F[kb, F_HI_Y])
-            - _s_of(F, ka, F[kb, F_LO_X], F[kb, F_LO_Y])) >= 0.0
-    for sd in range(4):
-        src = sd
-        if not same:
-            src = sd ^ 1  # lo <-> hi
-        nsrc = EC[kb, src, 0]
-        for a in range(nsrc):
-            append(E, EC, ka, sd, E[kb, src, a, 0], E[kb, src, a, 1], E[kb, src, a, 2])
-    I[ka, I_VERSION] += 1
-    I[ka, I_N_SCANS] += I[kb, I_N_SCANS]
-    I[ka, I_LAST_SEEN] = max(I[ka, I_LAST_SEEN], I[kb, I_LAST_SEEN])
-    F[ka, F_FIRST_STAMP] = min(F[ka, F_FIRST_STAMP], F[kb, F_FIRST_STAMP])
-    F[ka, F_LAST_STAMP] = max(F[ka, F_LAST_STAMP], F[kb, F_LAST_STAMP])
-    F[ka, F_EVIDENCE] = min(max(F[ka, F_EVIDENCE], F[kb, F_EVIDENCE]), tp[0].evidence_max)
-    I[ka, I_CONFIRMED] = 1 if (I[ka, I_CONFIRMED] != 0 or I[kb, I_CONFIRMED] != 0) else 0
-    I[ka, I_KNOWN] = 1 if (I[ka, I_KNOWN] != 0 or I[kb, I_KNOWN] != 0) else 0
-    confirm(F, I, ka, tp)
-
-
-@njit(cache=True)
-def merge(F, I, E, EC, act, tp, gone) -> int:
-    """Tracks that became the same mirror are merged, in list order: each track takes the
-    later ones that pass its gate (their line and ends as a measurement) and is checked
-    again after a merge. ``gone[q]``: track act[q] was merged into an earlier one. Returns
-    how many."""
-    nt = act.shape[0]
-    m = np.zeros(NM)
-    for q in range(nt):
-        gone[q] = False
-    ng = 0
-    i = 0
-    while i < nt:
-        if gone[i]:
-            i += 1
-            continue
-        ka = act[i]
-        merged = False
-        for j in range(i + 1, nt):
-            if gone[j]:
-                continue
-            kb = act[j]
-            _line_as_measurement(F, kb, m)
-            if gate(F, ka, m, tp) >= 0.0:
-                fuse(F, I, E, EC, ka, kb, tp, m)
-                gone[j] = True
-                ng += 1
-                merged = True
-        if not merged:
-            i += 1
-    return ng
-
-
-@njit(cache=True)
-def removable(F, I, act, scan, tp, out) -> int:
-    """Tracks to remove (out[q]): lost their evidence (not known), unconfirmed and not seen
-    for drop_after_scans, or unconfirmed after 4 x confirm_scans sightings. Returns how
-    many."""
-    cnt = 0
-    for q in range(act.shape[0]):
-        k = act[q]
-        soft = I[k, I_CONFIRMED] == 0 and I[k, I_KNOWN] == 0
-        stale = soft and scan - I[k, I_LAST_SEEN] > tp[0].drop_after_scans
-        uncertain = soft and I[k, I_N_SCANS] >= 4 * max(tp[0].confirm_scans, 1.0)
-        lost = F[k, F_EVIDENCE] < tp[0].evidence_min and I[k, I_KNOWN] == 0
-        out[q] = stale or uncertain or lost
-        if out[q]:
-            cnt += 1
-    return cnt
-
-
-@njit(cache=True)
-def fold_segments(F, I, E, EC, O, act, bounded, scan, tp, pose, margin, extra, out) -> int:
-    """The segments to fold with, robot frame of ``pose``: the tracks to fold (segments
-    which 2), each extended by ``margin`` at both ends, then the rows of ``extra`` (robot
-    frame already: the gaps verified in this scan). Returns how many rows of ``out``."""
-    m = segments(F, I, E, EC, O, act, 2, bounded, scan, tp, out)
-    segs_to_robot_into(out, m, pose, margin, out)
-    for q in range(extra.shape[0]):
-        for e in range(4):
-            out[m, e] = extra[q, e]
-        m += 1
-    return m
-
-
-@njit(cache=True)
-def n_confirmed(I, act) -> int:
-    """Tracks of act that are confirmed or known."""
-    cnt = 0
-    for q in range(act.shape[0]):
-        k = act[q]
-        if I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0:
-            cnt += 1
-    return cnt

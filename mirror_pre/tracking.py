@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import track_kernels as TK
+from . import track_upkeep as TU
 from .bundles import tracker_options
 from .geometry import wrap
 from .options import MirrorOptions
@@ -238,7 +239,7 @@ class Track:
         are left out unless they are good anyway (END_GOOD: within ~0.1 m). Cached until the
         next change."""
         st = self._st
-        x1, y1, x2, y2 = TK.ends(st.F, st.I, st.E, st.EC, st.O, self._k, mode == "bounded",
+        x1, y1, x2, y2 = TU.ends(st.F, st.I, st.E, st.EC, st.O, self._k, mode == "bounded",
                                  _TP_ENDS)
         return (x1, y1), (x2, y2)
 
@@ -331,7 +332,7 @@ class Tracker:
 
     def n_confirmed(self) -> int:
         """Tracks confirmed (or known)."""
-        return int(TK.n_confirmed(self.store.I, self.act())) if self.tracks else 0
+        return int(TU.n_confirmed(self.store.I, self.act())) if self.tracks else 0
 
     def _own(self, t: Track) -> None:
         if t._st is not self.store:
@@ -414,7 +415,7 @@ class Tracker:
     def surface_rows(self, act: np.ndarray, surf: np.ndarray, thru: np.ndarray) -> None:
         """surface_evidence for the tracks of ``act`` whose surface this scan's beams
         returned from (surf: beams returning from it, thru: passing it)."""
-        TK.surface(self.store.F, self.store.I, act, surf, thru, self.tp)
+        TU.surface(self.store.F, self.store.I, act, surf, thru, self.tp)
 
     def maintain(self, scan: int) -> list[Track]:
         """Remove tracks that lost their evidence, unconfirmed ones not seen for long and
@@ -425,7 +426,7 @@ class Tracker:
         act = self.act()
         out = np.empty(act.size, dtype=np.bool_)
         gone = []
-        if TK.removable(st.F, st.I, act, scan, self.tp, out):
+        if TU.removable(st.F, st.I, act, scan, self.tp, out):
             keep = []
             for t, g in zip(self.tracks, out.tolist()):
                 (gone if g else keep).append(t)
@@ -438,7 +439,7 @@ class Tracker:
             act = self.act()
         if len(self.tracks) > 1:
             merged = np.empty(act.size, dtype=np.bool_)
-            if TK.merge(st.F, st.I, st.E, st.EC, act, self.tp, merged):
+            if TU.merge(st.F, st.I, st.E, st.EC, act, self.tp, merged):
                 keep = []
                 for t, g in zip(self.tracks, merged.tolist()):
                     if g:
@@ -470,9 +471,11 @@ class Tracker:
                       mode: str = "bounded") -> np.ndarray:
         """The robot-frame segments (m, 4) to fold with: the tracks to fold (see segments)
         extended by ``margin``, then the rows of ``extra`` (robot frame)."""
+        if not self.tracks:
+            return np.array(extra, dtype=np.float64).reshape(-1, 4)
         out = np.empty((len(self.tracks) + extra.shape[0], 4))
         st = self.store
-        m = TK.fold_segments(st.F, st.I, st.E, st.EC, st.O, self.act(), mode == "bounded", scan,
+        m = TU.fold_segments(st.F, st.I, st.E, st.EC, st.O, self.act(), mode == "bounded", scan,
                              self.tp, pose, margin, extra, out)
         return out[:m]
 
@@ -484,6 +487,6 @@ class Tracker:
         code = {"all": 0, "confirmed": 1, "fold": 2}[which]
         out = np.empty((len(self.tracks), 4))
         st = self.store
-        m = TK.segments(st.F, st.I, st.E, st.EC, st.O, self.act(), code, mode == "bounded", scan,
+        m = TU.segments(st.F, st.I, st.E, st.EC, st.O, self.act(), code, mode == "bounded", scan,
                         self.tp, out)
         return out[:m]

@@ -1,6 +1,6 @@
 """The tracker as plain Python (the reference of mirror_pre.tracking, whose numbers live in
-arrays and whose work is done by mirror_pre.track_kernels): the same update, gating, ends,
-confirmation, removal and merging, one measurement at a time.
+arrays and whose work is done by mirror_pre.track_kernels and track_upkeep): the same update,
+gating, ends, confirmation, removal and merging, one measurement at a time.
 
 Below, the original notes of the method (method steps 4 and 5).
 

@@ -1,0 +1,273 @@
+"""numba kernels of the tracks' upkeep (method steps 4 and 5 around the measurements,
+:mod:`mirror_pre.tracking` says what they mean), on the store of :mod:`mirror_pre.
+track_kernels` (its layout, the columns F_* and I_*, is described there):
+
+* :func:`ends` (and :func:`end_estimate`): a track's endpoint estimates, cached in the store;
+* :func:`segments`, :func:`scan_tracks`, :func:`fold_segments`: the tracks' segments (map
+  frame, in a scan's robot frame, to fold with);
+* :func:`surface`: surface evidence against a track (a wall, not a mirror);
+* :func:`merge` (:func:`fuse`): tracks that became the same mirror;
+* :func:`removable`, :func:`n_confirmed`: removal and the confirmed count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .common import segs_to_robot_into
+from .endpoints import robust_end_ordered
+from .track_kernels import (
+    F_ALPHA,
+    F_B1_X,
+    F_B1_Y,
+    F_B2_X,
+    F_B2_Y,
+    F_EVIDENCE,
+    F_FIRST_STAMP,
+    F_HI_X,
+    F_HI_Y,
+    F_LAST_STAMP,
+    F_LO_X,
+    F_LO_Y,
+    F_P_AA,
+    F_P_AR,
+    F_P_RR,
+    I_CONFIRMED,
+    I_ENDS_VERSION,
+    I_ID,
+    I_KNOWN,
+    I_LAST_SEEN,
+    I_N_SCANS,
+    I_SURFACE_SCANS,
+    I_VERSION,
+    INNER_HI,
+    INNER_LO,
+    MID_HI,
+    MID_LO,
+    NM,
+    append,
+    confirm,
+    ekf_step,
+    extend,
+    flip,
+    gate,
+    point,
+    s_of,
+    span,
+)
+
+
+@njit(cache=True)
+def end_estimate(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
+    nq = EC[k, inner, 0]
+    if nq == 0:
+        return fallback
+    npp = EC[k, outer, 0]
+    o = tp[0]
+    v = robust_end_ordered(E[k, inner, :nq], O[k, inner], EC[k, inner, 2], E[k, outer, :npp],
+                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback,
+                           int(o.robust_k), o.mid_near, o.end_good, o.end_quality)
+    EC[k, inner, 2] = nq
+    EC[k, outer, 2] = npp
+    return v
+
+
+@njit(cache=True)
+def ends(F, I, E, EC, O, k, bounded, tp):
+    """The endpoint estimates (x1, y1, x2, y2) on the current line: ``bounded`` where the
+    sightings' brackets balance (endpoints.robust_end, on the end observations kept sorted in
+    O between calls; cached in F until the next change), else the farthest pair (the inner
+    extremes)."""
+    s_lo, s_hi = span(F, k)
+    if not bounded:
+        x1, y1 = point(F, k, s_lo)
+        x2, y2 = point(F, k, s_hi)
+        return x1, y1, x2, y2
+    if I[k, I_ENDS_VERSION] != I[k, I_VERSION]:
+        a = F[k, F_ALPHA]
+        tx = -math.sin(a)
+        ty = math.cos(a)
+        lo = -end_estimate(E, EC, O, k, INNER_LO, MID_LO, tx, ty, -1.0, -s_lo, tp)
+        hi = end_estimate(E, EC, O, k, INNER_HI, MID_HI, tx, ty, 1.0, s_hi, tp)
+        F[k, F_B1_X], F[k, F_B1_Y] = point(F, k, lo)
+        F[k, F_B2_X], F[k, F_B2_Y] = point(F, k, hi)
+        I[k, I_ENDS_VERSION] = I[k, I_VERSION]
+    return F[k, F_B1_X], F[k, F_B1_Y], F[k, F_B2_X], F[k, F_B2_Y]
+
+
+@njit(cache=True)
+def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
+    """Map-frame segments (x1, y1, x2, y2) into ``out`` of the tracks of act: which 0 all, 1
+    confirmed (or known), 2 to fold (those and the unconfirmed ones seen in fold_min_scans
+    scans, the last at most 2 scans before ``scan``). Returns how many."""
+    m = 0
+    kf = tp[0].fold_min_scans
+    for q in range(act.shape[0]):
+        k = act[q]
+        conf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
+        if which == 1 and not conf:
+            continue
+        if which == 2 and not (conf or (kf > 0 and I[k, I_N_SCANS] >= kf
+                                        and scan - I[k, I_LAST_SEEN] <= 2)):
+            continue
+        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
+        out[m, 0] = x1
+        out[m, 1] = y1
+        out[m, 2] = x2
+        out[m, 3] = y2
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) -> None:
+    """At the start of a scan: every track's segment in the robot frame of ``pose``, whether
+    it is confirmed (or known) and whether it skips its measurement this scan (mature
+    tracks, measure_every)."""
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    for q in range(act.shape[0]):
+        k = act[q]
+        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
+        for e in range(2):
+            dx = (x1 if e == 0 else x2) - pose[0]
+            dy = (y1 if e == 0 else y2) - pose[1]
+            segs[q, 2 * e] = c * dx + s * dy
+            segs[q, 2 * e + 1] = -s * dx + c * dy
+        cf = I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0
+        conf[q] = cf
+        every = int(tp[0].measure_every)
+        skip[q] = (every > 1 and cf and I[k, I_N_SCANS] >= tp[0].mature_scans
+                   and (scan + I[k, I_ID]) % every != 0)
+
+
+@njit(cache=True)
+def surface(F, I, act, surf, thru, tp) -> None:
+    """Surface evidence: a track whose surface this scan's beams returned from (at least 5,
+    more than twice those that passed it) loses evidence_miss (a wall, not a mirror)."""
+    for q in range(act.shape[0]):
+        if surf[q] >= 5 and surf[q] > 2 * thru[q]:
+            k = act[q]
+            I[k, I_SURFACE_SCANS] += 1
+            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp[0].evidence_miss, -1e9)
+
+
+@njit(cache=True, inline="always")
+def line_as_measurement(F, kb, m) -> None:
+    """Track kb's line, covariance and ends (F[kb, 0:9]) into the measurement row m."""
+    for q in range(9):
+        m[q] = F[kb, q]
+
+
+@njit(cache=True)
+def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
+    """Merge track kb into ka: kb's line as a measurement of ka (no process noise), its ends
+    and end observations, counts, stamps, evidence, flags. ``m``: (NM,) with kb's line in
+    m[0:9] (line_as_measurement, as merge gated it)."""
+    m[13] = 0.0
+    m[14] = 0.0
+    m[15] = 0.0
+    m[16] = 0.0
+    m[17] = 1.0
+    m[18] = 1.0
+    al, r, ca, cb, cd = flip(m, F[ka, F_ALPHA])
+    ekf_step(F, ka, al, r, F[ka, F_P_AA], F[ka, F_P_AR], F[ka, F_P_RR], ca, cb, cd, False)
+    extend(F, I, E, EC, ka, m, tp)
+    # kb's sides may be the other way round along ka's line
+    same = (s_of(F, ka, F[kb, F_HI_X], F[kb, F_HI_Y])
+            - s_of(F, ka, F[kb, F_LO_X], F[kb, F_LO_Y])) >= 0.0
+    for sd in range(4):
+        src = sd
+        if not same:
+            src = sd ^ 1  # lo <-> hi
+        nsrc = EC[kb, src, 0]
+        for a in range(nsrc):
+            append(E, EC, ka, sd, E[kb, src, a, 0], E[kb, src, a, 1], E[kb, src, a, 2])
+    I[ka, I_VERSION] += 1
+    I[ka, I_N_SCANS] += I[kb, I_N_SCANS]
+    I[ka, I_LAST_SEEN] = max(I[ka, I_LAST_SEEN], I[kb, I_LAST_SEEN])
+    F[ka, F_FIRST_STAMP] = min(F[ka, F_FIRST_STAMP], F[kb, F_FIRST_STAMP])
+    F[ka, F_LAST_STAMP] = max(F[ka, F_LAST_STAMP], F[kb, F_LAST_STAMP])
+    F[ka, F_EVIDENCE] = min(max(F[ka, F_EVIDENCE], F[kb, F_EVIDENCE]), tp[0].evidence_max)
+    I[ka, I_CONFIRMED] = 1 if (I[ka, I_CONFIRMED] != 0 or I[kb, I_CONFIRMED] != 0) else 0
+    I[ka, I_KNOWN] = 1 if (I[ka, I_KNOWN] != 0 or I[kb, I_KNOWN] != 0) else 0
+    confirm(F, I, ka, tp)
+
+
+@njit(cache=True)
+def merge(F, I, E, EC, act, tp, gone) -> int:
+    """Tracks that became the same mirror are merged, in list order: each track takes the
+    later ones that pass its gate (their line and ends as a measurement) and is checked
+    again after a merge. ``gone[q]``: track act[q] was merged into an earlier one. Returns
+    how many."""
+    nt = act.shape[0]
+    m = np.zeros(NM)
+    for q in range(nt):
+        gone[q] = False
+    ng = 0
+    i = 0
+    while i < nt:
+        if gone[i]:
+            i += 1
+            continue
+        ka = act[i]
+        merged = False
+        for j in range(i + 1, nt):
+            if gone[j]:
+                continue
+            kb = act[j]
+            line_as_measurement(F, kb, m)
+            if gate(F, ka, m, tp) >= 0.0:
+                fuse(F, I, E, EC, ka, kb, tp, m)
+                gone[j] = True
+                ng += 1
+                merged = True
+        if not merged:
+            i += 1
+    return ng
+
+
+@njit(cache=True)
+def removable(F, I, act, scan, tp, out) -> int:
+    """Tracks to remove (out[q]): lost their evidence (not known), unconfirmed and not seen
+    for drop_after_scans, or unconfirmed after 4 x confirm_scans sightings. Returns how
+    many."""
+    cnt = 0
+    for q in range(act.shape[0]):
+        k = act[q]
+        soft = I[k, I_CONFIRMED] == 0 and I[k, I_KNOWN] == 0
+        stale = soft and scan - I[k, I_LAST_SEEN] > tp[0].drop_after_scans
+        uncertain = soft and I[k, I_N_SCANS] >= 4 * max(tp[0].confirm_scans, 1.0)
+        lost = F[k, F_EVIDENCE] < tp[0].evidence_min and I[k, I_KNOWN] == 0
+        out[q] = stale or uncertain or lost
+        if out[q]:
+            cnt += 1
+    return cnt
+
+
+@njit(cache=True)
+def fold_segments(F, I, E, EC, O, act, bounded, scan, tp, pose, margin, extra, out) -> int:
+    """The segments to fold with, robot frame of ``pose``: the tracks to fold (segments
+    which 2), each extended by ``margin`` at both ends, then the rows of ``extra`` (robot
+    frame already: the gaps verified in this scan). Returns how many rows of ``out``."""
+    m = segments(F, I, E, EC, O, act, 2, bounded, scan, tp, out)
+    segs_to_robot_into(out, m, pose, margin, out)
+    for q in range(extra.shape[0]):
+        for e in range(4):
+            out[m, e] = extra[q, e]
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def n_confirmed(I, act) -> int:
+    """Tracks of act that are confirmed or known."""
+    cnt = 0
+    for q in range(act.shape[0]):
+        k = act[q]
+        if I[k, I_CONFIRMED] != 0 or I[k, I_KNOWN] != 0:
+            cnt += 1
+    return cnt
