@@ -109,6 +109,16 @@ def _new_scan(ranges, valid, u, laser, pose, cov, support_shift, b0, inc, circul
 
 
 @njit(cache=True)
+def scan_with_ranges(scan, ranges, valid):
+    """The scan bundle ``scan`` with other ranges and returned beams (the same geometry):
+    e.g. the scan with the beams a tracked mirror explains folded onto it
+    (gaps.propose_gaps)."""
+    return ScanNb(ranges, valid, scan.u, scan.laser, scan.pose, scan.cov, scan.support_shift,
+                  scan.b0, scan.inc, scan.circular, scan.uniform, scan.beam_geometry,
+                  scan.max_span)
+
+
+@njit(cache=True)
 def _new_tracks(segs, confirmed, skip, count):
     return TrackLinesNb(segs, confirmed, skip, count)
 
@@ -321,12 +331,7 @@ def options_bundles(o) -> dict:
     cos_gate = math.cos(math.radians(o.gate_angle_deg))
     cos_inc = math.cos(math.radians(o.max_incidence_deg))
     cos_normal = math.cos(math.radians(o.normal_return_deg))
-    gaps = Bundle(_new_gap_options, GAP_FIELDS, distance=float(o.gap_distance),
-                  segment_tol=float(o.segment_tol), min_length=float(o.min_length),
-                  cos_max_incidence=cos_inc, max_checks=int(MAX_CHECKS),
-                  fit_beams=int(o.line_fit_beams), fit_tol=float(o.line_fit_tol),
-                  explain_tol=float(o.fold_tol), cos_gate=cos_gate,
-                  gate_distance=float(o.gate_distance))
+    gaps = gap_options(o)
     reflect = Bundle(_new_reflect_options, REFLECT_FIELDS, max_bounces=int(o.max_bounces),
                      cos_gate=cos_gate, gate_distance=float(o.gate_distance),
                      max_points=int(o.max_gap_points))
@@ -355,6 +360,20 @@ def options_bundles(o) -> dict:
     steps["all"] = Bundle(_new_step_options, STEP_FIELDS,
                           **{k: steps[k].nb for k in STEP_FIELDS})
     return steps
+
+
+def gap_options(o, max_checks: int = MAX_CHECKS) -> Bundle:
+    """The gap search's options (bundles.GapOptions) of MirrorOptions ``o``, at most
+    ``max_checks`` jump backs examined per jump away."""
+    import math
+
+    return Bundle(_new_gap_options, GAP_FIELDS, distance=float(o.gap_distance),
+                  segment_tol=float(o.segment_tol), min_length=float(o.min_length),
+                  cos_max_incidence=math.cos(math.radians(o.max_incidence_deg)),
+                  max_checks=int(max_checks), fit_beams=int(o.line_fit_beams),
+                  fit_tol=float(o.line_fit_tol), explain_tol=float(o.fold_tol),
+                  cos_gate=math.cos(math.radians(o.gate_angle_deg)),
+                  gate_distance=float(o.gate_distance))
 
 
 def fold_options(o) -> Bundle:

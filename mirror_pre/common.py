@@ -20,7 +20,7 @@ NSUP_STEPS = 3  # end-support samples per direction: at 1/3, 2/3 and all of the 
 NSUP = 1 + 4 * NSUP_STEPS  # per gap end: the point and the shifted ones
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def section_starts(n_reflected: int, n_passing: int, n_candidates: int):
     """Where the sections of a scan's score array start (bundles.ScanWork.points):
 
@@ -85,7 +85,7 @@ def argsort_small(key: np.ndarray) -> np.ndarray:
     return idx
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def line_through(ax: float, ay: float, bx: float, by: float):
     """Unit normal (nx, ny) and offset c of the line through a and b (n . x = c); length."""
     ex = bx - ax

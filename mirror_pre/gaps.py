@@ -21,44 +21,56 @@ import math
 import numpy as np
 from numba import njit
 
+from .bundles import scan_with_ranges
 from .common import EPS, line_through
 from .crossings import explain_beams
 
 
 @njit(cache=True)
-def find_gaps(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float, ly: float,
-              d: float, tol: float, min_len: float, cos_max_inc: float, max_span: int,
-              circular: bool, max_checks: int, out: np.ndarray) -> int:
-    """Gap search (method step 1). Writes candidate pairs (i, j) into ``out`` (K, 2) int64 and
-    returns how many: beam i returned, the next beam that returned is more than ``d``
-    farther, beam j returned, the last beam before it that returned (inside the gap) is more
-    than ``d`` farther than j, and every beam between lies behind the segment p_i-p_j (at
-    most ``tol`` in front of it). No-return beams are skipped by the jump tests and lie
-    behind any segment, so they never break a gap (nor make one: a gap needs returns).
-    j is unwrapped (i < j < i + n) when ``circular`` (a full-turn scan), else j < n.
-    Per i, candidates are listed in order of j, at most ``max_checks`` jump-backs examined.
-    Segments shorter than ``min_len``, seen with incidence beyond acos(cos_max_inc) at both
-    ends, or spanning an angle >= 170 deg are skipped.
+def find_gaps(scan, opt, out: np.ndarray) -> int:
+    """Gap search (method step 1) of ``scan`` (bundles.Scan: ranges, valid, u, laser,
+    max_span, circular) with the options ``opt`` (bundles.GapOptions: distance d,
+    segment_tol, min_length, cos_max_incidence, max_checks). Writes candidate pairs (i, j)
+    into ``out`` (K, 2) int64 and returns how many: beam i returned, the next beam that
+    returned is more than d farther, beam j returned, the last beam before it that returned
+    (inside the gap) is more than d farther than j, and every beam between lies behind the
+    segment p_i-p_j (at most segment_tol in front of it). No-return beams are skipped by the
+    jump tests and lie behind any segment, so they never break a gap (nor make one: a gap
+    needs returns). j is unwrapped (i < j < i + n) when scan.circular (a full-turn scan),
+    else j < n. Per i, candidates are listed in order of j, at most max_checks jump-backs
+    examined; gaps span at most scan.max_span beams. Segments shorter than min_length, seen
+    with incidence beyond acos(cos_max_incidence) at both ends, or spanning an angle >= 170
+    deg are skipped.
     """
-    return find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
-                      max_checks, out, np.empty(0, dtype=np.int64), np.empty((0, 1), np.int64))
+    return find_gaps_filtered(scan, opt, out, np.empty(0, dtype=np.int64),
+                              np.empty((0, 1), np.int64))
 
 
 @njit(cache=True)
-def find_gaps_filtered(r, valid, u, lx, ly, d, tol, min_len, cos_max_inc, max_span, circular,
-               max_checks, out, xq, pref) -> int:
+def find_gaps_filtered(scan, opt, out, xq, pref) -> int:
     """find_gaps; with ``xq`` (n,) given (the track whose mirror each beam crosses, -1 none,
     propose_gaps) only the sightings: gaps with an end beam no track explains and
     at least 60 % of their returns explained by one track (``pref`` (tracks + 1, 2 n + 1):
     row q < tracks counts the returns track q explains before each unwrapped beam, the last
     row all returns), the others are not tested further."""
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    circular = scan.circular
+    d = opt.distance
+    tol = opt.segment_tol
+    min_len = opt.min_length
+    cos_max_inc = opt.cos_max_incidence
+    max_checks = opt.max_checks
     n = r.shape[0]
     sight = xq.shape[0] == n
     nt = pref.shape[0] - 1
     kmax = out.shape[0]
     cnt = 0
     last = n if circular else n - 1
-    max_span = min(max_span, n)  # a full turn at most (indices below stay under 2 n)
+    max_span = min(scan.max_span, n)  # a full turn at most (indices below stay under 2 n)
     jb = _jump_backs(r, valid, d, circular)
     for i in range(last):
         if cnt >= kmax:
@@ -182,16 +194,34 @@ def _jump_backs(r, valid, d, circular) -> np.ndarray:
 
 
 @njit(cache=True)
-def fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, px, py,
-                 pairs):
+def line_fit_scratch(w: int):
+    """The scratch of fit_gap_line for w = fit_beams: (side (m,) int64, px (m,), py (m,),
+    pairs (m^2, 4)) with m = 2 (w + 1)."""
+    m = 2 * (w + 1)
+    return (np.empty(m, dtype=np.int64), np.empty(m), np.empty(m), np.empty((m * m, 4)))
+
+
+@njit(cache=True)
+def fit_gap_line(scan, i, ju, opt, scratch):
     """The mirror line of gap (i, ju) from the returns beside it: among the lines through one
     return of beams i-w..i and one of j..j+w, the one with the most returns of both sides
     within ``tol`` (ties: the smaller squared residual), which keeps every return inside the
     gap behind it (at most seg_tol in front), refined by a least-squares fit of its inliers.
     Mirrors hang flush in walls or frames, so the wall either side is usually on the line
     even when the gap's own end beams are not (mirror images of a nearby corner, a frame
-    edge). Returns (nx, ny, c, inliers) of n . x = c; inliers 0 when nothing fits. Scratch:
-    side, px, py (2 (w + 1)), pairs ((2 (w + 1))^2, 4)."""
+    edge). ``scan``: bundles.Scan; ``opt``: bundles.GapOptions (w = fit_beams, tol =
+    fit_tol, seg_tol = segment_tol); ``scratch``: :func:`line_fit_scratch` (w). Returns (nx,
+    ny, c, inliers) of n . x = c; inliers 0 when nothing fits."""
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    circular = scan.circular
+    w = opt.fit_beams
+    tol = opt.fit_tol
+    seg_tol = opt.segment_tol
+    side, px, py, pairs = scratch
     n = r.shape[0]
     # candidate points (beam index unwrapped)
     m = 0
@@ -336,17 +366,19 @@ def fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol, circular, side, px
 
 
 @njit(cache=True)
-def fit_lines(r, valid, u, lx, ly, cands, w, tol, seg_tol, circular, out, fitted, side, px,
-              py, pairs) -> None:
-    """Initial line (nx, ny, c) with c >= 0 of every candidate: fit_gap_line when at least 3
-    returns fit, else the line through p_i and p_j; (0, 0, 0) when degenerate. Scratch as
-    fit_gap_line's."""
+def fit_lines(scan, cands, opt, out, fitted, scratch) -> None:
+    """Initial line (nx, ny, c) with c >= 0 of every candidate (cands (K, 2) of ``scan``)
+    into ``out`` (K, 3): fit_gap_line when at least 3 returns fit (``fitted``), else the line
+    through p_i and p_j; (0, 0, 0) when degenerate. opt and scratch as fit_gap_line's."""
+    r = scan.ranges
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
     n = r.shape[0]
     for c in range(cands.shape[0]):
         i = cands[c, 0]
         ju = cands[c, 1]
-        nx, ny, cc, k = fit_gap_line(r, valid, u, lx, ly, i, ju, w, tol, seg_tol,
-                                      circular, side, px, py, pairs)
+        nx, ny, cc, k = fit_gap_line(scan, i, ju, opt, scratch)
         fitted[c] = k >= 3
         if k < 3:
             j = ju % n
@@ -387,15 +419,6 @@ def find_candidates(scan, tracks, opt, cand) -> int:
 
 
 @njit(cache=True)
-def _scan_gaps(scan, opt, out, xq, pref) -> int:
-    """find_gaps_filtered of the scan with the options of ``opt`` (xq, pref: see there; empty for
-    every gap)."""
-    return find_gaps_filtered(scan.ranges, scan.valid, scan.u, scan.laser[0], scan.laser[1],
-                      opt.distance, opt.segment_tol, opt.min_length, opt.cos_max_incidence,
-                      scan.max_span, scan.circular, opt.max_checks, out, xq, pref)
-
-
-@njit(cache=True)
 def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
     """The candidate gaps (i, ju) of a scan, in order of (i, ju), into ``out`` (K, 2); returns
     how many. Without confirmed tracks: :func:`find_gaps` of the scan. With them, the beams a
@@ -430,7 +453,7 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
     no_xq = np.empty(0, dtype=np.int64)
     no_pref = np.empty((0, 1), np.int64)
     if nconf == 0:
-        return _scan_gaps(scan, opt, out, no_xq, no_pref)
+        return find_gaps_filtered(scan, opt, out, no_xq, no_pref)
     xq = np.empty(n, dtype=np.int64)
     xt = np.empty(n)
     nx_ = explain_beams(r, valid, scan.u, scan.laser[0], scan.laser[1], tr_segs, tr_conf,
@@ -438,7 +461,7 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
     kmax = out.shape[0]
     raw = np.empty((kmax, 2), dtype=np.int64)
     if nx_ == 0:
-        return _scan_gaps(scan, opt, out, no_xq, no_pref)
+        return find_gaps_filtered(scan, opt, out, no_xq, no_pref)
     # the sightings: per track the returns it explains before each (unwrapped) beam
     pref = np.zeros((nt + 1, 2 * n + 1), dtype=np.int64)
     for ku in range(2 * n):
@@ -449,7 +472,7 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
             pref[nt, ku + 1] += 1
             if xq[k] >= 0:
                 pref[xq[k], ku + 1] += 1
-    cr = _scan_gaps(scan, opt, raw, xq, pref)
+    cr = find_gaps_filtered(scan, opt, raw, xq, pref)
     # detection: the gaps of the scan with the explained beams folded onto their mirror
     rf = np.empty(n)
     vf = np.empty(n, dtype=np.bool_)
@@ -461,9 +484,7 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
             rf[k] = r[k]
             vf[k] = valid[k]
     fol = np.empty((kmax, 2), dtype=np.int64)
-    cf = find_gaps_filtered(rf, vf, scan.u, scan.laser[0], scan.laser[1], opt.distance,
-                    opt.segment_tol, opt.min_length, opt.cos_max_incidence, scan.max_span,
-                    scan.circular, opt.max_checks, fol, no_xq, no_pref)
+    cf = find_gaps_filtered(scan_with_ranges(scan, rf, vf), opt, fol, no_xq, no_pref)
     # merge the two sorted lists
     a = 0
     b = 0
@@ -525,18 +546,7 @@ def initial_lines(scan, cands, cnt, dom, tr_segs, tr_skip, opt, lines, fitted) -
     unless it lies on that mirror's line; on the line it is a new sighting of the mirror,
     kept unless tr_skip says that track needs no measurement this scan (then it is not
     fitted at all)."""
-    r = scan.ranges
-    valid = scan.valid
-    u = scan.u
-    lx = scan.laser[0]
-    ly = scan.laser[1]
-    circular = scan.circular
-    w = opt.fit_beams
-    mp = 2 * (w + 1)
-    side = np.empty(mp, dtype=np.int64)
-    px = np.empty(mp)
-    py = np.empty(mp)
-    pairs = np.empty((mp * mp, 4))
+    scratch = line_fit_scratch(opt.fit_beams)
     one = np.empty((1, 2), dtype=np.int64)
     ln1 = np.empty((1, 3))
     ft1 = np.empty(1, dtype=np.bool_)
@@ -548,8 +558,7 @@ def initial_lines(scan, cands, cnt, dom, tr_segs, tr_skip, opt, lines, fitted) -
         if dom[c] < 0:
             one[0, 0] = cands[c, 0]
             one[0, 1] = cands[c, 1]
-            fit_lines(r, valid, u, lx, ly, one, w, opt.fit_tol, opt.segment_tol, circular,
-                       ln1, ft1, side, px, py, pairs)
+            fit_lines(scan, one, opt, ln1, ft1, scratch)
             lines[c, 0] = ln1[0, 0]
             lines[c, 1] = ln1[0, 1]
             lines[c, 2] = ln1[0, 2]
@@ -560,8 +569,7 @@ def initial_lines(scan, cands, cnt, dom, tr_segs, tr_skip, opt, lines, fitted) -
             continue
         one[0, 0] = cands[c, 0]
         one[0, 1] = cands[c, 1]
-        fit_lines(r, valid, u, lx, ly, one, w, opt.fit_tol, opt.segment_tol, circular, ln1,
-                   ft1, side, px, py, pairs)
+        fit_lines(scan, one, opt, ln1, ft1, scratch)
         if _on_track_line(ln1[0, 0], ln1[0, 1], ln1[0, 2], tr_segs[q], opt.cos_gate,
                           opt.gate_distance):
             lines[c, 0] = ln1[0, 0]
@@ -570,7 +578,7 @@ def initial_lines(scan, cands, cnt, dom, tr_segs, tr_skip, opt, lines, fitted) -
             fitted[c] = ft1[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _on_track_line(nx, ny, c, seg, cos_gate, dist_gate) -> bool:
     """Whether the line n . x = c lies on the track segment ``seg`` (within the gate angle,
     both ends within dist_gate; reflection._similar with a tighter degenerate-length test)."""

@@ -97,14 +97,34 @@ def step_options(**options) -> dict:
     return options_bundles(MirrorOptions(**options))
 
 
+def scan_along(r, valid, u, circular=True, max_span=None, laser=(0.0, 0.0)) -> Bundle:
+    """A bundles.Scan of ranges r, returned beams valid and unit directions u, full turn or
+    not as ``circular`` says (the laser at ``laser``; gaps up to max_span beams, default half
+    the scan)."""
+    n = r.size
+    sb = scan_bundle(n, np.ascontiguousarray(u, dtype=np.float64), 0.0, 0.0, bool(circular),
+                     False, n // 2 if max_span is None else int(max_span))
+    sb.ranges[:] = r
+    sb.valid[:] = valid
+    sb.laser[:] = laser
+    return sb
+
+
+def gap_opts(max_checks=8, **options):
+    """bundles.GapOptions of MirrorOptions(**options) (the paper's d = 1.5 m by default)."""
+    from mirror_pre.bundles import gap_options
+
+    return gap_options(MirrorOptions(**options), max_checks)
+
+
 def gaps_of(r, b, circular=True, max_checks=8):
     """gaps.find_gaps of a scan with the paper's d = 1.5 m: (candidates (K, 2), valid)."""
     from mirror_pre.gaps import find_gaps
 
     v = np.isfinite(r) & (r >= 0.05)
     out = np.empty((64, 2), dtype=np.int64)
-    n = find_gaps(r, v, unit(b), 0.0, 0.0, 1.5, 0.05, 0.2, math.cos(math.radians(80)),
-                  r.size // 2, circular, max_checks, out)
+    sb = scan_along(r, v, unit(b), circular)
+    n = find_gaps(sb.nb, gap_opts(max_checks).nb, out)
     return out[:n].copy(), v
 
 
@@ -121,12 +141,11 @@ def mirror_gap(gaps, mirror_beam, n):
 
 def fit_line(r, valid, u, i, ju, w, tol, seg_tol, circular):
     """gaps.fit_gap_line from the laser at the origin, its scratch allocated here."""
-    from mirror_pre.gaps import fit_gap_line
+    from mirror_pre.gaps import fit_gap_line, line_fit_scratch
 
-    m = 2 * (w + 1)
-    return fit_gap_line(r, valid, u, 0.0, 0.0, i, ju, w, tol, seg_tol, circular,
-                        np.empty(m, dtype=np.int64), np.empty(m), np.empty(m),
-                        np.empty((m * m, 4)))
+    sb = scan_along(np.asarray(r, dtype=np.float64), valid, u, circular)
+    opt = gap_opts(line_fit_beams=w, line_fit_tol=tol, segment_tol=seg_tol)
+    return fit_gap_line(sb.nb, i, ju, opt.nb, line_fit_scratch(w))
 
 
 def reflections(cap: int, n_candidates: int = 64) -> Bundle:

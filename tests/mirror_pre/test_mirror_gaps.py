@@ -7,7 +7,18 @@ import math
 
 import numpy as np
 import pytest
-from kernel_inputs import BG, N, U, fit_line, gaps_of, mirror_gap, room_scan, unit
+from kernel_inputs import (
+    BG,
+    N,
+    U,
+    fit_line,
+    gap_opts,
+    gaps_of,
+    mirror_gap,
+    room_scan,
+    scan_along,
+    unit,
+)
 
 from mirror_pre.crossings import explain_beams
 from mirror_pre.gaps import find_gaps, find_gaps_filtered
@@ -93,11 +104,11 @@ def test_sighting_gap_search_is_the_filtered_full_search(seed):
     ku = np.arange(2 * N) % N
     pref[1, 1:] = np.cumsum(valid[ku])
     pref[0, 1:] = np.cumsum(valid[ku] & (xq[ku] == 0))
-    args = (1.5, 0.05, 0.2, math.cos(math.radians(80)), N // 2, True, 64)
+    sb, opt = scan_along(r, valid, U, True, N // 2), gap_opts(64)
     full = np.empty((64, 2), dtype=np.int64)
-    nf = find_gaps(r, valid, U, 0.0, 0.0, *args[:-1], 64, full)
+    nf = find_gaps(sb.nb, opt.nb, full)
     got = np.empty((64, 2), dtype=np.int64)
-    ng = find_gaps_filtered(r, valid, U, 0.0, 0.0, *args[:-1], 64, got, xq, pref)
+    ng = find_gaps_filtered(sb.nb, opt.nb, got, xq, pref)
     keep = []
     for i, ju in full[:nf]:
         inner = np.arange(i + 1, ju) % N
