@@ -76,18 +76,18 @@ I_ENDS_VERSION = 8
 INNER_LO, INNER_HI, MID_LO, MID_HI = 0, 1, 2, 3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wrap(a: float) -> float:
     return (a + math.pi) % TWO_PI - math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def s_of(F, k, x, y) -> float:
     a = F[k, F_ALPHA]
     return math.cos(a) * y - math.sin(a) * x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def point(F, k, s):
     a = F[k, F_ALPHA]
     c = math.cos(a)
@@ -95,18 +95,18 @@ def point(F, k, s):
     return F[k, F_RHO] * c - s * si, F[k, F_RHO] * si + s * c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dist(F, k, x, y) -> float:
     a = F[k, F_ALPHA]
     return abs(math.cos(a) * x + math.sin(a) * y - F[k, F_RHO])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def span(F, k):
     return s_of(F, k, F[k, F_LO_X], F[k, F_LO_Y]), s_of(F, k, F[k, F_HI_X], F[k, F_HI_Y])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def flip(m, ref_alpha):
     """The measurement's line on the orientation of ref_alpha (normal within 90 deg)."""
     if abs(_wrap(m[0] - ref_alpha)) > 0.5 * math.pi:
@@ -159,7 +159,7 @@ def associate(F, act, m, tp) -> int:
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def append(E, EC, k, side, x, y, w) -> None:
     pos = EC[k, side, 1]
     E[k, side, pos, 0] = x
@@ -209,14 +209,14 @@ def extend(F, I, E, EC, k, m, tp) -> None:
             append(E, EC, k, MID_LO if lo_side else MID_HI, px, py, w)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def normal_sigma(F, k) -> float:
     lo, hi = span(F, k)
     s = 0.5 * (lo + hi)
     return math.sqrt(max(s * s * F[k, F_P_AA] - 2.0 * s * F[k, F_P_AR] + F[k, F_P_RR], 0.0))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def confirm(F, I, k, tp) -> None:
     """Confirmed when seen in confirm_scans scans, with positive evidence and 1-sigma below
     the confirm thresholds."""
