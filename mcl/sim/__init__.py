@@ -120,7 +120,9 @@ Modules: :mod:`.scene` (the scene schema: sensor, odometry, route, world; ``load
 ``effective_world`` with the effects' segments), :mod:`.route` (``plan_route``,
 ``interpolate_poses``, ``check_route_free``), :mod:`.odometry` (``noisy_odometry``),
 :mod:`.run` (``simulate``, ``simulate_scan``, ``describe_run``), :mod:`.schema` (the parsing
-rules the sections share).
+rules the sections share), :mod:`.inject`
+(effects injected into a real recording: ``inject_mirror``, ``inject_range_bias``,
+``inject_yaw_offset``).
 
 API: ``load_scene(path)`` / ``scene_from_dict(doc, base_dir)`` -> :class:`Scene`;
 ``scene_map(scene)`` -> the OccupancyMap (its file, or ``rasterize_world``);
