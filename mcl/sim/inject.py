@@ -246,26 +246,30 @@ def inject_mirror(recording: Recording | Iterable[Frame], grid_map: OccupancyMap
     if rows:
         rows_a, cols_a = np.concatenate(rows), np.concatenate(cols)
         ang_a, t_a = np.concatenate(angles), np.concatenate(t_hit)
-        rmax = max(f.scan.range_max for f in frames)
-        out = world.cast(np.concatenate(origins), ang_a, rmax + hit_tol_m)
-        first_mirror = (out["first_material"] == 2) & (out["first_segment"] == 0)
-        # the analytic crossing and the kernel's first surface agree (a map cell in front of
-        # the mirror within the carved band would be met first: such a beam returned from it)
-        for j in np.nonzero(first_mirror)[0]:
-            i, k = int(rows_a[j]), int(cols_a[j])
-            sc = frames[i].scan
-            z = float(sc.ranges[k])
-            if out["bounces"][j] == 0:
-                surf[i, k] = True  # near normal incidence: the mirror's own surface
-                continue
-            leg = float(out["range_m"][j]) - float(t_a[j])
-            total = z + leg
-            rer[i, k] = True
-            if not math.isfinite(total) or total >= sc.range_max:
-                new_ranges[i][k] = nr
-                lost[i, k] = True
-            else:
-                new_ranges[i][k] = total
+        o_a = np.concatenate(origins)
+        e = (b - a) / np.linalg.norm(b - a)
+        nrm = np.array([-e[1], e[0]])
+        d = np.stack([np.cos(ang_a), np.sin(ang_a)], axis=1)
+        dn = d @ nrm
+        incidence = np.arccos(np.clip(np.abs(dn), 0.0, 1.0))
+        normal = incidence < math.radians(normal_return_deg)
+        surf[rows_a[normal], cols_a[normal]] = True  # the mirror's own surface: kept
+        m = ~normal
+        # the reflected ray, from the hit point (a hair off the line, on the incoming side)
+        refl = d[m] - 2.0 * dn[m, None] * nrm[None, :]
+        hit = o_a[m] + t_a[m, None] * d[m] - 1e-6 * np.sign(dn[m])[:, None] * nrm[None, :]
+        rmax = np.array([frames[i].scan.range_max for i in rows_a[m]])
+        budget = float(rmax.max()) + hit_tol_m
+        out = world.cast(hit, np.arctan2(refl[:, 1], refl[:, 0]), budget)
+        leg = out["range_m"]
+        rr, cc = rows_a[m], cols_a[m]
+        z = np.array([float(frames[i].scan.ranges[k]) for i, k in zip(rr, cc)])
+        total = z + leg
+        gone = ~np.isfinite(total) | (total >= rmax)
+        rer[rr, cc] = True
+        lost[rr[gone], cc[gone]] = True
+        for i, k, v, g in zip(rr.tolist(), cc.tolist(), total.tolist(), gone.tolist()):
+            new_ranges[i][k] = nr if g else v
     new_frames = [Frame(f.index, replace(f.scan, ranges=r), f.odom)
                   for f, r in zip(frames, new_ranges)]
     truth = MirrorTruth(seg, rer, surf, lost, posed,
