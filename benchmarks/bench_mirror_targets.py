@@ -24,7 +24,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "mirror_pre"))  # simulate_scene, localize_run
 
 SCENES = ("mirror_room", "mirror_office", "corridor_mirror", "corridor_end_mirror",
-          "hall_side_mirror", "corner_mirror", "glass_office", "control")
+          "hall_side_mirror", "corner_mirror", "glass_office", "glass_front", "glass_partitions",
+          "control")
 SEEDS = {"mirror_room": (1, 2, 3), "mirror_office": (7, 8, 9, 10),
          "corridor_end_mirror": (3, 4, 5, 6, 7, 8, 9, 10)}
 

@@ -19,7 +19,8 @@ from mcl.sim import load_scene, rasterize_world
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",
-          "corridor_end_mirror", "hall_side_mirror", "corner_mirror")
+          "corridor_end_mirror", "hall_side_mirror", "corner_mirror", "glass_front",
+          "glass_partitions")
 
 
 def scene_raster(name: str):

@@ -36,6 +36,9 @@ STEPS = {
     "folding": ("fold", "surface_from", "surface_reach", "surface_match", "fold_tol",
                 "fold_unconfirmed", "fold_min_scans", "end_margin"),
     "known": ("known_mirrors", "known_sigma_alpha_deg", "known_sigma_rho"),
+    "glass": ("glass_check", "glass_window", "glass_reach", "glass_band", "glass_deep",
+              "glass_normal_deg", "glass_grazing_deg", "glass_min_isolated", "glass_isolated_share",
+              "glass_min_normal_through", "glass_both_fit", "glass_confirm_scans"),
 }
 # one read-only view class per step (MirrorOptions.gaps, .verification, ...)
 _VIEWS = {step: make_dataclass(step.capitalize() + "Options", list(keys), frozen=True)
@@ -131,6 +134,21 @@ class MirrorOptions:
     known_mirrors: str | None = None  # mirrors.json loaded as confirmed prior tracks
     known_sigma_alpha_deg: float = 0.5  # their uncertainty
     known_sigma_rho: float = 0.02
+    # -- mirror or glass (mirror_pre/glass.py): a verified gap whose beams show what a pane
+    # does and a mirror cannot is glass: no track, no fold, and its line stays glass ---------
+    glass_check: bool = True
+    glass_window: int = 8  # beams either side of the gap looked at too
+    glass_reach: float = 0.5  # (m) where they cross the line this far beyond the gap
+    glass_band: float = 0.06  # (m) a return this near the line (across it) is on it
+    glass_deep: float = 0.3  # (m) and one this far behind it passed it
+    glass_normal_deg: float = 1.0  # beams this near normal incidence return from a mirror
+    glass_grazing_deg: float = 80.0  # beams crossing the line more edge-on are not looked at
+    glass_min_isolated: int = 2  # isolated returns on the line (both neighbours passed it)
+    glass_isolated_share: float = 0.04  # ... and this share of the beams on or through it
+    glass_min_normal_through: int = 3  # beams near normal incidence passing the line
+    glass_both_fit: float = 0.5  # one isolated return is enough where the points as
+    #                              measured fit the map this well (both explanations fit)
+    glass_confirm_scans: int = 2  # scans with glass cues that make a line glass for the run
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -237,6 +255,7 @@ class MirrorOptions:
     endpoints = property(lambda self: self._view("endpoints"))
     folding = property(lambda self: self._view("folding"))
     known = property(lambda self: self._view("known"))
+    glass = property(lambda self: self._view("glass"))
 
     @staticmethod
     def valid_keys() -> list[str]:

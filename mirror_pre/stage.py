@@ -55,6 +55,7 @@ import numpy as np
 from . import detection, folding
 from . import track_kernels as TK
 from .bundles import Bundle, ScanWork, fold_options, grid_bundle, options_bundles, scan_bundle
+from .glass import GlassScreen
 from .measurement import M_FINITE, M_I, M_J, M_SCORE, M_SEG
 from .mirrors_file import load_mirrors
 from .options import MirrorOptions
@@ -86,6 +87,7 @@ class MirrorStage:
                 self.tracker.add_known(m.p1, m.p2, alpha=m.alpha, rho=m.rho, cov=cov)
         # the kernels' options, one bundle per step (bundles.options_bundles)
         self.step_options = options_bundles(options)
+        self._glass = GlassScreen(options)
         self.fold_options = fold_options(options)
         self._work: ScanWork | None = None
         self._scan: Bundle | None = None  # bundles.scan_bundle, kept while n stays
@@ -110,8 +112,9 @@ class MirrorStage:
     # -- the stage interface (mcl.preprocess.ScanStage) -----------------------------------
     def reset(self) -> None:
         """Called when the localizer is re-initialised: the map-frame tracks were made with
-        the old pose and are dropped (known mirrors stay)."""
+        the old pose and are dropped (known mirrors stay), and so are the glass lines."""
         self.tracker.reset()
+        self._glass.reset()
 
     def process(self, ranges, bearings, laser_xy, pose, covariance, score, stamp):
         """One scan: ranges (n,) m and bearings (n,) rad in the base frame, laser_xy (2,) the
@@ -211,6 +214,8 @@ class MirrorStage:
             "tracks_removed": self.tracker.n_removed,
             "removed_confirmed": self.tracker.removed_confirmed,
             "known_mirrors": len(self.known),
+            "glass_lines": self._glass.lines.to_list(),
+            "glass_rejected": self._glass.rejected,
             "scans": self.scan_count,
             "scans_skipped_uncertain_pose": self.skipped_uncertain,
             "scans_with_mirror_beams": self.total["scans_with_mirror"],
@@ -266,9 +271,14 @@ class MirrorStage:
                        else np.zeros(0))
             na = detection.finish(sb.nb, w.nb, opts, refined)
         accepted = []
+        if na and self.opts.glass_check:
+            # mirror or glass (mirror_pre.glass): gaps whose beams show a pane are not mirrors
+            rows = self._glass.screen(sb, w.verdict.measurements[:na],
+                                     w.verdict.measured_score, tracker)
+            na = rows.shape[0]
         if na:
             # 4. tracking: the measurements update (or start) tracks
-            rows = w.verdict.measurements[:na]
+            rows = (w.verdict.measurements[:na] if not self.opts.glass_check else rows)
             tracker.update_rows(rows, float(stamp), scan_no)
             # ((i, j), the gap's segment on its line (robot frame), score)
             accepted = [((int(row[M_I]), int(row[M_J])), row[M_SEG:M_SEG + 4], row[M_SCORE])
