@@ -60,7 +60,7 @@ from .world import SimWorld
 
 __all__ = ["InjectedRecording", "MirrorTruth", "inject_mirror", "inject_range_bias",
            "inject_yaw_offset", "fit_wall_segment", "laser_origins", "no_return_value",
-           "scan_poses"]
+           "poses_along_odometry", "scan_poses"]
 
 
 class InjectedRecording(Recording):
@@ -387,3 +387,53 @@ def fit_wall_segment(grid_map: OccupancyMap, p1, p2, band_m: float = 0.2,
     proj = (sel - c) @ e
     q1, q2 = c + proj.min() * e, c + proj.max() * e
     return (float(q1[0]), float(q1[1]), float(q2[0]), float(q2[1]))
+
+
+def poses_along_odometry(frames: list[Frame], reference: Trajectory, max_gap_s: float = 30.0
+                         ) -> np.ndarray:
+    """Per-scan base poses (n, 3) from sparse reference poses and the frames' odometry: a
+    scan between reference poses a and b (at scans of the recording, their stamps within
+    1 ms of a scan's) gets ``ref_a * (odom_a^-1 * odom)`` and ``ref_b * (odom_b^-1 * odom)``
+    blended linearly in time (yaw along the shorter arc); a scan before the first or after the
+    last reference pose, or with a neighbour more than ``max_gap_s`` away, gets NaN. For logs
+    whose reference covers a subset of the scans (intel: 910 of 13631)."""
+    from ..types import Pose2D, wrap_angle
+
+    stamps = np.array([f.scan.stamp for f in frames], dtype=np.float64)
+    n = len(frames)
+    out = np.full((n, 3), np.nan)
+    idx = np.searchsorted(stamps, reference.stamps)
+    anchors = []
+    for k, i in enumerate(idx.tolist()):
+        for c in (i - 1, i):
+            if 0 <= c < n and abs(stamps[c] - reference.stamps[k]) <= 1e-3 \
+                    and frames[c].odom is not None:
+                anchors.append((c, Pose2D(*reference.poses[k])))
+                break
+    if not anchors:
+        return out
+    rows = np.array([a[0] for a in anchors])
+
+    def carried(a: int, i: int) -> np.ndarray:
+        c, ref = anchors[a]
+        d = frames[i].odom.relative_to(frames[c].odom)
+        return ref.compose(d).as_array()
+
+    for i in range(n):
+        if frames[i].odom is None:
+            continue
+        b = int(np.searchsorted(rows, i))
+        if b < len(rows) and rows[b] == i:
+            out[i] = anchors[b][1].as_array()
+            continue
+        if b == 0 or b == len(rows):
+            continue
+        a = b - 1
+        ta, tb = stamps[rows[a]], stamps[rows[b]]
+        if tb - ta > max_gap_s:
+            continue
+        pa, pb = carried(a, i), carried(b, i)
+        w = (stamps[i] - ta) / (tb - ta) if tb > ta else 0.0
+        out[i, :2] = (1 - w) * pa[:2] + w * pb[:2]
+        out[i, 2] = wrap_angle(pa[2] + w * wrap_angle(pb[2] - pa[2]))
+    return out
