@@ -250,3 +250,20 @@ def test_fit_wall_segment_finds_the_face():
     assert x1 == pytest.approx(2.225, abs=0.03) and x2 == pytest.approx(5.775, abs=0.03)
     with pytest.raises(ConfigError, match="occupied cells"):
         fit_wall_segment(omap, (3.0, 3.0), (4.0, 3.0))
+
+
+def test_poses_along_odometry_carries_sparse_references():
+    """Reference poses at scans 0 and 4 of a straight drive whose odometry frame is rotated
+    against the map: the scans between get the references carried along the odometry."""
+    from mcl.sim.inject import poses_along_odometry
+
+    true = np.array([[1.0 + 0.5 * k, 2.0, 0.3] for k in range(6)])
+    rot = Pose2D(5.0, -1.0, 1.0)  # odom = rot * map pose (any rigid transform)
+    frames = []
+    for k, p in enumerate(true):
+        sc = Scan(0.1 * k, np.ones(4), 0.0, 0.1, 0.05, 10.0)
+        frames.append(Frame(k, sc, rot.compose(Pose2D(*p))))
+    ref = Trajectory([0.0, 0.4], true[[0, 4]])
+    got = poses_along_odometry(frames, ref)
+    np.testing.assert_allclose(got[:5], true[:5], atol=1e-9)
+    assert np.isnan(got[5]).all()  # after the last reference pose
