@@ -36,6 +36,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .measurement import M_CANDIDATE, M_FINITE, M_I, M_J, M_SEG
+
 # pane_evidence's output slots
 G_ISOLATED, G_ON, G_THROUGH, G_NORMAL, G_NORMAL_THROUGH = range(5)
 
@@ -124,6 +126,22 @@ def pane_evidence(scan, seg, i, j, window, reach, band, deep, cos_normal, cos_su
     for q in range(1, m - 1):
         if lab[q] == 1 and lab[q - 1] == 2 and lab[q + 1] == 2:
             out[G_ISOLATED] += 1.0
+
+
+@njit(cache=True)
+def pane_evidence_rows(scan, rows, window, reach, band, deep, cos_normal, cos_surface,
+                       cos_grazing, out) -> None:
+    """pane_evidence for every measurement row (measurement.MEAS: i, j, the segment) of a
+    scan, into out (rows, 5): one call per scan."""
+    seg = np.empty(4)
+    ev = np.empty(5)
+    for q in range(rows.shape[0]):
+        for e in range(4):
+            seg[e] = rows[q, M_SEG + e]
+        pane_evidence(scan, seg, int(rows[q, M_I]), int(rows[q, M_J]), window, reach, band,
+                      deep, cos_normal, cos_surface, cos_grazing, ev)
+        for e in range(5):
+            out[q, e] = ev[e]
 
 
 def is_glass(ev: np.ndarray, measured: float, min_isolated: int, isolated_share: float,
@@ -216,7 +234,14 @@ class GlassScreen:
         self.opts = opts
         self.lines = GlassLines()
         self.rejected = 0
-        self._ev = np.zeros(5)
+        o = opts
+        self._args = (int(o.glass_window), float(o.glass_reach), float(o.glass_band),
+                      float(o.glass_deep), math.cos(math.radians(o.glass_normal_deg)),
+                      math.cos(math.radians(o.normal_return_deg)),
+                      math.cos(math.radians(o.glass_grazing_deg)))
+        self._rule = (int(o.glass_min_isolated), float(o.glass_isolated_share),
+                      int(o.glass_min_normal_through), float(o.glass_both_fit))
+        self._ev = np.zeros((8, 5))
 
     def reset(self) -> None:
         self.lines = GlassLines()
@@ -224,36 +249,33 @@ class GlassScreen:
     def screen(self, sb, rows: np.ndarray, measured: np.ndarray, tracker) -> np.ndarray:
         """The rows to keep; ``measured``: the candidates' scores as measured (the
         verdict's, indexed by the rows' candidate column)."""
-        from .measurement import M_CANDIDATE, M_FINITE, M_I, M_J, M_SEG
-
-        o = self.opts
-        keep = np.ones(rows.shape[0], dtype=bool)
+        na = rows.shape[0]
+        if self._ev.shape[0] < na:
+            self._ev = np.zeros((2 * na, 5))
+        ev = self._ev[:na]
+        pane_evidence_rows(sb.nb, rows, *self._args, ev)
+        keep = np.ones(na, dtype=bool)
+        confirm = int(self.opts.glass_confirm_scans)
         pose = sb.pose
-        for q in range(rows.shape[0]):
+        for q in range(na):
             row = rows[q]
             if not row[M_FINITE]:
                 continue
-            seg = np.ascontiguousarray(row[M_SEG:M_SEG + 4])
-            a = to_map(pose, seg[0], seg[1])
-            b = to_map(pose, seg[2], seg[3])
-            glass = self.lines.covers(a, b, int(o.glass_confirm_scans))
-            if not glass:
-                pane_evidence(sb.nb, seg, int(row[M_I]), int(row[M_J]), int(o.glass_window),
-                              o.glass_reach, o.glass_band, o.glass_deep,
-                              math.cos(math.radians(o.glass_normal_deg)),
-                              math.cos(math.radians(o.normal_return_deg)),
-                              math.cos(math.radians(o.glass_grazing_deg)), self._ev)
-                glass = is_glass(self._ev, float(measured[int(row[M_CANDIDATE])]),
-                                 int(o.glass_min_isolated), o.glass_isolated_share,
-                                 int(o.glass_min_normal_through), o.glass_both_fit)
+            glass = is_glass(ev[q], float(measured[int(row[M_CANDIDATE])]), *self._rule)
+            if glass or len(self.lines):
+                a = to_map(pose, row[M_SEG], row[M_SEG + 1])
+                b = to_map(pose, row[M_SEG + 2], row[M_SEG + 3])
                 if glass:
                     self.lines.add(a, b)
+                else:
+                    glass = self.lines.covers(a, b, confirm)
             if glass:
                 keep[q] = False
                 self.rejected += 1
         if not keep.all():
             self._discredit(tracker)
-        return rows[keep]
+            return rows[keep]
+        return rows
 
     def _discredit(self, tracker) -> None:
         """Tracks on a glass line: existence evidence to the floor (tracker.maintain removes
