@@ -144,6 +144,21 @@ def pane_evidence_rows(scan, rows, window, reach, band, deep, cos_normal, cos_su
             out[q, e] = ev[e]
 
 
+@njit(cache=True)
+def glass_rows(ev, rows, measured, min_isolated, isolated_share, min_normal_through,
+               both_fit, out) -> bool:
+    """is_glass for every row (ev from pane_evidence_rows; measured: the candidates' scores
+    as measured, by the rows' candidate column) into out (bool); whether any is glass."""
+    anyg = False
+    for q in range(rows.shape[0]):
+        out[q] = rows[q, M_FINITE] != 0.0 and is_glass(
+            ev[q], measured[int(rows[q, M_CANDIDATE])], min_isolated, isolated_share,
+            min_normal_through, both_fit)
+        anyg = anyg or out[q]
+    return anyg
+
+
+@njit(cache=True)
 def is_glass(ev: np.ndarray, measured: float, min_isolated: int, isolated_share: float,
              min_normal_through: int, both_fit: float) -> bool:
     """The cues of :func:`pane_evidence` say glass: at least ``min_isolated`` isolated pane
@@ -151,7 +166,7 @@ def is_glass(ev: np.ndarray, measured: float, min_isolated: int, isolated_share:
     where the points as measured fit the map at least ``both_fit`` (both explanations fit, and
     a pane return says which); or at least ``min_normal_through`` beams near normal
     incidence passing the line (and three quarters of those)."""
-    iso, on, thru, nrm, nthru = (float(v) for v in ev[:5])
+    iso, on, thru, nrm, nthru = ev[0], ev[1], ev[2], ev[3], ev[4]
     if iso >= min_isolated and iso >= isolated_share * (on + thru):
         return True
     if iso >= 1 and measured >= both_fit:
@@ -242,6 +257,7 @@ class GlassScreen:
         self._rule = (int(o.glass_min_isolated), float(o.glass_isolated_share),
                       int(o.glass_min_normal_through), float(o.glass_both_fit))
         self._ev = np.zeros((8, 5))
+        self._glass = np.zeros(8, dtype=np.bool_)
 
     def reset(self) -> None:
         self.lines = GlassLines()
@@ -252,8 +268,12 @@ class GlassScreen:
         na = rows.shape[0]
         if self._ev.shape[0] < na:
             self._ev = np.zeros((2 * na, 5))
+            self._glass = np.zeros(2 * na, dtype=np.bool_)
         ev = self._ev[:na]
         pane_evidence_rows(sb.nb, rows, *self._args, ev)
+        glass = self._glass[:na]
+        if not glass_rows(ev, rows, measured, *self._rule, glass) and not len(self.lines):
+            return rows  # the usual case: no cue, no glass line
         keep = np.ones(na, dtype=bool)
         confirm = int(self.opts.glass_confirm_scans)
         pose = sb.pose
@@ -261,15 +281,14 @@ class GlassScreen:
             row = rows[q]
             if not row[M_FINITE]:
                 continue
-            glass = is_glass(ev[q], float(measured[int(row[M_CANDIDATE])]), *self._rule)
-            if glass or len(self.lines):
-                a = to_map(pose, row[M_SEG], row[M_SEG + 1])
-                b = to_map(pose, row[M_SEG + 2], row[M_SEG + 3])
-                if glass:
-                    self.lines.add(a, b)
-                else:
-                    glass = self.lines.covers(a, b, confirm)
-            if glass:
+            a = to_map(pose, row[M_SEG], row[M_SEG + 1])
+            b = to_map(pose, row[M_SEG + 2], row[M_SEG + 3])
+            g = bool(glass[q])
+            if g:
+                self.lines.add(a, b)
+            else:
+                g = self.lines.covers(a, b, confirm)
+            if g:
                 keep[q] = False
                 self.rejected += 1
         if not keep.all():
