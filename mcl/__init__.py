@@ -8,8 +8,13 @@ Names are imported lazily (PEP 562) so that ``mcl --help`` does not load numba.
 """
 
 from importlib import import_module
+from pathlib import Path as _Path
+
+from .jitcache import drop_stale as _drop_stale
 
 __version__ = "0.1.0"
+
+_drop_stale(_Path(__file__).parent)  # numba caches of changed kernels (mcl.jitcache)
 
 _EXPORTS = {
     "Config": "config", "load_config": "config", "Localizer": "localizer",
