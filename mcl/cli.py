@@ -210,7 +210,8 @@ def cmd_diagnose(args) -> int:
             if args.initial_pose is not None else None)
     with Progress("diagnose", not args.quiet) as bar:
         doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
-                       config=config, progress=bar)
+                       config=config, progress=bar,
+                       pose_interpolation=args.pose_interpolation)
     found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
     print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
           f"(diagnosis.json, report.md, profile.yaml)")
@@ -563,6 +564,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="reference poses of the base (default: localize the recording)")
     dg.add_argument("--initial-pose", metavar="X,Y,YAW",
                     help="initial pose when localizing (default: global)")
+    dg.add_argument("--pose-interpolation", choices=("auto", "odometry", "linear"),
+                    default="auto", help="poses of the scans between sparse --poses: along "
+                    "the odometry, meeting every reference pose (auto: when the poses are "
+                    "sparser than the scans) or straight")
     dg.add_argument("--config", help="YAML config (recording and localizer sections)")
     dg.add_argument("--quiet", action="store_true", help="no progress bar")
     dg.set_defaults(func=cmd_diagnose)

@@ -176,11 +176,15 @@ def _relocalize(recording, omap, map_path, out: Path, config, initial_pose, dela
 
 
 def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config=None,
-             nominal_sigma: float = 0.01, progress=None) -> dict:
+             nominal_sigma: float = 0.01, progress=None, pose_interpolation: str = "auto"
+             ) -> dict:
     """Diagnose ``recording`` against the map; see the module docstring for the outputs.
     ``poses``: a TUM / radish pose file of the base (any reference); without it the
     recording is localized first (``initial_pose`` or global), and again with the fitted
-    latency / mount offset applied until the fit is stable (at most 3 rounds)."""
+    latency / mount offset applied until the fit is stable (at most 3 rounds).
+    ``pose_interpolation``: how the scans between sparse reference poses get theirs
+    (:func:`mcl.diagnosis.poses.scan_poses`: "auto" along the odometry when the reference is
+    sparser than the scans, "odometry", "linear")."""
     from ..config import Config
     from ..io.poses import read_poses
 
@@ -211,8 +215,16 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
         notes.append("the laser is mounted upside down; bearings are taken as recorded")
     rounds = []
     if poses is not None:
-        ref = read_poses(poses, None)
-        traj_t, traj_p = ref.stamps, ref.poses
+        from ..diagnosis.poses import scan_poses
+
+        from ..types import LaserMount
+
+        # a radish file holds laser poses: moved to the base with the recording's mount
+        ref = read_poses(poses, LaserMount(*scans["mount"], scans["upside_down"]))
+        traj_t, traj_p, pnote = scan_poses(ref.stamps, ref.poses, scans["stamps"],
+                                           scans["odom"], pose_interpolation)
+        if pnote:
+            notes.append(pnote)
         poses_source = f"reference {poses}"
     else:
         if not scans["has_odometry"]:
