@@ -36,10 +36,14 @@ MAX_ROUNDS = 3
 
 
 def read_scans(recording, config) -> dict:
-    """All scans of a recording as arrays (and whether every scan has odometry)."""
+    """All scans of a recording as arrays (and whether every scan has odometry).
+    ``recording``: a path, or a :class:`mcl.recording.Recording` already open (e.g. one
+    with an effect injected, :mod:`mcl.sim.inject`)."""
     from ..io import open_recording
+    from ..recording import Recording
 
-    rec = open_recording(recording, config.recording)
+    rec = (recording if isinstance(recording, Recording)
+           else open_recording(recording, config.recording))
     stamps, ranges, odom, odom_p = [], [], [], []
     first = None
     skipped = 0

@@ -85,8 +85,11 @@ def select_clutter(ctx, model, found: list | None = None) -> tuple[list, list]:
         for g in glass:
             segs = g.params.get("segments", [])
             ts = np.broadcast_to(np.atleast_1d(g.params.get("transmission", 1.0)), (len(segs),))
-            for sg, t in zip(segs, ts):
-                if _inside(sg, moving):
+            mp = np.broadcast_to(np.atleast_1d(g.params.get("mapped", False)), (len(segs),))
+            for sg, t, on_map in zip(segs, ts, mp):
+                if on_map:  # a pane the map draws as a wall passes beams longer: no object
+                    why.append(None)
+                elif _inside(sg, moving):
                     why.append("a moving object's returns (runs of neighbouring beams that "
                                "leave the place free most of the time)")
                 elif _inside(sg, pers) and (t < OPAQUE_T or better):

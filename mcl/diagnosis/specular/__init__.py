@@ -78,10 +78,29 @@ class Specular:
                     f"meeting them are reflected and return from the mirrored structure, longer "
                     f"than the map says (a specular surface, e.g. a mirror or polished panel).")
         t = p.get("transmission")
-        ts = ", ".join(f"{v:.2f}" for v in (t if isinstance(t, list) else [t]))
-        return (f"{n} glass pane(s) ({tot:.2f} m in all) that the map lacks: a beam meeting one "
-                f"passes with probability {ts} and otherwise returns from the pane, shorter than "
-                f"the map says (transparent glass).")
+        tl = t if isinstance(t, list) else [t]
+        mp = p.get("mapped", [False] * len(tl))
+        mp = mp if isinstance(mp, list) else [mp] * len(tl)
+        out = []
+        lens = p.get("length_m", [])
+        lens = lens if isinstance(lens, list) else [lens]
+        for on_map in (False, True):
+            ts = [v for v, m in zip(tl, mp) if m == on_map]
+            if not ts:
+                continue
+            ln = sum(v for v, m in zip(lens, mp) if m == on_map)
+            tt = ", ".join(f"{v:.2f}" for v in ts)
+            if on_map:
+                out.append(f"{len(ts)} glass pane(s) ({ln:.2f} m in all) that the map draws as "
+                           f"walls: a beam meeting one passes with probability {tt} and returns "
+                           f"from what lies behind, longer than the map says, otherwise from "
+                           f"the pane (transparent glass fronts or partitions).")
+            else:
+                out.append(f"{len(ts)} glass pane(s) ({ln:.2f} m in all) that the map lacks: a "
+                           f"beam meeting one passes with probability {tt} and otherwise "
+                           f"returns from the pane, shorter than the map says (transparent "
+                           f"glass).")
+        return " ".join(out) if out else (f"{n} glass pane(s) ({tot:.2f} m in all).")
 
     def profile(self, name: str, p: dict, unc: dict) -> dict:
         out = {"segments": [list(map(float, s)) for s in p["segments"]]}

@@ -73,15 +73,19 @@ def _threshold(b: Beams, sigma: float) -> float:
     return max(0.15, 8.0 * sigma)
 
 
-def propose(b: Beams, kind: str, sigma: float, seed: int = 0) -> list[dict]:
-    """Candidate segments of ``kind`` from the beams ``b`` at the current model."""
+def propose(b: Beams, kind: str, sigma: float, seed: int = 0, mapped: bool = False
+            ) -> list[dict]:
+    """Candidate segments of ``kind`` from the beams ``b`` at the current model. ``mapped``
+    (glass): a pane the map draws as a wall, proposed like a mirror from the simulated
+    surface points of longer-than-simulated returns (the beams that pass it return from
+    what lies behind)."""
     free = b.first < 0  # not explained by a segment already in the model
     zc = np.where(free, b.za, np.nan)
     with np.errstate(invalid="ignore"):
         r = b.zr - zc
     thr = _threshold(b, sigma)
     rng = np.random.default_rng(seed)
-    if kind == "mirror":
+    if kind == "mirror" or mapped:
         sel = np.flatnonzero(np.isfinite(r) & (r > thr))
         pts, tol = b.surf[sel], 0.03
     else:
@@ -92,5 +96,6 @@ def propose(b: Beams, kind: str, sigma: float, seed: int = 0) -> list[dict]:
     props = ransac(pts, b.scan[sel], tol, rng)
     for p in props:
         p["kind"] = kind
+        p["mapped"] = bool(mapped and kind == "glass")
         p["members"] = sel[p["members"]]
     return props

@@ -42,6 +42,7 @@ class SegmentFit:
     def __init__(self, sc: SpecularCaster, segs: list, b: Beams, prop: dict, w: float,
                  sigma: float) -> None:
         self.sc, self.segs, self.kind = sc, segs, prop["kind"]
+        self.mapped = bool(prop.get("mapped", False))
         a, e = np.asarray(prop["p1"], float), np.asarray(prop["p2"], float)
         self.m0 = 0.5 * (a + e)
         self.alpha0 = math.atan2(e[1] - a[1], e[0] - a[0])
@@ -100,9 +101,17 @@ class SegmentFit:
             g, lo, hi = kadane(s, d)
             res.update(gain=g, s=(lo, hi))
             return res
-        # glass: alternate between the interval and the transmission. A pane can not be
-        # told from a mapped wall it lies on, so it ends where the map is occupied.
-        on_wall = self.sc.occupied_at(out["cross"][k])
+        # glass: alternate between the interval and the transmission. A pane the map lacks
+        # can not be told from a mapped wall it lies on, so it ends where the map is
+        # occupied; a pane the map draws as a wall lies on its occupied cells (within half a
+        # cell across the line).
+        cross = out["cross"][k]
+        if self.mapped:
+            nv = np.array([-u[1], u[0]]) * 0.5 * self.sc.res
+            on_wall = ~(self.sc.occupied_at(cross) | self.sc.occupied_at(cross + nv)
+                        | self.sc.occupied_at(cross - nv))
+        else:
+            on_wall = self.sc.occupied_at(cross)
         cw = self.w / (sg * math.sqrt(2 * math.pi))
         with np.errstate(invalid="ignore", over="ignore"):
             ga = np.where(np.isfinite(za), np.exp(-0.5 * ((zr - np.nan_to_num(za, posinf=0))
@@ -173,6 +182,7 @@ class SegmentFit:
                "p2": tuple(float(v) for v in r["p0"] + hi * r["u"]), "gain": r["gain"]}
         if self.kind == "glass":
             seg["transmission"] = r["t"]
+            seg["mapped"] = self.mapped
         if hi - lo < MIN_LENGTH_M / 2:
             return None
         return seg

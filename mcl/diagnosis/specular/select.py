@@ -15,7 +15,8 @@ from ..segments import Beams, SpecularCaster, apply_to_sim, beams_of, loglik, ne
 from .propose import MAX_SEGMENTS, MIN_BEAMS, MIN_LENGTH_M, MIN_SCANS, propose
 from .segment_fit import SegmentFit
 
-MAX_ROUNDS = 4
+MAX_ROUNDS = 7
+MAX_PER_KIND = {"mirror": MAX_SEGMENTS, "glass": 6}  # glass fronts come in several panes
 
 
 def _mixture(b: Beams, za, zb, pa, first) -> tuple[float, float]:
@@ -68,7 +69,8 @@ def _fit_on(st: _State, train: np.ndarray, kind: str, target: dict | None, seed:
     ``target`` the proposal on about the same line as target."""
     bt = st.beams.take(np.isin(st.beams.scan, train))
     w, s = _mixture(bt, bt.za, bt.zb, bt.pa, bt.first)
-    props = propose(bt, kind, s, seed)
+    mapped = bool(target is not None and target.get("mapped", False))
+    props = propose(bt, kind, s, seed, mapped=mapped)
     if target is not None:
         props = [p for p in props if _same(target, p)]
     if not props:
@@ -119,6 +121,7 @@ def _cv(ctx, st: _State, kind: str, full: dict) -> Candidate:
         unc["segments"] = [[round(float(v), 5) for v in jackknife_std(arr)]]
     if kind == "glass":
         params["transmission"] = round(float(full["transmission"]), 4)
+        params["mapped"] = bool(full.get("mapped", False))
         if len(fold_fits) >= 2:
             tv = np.array([f["transmission"] for f in fold_fits])
             unc["transmission"] = round(jackknife_std(tv), 4)
@@ -170,14 +173,23 @@ def select_specular(ctx, model) -> tuple[list, list]:
     allidx = np.arange(ctx.obs.n_scans)
     accepted: list = []
     rejected: list = []
-    tried: list = []  # rejected segments: not proposed again
+    tried: list = []  # rejected segments: not proposed again (as the same kind)
+
+    def same_try(t: dict, p: dict) -> bool:
+        return (t["kind"] == p["kind"] and bool(t.get("mapped")) == bool(p.get("mapped"))
+                and _same(t, p))
+
     for _ in range(MAX_ROUNDS):
         fulls = []  # the full-data fit of the best proposal of each kind
-        for kind in ("mirror", "glass"):
-            if sum(s["kind"] == kind for s in st.segs) >= MAX_SEGMENTS:
+        # mirrors, panes the map lacks, panes the map draws as walls
+        for kind, mapped in (("mirror", False), ("glass", False), ("glass", True)):
+            if sum(s["kind"] == kind for s in st.segs) >= MAX_PER_KIND[kind]:
                 continue
             w, s = _mixture(b, b.za, b.zb, b.pa, b.first)
-            props = [p for p in propose(b, kind, s) if not any(_same(t, p) for t in tried)]
+            # not again where a segment was tried, nor on a segment of the model
+            props = [p for p in propose(b, kind, s, mapped=mapped)
+                     if not any(same_try(t, p) for t in tried)
+                     and not any(sg["kind"] == kind and _same(sg, p) for sg in st.segs)]
             for prop in props[:2]:
                 full = SegmentFit(sc, st.segs, b, prop, w, s).run()
                 ctx.tick()
@@ -196,8 +208,8 @@ def select_specular(ctx, model) -> tuple[list, list]:
                 tried.append(full)
                 rejected.append(c)
                 continue
-            st.segs.append({k: full[k] for k in ("kind", "p1", "p2", "transmission")
-                            if k in full})
+            st.segs.append({k: full[k] for k in ("kind", "p1", "p2", "transmission",
+                                                 "mapped") if k in full})
             c.seg_index = len(st.segs) - 1
             accepted.append(c)
             _refresh(st)
@@ -247,6 +259,8 @@ def _merge(ctx, st: _State, accepted: list, z_after: np.ndarray) -> list:
         if kind == "glass":
             params["transmission"] = [c.params["transmission"] for c in cs]
             unc["transmission"] = [c.uncertainty.get("transmission", float("nan")) for c in cs]
+            # per pane: does the map draw it as a wall (its passing beams return longer)?
+            params["mapped"] = [bool(c.params.get("mapped", False)) for c in cs]
             if len(cs) == 1:
                 params["transmission"] = params["transmission"][0]
                 unc["transmission"] = unc["transmission"][0]
