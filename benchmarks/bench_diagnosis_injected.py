@@ -6,7 +6,8 @@ fr079 (ships) and intel (../shared) with their GMapping reference poses (intel's
 apart: the scans between them get poses along the odometry, mcl.diagnosis.poses) and the
 shipped maps. Cases (mcl.sim.inject, everything else as recorded):
 
-- ``control``: the log as recorded;
+- ``control``: the log as recorded (``linear``: the same with the poses between sparse
+  references interpolated straight, as before mcl.diagnosis.poses);
 - ``yaw``: the laser rotated by 0.02 rad against its declared mount (inject_yaw_offset);
   expected: a ``mount_offset`` finding with yaw 0.02 rad (within 0.002 of it, after the
   control's own yaw is taken off), the control without a yaw of that size;
@@ -124,6 +125,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--logs", nargs="+", default=list(LOGS))
     ap.add_argument("--cases", nargs="+", default=["control", "yaw", "mirror"])
+    ap.add_argument("--scans", type=int, default=1500,
+                    help="the first N scans of each log (0: all)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/diagnosis_injected.json"))
     args = ap.parse_args()
     print(f"CPU: {cpu_model()}", flush=True)
@@ -138,12 +141,14 @@ def main() -> None:
         src = open_recording(rec_path, Config().recording)
         with src:
             frames = list(src.frames())
+        if args.scans:
+            frames = frames[:args.scans]
         like = InjectedRecording(frames, src)
         traj = frame_poses(frames, src, poses_path)
         omap = load_map(map_path)
         for case in args.cases:
             truth: dict = {}
-            if case == "control":
+            if case in ("control", "linear"):
                 rec = like
             elif case == "yaw":
                 rec, _ = inject_yaw_offset(like, YAW)
@@ -154,11 +159,12 @@ def main() -> None:
                 truth = {"segment": list(seg), **{k: v for k, v in mt.as_dict().items()
                                                    if k != "mirrors"}}
             t0 = time.perf_counter()
-            doc = diagnose(rec, map_path, tmp / f"{name}_{case}", poses=poses_path)
+            doc = diagnose(rec, map_path, tmp / f"{name}_{case}", poses=poses_path,
+                           pose_interpolation="linear" if case == "linear" else "auto")
             wall = time.perf_counter() - t0
             fs = {f["effect"]: f for f in doc["findings"]}
             mo = fs.get("mount_offset", {}).get("parameters", {})
-            row = {"wall_s": wall, "truth": truth, "findings": summary(doc),
+            row = {"wall_s": wall, "scans": doc["scans"], "truth": truth, "findings": summary(doc),
                    "notes": [n for n in doc["notes"] if "reference poses" in n]}
             if case == "mirror":
                 segs = fs.get("mirror", {}).get("parameters", {}).get("segments", [])

@@ -97,3 +97,14 @@ def test_mapped_glass_profile_replays(office, tmp_path):
     assert off(replay) < 0.3 * off(plain)
     assert at_rep.sum() > 0.8 * at_real.sum()
     assert abs(pass_rep - pass_real) < 0.05
+    # the same on the map's grid alone (no wall segments: the glass cells are carved under
+    # the profile's panes, as for a real recording's map)
+    grid = scene_doc(True)
+    grid.pop("world")
+    (tmp_path / "grid_scene.yaml").write_text(yaml.safe_dump(grid))
+    simulate_scene(tmp_path / "grid_scene.yaml", tmp_path / "gplain")
+    simulate_scene(tmp_path / "grid_scene.yaml", tmp_path / "greplay",
+                   effects=tmp / "diag" / "profile.yaml")
+    gplain, greplay = (read_scans(tmp_path / d / "recording", Config())["ranges"]
+                       for d in ("gplain", "greplay"))
+    assert off(greplay) < 0.3 * off(gplain)
