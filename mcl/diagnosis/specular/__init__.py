@@ -8,7 +8,16 @@ Signatures in r = z_real - z_sim (at the current model, reliable beams, both ret
   *simulated* surface points lie on a line: a mirror hung on a mapped wall puts them on the
   wall, a free-standing one puts them on what stands behind it;
 - glass: persistent r << 0 on beams whose *real* end points lie on a line in free space (a
-  share of the beams returns from the pane, the others pass it and agree with the map).
+  share of the beams returns from the pane, the others pass it and agree with the map);
+- glass the map draws as a wall (``mapped`` panes: glass fronts and partitions on a floor
+  plan): persistent r >> 0 at a rate on beams whose simulated surface points lie on the
+  mapped wall (the beams that pass the pane return from the room behind, the others from the
+  pane, where the map says). Proposed like a mirror, fitted like a pane with the wall cells
+  under it carved (the passing beams go on through the map behind it), its ends on the
+  mapped wall's occupied cells; mirror and pane fits of one cluster compete by their gain.
+  A beam that passes one pane and meets another is scored with the first pane's two outcomes
+  only (the second pane's return is an outlier), so a pane in front of another one comes out
+  with a transmission biased low (0.84 for 0.9 in front of a 0.6 partition).
 
 Method (the steps are the modules :mod:`.propose`, :mod:`.segment_fit`, :mod:`.select`;
 the caster and the beam table are the shared :mod:`mcl.diagnosis.segments`):

@@ -108,10 +108,10 @@ class SegmentFit:
         cross = out["cross"][k]
         if self.mapped:
             nv = np.array([-u[1], u[0]]) * 0.5 * self.sc.res
-            on_wall = ~(self.sc.occupied_at(cross) | self.sc.occupied_at(cross + nv)
-                        | self.sc.occupied_at(cross - nv))
+            barred = ~(self.sc.occupied_at(cross) | self.sc.occupied_at(cross + nv)
+                       | self.sc.occupied_at(cross - nv))
         else:
-            on_wall = self.sc.occupied_at(cross)
+            barred = self.sc.occupied_at(cross)
         cw = self.w / (sg * math.sqrt(2 * math.pi))
         with np.errstate(invalid="ignore", over="ignore"):
             ga = np.where(np.isfinite(za), np.exp(-0.5 * ((zr - np.nan_to_num(za, posinf=0))
@@ -123,7 +123,7 @@ class SegmentFit:
         g, lo, hi = 0.0, 0.0, 0.0
         for _ in range(3):
             d = np.log(cw * (t * ga + (1 - t) * gb) + u0) - cur
-            d[on_wall] = -50.0
+            d[barred] = -50.0
             g, lo, hi = kadane(s, d)
             if g <= 0 or t_fixed is not None:
                 break
