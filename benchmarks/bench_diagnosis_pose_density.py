@@ -78,9 +78,32 @@ def found(v: dict) -> dict:
     return {k: (v[k] is not None and abs(v[k] - truth[k]) <= TOL[k]) for k in truth}
 
 
+def write_markdown(rows: dict, out: Path) -> None:
+    """The table of ``rows`` (JSON rows of this benchmark) next to ``out`` (.md)."""
+    keys = ("latency", "mount_yaw", "range_offset", "noise", "mirror")
+    lines = ["# Reference-pose density and the diagnosis (control corridor, 25 s, concealed: "
+             "latency 30 ms, yaw 0.02 rad, range offset 30 mm, noise 20 mm, a 1.5 m mirror)",
+             "", f"CPU: {cpu_model()}", "",
+             "| pose spacing | interpolation | latency ms | mount yaw mrad | range offset mm | "
+             "noise mm | mirror endpoint error m |", "|---|---|---|---|---|---|---|"]
+    scale = {"latency": 1e3, "mount_yaw": 1e3, "range_offset": 1e3, "noise": 1e3, "mirror": 1}
+    for r in sorted(rows.values(), key=lambda r: (r["spacing_s"] > 0, r["mode"] != "odometry",
+                                                r["spacing_s"])):
+        cells = []
+        for k in keys:
+            x = r["fitted"][k]
+            cells.append("not found" if x is None else
+                         f"{x * scale[k]:.{3 if k == 'mirror' else 1}f}"
+                         + ("" if r["found"][k] else " (off)"))
+        sp = f"{r['spacing_s']:g} s" if r["spacing_s"] else "every scan (0.1 s)"
+        lines.append(f"| {sp} | {r['mode'] if r['spacing_s'] else '-'} | "
+                     + " | ".join(cells) + " |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--spacings", nargs="+", type=float, default=[0, 0.5, 1, 2, 4])
+    ap.add_argument("--spacings", nargs="*", type=float, default=[0, 0.5, 1, 2, 4])
     ap.add_argument("--linear", nargs="*", type=float, default=[0.5, 1, 2],
                     help="spacings also run with straight interpolation")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/diagnosis_pose_density.json"))
@@ -114,24 +137,7 @@ def main() -> None:
                                      "wall_s": time.perf_counter() - t0}
         print(f"{spacing} s {mode}: {json.dumps(v)} {found(v)}", flush=True)
         out.write_text(json.dumps(rows, indent=1))
-    keys = ("latency", "mount_yaw", "range_offset", "noise", "mirror")
-    lines = ["# Reference-pose density and the diagnosis (control corridor, 25 s, concealed: "
-             "latency 30 ms, yaw 0.02 rad, range offset 30 mm, noise 20 mm, a 1.5 m mirror)",
-             "", f"CPU: {cpu_model()}", "",
-             "| pose spacing | interpolation | latency ms | mount yaw mrad | range offset mm | "
-             "noise mm | mirror endpoint error m |", "|---|---|---|---|---|---|---|"]
-    scale = {"latency": 1e3, "mount_yaw": 1e3, "range_offset": 1e3, "noise": 1e3, "mirror": 1}
-    for r in sorted(rows.values(), key=lambda r: (r["mode"], r["spacing_s"])):
-        cells = []
-        for k in keys:
-            x = r["fitted"][k]
-            cells.append("not found" if x is None else
-                         f"{x * scale[k]:.{3 if k == 'mirror' else 1}f}"
-                         + ("" if r["found"][k] else " (off)"))
-        lines.append(f"| {r['spacing_s'] or 'every scan'} s | {r['mode']} | "
-                     + " | ".join(cells) + " |")
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-
+    write_markdown(rows, out)
 
 if __name__ == "__main__":
     main()
