@@ -186,10 +186,11 @@ def select_specular(ctx, model) -> tuple[list, list]:
             if sum(s["kind"] == kind for s in st.segs) >= MAX_PER_KIND[kind]:
                 continue
             w, s = _mixture(b, b.za, b.zb, b.pa, b.first)
-            # not again where a segment was tried, nor on a segment of the model
+            # not again where a segment was tried, nor on a segment of the model (a mirror
+            # and a pane can not share a place)
             props = [p for p in propose(b, kind, s, mapped=mapped)
                      if not any(same_try(t, p) for t in tried)
-                     and not any(sg["kind"] == kind and _same(sg, p) for sg in st.segs)]
+                     and not any(_same(sg, p) for sg in st.segs)]
             for prop in props[:2]:
                 full = SegmentFit(sc, st.segs, b, prop, w, s).run()
                 ctx.tick()
