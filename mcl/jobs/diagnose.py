@@ -220,7 +220,6 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
     rounds = []
     if poses is not None:
         from ..diagnosis.poses import scan_poses
-
         from ..types import LaserMount
 
         # a radish file holds laser poses: moved to the base with the recording's mount
