@@ -165,6 +165,7 @@ def main() -> None:
             fs = {f["effect"]: f for f in doc["findings"]}
             mo = fs.get("mount_offset", {}).get("parameters", {})
             row = {"wall_s": wall, "scans": doc["scans"], "truth": truth, "findings": summary(doc),
+                   "rejected": {r["effect"]: r.get("reason", "") for r in doc["rejected"]},
                    "notes": [n for n in doc["notes"] if "reference poses" in n]}
             if case == "mirror":
                 segs = fs.get("mirror", {}).get("parameters", {}).get("segments", [])
