@@ -121,6 +121,22 @@ def summary(doc: dict) -> list:
     return out
 
 
+def write_markdown(rows: dict, out: Path) -> None:
+    """The table of ``rows`` (JSON rows of this benchmark) next to ``out`` (.md)."""
+    lines = ["# `mcl diagnose` on real logs with one injected effect", "",
+             f"CPU: {cpu_model()}", "",
+             "| log / case | findings (held-out gain nats/beam) | check | pass |",
+             "|---|---|---|---|"]
+    for key, r in rows.items():
+        fl = "; ".join(f"{f['effect']} {json.dumps(f['parameters'], default=float)[:160]} "
+                       f"({f['heldout_gain_per_beam']:.3f})" for f in r["findings"])
+        chk = {k: v for k, v in r.items() if k.endswith(("_m", "_rad"))}
+        lines.append(f"| {key} | {fl or 'none'} | {json.dumps(chk, default=float)} | "
+                     f"{r['pass']} |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--logs", nargs="+", default=list(LOGS))
@@ -188,18 +204,7 @@ def main() -> None:
                   f"{json.dumps({k: v for k, v in row.items() if k.endswith(('_m', '_rad'))})}",
                   flush=True)
             out.write_text(json.dumps(rows, indent=1, default=float))
-    lines = ["# `mcl diagnose` on real logs with one injected effect", "",
-             f"CPU: {cpu_model()}", "",
-             "| log / case | findings (held-out gain nats/beam) | check | pass |",
-             "|---|---|---|---|"]
-    for key, r in rows.items():
-        fl = "; ".join(f"{f['effect']} {json.dumps(f['parameters'], default=float)[:160]} "
-                       f"({f['heldout_gain_per_beam']:.3f})" for f in r["findings"])
-        chk = {k: v for k, v in r.items() if k.endswith(("_m", "_rad"))}
-        lines.append(f"| {key} | {fl or 'none'} | {json.dumps(chk, default=float)} | "
-                     f"{r['pass']} |")
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-
+    write_markdown(rows, out)
 
 if __name__ == "__main__":
     main()

@@ -125,8 +125,9 @@ def scan_poses(ref_t, ref_p, scan_t, odom_p, mode: str = "auto"
     scan_t = np.asarray(scan_t, np.float64)
     ds_ref, ds_scan = spacing(ref_t), spacing(scan_t)
     sparse = ds_ref > SPARSE_RATIO * ds_scan
-    desc = (f"{ref_t.size} reference poses for {scan_t.size} scans, {ds_ref:.2f} s apart "
-            f"(median; scans {ds_scan:.2f} s)")
+    n_in = int(((ref_t >= scan_t[0]) & (ref_t <= scan_t[-1])).sum()) if scan_t.size else 0
+    desc = (f"{n_in} reference poses over the {scan_t.size} scans' time span, {ds_ref:.2f} s "
+            f"apart (median; scans {ds_scan:.2f} s)")
     if mode == "linear" or (mode == "auto" and not sparse):
         note = (f"{desc}: poses between them interpolated straight" if sparse else None)
         return ref_t, ref_p, note
