@@ -128,7 +128,8 @@ def cmd_diagnose(args) -> int:
         raise CliError("--sim-poses and --pair go with --sim SIM_RECORDING")
     with Progress("diagnose", not args.quiet) as bar:
         doc = diagnose(args.recording, args.map, args.out, poses=args.poses, initial_pose=pose,
-                       config=config, progress=bar)
+                       config=config, progress=bar,
+                       pose_interpolation=args.pose_interpolation)
     found = ", ".join(f["effect"] for f in doc["findings"]) or "nothing significant missing"
     print(f"{doc['scans']} scans in {doc['wall_s']:.1f} s: {found}; results in {args.out}/ "
           f"(diagnosis.json, report.md, report.html, profile.yaml)")

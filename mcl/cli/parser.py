@@ -155,6 +155,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="reference poses of the base (default: localize the recording)")
     dg.add_argument("--initial-pose", metavar="X,Y,YAW",
                     help="initial pose when localizing (default: global)")
+    dg.add_argument("--pose-interpolation", choices=("auto", "odometry", "linear"),
+                    default="auto", help="poses of the scans between sparse --poses: along "
+                    "the odometry, meeting every reference pose (auto: when the poses are "
+                    "sparser than the scans) or straight")
     dg.add_argument("--config", help="YAML config (recording and localizer sections)")
     dg.add_argument("--quiet", action="store_true", help="no progress bar")
     # against the user's own simulator (mcl.jobs.diagnose_sim)

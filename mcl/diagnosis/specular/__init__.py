@@ -8,7 +8,16 @@ Signatures in r = z_real - z_sim (at the current model, reliable beams, both ret
   *simulated* surface points lie on a line: a mirror hung on a mapped wall puts them on the
   wall, a free-standing one puts them on what stands behind it;
 - glass: persistent r << 0 on beams whose *real* end points lie on a line in free space (a
-  share of the beams returns from the pane, the others pass it and agree with the map).
+  share of the beams returns from the pane, the others pass it and agree with the map);
+- glass the map draws as a wall (``mapped`` panes: glass fronts and partitions on a floor
+  plan): persistent r >> 0 at a rate on beams whose simulated surface points lie on the
+  mapped wall (the beams that pass the pane return from the room behind, the others from the
+  pane, where the map says). Proposed like a mirror, fitted like a pane with the wall cells
+  under it carved (the passing beams go on through the map behind it), its ends on the
+  mapped wall's occupied cells; mirror and pane fits of one cluster compete by their gain.
+  A beam that passes one pane and meets another is scored with the first pane's two outcomes
+  only (the second pane's return is an outlier), so a pane in front of another one comes out
+  with a transmission biased low (0.84 for 0.9 in front of a 0.6 partition).
 
 Method (the steps are the modules :mod:`.propose`, :mod:`.segment_fit`, :mod:`.select`;
 the caster and the beam table are the shared :mod:`mcl.diagnosis.segments`):
@@ -78,10 +87,29 @@ class Specular:
                     f"meeting them are reflected and return from the mirrored structure, longer "
                     f"than the map says (a specular surface, e.g. a mirror or polished panel).")
         t = p.get("transmission")
-        ts = ", ".join(f"{v:.2f}" for v in (t if isinstance(t, list) else [t]))
-        return (f"{n} glass pane(s) ({tot:.2f} m in all) that the map lacks: a beam meeting one "
-                f"passes with probability {ts} and otherwise returns from the pane, shorter than "
-                f"the map says (transparent glass).")
+        tl = t if isinstance(t, list) else [t]
+        mp = p.get("mapped", [False] * len(tl))
+        mp = mp if isinstance(mp, list) else [mp] * len(tl)
+        out = []
+        lens = p.get("length_m", [])
+        lens = lens if isinstance(lens, list) else [lens]
+        for on_map in (False, True):
+            ts = [v for v, m in zip(tl, mp) if m == on_map]
+            if not ts:
+                continue
+            ln = sum(v for v, m in zip(lens, mp) if m == on_map)
+            tt = ", ".join(f"{v:.2f}" for v in ts)
+            if on_map:
+                out.append(f"{len(ts)} glass pane(s) ({ln:.2f} m in all) that the map draws as "
+                           f"walls: a beam meeting one passes with probability {tt} and returns "
+                           f"from what lies behind, longer than the map says, otherwise from "
+                           f"the pane (transparent glass fronts or partitions).")
+            else:
+                out.append(f"{len(ts)} glass pane(s) ({ln:.2f} m in all) that the map lacks: a "
+                           f"beam meeting one passes with probability {tt} and otherwise "
+                           f"returns from the pane, shorter than the map says (transparent "
+                           f"glass).")
+        return " ".join(out) if out else (f"{n} glass pane(s) ({tot:.2f} m in all).")
 
     def profile(self, name: str, p: dict, unc: dict) -> dict:
         out = {"segments": [list(map(float, s)) for s in p["segments"]]}
