@@ -62,6 +62,30 @@ def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
                      model=full)
 
 
+def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
+    """Fold where the map's surfaces lie inside their cells into the range offset's
+    uncertainty. A range offset moves every return along its ray; a surface the map draws off
+    its true place moves the returns along the surface normal (by d / cos(incidence)). With a
+    map_error in the model the offset is already fitted on what per-cell surface offsets
+    cannot explain; without one, it is fitted once more that way, and the difference between
+    the two fits (``map_placement_m``) is added to the jackknife spread in quadrature.
+    Sets ``offset_m`` of ``c.uncertainty``, ``map_placement_m`` and ``offset_interval_m``
+    (+-2 standard deviations) of ``c.params``."""
+    from dataclasses import replace
+
+    b = model.geometric["range_bias"]["offset_m"]
+    sys_m = 0.0
+    if model.map_error is None:
+        free = replace(model, map_error={"offsets": np.zeros(ctx.caster.blocked.size),
+                                         "lam": 1.0})
+        m = fit_geometric(ctx, free, list(model.geometric), np.arange(ctx.obs.n_scans))
+        sys_m = abs(m.geometric["range_bias"]["offset_m"] - b)
+    u = math.hypot(float(c.uncertainty.get("offset_m", 0.0)), sys_m)
+    c.uncertainty["offset_m"] = u
+    c.params["map_placement_m"] = sys_m
+    c.params["offset_interval_m"] = [b - 2.0 * u, b + 2.0 * u]
+
+
 class Geometric:
     """The family object: greedy selection of the geometric effects, their explanation,
     profile section and practical significance."""
@@ -77,9 +101,13 @@ class Geometric:
     def explain(self, name: str, p: dict) -> str:
         """One sentence naming the physics of a fitted effect."""
         if name == "range_bias":
+            iv = p.get("offset_interval_m")
+            within = (f" ({1000 * iv[0]:+.1f} .. {1000 * iv[1]:+.1f} mm at 2 sigma, where the"
+                      f" map puts its surfaces included)" if iv else "")
             return (f"The ranges are scaled by {p['scale']:.4f} and offset by "
-                    f"{1000 * p['offset_m']:+.1f} mm everywhere, independent of motion: a range "
-                    f"calibration error of the scanner (time-of-flight zero point and clock).")
+                    f"{1000 * p['offset_m']:+.1f} mm{within} everywhere, independent of motion: "
+                    f"a range calibration error of the scanner (time-of-flight zero point and "
+                    f"clock).")
         if name == "latency":
             return (f"Each scan was measured {1000 * p['delay_s']:.1f} ms before its stamp, so the"
                     f" whole scan is shifted by the robot's motion over that delay (rotated in "
@@ -145,13 +173,16 @@ class Geometric:
             best.rmse_before, best.rmse_after = rmse(r_old), rmse(r_new)
             accepted.append(best)
             last.pop(best.name)
-            model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam)
+            model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam,
+                          map_error=newm.map_error)
         # final geometric parameters, jointly refitted
         if model.geometric:
             model = fit_geometric(ctx, model, list(model.geometric),
                                   np.arange(ctx.obs.n_scans))
             for c in accepted:
                 c.params.update({k: v for k, v in model.geometric[c.name].items()})
+                if c.name == "range_bias":
+                    offset_interval(ctx, model, c)
         return model, accepted, list(last.values()), notes
 
 

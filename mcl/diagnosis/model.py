@@ -52,6 +52,10 @@ class Model:
     raydrop: dict | None = None
     specular: list = field(default_factory=list)  # mirror / glass segments {kind, p1, p2, ...}
     clutter: dict = field(default_factory=dict)  # mixed_pixels / unmapped_objects parameters
+    #: the map's persistent surface errors (:func:`fit_map_offsets`, family :mod:`.map_error`):
+    #: {"offsets": per map cell (flat) the real surface's distance behind the map's along its
+    #: normal (m), "lam": the shrinkage sigma^2 / tau^2, ...}; None: the map is taken as exact
+    map_error: dict | None = None
 
     def state(self) -> SimState:
         g = self.geometric
@@ -154,7 +158,92 @@ def residuals(ctx: Context, model: Model, idx: np.ndarray, sim: dict | None = No
     zr = ctx.obs.z[idx]
     mask = ctx.reliable[idx] & np.isfinite(zr)
     r = np.where(np.isfinite(sim["z"]), zr - np.where(np.isfinite(sim["z"]), sim["z"], 0), np.nan)
+    if model.map_error is not None:
+        r = r - map_shift(model.map_error["offsets"], sim)
     return r, mask, sim
+
+
+# -- the map's persistent surface errors ---------------------------------------------------------
+MAP_MAX_INC_DEG = 70.0  # as the reliable set: 1 / cos(incidence) at most ~2.9
+
+
+def offset_gain(inc: np.ndarray) -> np.ndarray:
+    """d range / d (surface moved along its normal) = 1 / cos(incidence)."""
+    inc = np.nan_to_num(np.asarray(inc, dtype=np.float64), nan=0.0)
+    return 1.0 / np.cos(np.minimum(inc, math.radians(MAP_MAX_INC_DEG)))
+
+
+def map_shift(offsets: np.ndarray, sim: dict) -> np.ndarray:
+    """The range change (S', B) of the simulated beams when each map cell's surface moves by
+    ``offsets`` (flat, per cell) along its normal (0 where the beam hits no cell)."""
+    cell = sim["cell"]
+    ok = cell >= 0
+    d = np.zeros(cell.shape)
+    d[ok] = offsets[cell[ok]]
+    return d * offset_gain(sim["incidence"])
+
+
+def project_cells(v: np.ndarray, cell: np.ndarray, g: np.ndarray, w: np.ndarray,
+                  lam: float) -> np.ndarray:
+    """``v`` minus, per cell, its (weighted, ridge ``lam``) least-squares fit by ``g`` times a
+    constant: what a free per-cell surface offset cannot explain."""
+    n = int(cell.max()) + 1 if cell.size else 0
+    a = np.bincount(cell, w * g * g, minlength=n) + lam
+    b = np.bincount(cell, w * g * v, minlength=n)
+    return v - g * (b / a)[cell]
+
+
+def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
+    """The map's per-cell surface offsets on scans ``idx`` (at most MAX_FIT_SCANS) at the
+    model's geometry: a variance-components model of the residual of beam i, which hits cell
+    c(i) at incidence a_i, ``r_i = d_c / cos(a_i) + e_i`` with the map's error ``d_c ~ N(0,
+    tau^2)`` (the same in every scan that sees the cell) and the sensor's ``e_i ~ N(0,
+    sigma^2)`` (new in every scan); sigma, tau and the d_c (posterior means) by EM over the
+    inliers of a robust fit. Returns {offsets (flat per cell), lam = sigma^2 / tau^2, tau_m,
+    sigma_m (the sensor's, corrected for the offsets' degrees of freedom), mean_m, n_cells,
+    cell_n (beams per cell), cells (the seen cells' flat indices)}."""
+    idx = fit_scans(idx)
+    bare = Model({k: dict(v) for k, v in model.geometric.items()}, model.stamp_beam,
+                 model.raydrop, list(model.specular), dict(model.clutter))
+    r, mask, sim = residuals(ctx, bare, idx)
+    use = mask & np.isfinite(r) & (sim["cell"] >= 0)
+    rr, cell = r[use], sim["cell"][use]
+    g = offset_gain(sim["incidence"][use])
+    size = int(ctx.caster.blocked.size)
+    empty = {"offsets": np.zeros(size), "lam": 1e12, "tau_m": 0.0, "sigma_m": float("nan"),
+             "mean_m": 0.0, "n_cells": 0, "cells": np.zeros(0, np.int64),
+             "cell_n": np.zeros(0), "n_beams": int(rr.size)}
+    if rr.size < 50:
+        return empty
+    uc, ci = np.unique(cell, return_inverse=True)
+    k = uc.size
+    sig = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 1e-3)
+    tau2 = sig ** 2
+    d = np.zeros(k)
+    inl = np.ones(rr.size)
+    for it in range(12):
+        e = rr - d[ci] * g
+        if it < 4:  # robust inlier set (outliers: clutter, people, glass ...)
+            s_rob = max(1.4826 * float(np.median(np.abs(e))), 1e-3)
+            inl = (np.abs(e) < 3.5 * s_rob).astype(np.float64)
+        lam = sig ** 2 / max(tau2, 1e-10)
+        a = np.bincount(ci, inl * g * g, minlength=k)
+        d = np.bincount(ci, inl * g * rr, minlength=k) / (a + lam)
+        post = sig ** 2 / (a + lam)  # posterior variance of each d_c
+        e = rr - d[ci] * g
+        dof = float((a / (a + lam)).sum())
+        n_in = float(inl.sum())
+        sig = max(math.sqrt(float((inl * e * e).sum()) / max(n_in - dof, 1.0)), 1e-4)
+        seen = a > 0
+        tau2 = float(np.mean(d[seen] ** 2 + post[seen])) if seen.any() else 0.0
+    offsets = np.zeros(size)
+    offsets[uc] = d
+    cnt = np.bincount(ci, inl, minlength=k)
+    wsum = max(float(cnt.sum()), 1.0)
+    return {"offsets": offsets, "lam": float(sig ** 2 / max(tau2, 1e-10)),
+            "tau_m": math.sqrt(max(tau2, 0.0)), "sigma_m": sig,
+            "mean_m": float((cnt * d).sum() / wsum), "n_cells": int(k), "cells": uc,
+            "cell_n": cnt, "n_beams": int(rr.size)}
 
 
 def full_simulation(ctx: Context, model: Model) -> dict:
@@ -193,7 +282,7 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
     (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``."""
     idx = fit_scans(idx)
     m = Model({k: dict(v) for k, v in model.geometric.items()},
-              stamp_beam or model.stamp_beam, model.raydrop)
+              stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error)
     for name in free:
         m.geometric.setdefault(name, _default_params(name))
     slots = [(name, p) for name in free for p in SLOTS[name]]
@@ -218,6 +307,14 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
             else:
                 cols.append(st.scale * sim["jac_sweep"][use])
         jac = np.column_stack(cols)
+        if m.map_error is not None:
+            # the map's per-cell surface offsets are free nuisance parameters: only what they
+            # cannot explain (along the ray rather than the surface normal, varying between
+            # scans) moves the geometry
+            cell, g = sim["cell"][use], offset_gain(sim["incidence"][use])
+            rr = project_cells(rr, cell, g, wts, m.map_error["lam"])
+            jac = np.column_stack([project_cells(c, cell, g, wts, m.map_error["lam"])
+                                   for c in jac.T])
         jw = jac * wts[:, None]
         hess = jw.T @ jac
         hess += np.eye(len(slots)) * 1e-9 * max(np.trace(hess), 1e-12)
@@ -236,6 +333,8 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
             md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
         if np.all(np.abs(step) < 1e-6):
             break
+    if m.map_error is not None:
+        m.map_error = fit_map_offsets(ctx, m, idx)
     return m
 
 
@@ -311,6 +410,18 @@ def accept(ctx: Context, c: Candidate, significant: bool) -> None:
         c.accepted = True
 
 
+def with_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> Model:
+    """A copy of ``model`` with its map offsets refitted on scans ``idx`` only (what the held-
+    out folds are scored with); the model itself when it has none."""
+    if model.map_error is None:
+        return model
+    from dataclasses import replace
+
+    m = replace(model)
+    m.map_error = fit_map_offsets(ctx, model, idx)
+    return m
+
+
 def base_fits(ctx: Context, base: Model) -> list:
     out = []
     for k in range(len(ctx.folds)):
@@ -318,7 +429,7 @@ def base_fits(ctx: Context, base: Model) -> list:
         if base.geometric:
             m = fit_geometric(ctx, base, list(base.geometric), train)
         else:
-            m = base
+            m = with_map_offsets(ctx, base, train)
         out.append((m, fit_sigma(ctx, m, train)))
     return out
 

@@ -33,7 +33,9 @@ def profile(findings: list, source: str) -> dict:
     eff = {}
     for f in findings:
         p = dict(f["parameters"])
-        eff[f["effect"]] = profile_section(f["effect"], p, f["uncertainty"])
+        sec = profile_section(f["effect"], p, f["uncertainty"])
+        if sec is not None:  # map findings (map_error) are not replayed
+            eff[f["effect"]] = sec
     return {"note": f"effects found by mcl diagnose in {source}", "effects": eff}
 
 

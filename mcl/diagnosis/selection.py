@@ -10,7 +10,9 @@ import numpy as np
 from ..maps import OccupancyMap
 from .clutter import CLUTTER
 from .effects import FAMILIES
+from .geometric import GEOMETRIC
 from .locate import locate
+from .map_error import MAP_ERROR
 from .model import Context, Model, fit_sigma, heldout_range, rmse
 from .raydrop import RAYDROP, drop_data, drop_loglik, drop_probability
 from .report import finding_dict, rejected_dict
@@ -30,11 +32,21 @@ def select(ctx: Context) -> tuple[Model, list, list, list[str]]:
     rejected: list = []
     notes: list[str] = []
     for family in FAMILIES:
+        before = model
         model, acc, rej, nts = family.fit(ctx, model, accepted)
+        if family is GEOMETRIC and acc:  # is the map error still the map's on top of them?
+            model, taken_back = MAP_ERROR.recheck(ctx, model, accepted, rejected)
+            if taken_back:  # then the geometry is fitted again with the map taken as exact
+                from dataclasses import replace
+
+                model, acc, rej, nts = family.fit(ctx, replace(before, map_error=None),
+                                                  accepted)
         accepted += acc
         rejected += rej
         notes += nts
     for c in accepted:
+        if c.name == "map_error":  # its parameters at the final model
+            MAP_ERROR.finalize(ctx, model, c)
         if c.name not in OWN_SHARE and c.rmse_before > 0:
             if c.name == "noise":
                 c.explained_share = 0.0

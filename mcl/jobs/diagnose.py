@@ -36,10 +36,14 @@ MAX_ROUNDS = 3
 
 
 def read_scans(recording, config) -> dict:
-    """All scans of a recording as arrays (and whether every scan has odometry)."""
+    """All scans of a recording as arrays (and whether every scan has odometry).
+    ``recording``: a path, or a :class:`mcl.recording.Recording` already open (e.g. one with
+    an injected effect, :mod:`mcl.sim.inject`)."""
     from ..io import open_recording
+    from ..recording import Recording
 
-    rec = open_recording(recording, config.recording)
+    rec = (recording if isinstance(recording, Recording)
+           else open_recording(recording, config.recording))
     stamps, ranges, odom, odom_p = [], [], [], []
     first = None
     skipped = 0
@@ -291,9 +295,10 @@ def diagnose(recording, map_path, out_dir, poses=None, initial_pose=None, config
                        findings=doc["findings"])
     figs += fig.specular_figure(out, result.get("specular_plot"), omap)
     figs += fig.clutter_figure(out, result.get("clutter_plot"), omap)
-    prof = rep.profile(doc["findings"], str(recording))
+    name = str(getattr(recording, "path", None) or recording)  # a path or a Recording
+    prof = rep.profile(doc["findings"], name)
     rep.write_profile(prof, out / "profile.yaml")
-    doc.update({"recording": str(recording), "map": str(map_path), "poses_source": poses_source,
+    doc.update({"recording": name, "map": str(map_path), "poses_source": poses_source,
                 "scans": obs.n_scans, "beams_per_scan": obs.n_beams, "rounds": rounds,
                 "profile": str(out / "profile.yaml"), "figures": figs,
                 "wall_s": time.perf_counter() - t0})

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from mcl.diagnosis.effects import FAMILIES, FAMILY_OF, explanation, profile_section
+from mcl.diagnosis.effects import (
+    FAMILIES,
+    FAMILY_OF,
+    MAP_FINDINGS,
+    explanation,
+    profile_section,
+)
 from mcl.diagnosis.model import EffectFamily
 from mcl.sim import EFFECT_TYPES, parse_effects
 
@@ -32,7 +38,7 @@ FOUND = {
 
 
 def test_every_family_is_an_effect_family_and_owns_its_effects():
-    assert sorted(FOUND) == sorted(EFFECT_TYPES) == sorted(FAMILY_OF)
+    assert sorted(FOUND) == sorted(EFFECT_TYPES) == sorted(set(FAMILY_OF) - set(MAP_FINDINGS))
     for family in FAMILIES:
         assert isinstance(family, EffectFamily)
         assert all(FAMILY_OF[name] is family for name in family.effects)
@@ -47,3 +53,13 @@ def test_each_effect_is_explained_and_its_profile_replays(name):
     assert all(f"{k}_std" in section for k in unc if k in section)
     spec = getattr(parse_effects({name: section}), name)  # the simulator reads it
     assert spec is not None
+
+
+def test_map_error_is_explained_and_not_replayed():
+    """map_error is a finding about the map (mcl.diagnosis.map_error), not a simulator effect:
+    explained, with no profile section."""
+    p = {"rms_m": 0.027, "beam_rms_m": 0.027, "mean_m": 0.025, "sensor_sigma_m": 0.0205,
+         "cells": 569, "share_off_1cm": 0.99, "resolution_m": 0.05}
+    text = explanation("map_error", p)
+    assert "27.0 mm RMS" in text and "20.5 mm" in text and text.endswith(".")
+    assert profile_section("map_error", p, {"rms_m": 0.001}) is None
