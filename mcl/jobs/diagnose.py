@@ -37,8 +37,8 @@ MAX_ROUNDS = 3
 
 def read_scans(recording, config) -> dict:
     """All scans of a recording as arrays (and whether every scan has odometry).
-    ``recording``: a path, or a :class:`mcl.recording.Recording` already open (e.g. one with
-    an injected effect, :mod:`mcl.sim.inject`)."""
+    ``recording``: a path, or a :class:`mcl.recording.Recording` already open (e.g. one
+    with an effect injected, :mod:`mcl.sim.inject`)."""
     from ..io import open_recording
     from ..recording import Recording
 

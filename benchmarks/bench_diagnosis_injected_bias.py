@@ -1,7 +1,7 @@
 """`mcl diagnose` on the real logs with one injected effect, against the untouched logs.
 
-    python benchmarks/bench_diagnosis_injected.py [--bias-m 0.03] [--scans 1500]
-        [--logs fr079 intel] [--out benchmarks/results/diagnosis_injected.json]
+    python benchmarks/bench_diagnosis_injected_bias.py [--bias-m 0.03] [--scans 800]
+        [--logs fr079 intel] [--out benchmarks/results/diagnosis_injected_bias.json]
 
 fr079 (ships) and intel (../shared) with their GMapping reference poses and the maps built
 from them: each log as recorded (the control: real noise, people, clutter, the map's own
@@ -55,9 +55,9 @@ def _row(doc: dict, wall: float) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--bias-m", type=float, default=0.03)
-    ap.add_argument("--scans", type=int, default=1500)
+    ap.add_argument("--scans", type=int, default=800)
     ap.add_argument("--logs", nargs="+", default=list(LOGS))
-    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/diagnosis_injected.json"))
+    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/diagnosis_injected_bias.json"))
     args = ap.parse_args()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
