@@ -30,7 +30,10 @@ from .model import (
     fit_sigma,
     heldout_range,
     jackknife,
+    offset_gain,
+    residuals,
     rmse,
+    scan_part,
 )
 
 #: a map error under this RMS (m) does not matter (a tenth of a 5 cm cell)
@@ -47,10 +50,11 @@ def places(ctx: Context, me: dict, top: int = TOP_PLACES) -> list[dict]:
 
     omap = ctx.caster.omap
     h, w = ctx.caster.blocked.shape
-    d = me["offsets"].reshape(h, w)
-    seen = np.zeros(h * w, bool)
-    seen[me["cells"]] = True
-    seen = seen.reshape(h, w)
+    faces = np.zeros(2 * h * w, bool)
+    faces[me["cells"]] = True
+    n_side = faces.reshape(-1, 2).sum(1)
+    d = (me["offsets"].reshape(-1, 2).sum(1) / np.maximum(n_side, 1)).reshape(h, w)
+    seen = (n_side > 0).reshape(h, w)
     out = []
     for sign in (1.0, -1.0):
         lab, n = label(seen & (sign * d > PLACE_M), structure=np.ones((3, 3)))
@@ -67,6 +71,37 @@ def places(ctx: Context, me: dict, top: int = TOP_PLACES) -> list[dict]:
                         "mean_offset_m": float(d[iy, ix].mean())})
     out.sort(key=lambda p: -p["cells"] * abs(p["mean_offset_m"]))
     return out[:top]
+
+
+def predictive_loglik(ctx: Context, model: Model, wsig: tuple, idx: np.ndarray,
+                      me: dict | None = None) -> float:
+    """Log-likelihood of the range part on scans ``idx`` (held out), each scan's rigid pose
+    error taken out (:func:`mcl.diagnosis.model.scan_part`). With map offsets
+    ``me`` fitted on other scans, each beam's spread is the predictive one: the sensor's sigma
+    (inflated for the offsets' degrees of freedom) plus the offset's own uncertainty, its
+    posterior variance on a seen face, tau^2 on a face the fit did not see."""
+    r, mask, sim = residuals(ctx, model, idx)
+    rr = r[mask]
+    w, s = wsig
+    # the reference poses' per-scan error out of both (a rigid correction per held-out scan)
+    fin0 = np.isfinite(rr)
+    y = np.where(fin0, rr, 0.0)
+    inl = (fin0 & (np.abs(y) < 3.5 * s)).astype(np.float64)
+    pose, _ = scan_part(y, np.nonzero(mask)[0], sim["jac_mount"][mask], inl, int(r.shape[0]))
+    rr = rr - pose
+    var = np.full(rr.shape, s * s)
+    if me is not None:
+        s2 = s * s * me["n_in"] / max(me["n_in"] - me["dof"], 1.0)
+        face = sim["face"][mask]
+        v = np.full(int(me["offsets"].size), me["tau_m"] ** 2)
+        v[me["cells"]] = me["post"]
+        g = offset_gain(sim["incidence"][mask])
+        var = s2 + np.where(face >= 0, g * g * v[np.maximum(face, 0)], 0.0)
+    u = (1 - w) / ctx.obs.range_max
+    fin = np.isfinite(rr)
+    sd = np.sqrt(var[fin])
+    dens = w * np.exp(-0.5 * (rr[fin] / sd) ** 2) / (sd * math.sqrt(2 * math.pi))
+    return float(np.log(dens + u).sum() + (~fin).sum() * math.log(u))
 
 
 def summary(ctx: Context, me: dict) -> dict:
@@ -148,9 +183,9 @@ class MapErrorFamily:
         gains, fold_p, n_beams = [], [], 0
         for k, test in enumerate(ctx.folds):
             train = ctx.train_of(k)
-            ll0, _ = heldout_range(ctx, model, fit_sigma(ctx, model, train), test)
+            ll0 = predictive_loglik(ctx, model, fit_sigma(ctx, model, train), test)
             m1 = replace(model, map_error=fit_map_offsets(ctx, model, train))
-            ll1, _ = heldout_range(ctx, m1, fit_sigma(ctx, m1, train), test)
+            ll1 = predictive_loglik(ctx, m1, fit_sigma(ctx, m1, train), test, m1.map_error)
             gains.append(ll1 - ll0)
             fold_p.append(summary(ctx, m1.map_error))
             n_beams += int(ctx.obs.z[test].size)

@@ -176,10 +176,10 @@ def offset_gain(inc: np.ndarray) -> np.ndarray:
 def map_shift(offsets: np.ndarray, sim: dict) -> np.ndarray:
     """The range change (S', B) of the simulated beams when each map cell's surface moves by
     ``offsets`` (flat, per cell) along its normal (0 where the beam hits no cell)."""
-    cell = sim["cell"]
-    ok = cell >= 0
-    d = np.zeros(cell.shape)
-    d[ok] = offsets[cell[ok]]
+    face = sim["face"]
+    ok = face >= 0
+    d = np.zeros(face.shape)
+    d[ok] = offsets[face[ok]]
     return d * offset_gain(sim["incidence"])
 
 
@@ -193,6 +193,30 @@ def project_cells(v: np.ndarray, cell: np.ndarray, g: np.ndarray, w: np.ndarray,
     return v - g * (b / a)[cell]
 
 
+SCAN_MIN_BEAMS = 30  # a scan with fewer inliers gets no pose correction
+
+
+def scan_part(y: np.ndarray, scan: np.ndarray, jac: np.ndarray, w: np.ndarray, n: int
+              ) -> tuple[np.ndarray, int]:
+    """Per beam, the part of ``y`` a rigid pose correction of its scan explains: per scan the
+    weighted least-squares (x, y, yaw) of the laser, ``jac`` (beams, 3) the range derivatives
+    (the simulation's ``jac_mount``), ``scan`` the beams' scan (0..n-1). Returns (that part,
+    how many scans were corrected)."""
+    a = np.empty((n, 3, 3))
+    b = np.empty((n, 3))
+    for i in range(3):
+        b[:, i] = np.bincount(scan, w * jac[:, i] * y, minlength=n)
+        for j in range(i, 3):
+            a[:, i, j] = a[:, j, i] = np.bincount(scan, w * jac[:, i] * jac[:, j], minlength=n)
+    ok = np.bincount(scan, w, minlength=n) >= SCAN_MIN_BEAMS
+    delta = np.zeros((n, 3))
+    if ok.any():
+        aa = a[ok] + np.eye(3)[None] * 1e-9 * np.maximum(np.trace(a[ok], axis1=1, axis2=2),
+                                                           1e-12)[:, None, None]
+        delta[ok] = np.linalg.solve(aa, b[ok][..., None])[..., 0]
+    return (jac * delta[scan]).sum(1), int(ok.sum())
+
+
 def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     """The map's per-cell surface offsets on scans ``idx`` (at most MAX_FIT_SCANS) at the
     model's geometry: a variance-components model of the residual of beam i, which hits cell
@@ -201,18 +225,25 @@ def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     sigma^2)`` (new in every scan); sigma, tau and the d_c (posterior means) by EM over the
     inliers of a robust fit. Returns {offsets (flat per cell), lam = sigma^2 / tau^2, tau_m,
     sigma_m (the sensor's, corrected for the offsets' degrees of freedom), mean_m, n_cells,
-    cell_n (beams per cell), cells (the seen cells' flat indices)}."""
+    cell_n (beams per cell), cells (the seen faces: 2 * flat cell index + side), post (the
+    offsets' posterior variances, per seen face), dof, n_in}. A cell's two sides (a thin
+    wall seen from both) have an offset each. The reference poses' own error, the same for
+    all beams of a scan, is a third component: a rigid pose correction per scan
+    (:func:`scan_part`), so that it is not taken for the map's."""
     idx = fit_scans(idx)
     bare = Model({k: dict(v) for k, v in model.geometric.items()}, model.stamp_beam,
                  model.raydrop, list(model.specular), dict(model.clutter))
     r, mask, sim = residuals(ctx, bare, idx)
-    use = mask & np.isfinite(r) & (sim["cell"] >= 0)
-    rr, cell = r[use], sim["cell"][use]
+    use = mask & np.isfinite(r) & (sim["face"] >= 0)
+    rr, cell = r[use], sim["face"][use]
     g = offset_gain(sim["incidence"][use])
-    size = int(ctx.caster.blocked.size)
+    si = np.nonzero(use)[0]  # each beam's scan (row of idx)
+    jac = sim["jac_mount"][use]
+    size = 2 * int(ctx.caster.blocked.size)  # per cell and side of its wall line
     empty = {"offsets": np.zeros(size), "lam": 1e12, "tau_m": 0.0, "sigma_m": float("nan"),
              "mean_m": 0.0, "n_cells": 0, "cells": np.zeros(0, np.int64),
-             "cell_n": np.zeros(0), "n_beams": int(rr.size)}
+             "cell_n": np.zeros(0), "post": np.zeros(0), "n_beams": int(rr.size), "dof": 0.0,
+             "n_in": float(rr.size)}
     if rr.size < 50:
         return empty
     uc, ci = np.unique(cell, return_inverse=True)
@@ -221,17 +252,20 @@ def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     tau2 = sig ** 2
     d = np.zeros(k)
     inl = np.ones(rr.size)
+    pose = np.zeros(rr.size)  # the reference poses' own per-scan error, a third component
+    n_s = int(r.shape[0])
     for it in range(12):
-        e = rr - d[ci] * g
+        e = rr - d[ci] * g - pose
         if it < 4:  # robust inlier set (outliers: clutter, people, glass ...)
             s_rob = max(1.4826 * float(np.median(np.abs(e))), 1e-3)
             inl = (np.abs(e) < 3.5 * s_rob).astype(np.float64)
         lam = sig ** 2 / max(tau2, 1e-10)
         a = np.bincount(ci, inl * g * g, minlength=k)
-        d = np.bincount(ci, inl * g * rr, minlength=k) / (a + lam)
+        d = np.bincount(ci, inl * g * (rr - pose), minlength=k) / (a + lam)
         post = sig ** 2 / (a + lam)  # posterior variance of each d_c
-        e = rr - d[ci] * g
-        dof = float((a / (a + lam)).sum())
+        pose, n_corr = scan_part(rr - d[ci] * g, si, jac, inl, n_s)
+        e = rr - d[ci] * g - pose
+        dof = float((a / (a + lam)).sum()) + 3.0 * n_corr
         n_in = float(inl.sum())
         sig = max(math.sqrt(float((inl * e * e).sum()) / max(n_in - dof, 1.0)), 1e-4)
         seen = a > 0
@@ -243,7 +277,7 @@ def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     return {"offsets": offsets, "lam": float(sig ** 2 / max(tau2, 1e-10)),
             "tau_m": math.sqrt(max(tau2, 0.0)), "sigma_m": sig,
             "mean_m": float((cnt * d).sum() / wsum), "n_cells": int(k), "cells": uc,
-            "cell_n": cnt, "n_beams": int(rr.size)}
+            "cell_n": cnt, "post": post, "n_beams": int(rr.size), "dof": dof, "n_in": n_in}
 
 
 def full_simulation(ctx: Context, model: Model) -> dict:
@@ -311,7 +345,7 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
             # the map's per-cell surface offsets are free nuisance parameters: only what they
             # cannot explain (along the ray rather than the surface normal, varying between
             # scans) moves the geometry
-            cell, g = sim["cell"][use], offset_gain(sim["incidence"][use])
+            cell, g = sim["face"][use], offset_gain(sim["incidence"][use])
             rr = project_cells(rr, cell, g, wts, m.map_error["lam"])
             jac = np.column_stack([project_cells(c, cell, g, wts, m.map_error["lam"])
                                    for c in jac.T])

@@ -61,7 +61,8 @@ class MapCaster:
         """Rays from map points (R, 2) along map angles (R,). Returns range_m (R,) (inf: no
         return within max_range), incidence_rad, normal (R, 2) map frame, dz_do (R, 2) and
         dz_dphi (R,) (m per rad), hit_xy (R, 2), cell (R,) the hit cell's flat index
-        ``row * width + column`` (-1: no return)."""
+        ``row * width + column`` (-1: no return), face (R,) ``2 * cell + side`` (which side of
+        the cell's wall line the ray comes from)."""
         o = np.asarray(origins_xy, dtype=np.float64).reshape(-1, 2)
         a = np.asarray(angles, dtype=np.float64).reshape(-1)
         og = self.omap.world_to_grid(o)
@@ -116,7 +117,8 @@ class MapCaster:
         dz_dphi[~hit] = 0.0
         return {"range_m": z, "incidence_rad": np.where(hit, inc, np.nan),
                 "normal": np.column_stack([nx, ny]), "dz_do": dz_do, "dz_dphi": dz_dphi,
-                "hit_xy": hit_xy, "cell": np.where(hit, iy * w + ix, -1)}
+                "hit_xy": hit_xy, "cell": np.where(hit, iy * w + ix, -1),
+                "face": np.where(hit, 2 * (iy * w + ix) + flip, -1)}
 
 
 @dataclass
@@ -249,7 +251,8 @@ def simulate(obs: Observations, caster: MapCaster, state: SimState,
             "hit_xy": out["hit_xy"].reshape(s_n, b_n, 2), "normal": out["normal"].reshape(
                 s_n, b_n, 2), "origin": np.stack([ox, oy], axis=-1), "angle": ang,
             "jac_mount": np.stack([j_mx, j_my, j_myaw], axis=-1), "jac_delay": j_delay,
-            "jac_sweep": j_sweep, "vel": vel, "base": base, "cell": out["cell"].reshape(shape)}
+            "jac_sweep": j_sweep, "vel": vel, "base": base, "cell": out["cell"].reshape(shape),
+            "face": out["face"].reshape(shape)}
 
 
 def edge_distance(z_sim: np.ndarray, jump: float = EDGE_JUMP_M,
