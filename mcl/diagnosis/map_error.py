@@ -173,7 +173,13 @@ class MapErrorFamily:
         return model, True
 
     def fit(self, ctx: Context, model: Model, found: list) -> tuple[Model, list, list, list]:
-        """Per-cell surface offsets against the map as it is, held out."""
+        """Per-cell surface offsets against the map as it is, held out. Not against
+        self-localized poses: they were fitted to this very map, its surface errors are
+        partly in them."""
+        if ctx.localized:
+            return model, [], [], ["map_error was not fitted: the poses were localized in this "
+                                   "map, so its surface errors are partly in them; give "
+                                   "reference poses (--poses)"]
         c, new = self._cv(ctx, model)
         if not c.accepted:
             return model, [], [c], []
