@@ -69,9 +69,14 @@ def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
     map_error in the model the offset is already fitted on what per-cell surface offsets
     cannot explain; without one, it is fitted once more that way, and the difference between
     the two fits (``map_placement_m``) is added to the jackknife spread in quadrature.
-    Sets ``offset_m`` of ``c.uncertainty``, ``map_placement_m`` and ``offset_interval_m``
-    (+-2 standard deviations) of ``c.params``."""
+    Sets ``offset_m`` of ``c.uncertainty``, ``map_placement_m`` and ``offset_interval_m`` of
+    ``c.params``: the 99 % interval, Student t with K - 1 degrees of freedom for the K-fold
+    jackknife (with 5 folds: +-4.6 standard deviations; the spread of 5 fold fits is itself
+    uncertain, and a per-cell surface offset leaves the range offset a few per cent of a cell
+    of model error, e.g. 1.4 mm on 5 cm cells, tests/diagnosis/test_diagnosis_map_error.py)."""
     from dataclasses import replace
+
+    from scipy.stats import t as student_t
 
     b = model.geometric["range_bias"]["offset_m"]
     sys_m = 0.0
@@ -83,7 +88,8 @@ def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
     u = math.hypot(float(c.uncertainty.get("offset_m", 0.0)), sys_m)
     c.uncertainty["offset_m"] = u
     c.params["map_placement_m"] = sys_m
-    c.params["offset_interval_m"] = [b - 2.0 * u, b + 2.0 * u]
+    q = float(student_t.ppf(0.995, max(len(ctx.folds) - 1, 1)))
+    c.params["offset_interval_m"] = [b - q * u, b + q * u]
 
 
 class Geometric:
@@ -102,8 +108,8 @@ class Geometric:
         """One sentence naming the physics of a fitted effect."""
         if name == "range_bias":
             iv = p.get("offset_interval_m")
-            within = (f" ({1000 * iv[0]:+.1f} .. {1000 * iv[1]:+.1f} mm at 2 sigma, where the"
-                      f" map puts its surfaces included)" if iv else "")
+            within = (f" ({1000 * iv[0]:+.1f} .. {1000 * iv[1]:+.1f} mm, 99 %, where the map "
+                      f"puts its surfaces included)" if iv else "")
             return (f"The ranges are scaled by {p['scale']:.4f} and offset by "
                     f"{1000 * p['offset_m']:+.1f} mm{within} everywhere, independent of motion: "
                     f"a range calibration error of the scanner (time-of-flight zero point and "
