@@ -81,7 +81,7 @@ def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
     b = model.geometric["range_bias"]["offset_m"]
     sys_m = 0.0
     if model.map_error is None:
-        free = replace(model, map_error={"offsets": np.zeros(ctx.caster.blocked.size),
+        free = replace(model, map_error={"offsets": np.zeros(2 * ctx.caster.blocked.size),
                                          "lam": 1.0})
         m = fit_geometric(ctx, free, list(model.geometric), np.arange(ctx.obs.n_scans))
         sys_m = abs(m.geometric["range_bias"]["offset_m"] - b)
