@@ -134,6 +134,20 @@ class Geometric:
             out[f"{k}_std"] = v
         return out
 
+    def refit(self, ctx: Context, model: Model, accepted: list) -> Model:
+        """The accepted effects of ``model`` refitted jointly on all scans without its map
+        error (taken back, :meth:`mcl.diagnosis.map_error.MapErrorFamily.recheck`); the
+        selection and the held-out gains stay those made with the map error as a nuisance."""
+        from dataclasses import replace
+
+        model = fit_geometric(ctx, replace(model, map_error=None), list(model.geometric),
+                              np.arange(ctx.obs.n_scans))
+        for c in accepted:
+            c.params.update({k: v for k, v in model.geometric[c.name].items()})
+            if c.name == "range_bias":
+                offset_interval(ctx, model, c)
+        return model
+
     def fit(self, ctx: Context, model: Model, found: list) -> tuple[Model, list, list, list]:
         """Greedy selection on top of ``model`` (no geometric effects yet). Returns (the model
         with the accepted effects, jointly refitted; accepted candidates in order; rejected;

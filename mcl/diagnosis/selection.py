@@ -32,15 +32,11 @@ def select(ctx: Context) -> tuple[Model, list, list, list[str]]:
     rejected: list = []
     notes: list[str] = []
     for family in FAMILIES:
-        before = model
         model, acc, rej, nts = family.fit(ctx, model, accepted)
         if family is GEOMETRIC and acc:  # is the map error still the map's on top of them?
             model, taken_back = MAP_ERROR.recheck(ctx, model, accepted, rejected)
-            if taken_back:  # then the geometry is fitted again with the map taken as exact
-                from dataclasses import replace
-
-                model, acc, rej, nts = family.fit(ctx, replace(before, map_error=None),
-                                                  accepted)
+            if taken_back:  # then the accepted geometry is refitted with the map taken as exact
+                model = GEOMETRIC.refit(ctx, model, acc)
         accepted += acc
         rejected += rej
         notes += nts
