@@ -155,7 +155,7 @@ class MapErrorFamily:
         offsets fitted against the map alone also take up what a range bias or a mount offset
         does to each surface; scored again at the geometric model, a map error that is not
         the map's is taken back (rejected). Returns (model, whether it was taken back: the
-        caller then fits the geometric effects again without it)."""
+        caller then refits the accepted geometric effects without it)."""
         found = [c for c in accepted if c.name == "map_error"]
         if not found or model.map_error is None:
             return model, False
