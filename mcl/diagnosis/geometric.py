@@ -62,6 +62,36 @@ def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
                      model=full)
 
 
+def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
+    """Fold where the map's surfaces lie inside their cells into the range offset's
+    uncertainty. A range offset moves every return along its ray; a surface the map draws off
+    its true place moves the returns along the surface normal (by d / cos(incidence)). With a
+    map_error in the model the offset is already fitted on what per-cell surface offsets
+    cannot explain; without one, it is fitted once more that way, and the difference between
+    the two fits (``map_placement_m``) is added to the jackknife spread in quadrature.
+    Sets ``offset_m`` of ``c.uncertainty``, ``map_placement_m`` and ``offset_interval_m`` of
+    ``c.params``: the 99 % interval, Student t with K - 1 degrees of freedom for the K-fold
+    jackknife (with 5 folds: +-4.6 standard deviations; the spread of 5 fold fits is itself
+    uncertain, and a per-cell surface offset leaves the range offset a few per cent of a cell
+    of model error, e.g. 1.4 mm on 5 cm cells, tests/diagnosis/test_diagnosis_map_error.py)."""
+    from dataclasses import replace
+
+    from scipy.stats import t as student_t
+
+    b = model.geometric["range_bias"]["offset_m"]
+    sys_m = 0.0
+    if model.map_error is None:
+        free = replace(model, map_error={"offsets": np.zeros(2 * ctx.caster.blocked.size),
+                                         "lam": 1.0})
+        m = fit_geometric(ctx, free, list(model.geometric), np.arange(ctx.obs.n_scans))
+        sys_m = abs(m.geometric["range_bias"]["offset_m"] - b)
+    u = math.hypot(float(c.uncertainty.get("offset_m", 0.0)), sys_m)
+    c.uncertainty["offset_m"] = u
+    c.params["map_placement_m"] = sys_m
+    q = float(student_t.ppf(0.995, max(len(ctx.folds) - 1, 1)))
+    c.params["offset_interval_m"] = [b - q * u, b + q * u]
+
+
 class Geometric:
     """The family object: greedy selection of the geometric effects, their explanation,
     profile section and practical significance."""
@@ -77,9 +107,13 @@ class Geometric:
     def explain(self, name: str, p: dict) -> str:
         """One sentence naming the physics of a fitted effect."""
         if name == "range_bias":
+            iv = p.get("offset_interval_m")
+            within = (f" ({1000 * iv[0]:+.1f} .. {1000 * iv[1]:+.1f} mm, 99 %, where the map "
+                      f"puts its surfaces included)" if iv else "")
             return (f"The ranges are scaled by {p['scale']:.4f} and offset by "
-                    f"{1000 * p['offset_m']:+.1f} mm everywhere, independent of motion: a range "
-                    f"calibration error of the scanner (time-of-flight zero point and clock).")
+                    f"{1000 * p['offset_m']:+.1f} mm{within} everywhere, independent of motion: "
+                    f"a range calibration error of the scanner (time-of-flight zero point and "
+                    f"clock).")
         if name == "latency":
             return (f"Each scan was measured {1000 * p['delay_s']:.1f} ms before its stamp, so the"
                     f" whole scan is shifted by the robot's motion over that delay (rotated in "
@@ -99,6 +133,20 @@ class Geometric:
         for k, v in unc.items():
             out[f"{k}_std"] = v
         return out
+
+    def refit(self, ctx: Context, model: Model, accepted: list) -> Model:
+        """The accepted effects of ``model`` refitted jointly on all scans without its map
+        error (taken back, :meth:`mcl.diagnosis.map_error.MapErrorFamily.recheck`); the
+        selection and the held-out gains stay those made with the map error as a nuisance."""
+        from dataclasses import replace
+
+        model = fit_geometric(ctx, replace(model, map_error=None), list(model.geometric),
+                              np.arange(ctx.obs.n_scans))
+        for c in accepted:
+            c.params.update({k: v for k, v in model.geometric[c.name].items()})
+            if c.name == "range_bias":
+                offset_interval(ctx, model, c)
+        return model
 
     def fit(self, ctx: Context, model: Model, found: list) -> tuple[Model, list, list, list]:
         """Greedy selection on top of ``model`` (no geometric effects yet). Returns (the model
@@ -145,13 +193,16 @@ class Geometric:
             best.rmse_before, best.rmse_after = rmse(r_old), rmse(r_new)
             accepted.append(best)
             last.pop(best.name)
-            model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam)
+            model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam,
+                          map_error=newm.map_error)
         # final geometric parameters, jointly refitted
         if model.geometric:
             model = fit_geometric(ctx, model, list(model.geometric),
                                   np.arange(ctx.obs.n_scans))
             for c in accepted:
                 c.params.update({k: v for k, v in model.geometric[c.name].items()})
+                if c.name == "range_bias":
+                    offset_interval(ctx, model, c)
         return model, accepted, list(last.values()), notes
 
 
