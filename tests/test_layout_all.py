@@ -9,7 +9,6 @@ import ast
 from pathlib import Path
 
 import pytest
-
 from test_architecture import MAX_LINES, module_aliases
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,8 +8,8 @@ Two layers:
   one by one in arrival order, each once the odom -> base transform at its stamp is in the tf
   buffer (tf2's message filter), so a run is deterministic: the same scans and transforms give
   the poses ``mcl localize`` gives for the same recording and seed.
-- :class:`mcl.ros2.dds_node.RosNode`: binds a NodeCore to DDS (:mod:`mcl.ros2.transport`): readers and writers
-  with nav2_amcl's topics and QoS, the three nav2 services, the loop.
+- :class:`mcl.ros2.dds_node.RosNode`: binds a NodeCore to DDS (:mod:`mcl.ros2.transport`):
+  readers and writers with nav2_amcl's topics and QoS, the three nav2 services, the loop.
 
 Bad input never stops the node: a malformed scan, a scan without its transform, stamps going
 backwards, an initial pose in another frame or off the map, a new map mid-run: one log line (a
