@@ -30,8 +30,11 @@ def modules(pkg: str) -> dict[str, Path]:
 ALL = {name: path for pkg in PACKAGES for name, path in modules(pkg).items()}
 
 
-def imports(name: str, path: Path) -> list[tuple[str, list[str]]]:
-    """(imported module, names taken from it) for every import in the file (any depth)."""
+def imports(name: str, path: Path, table: dict | None = None) -> list[tuple[str, list[str]]]:
+    """(imported module, names taken from it) for every import in the file (any depth);
+    ``from pkg import sub`` resolves to the module pkg.sub where ``table`` (default: ALL)
+    has it."""
+    table = ALL if table is None else table
     is_pkg = path.name == "__init__.py"
     here = name.split(".") if is_pkg else name.split(".")[:-1]
     out = []
@@ -42,7 +45,7 @@ def imports(name: str, path: Path) -> list[tuple[str, list[str]]]:
             base = here[:len(here) - (node.level - 1)] if node.level else []
             mod = ".".join(base + (node.module.split(".") if node.module else []))
             names = [a.name for a in node.names]
-            subs = [n for n in names if f"{mod}.{n}" in ALL]
+            subs = [n for n in names if f"{mod}.{n}" in table]
             out += [(f"{mod}.{n}", []) for n in subs]
             rest = [n for n in names if n not in subs]
             if rest or not subs:
@@ -56,6 +59,12 @@ def test_no_import_cycle():
     assert "mcl.sim.scene" in graph["mcl.sim.world"]
     # a package importing its own submodules is its interface; a submodule importing its
     # package (or an ancestor's __init__) back would close a cycle and is counted
+    cycles = find_cycles(graph)
+    assert not cycles, cycles
+
+
+def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of a module graph (depth-first, each found once)."""
     state: dict[str, int] = {}
     cycles = []
 
@@ -71,7 +80,7 @@ def test_no_import_cycle():
     for m in sorted(graph):
         if m not in state:
             visit(m, [m])
-    assert not cycles, cycles
+    return cycles
 
 
 @pytest.mark.parametrize("pkg, banned", [
@@ -114,10 +123,11 @@ def test_modules_are_of_a_readable_size():
 
 
 def test_the_registry_covers_every_effect_of_the_simulator_once():
-    from mcl.diagnosis.effects import EFFECTS, FAMILIES, FAMILY_OF
+    from mcl.diagnosis.effects import EFFECTS, FAMILIES, FAMILY_OF, MAP_FINDINGS
     from mcl.sim import EFFECT_TYPES
 
-    assert sorted(EFFECTS) == sorted(EFFECT_TYPES)
+    # (map_error is a finding about the map, not an effect the simulator replays)
+    assert sorted(set(EFFECTS) - set(MAP_FINDINGS)) == sorted(EFFECT_TYPES)
     assert sum(len(f.effects) for f in FAMILIES) == len(FAMILY_OF)
     for f in FAMILIES:
         for method in ("fit", "explain", "profile", "significant"):

@@ -9,7 +9,7 @@ import ast
 from pathlib import Path
 
 import pytest
-from test_architecture import MAX_LINES, module_aliases
+from test_architecture import MAX_LINES, find_cycles, imports, module_aliases
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,46 +28,13 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
-def _imports(name: str, path: Path) -> list[tuple[str, list[str]]]:
-    """(module, names taken from it) for every import in the file, function-local ones too."""
-    here = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
-    out = []
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            out += [(a.name, []) for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = here[:len(here) - (node.level - 1)] if node.level else []
-            mod = ".".join(base + (node.module.split(".") if node.module else []))
-            names = [a.name for a in node.names]
-            subs = [n for n in names if f"{mod}.{n}" in MODULES]
-            out += [(f"{mod}.{n}", []) for n in subs]
-            rest = [n for n in names if n not in subs]
-            if rest or not subs:
-                out.append((mod, rest))
-    return out
-
-
-IMPORTS = {m: _imports(m, p) for m, p in MODULES.items()}
+IMPORTS = {m: imports(m, p, MODULES) for m, p in MODULES.items()}
 
 
 def test_no_import_cycle_anywhere():
     graph = {m: {t for t, _ in IMPORTS[m] if t in MODULES and t != m} for m in MODULES}
     assert "mcl.localizer" in graph["mcl.jobs.localize"]  # the graph is resolved
-    state: dict[str, int] = {}
-    cycles = []
-
-    def visit(m, stack):
-        state[m] = 1
-        for t in sorted(graph[m]):
-            if state.get(t) == 1:
-                cycles.append(stack[stack.index(t):] + [t])
-            elif t not in state:
-                visit(t, stack + [t])
-        state[m] = 2
-
-    for m in sorted(graph):
-        if m not in state:
-            visit(m, [m])
+    cycles = find_cycles(graph)
     assert not cycles, cycles
 
 

@@ -123,46 +123,17 @@ def _slot(table: np.ndarray, used: np.ndarray, key: np.int64) -> tuple[int, bool
 
 
 @njit(cache=True)
-def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_err: float,
-                     z: float, n_min: int, n_max: int) -> int:
-    """Walk the (randomly ordered) candidate particles, counting occupied histogram bins, and
-    stop as soon as the count reaches the KLD bound for the bins seen so far."""
-    n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
-    n = min(particles.shape[0], n_max)
-    keys = np.empty(n, dtype=np.int64)
-    table, used, _ = _rehash(keys, 0, min(FIRST_TABLE, _table_size(n)))
-    k = 0
-    limit = 0.0
-    for i in range(n):
-        key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
-                      n_theta)
-        slot, seen = _slot(table, used, key)
-        if not seen:
-            keys[k] = key
-            if 2 * (k + 1) > table.shape[0]:
-                table, used, _ = _rehash(keys, k + 1, 2 * table.shape[0])
-            else:
-                table[slot] = key
-                used[slot] = 1
-            k += 1
-            limit = kld_limit(k, pf_err, z)
-        if i + 1 >= n_min and i + 1 >= limit:
-            return i + 1
-    return n
-
-
-@njit(cache=True)
-def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
-                 pf_err: float, z: float, n_min: int, n_max: int) -> np.ndarray:
-    """The resampled set: poses[idx[:n]] (n, 3), n = kld_sample_count(poses[idx], ...), without
-    building poses[idx] first (one pass to count along idx, one to copy the n rows)."""
+def kld_count_along(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
+                    pf_err: float, z: float, n_min: int, n_max: int) -> int:
+    """Walk the candidates poses[idx[0]], poses[idx[1]], ... (randomly ordered), counting
+    occupied histogram bins, and stop as soon as the count reaches the KLD bound for the bins
+    seen so far: the number of candidates to keep."""
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
     m = min(idx.shape[0], n_max)
     keys = np.empty(m, dtype=np.int64)
     table, used, _ = _rehash(keys, 0, min(FIRST_TABLE, _table_size(m)))
     k = 0
     limit = 0.0
-    n = m
     for j in range(m):
         i = idx[j]
         key = bin_key(poses[i, 0], poses[i, 1], poses[i, 2], bin_xy, bin_theta, n_theta)
@@ -177,8 +148,24 @@ def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: f
             k += 1
             limit = kld_limit(k, pf_err, z)
         if j + 1 >= n_min and j + 1 >= limit:
-            n = j + 1
-            break
+            return j + 1
+    return m
+
+
+@njit(cache=True)
+def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_err: float,
+                     z: float, n_min: int, n_max: int) -> int:
+    """:func:`kld_count_along` over the particles in their order."""
+    return kld_count_along(particles, np.arange(particles.shape[0]), bin_xy, bin_theta,
+                           pf_err, z, n_min, n_max)
+
+
+@njit(cache=True)
+def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
+                 pf_err: float, z: float, n_min: int, n_max: int) -> np.ndarray:
+    """The resampled set: poses[idx[:n]] (n, 3), n = kld_count_along(poses, idx, ...), without
+    building poses[idx] first (one pass to count along idx, one to copy the n rows)."""
+    n = kld_count_along(poses, idx, bin_xy, bin_theta, pf_err, z, n_min, n_max)
     out = np.empty((n, 3))
     for j in range(n):
         i = idx[j]

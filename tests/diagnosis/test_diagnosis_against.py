@@ -138,6 +138,19 @@ def test_effect_missing_from_simulator(case, yours, tmp_path, name):
     assert (tmp_path / "sim_fit.png").is_file()
 
 
+def test_clutter_missing_from_simulator(case, yours, tmp_path):
+    """The real world has mixed pixels (beam width 7 mrad) under 2 cm noise, a person walking
+    and a standing object the map lacks; your simulator has none of them and 1 cm noise."""
+    doc = against(case("clutter"), yours, tmp_path)
+    f = by_effect(doc)
+    assert {"mixed_pixels", "unmapped_objects", "noise"} <= set(f), doc["findings"]
+    assert all(f[k]["relation"] == "missing" for k in ("mixed_pixels", "unmapped_objects"))
+    assert abs(f["mixed_pixels"]["parameters"]["beam_width_rad"] - 0.007) < 0.25 * 0.007
+    assert "mirror" not in f and "glass" not in f
+    prof = yaml.safe_load((tmp_path / "profile.yaml").read_text())
+    assert {"mixed_pixels", "unmapped_objects"} <= set(prof["effects"])
+
+
 def test_mirror_and_glass_missing(specular_case, floor_plan, tmp_path, scenes):
     """The real world has a mirror and a pane (transmission 0.6) where your simulator's
     floor plan has walls; its own fit sees the opaque pane as an object the map lacks, which
