@@ -49,13 +49,12 @@ def yours(case):
 
 
 @pytest.fixture(scope="module")
-def noisy_sim(case, tmp_path_factory):
+def noisy_sim(case, tmp_path_factory, scenes):
     """Your simulator with 3 cm range noise (the real sensor has the nominal 1 cm), the pair
     diagnosed end to end through the CLI (both recordings diagnosed)."""
-    from conftest import short_scene
-
     from mcl.jobs.simulate import simulate
 
+    short_scene = scenes.short  # (not "from conftest import": another conftest may be it)
     tmp = tmp_path_factory.mktemp("dga_noisy")
     prof = tmp / "p.yaml"
     prof.write_text(yaml.safe_dump({"effects": {"noise": {"sigma_m": 0.03}}}))
@@ -73,13 +72,11 @@ def noisy_sim(case, tmp_path_factory):
 def floor_plan(tmp_path_factory, scenes):
     """Your simulator on the floor plan with the glass pane drawn as a wall (opaque; the
     mirror is a wall in the control scene already), nominal noise, seed 5."""
-    from conftest import short_scene
-
     from mcl.jobs.diagnose import diagnose
     from mcl.jobs.simulate import simulate
 
     tmp = tmp_path_factory.mktemp("dga_floor")
-    scene = short_scene(tmp)
+    scene = scenes.short(tmp)
     doc = yaml.safe_load(scene.read_text())
     doc["world"]["walls"].append(list(scenes.glass))
     scene.write_text(yaml.safe_dump(doc))
