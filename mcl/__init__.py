@@ -11,10 +11,14 @@ from importlib import import_module
 from pathlib import Path as _Path
 
 from .jitcache import drop_stale as _drop_stale
+from .jitcache import drop_stale_of as _drop_stale_of
 
 __version__ = "0.1.0"
 
-_drop_stale(_Path(__file__).parent)  # numba caches of changed kernels (mcl.jitcache)
+# numba caches of changed kernels (mcl.jitcache), ours and mirror_pre's (found, not imported:
+# mirror_pre imports nothing of mcl)
+_drop_stale(_Path(__file__).parent)
+_drop_stale_of("mirror_pre")
 
 _EXPORTS = {
     "Config": "config", "load_config": "config", "Localizer": "localizer",

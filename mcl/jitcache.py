@@ -4,7 +4,8 @@ still runs the old callee. :func:`drop_stale` closes that gap per package: it ha
 package's numba modules and, when the hash differs from the one its cache was written with,
 deletes the package's numba cache files (``*.nbi`` / ``*.nbc``) so they are compiled afresh.
 
-Called when ``mcl`` and ``mirror_pre`` are imported (a few ms: the sources are read once).
+Called when ``mcl`` is imported, for ``mcl`` and for ``mirror_pre`` (found, not imported:
+``mirror_pre`` imports nothing of ``mcl``, so on its own it is not checked); a few ms.
 ``MCL_KEEP_JIT_CACHE=1`` skips it. Cache folders handled: ``__pycache__`` beside the sources
 and, with ``NUMBA_CACHE_DIR`` set, numba's mirror of the source folders under it.
 """
@@ -62,3 +63,16 @@ def drop_stale(package_dir: str | Path) -> int:
         return n
     except OSError:
         return 0
+
+
+def drop_stale_of(package: str) -> int:
+    """:func:`drop_stale` for an installed top-level package, found without importing it."""
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        return 0
+    if spec is None or not spec.origin:
+        return 0
+    return drop_stale(Path(spec.origin).parent)

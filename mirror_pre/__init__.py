@@ -23,15 +23,9 @@ structures the kernels take), ``options``, ``common``, ``crossings`` and ``rayca
 
 from __future__ import annotations
 
-from pathlib import Path as _Path
-
-from mcl.jitcache import drop_stale as _drop_stale
-
-_drop_stale(_Path(__file__).parent)  # first: numba caches of changed kernels (mcl.jitcache)
-
-from .mirrors_file import MirrorSpec, load_mirrors, parse_mirrors, save_mirrors  # noqa: E402
-from .options import FOLD_MODES, MirrorConfigError, MirrorOptions  # noqa: E402
-from .stage import MirrorStage  # noqa: E402
+from .mirrors_file import MirrorSpec, load_mirrors, parse_mirrors, save_mirrors
+from .options import FOLD_MODES, MirrorConfigError, MirrorOptions
+from .stage import MirrorStage
 
 __all__ = ["make_stage", "MirrorStage", "MirrorOptions", "MirrorConfigError", "MirrorSpec",
            "load_mirrors", "parse_mirrors", "save_mirrors", "FOLD_MODES"]

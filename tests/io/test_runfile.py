@@ -319,8 +319,11 @@ def test_sigint_mid_run_leaves_a_readable_run_mcap(demo, helpers, tmp_path):
 
     out = tmp_path / "run"
 
-    def progress(n, total):
-        if n == 40:
+    sent: list[int] = []
+
+    def progress(n, total):  # (called per scan or less often: once at 40 scans or after)
+        if n >= 40 and not sent:
+            sent.append(n)
             os.kill(os.getpid(), signal.SIGINT)
 
     with pytest.raises(KeyboardInterrupt):
