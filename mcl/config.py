@@ -360,7 +360,7 @@ class HealthConfig:
     lost_min_scans: int = 3
     probe_candidates: int = 50_000
     probe_margin: float = 0.1
-    probe_min_dist: float = 2.0
+    probe_min_dist: float = 1.0
     probe_min_angle: float = 0.5
     probe_every: float = 1.0
     # The better match is then followed with the estimate: lost once it still fits better on

@@ -156,15 +156,13 @@ class HealthMonitor:
 
     @property
     def in_doubt(self) -> bool:
-        """True while a streak of scans that fit poorly runs and no better match is known yet
-        (not lost). Every scan is evidence then, so the localizer weighs each one instead of
-        waiting for update_min_d / update_min_a, and the probe of the whole map comes after
-        scans, not metres of travel (real logs update at 2-5 Hz otherwise). A better match is
-        confirmed at the normal gate, on scans with motion between them: confirming it on
-        every scan of a robot that barely moved gave a false lost on intel (2.5 s). Once
-        lost, the recovery keeps the normal gate: weighing every scan of a lost cloud made it
-        confident in the wrong place sooner (a recovery in 12.9 s instead of under 10 s)."""
-        return self.suspect_scans > 0 and self.alt is None and self.status != LOST
+        """True while the pose is in doubt but not yet lost: a streak of scans that fit
+        poorly, or a better match being confirmed. Every scan is evidence then, so the
+        localizer weighs each one instead of waiting for update_min_d / update_min_a (at 2-5
+        updates per second the streaks would otherwise take seconds of travel). Once lost, the
+        recovery keeps the normal gate: weighing every scan of a lost cloud makes it confident
+        in the wrong place sooner (measured: recovery 12.9 s instead of under 10 s)."""
+        return (self.suspect_scans > 0 or self.alt is not None) and self.status != LOST
 
     # -- evidence ----------------------------------------------------------------------------
     def where(self, pose: Pose2D) -> str:

@@ -375,5 +375,4 @@ def test_a_pose_in_doubt_weighs_every_scan_not_only_after_update_min_d(demo_fram
                      math.hypot(est.pose.x - tr[i, 0], est.pose.y - tr[i, 1])))
     assert gated_ok > 20  # the gate still holds scans back while all is well
     m = kidnap_metrics(*zip(*rows, strict=True), tk)
-    # the confirmation of the better place runs at this (2.4x coarser) gate: 2.1 s measured
-    assert m["time_to_lost_s"] is not None and m["time_to_lost_s"] <= 3.0, m
+    assert m["time_to_lost_s"] is not None and m["time_to_lost_s"] <= 2.0, m
