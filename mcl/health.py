@@ -154,16 +154,6 @@ class HealthMonitor:
         self.n_lost_episodes = 0
         self.n_probes = 0
 
-    @property
-    def in_doubt(self) -> bool:
-        """True while the pose is in doubt but not yet lost: a streak of scans that fit
-        poorly, or a better match being confirmed. Every scan is evidence then, so the
-        localizer weighs each one instead of waiting for update_min_d / update_min_a (at 2-5
-        updates per second the streaks would otherwise take seconds of travel). Once lost, the
-        recovery keeps the normal gate: weighing every scan of a lost cloud makes it confident
-        in the wrong place sooner (measured: recovery 12.9 s instead of under 10 s)."""
-        return (self.suspect_scans > 0 or self.alt is not None) and self.status != LOST
-
     # -- evidence ----------------------------------------------------------------------------
     def where(self, pose: Pose2D) -> str:
         """'' when the pose lies in a known cell of the map, else why not."""
