@@ -231,9 +231,9 @@ def test_mirror_stage_same_with_the_grid_or_the_call():
             loc.update(run.odom[int(np.argmin(np.abs(ot - scan.stamp)))].pose, scan)
         stages.append(st)
     a, b = stages
+    for k, (x, y) in enumerate(zip(a.outs, b.outs)):
+        np.testing.assert_array_equal(x, y, err_msg=f"update {k}")
     assert len(a.outs) == len(b.outs) > 50
-    for x, y in zip(a.outs, b.outs):
-        np.testing.assert_array_equal(x, y)
     assert a.inner.summary()["mirrors"] == b.inner.summary()["mirrors"]
     assert a.inner.summary()["candidates"] > 0
 

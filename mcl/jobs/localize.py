@@ -174,9 +174,10 @@ class RunInterrupted(KeyboardInterrupt):
 
 
 class _signals_raise:
-    """Within the block, SIGTERM and SIGHUP raise RunInterrupted (SIGINT already raises
-    KeyboardInterrupt); the previous handlers are restored after. Does nothing outside the
-    main thread (signal handlers can only be set there)."""
+    """Within the block, SIGTERM and SIGHUP raise RunInterrupted and SIGINT KeyboardInterrupt
+    (Python's own handler, whatever handler the process had set: a host that swallows SIGINT
+    would otherwise lose the run's outputs); the previous handlers are restored after. Does
+    nothing outside the main thread (signal handlers can only be set there)."""
 
     def __enter__(self):
         import signal
@@ -189,11 +190,12 @@ class _signals_raise:
         def handler(signum, _frame):
             raise RunInterrupted(signum)
 
-        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        for sig, h in ((signal.SIGTERM, handler), (getattr(signal, "SIGHUP", None), handler),
+                       (signal.SIGINT, signal.default_int_handler)):
             if sig is None:
                 continue
             try:
-                self._old[sig] = signal.signal(sig, handler)
+                self._old[sig] = signal.signal(sig, h)
             except (ValueError, OSError):
                 pass
         return self
