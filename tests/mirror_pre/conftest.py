@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ray_reference import ray_hit
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "configs" / "scenes"
@@ -203,20 +204,7 @@ class Room:
         self.bearings = (np.linspace(-math.pi, math.pi, n, endpoint=False) if full
                          else np.linspace(-fov / 2, fov / 2, n))
 
-    @staticmethod
-    def _hit(o, d, segs):
-        best, idx = np.inf, -1
-        for k, (x1, y1, x2, y2) in enumerate(segs):
-            e = np.array([x2 - x1, y2 - y1])
-            den = d[0] * e[1] - d[1] * e[0]
-            if abs(den) < 1e-12:
-                continue
-            w = np.array([x1, y1]) - o
-            t = (w[0] * e[1] - w[1] * e[0]) / den
-            v = (w[0] * d[1] - w[1] * d[0]) / den
-            if 1e-9 < t < best and 0.0 <= v <= 1.0:
-                best, idx = t, k
-        return best, idx
+    _hit = staticmethod(ray_hit)  # (tests/ray_reference.py)
 
     def scan(self, pose, laser_xy=(0.0, 0.0)):
         x, y, th = pose

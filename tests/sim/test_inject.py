@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from ray_reference import ray_hit
 
 from mcl.errors import ConfigError
 from mcl.maps import OccupancyMap
@@ -45,23 +46,6 @@ def room_map() -> OccupancyMap:
     data[int(round(2.0 / RES)):int(round(2.6 / RES)), int(round(6.0 / RES)):int(round(6.6 / RES))
          ] = 100
     return OccupancyMap(data, RES, (ox, oy, 0.0))
-
-
-def ray_hit(o, ang, segs):
-    """NumPy reference: nearest hit distance and segment index of a ray."""
-    d = np.array([math.cos(ang), math.sin(ang)])
-    best, idx = math.inf, -1
-    for k, (x1, y1, x2, y2) in enumerate(segs):
-        e = np.array([x2 - x1, y2 - y1])
-        den = d[0] * e[1] - d[1] * e[0]
-        if abs(den) < 1e-12:
-            continue
-        w = np.array([x1, y1]) - o
-        t = (w[0] * e[1] - w[1] * e[0]) / den
-        v = (w[0] * d[1] - w[1] * d[0]) / den
-        if 1e-9 < t < best and 0.0 <= v <= 1.0:
-            best, idx = t, k
-    return best, idx
 
 
 def mirror_reference(o, ang, range_max):
