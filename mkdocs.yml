@@ -1,6 +1,7 @@
 # The documentation site: mkdocs build --strict (tests/test_docs.py builds it so, warnings are
-# errors). The how-to pages are the README's sections and the CLI reference is the argparse
-# parser, both generated at build time by docs/hooks.py: one source each, nothing to drift.
+# errors). The how-to pages are docs/*.md (the source; they read on GitHub as well); the CLI
+# reference (the argparse parser), the API reference (the docstrings) and the architecture
+# page (the README's section) are generated at build time by docs/hooks.py: one source each.
 site_name: mcl — Monte Carlo localization for 2D lidars
 site_description: Fast numba MCL with mirror preprocessing and sim-vs-real diagnosis
 docs_dir: docs
@@ -54,7 +55,23 @@ validation:
   anchors: warn
 nav:
   - Home: index.md
-  - How-to: howto/index.md
+  - Using it:
+      - Command line: command-line.md
+      - "Watching a run: run.mcap, run.rrd": watching.md
+      - Configuration: configuration.md
+      - Library: library.md
+      - Recordings and maps: recordings.md
+      - Reports: reports.md
+  - How it works:
+      - Is it lost?: health.md
+      - Mirrors: mirrors.md
+      - Sim-vs-real diagnosis: diagnosis.md
+      - Against your simulator: diagnose-against-simulator.md
+      - "Fleet scale: mcl batch": batch.md
+      - ROS 2 node: node.md
+      - Architecture: architecture.md
+  - Measured:
+      - Performance: performance.md
+      - Accuracy: accuracy.md
   - CLI reference: cli.md
-  - Reports: reports.md
-  - API reference: api/index.md
+  - API reference: api/index.md  # its pages are added by docs/hooks.py

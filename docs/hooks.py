@@ -1,15 +1,18 @@
-"""mkdocs hooks: the pages generated at build time, from one source each.
+"""mkdocs hooks: what the site adds to the hand-written pages of docs/, from one source each.
 
-* ``howto/*.md``: the README's ``## `` sections, one page each (links between them and to
-  the repository's files rewritten: a section anchor points at its page, a figure under
-  benchmarks/results/ is copied into the site, another file of the repository is named in
-  code, since the site cannot link to it);
+* The how-to pages (``docs/*.md``) are the source; they link the way GitHub shows them
+  (``health.md``, ``../benchmarks/results/health_kidnap.png``, ``../README.md``). At build time
+  a figure under ``benchmarks/results/`` is copied into the site (``img/``), a link to
+  ``../README.md`` goes to the landing page (``#architecture``: the architecture page) and a
+  link to another file of the repository is named in code, since the site cannot link to it.
 * ``cli.md``: every subcommand's ``--help`` from the argparse parser
   (:func:`mcl.cli.parser.build_parser`), so the reference is what the program accepts;
 * ``api/*.md``: one page per public module, rendered by mkdocstrings from the docstrings;
+* ``architecture.md``: the README's ``## Architecture`` section (one line per module; the
+  README keeps it, tests/test_architecture.py checks it names every module);
 * in ``index.md``, the README's first two commands (``<!-- readme-commands -->``).
 
-The navigation is set here as well (every generated page is in it).
+The navigation is mkdocs.yml's; the API reference's pages are added to it here.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
 README = ROOT / "README.md"
 FIGURES = ROOT / "benchmarks" / "results"
 LANDING_FIGURE = "real_fr079_tracking.png"  # docs/index.md shows it (img/...)
@@ -46,6 +50,8 @@ API = [
     ("Mirror stage (mirror_pre)", ["mirror_pre"]),
 ]
 
+_LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s]+)\)")
+
 
 def slug(text: str) -> str:
     """GitHub's and Python-Markdown's heading anchor (lower case, punctuation dropped)."""
@@ -54,69 +60,69 @@ def slug(text: str) -> str:
     return re.sub(r"\s", "-", text)
 
 
-def page_name(title: str) -> str:
-    return "howto/" + (slug(title).strip("-") or "section") + ".md"
+def api_page(title: str) -> str:
+    return "api/" + slug(title).strip("-") + ".md"
 
 
-def readme_sections() -> list[tuple[str, str]]:
-    """(title, markdown) of each ``## `` section of the README, outside code fences; the
-    text before the first is the landing page's and is left out."""
-    out: list[tuple[str, list[str]]] = []
+def readme_section(title: str) -> str:
+    """The body of the README's ``## title`` section (to the next ``## ``, outside fences)."""
+    out: list[str] | None = None
     fence = False
     for line in README.read_text(encoding="utf-8").splitlines():
         if line.startswith("```"):
             fence = not fence
         if not fence and line.startswith("## "):
-            out.append((line[3:].strip(), []))
-            continue
-        if out:
-            out[-1][1].append(line)
-    return [(t, "\n".join(body)) for t, body in out]
+            if out is not None:
+                break
+            if line[3:].strip() == title:
+                out = []
+                continue
+        if out is not None:
+            out.append(line)
+    if out is None:
+        raise ValueError(f"README.md has no '## {title}' section")
+    return "\n".join(out).strip("\n")
 
 
-def _anchors(sections) -> dict[str, str]:
-    """anchor -> page of every heading of every section."""
-    where = {}
-    for title, body in sections:
-        page = page_name(title)
-        where[slug(title)] = page
-        fence = False
-        for line in body.splitlines():
-            if line.startswith("```"):
-                fence = not fence
-            m = None if fence else re.match(r"#{3,6} (.+)", line)
-            if m:
-                where.setdefault(slug(m.group(1)), page)
-    return where
+def figures_linked() -> set[str]:
+    """The benchmarks/results figures the pages (and the README's architecture) show."""
+    names = {LANDING_FIGURE}
+    texts = [p.read_text(encoding="utf-8") for p in DOCS.glob("*.md")]
+    for text in texts:
+        for m in _LINK.finditer(text):
+            target = m.group(3).split("#")[0]
+            if target.startswith("../benchmarks/results/") and target.endswith((".png", ".svg")):
+                names.add(Path(target).name)
+    return names
 
 
-def _rewrite(md: str, here: str, anchors: dict, figures: set) -> str:
+def rewrite_links(md: str, here: str = "") -> str:
+    """GitHub-relative links of a page in docs/ -> the site's (see the module docstring).
+    ``here``: the page's folder inside the site ("" for docs/*.md)."""
+    up = "../" * len(Path(here).parts) if here else ""
+
     def link(m):
         bang, text, target = m.group(1), m.group(2), m.group(3)
-        if re.match(r"[a-z]+:", target):
+        if re.match(r"[a-z]+:", target) or target.startswith("#"):
             return m.group(0)
-        if target.startswith("#"):
-            page = anchors.get(target[1:])
-            if page is None:
-                return text
-            return f"[{text}]({os.path.relpath(page, os.path.dirname(here))}{target})" \
-                if page != here else m.group(0)
-        path = target.split("#")[0]
-        if path.startswith("docs/") and path.endswith(".md") and (ROOT / path).is_file():
-            return f"[{text}]({os.path.relpath(path[5:], os.path.dirname(here))})"
-        if path.startswith("benchmarks/results/") and path.endswith((".png", ".svg")) \
-                and (ROOT / path).is_file():
-            name = Path(path).name
-            figures.add(name)
-            return f"{bang}[{text}](../img/{name})"
-        return f"{text} (`{target}`)" if text.strip("`") != target else f"`{target}`"
+        path, _, anchor = target.partition("#")
+        if not path.startswith("../"):
+            return m.group(0)  # a page of the site (or a file beside it)
+        repo = path[3:]
+        if repo == "README.md":
+            page = "architecture.md" if anchor == "architecture" else "index.md"
+            return f"{bang}[{text}]({up}{page})"
+        if repo.startswith("benchmarks/results/") and repo.endswith((".png", ".svg")) \
+                and (ROOT / repo).is_file():
+            return f"{bang}[{text}]({up}img/{Path(repo).name})"
+        return f"{text} (`{repo}`)" if text.strip("`") != repo else f"`{repo}`"
 
     out, fence = [], False
     for line in md.splitlines():
         if line.startswith("```"):
             fence = not fence
-        out.append(line if fence else re.sub(r"(!?)\[([^\]]*)\]\(([^)\s]+)\)", link, line))
-    return "\n".join(out)
+        out.append(line if fence else _LINK.sub(link, line))
+    return "\n".join(out) + ("\n" if md.endswith("\n") else "")
 
 
 def _cli_markdown() -> str:
@@ -142,6 +148,16 @@ def _cli_markdown() -> str:
     return "\n".join(parts)
 
 
+def _architecture_markdown() -> str:
+    body = readme_section("Architecture")
+    # the README links from the repository's root: docs/x.md -> x.md, other files -> ../x
+    body = _LINK.sub(lambda m: f"{m.group(1)}[{m.group(2)}]("
+                     f"{m.group(3)[5:] if m.group(3).startswith('docs/') else '../' + m.group(3)})"
+                     if not re.match(r"[a-z]+:|#", m.group(3)) else m.group(0), body)
+    return ("# Architecture\n\nThe README's architecture section (one line per module), as "
+            "it is.\n\n" + rewrite_links(body) + "\n")
+
+
 def _api_markdown(title: str, modules: list[str]) -> str:
     body = [f"# {title}", ""]
     for m in modules:
@@ -149,40 +165,26 @@ def _api_markdown(title: str, modules: list[str]) -> str:
     return "\n".join(body)
 
 
-def _generated(config):
-    sections = readme_sections()
-    anchors = _anchors(sections)
-    figures: set[str] = {LANDING_FIGURE}
-    pages = {}
-    for title, body in sections:
-        name = page_name(title)
-        pages[name] = f"# {title}\n\n" + _rewrite(body, name, anchors, figures) + "\n"
-    index = ["# How-to", "", "The README's sections, one page each (the README is the landing "
-             "page; these pages are generated from it when the site is built).", ""]
-    index += [f"- [{t}]({Path(page_name(t)).name})" for t, _ in sections]
-    pages["howto/index.md"] = "\n".join(index) + "\n"
-    pages["cli.md"] = _cli_markdown()
+def _generated() -> dict[str, str]:
+    pages = {"cli.md": _cli_markdown(), "architecture.md": _architecture_markdown()}
     api_index = ["# API reference", "", "From the docstrings (mkdocstrings). The library never "
                  "prints or exits; errors are the typed exceptions of `mcl.errors`.", ""]
     for title, mods in API:
-        name = "api/" + slug(title).strip("-") + ".md"
+        name = api_page(title)
         pages[name] = _api_markdown(title, mods)
         api_index.append(f"- [{title}]({Path(name).name}): " + ", ".join(f"`{m}`" for m in mods))
     pages["api/index.md"] = "\n".join(api_index) + "\n"
-    return sections, pages, figures
+    return pages
 
 
 def on_config(config):
-    sections, pages, _ = _generated(config)
-    config["nav"] = [
-        {"Home": "index.md"},
-        {"How-to": ["howto/index.md"] + [{t.replace("`", ""): page_name(t)}
-                                         for t, _ in sections]},
-        {"CLI reference": "cli.md"},
-        {"Reports": "reports.md"},
-        {"API reference": ["api/index.md"] + [{t: "api/" + slug(t).strip("-") + ".md"}
-                                              for t, _ in API]},
-    ]
+    api = ["api/index.md"] + [{t: api_page(t)} for t, _ in API]
+    nav = []
+    for entry in config["nav"]:
+        if isinstance(entry, dict) and "API reference" in entry:
+            entry = {"API reference": api}
+        nav.append(entry)
+    config["nav"] = nav
     return config
 
 
@@ -194,17 +196,18 @@ def readme_commands() -> str:
 
 def on_page_markdown(markdown, page, config, files):
     if page.file.src_uri == "index.md":
-        return markdown.replace("<!-- readme-commands -->", readme_commands())
+        markdown = markdown.replace("<!-- readme-commands -->", readme_commands())
+    if page.file.generated_by is None:  # a page of docs/, written for GitHub as well
+        markdown = rewrite_links(markdown, os.path.dirname(page.file.src_uri))
     return markdown
 
 
 def on_files(files, config):
     from mkdocs.structure.files import File
 
-    _, pages, figures = _generated(config)
-    for name, text in pages.items():
+    for name, text in _generated().items():
         files.append(File.generated(config, name, content=text))
-    for name in sorted(figures):
+    for name in sorted(figures_linked()):
         src = FIGURES / name
         if src.is_file():
             files.append(File.generated(config, f"img/{name}", content=src.read_bytes()))

@@ -35,6 +35,17 @@ def _rows(out: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+def _mcap_counts(path: Path) -> dict[str, int]:
+    """Messages per topic of a run.mcap, read back with the mcap package (summary written)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics is not None, path
+    return {ch.topic: summary.statistics.channel_message_counts.get(cid, 0)
+            for cid, ch in summary.channels.items()}
+
+
 def _write(path: Path, doc) -> Path:
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -157,11 +168,15 @@ def test_local_cluster_rows_and_failed_row(local_run, data):
         assert float(r["wall_s"]) > 0 and r["error"] == ""
         cell = out / r["out_dir"]
         assert cell == out / "small" / r["config"] / f"seed{r['seed']}" / "localize"
-        assert {"trajectory.tum", "summary.json", "config.yaml", "trajectory.png"} <= {
-            p.name for p in cell.iterdir()}
+        assert {"trajectory.tum", "summary.json", "config.yaml", "trajectory.png",
+                "health.csv", "run.mcap"} <= {p.name for p in cell.iterdir()}
         s = json.loads((cell / "summary.json").read_text())
         lost = (s.get("health") or {}).get("lost_share")
         assert (r["lost_share"] == "") == (lost is None)
+    # the cell's run.mcap (as `mcl localize` writes it) reads back: one pose per trajectory line
+    cell = out / "small/fast/seed0/localize"
+    assert _mcap_counts(cell / "run.mcap")["/amcl_pose"] == \
+        len((cell / "trajectory.tum").read_text().splitlines())
     # the seed reached the filter: two seeds, two trajectories
     a = (out / "small/fast/seed0/localize/trajectory.tum").read_bytes()
     b = (out / "small/fast/seed1/localize/trajectory.tum").read_bytes()
@@ -340,7 +355,10 @@ def test_ab_cell_row_and_report(data, tmp_path):
     assert row["ab_ate_m_with"] == ab["with_mirror"]["ate_m"] == row["ate_m"]
     assert row["ab_ate_m_without"] == ab["without_mirror"]["ate_m"]
     assert row["ab_ate_delta_m"] == pytest.approx(row["ab_ate_m_with"] - row["ab_ate_m_without"])
-    assert (folder / "with_mirror" / "trajectory.tum").is_file()
+    for arm in ("with_mirror", "without_mirror"):  # both arms' run.mcap, as `mcl ab` writes
+        n = len((folder / arm / "trajectory.tum").read_text().splitlines())
+        counts = _mcap_counts(folder / arm / "run.mcap")
+        assert counts["/amcl_pose"] == counts["/scan"] == n > 0, (arm, counts)
     rows = [{**row, "name": "small", "config": "fast", "seed": 3, "job": "ab"},
             {**row, "name": "small", "config": "fast", "seed": 4, "job": "ab",
              "ab_ate_delta_m": row["ab_ate_delta_m"] + 0.01}]

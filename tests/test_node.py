@@ -171,6 +171,12 @@ def _interrupt(proc: Proc, sig=signal.SIGINT) -> tuple[int, float]:
 # ------------------------------------------------------------------------ the replay run
 
 
+def _has_rerun() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("rerun") is not None
+
+
 @pytest.fixture(scope="module")
 def replay(small_bag, tmp_path_factory):
     """`mcl localize` of the small bag, and the same bag played to `mcl node` (lock step)."""
@@ -178,8 +184,10 @@ def replay(small_bag, tmp_path_factory):
     pose = small_bag.drive.initial_pose
     ref = localize(small_bag.bag, DEMO_MAP, d / "localize", initial_pose=pose)
     domain = _domain()
+    # --viz rerun where rerun-sdk is installed (the 'rerun' extra): run.rrd beside run.mcap
+    viz = ["--viz", "rerun"] if _has_rerun() else []
     node = Proc(["node", "--map", DEMO_MAP, "--initial-pose", small_bag.initial_pose_arg,
-                 "--domain-id", domain, "--record", d / "rec"], d, "node")
+                 "--domain-id", domain, "--record", d / "rec", *viz], d, "node")
     player = listener = None
     try:
         assert node.wait_for("ready", READY_TIMEOUT), node.errors()[-2000:]
@@ -305,6 +313,39 @@ def test_record_run_mcap_after_sigint(replay):
                  r.messages(connections=[c for c in r.connections if c.topic == "/amcl_pose"])]
     xy = np.array([[p.pose.pose.position.x, p.pose.pose.position.y] for p in poses])
     assert np.abs(xy - ref.poses[:, :2]).max() < 1e-9
+
+
+def test_record_viz_rerun_writes_run_rrd(replay):
+    """--record DIR --viz rerun also leaves run.rrd, finished on SIGINT: one robot pose and
+    one scan per processed scan, the map once (read back with rerun's RRD reader)."""
+    if not _has_rerun():
+        pytest.skip("rerun-sdk not installed (the 'rerun' extra): the node ran without --viz")
+    import rerun_bindings as rb
+
+    if not hasattr(rb, "RrdReaderInternal"):
+        pytest.skip("this rerun-sdk has no RRD reader binding to read the file back")
+    rec = replay["dir"] / "rec"
+    s = json.loads((rec / "summary.json").read_text())
+    assert s["rerun_file"]["path"] == "run.rrd" and "error" not in s["rerun_file"], s
+    rows: dict[str, int] = {}
+    static = set()
+    for c in rb.RrdReaderInternal(str(rec / "run.rrd")).stream().to_chunks():
+        p = str(c.entity_path)
+        rows[p] = rows.get(p, 0) + c.num_rows
+        if c.is_static:
+            static.add(p)
+    n = len(replay["ref"].stamps)
+    for e in ("/world/robot", "/world/robot/laser/scan", "/health/fit"):
+        assert rows.get(e) == n, (e, rows.get(e), n)
+    assert "/world/map" in static
+
+
+def test_node_viz_without_record_is_a_usage_error(capsys):
+    from mcl.cli.main import main
+
+    rc = main(["node", "--map", str(DEMO_MAP), "--viz", "rerun"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "\n" not in err and "--record" in err
 
 
 def test_wire_every_published_type_reads_in_rosbags(replay):

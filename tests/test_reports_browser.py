@@ -167,7 +167,7 @@ def ab_plain(small_bag, helpers, tmp_path_factory):
     out = tmp_path_factory.mktemp("ab_plain")
     p = small_bag.drive.initial_pose
     ab = run_ab(small_bag.bag, helpers.DEMO_MAP, out, initial_pose=(p.x, p.y, p.yaw),
-                config=Config().replace(**FAST), workers=1)
+                config=Config().replace(**FAST), workers=1, mcap=False)  # = mcl ab --no-mcap
     return SimpleNamespace(out=out, html=out / "report.html", ab=ab)
 
 
@@ -177,6 +177,10 @@ def test_ab_report_without_mirrors_or_ground_truth(browser, ab_plain, tmp_path):
     assert "No ground truth (--gt)" in text
     assert ab_plain.ab["with_mirror"]["mirror_beam_share"] == 0.0
     assert "folded no beam" in text
+    for arm in ("with_mirror", "without_mirror"):  # --no-mcap: no run.mcap in either arm
+        assert (ab_plain.out / arm / "trajectory.tum").is_file()
+        assert not (ab_plain.out / arm / "run.mcap").exists()
+    assert "run.mcap" not in text
     page = check_page(browser, ab_plain.html, "ab_plain", tmp_path)
     r = page.eval("""(() => { const s = document.getElementById('scan-slider');
         s.value = '3'; s.dispatchEvent(new Event('input'));

@@ -167,7 +167,8 @@ def cmd_ab(args) -> int:
         else None
     doc = ab_job.run_ab(args.recording, args.map, args.out, gt=args.gt, initial_pose=pose,
                         config_path=args.config, config=config,
-                        global_localization=pose is None, workers=args.workers)
+                        global_localization=pose is None, workers=args.workers,
+                        mcap=not getattr(args, "no_mcap", False))
     for name in ("with_mirror", "without_mirror"):
         m = doc[name]
         line = f"{name.replace('_', ' '):15s}"

@@ -49,6 +49,8 @@ def _node_setup(args):
         raise CliError("give either --params (a nav2 amcl params file) or --config, not both")
     if args.initial_pose is not None and args.global_localization:
         raise CliError("give either --initial-pose or --global, not both")
+    if getattr(args, "viz", None) and not args.record:
+        raise CliError("--viz writes DIR/run.rrd: give --record DIR as well")
     report: dict = {}
     opts: dict = {}
     if args.params:
@@ -117,7 +119,8 @@ def cmd_node(args) -> int:
         summary = run_node(config, options, map_path=args.map, mirror=not args.no_mirror,
                            domain_id=domain, record=args.record, stop=stopper, log=_node_log,
                            on_ready=ready, params_report=report,
-                           mcap=not getattr(args, "no_mcap", False))
+                           mcap=not getattr(args, "no_mcap", False),
+                           viz=getattr(args, "viz", None))
     except _Stopped:
         print("mcl node: stopped before ready", file=sys.stderr)
         return 0

@@ -187,6 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     abp.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
     abp.add_argument("--workers", type=int, default=2,
                      help="processes (2: both runs at once; 1: one after the other)")
+    abp.add_argument("--no-mcap", action="store_true",
+                     help="do not write run.mcap in with_mirror/ and without_mirror/")
     abp.set_defaults(func=cmd_ab)
     ba = sub.add_parser(
         "batch", help="recordings x configs x seeds x jobs on Dask, one table at the end",
@@ -234,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "run.mcap here")
     nd.add_argument("--no-mcap", action="store_true",
                     help="with --record: do not write run.mcap")
+    nd.add_argument("--viz", choices=["rerun"],
+                    help="with --record: also log the run to DIR/run.rrd for the rerun viewer "
+                    "(needs the rerun-sdk package: the 'rerun' extra)")
     nd.add_argument("--seed", type=int, help="random seed (particle_filter.random_seed)")
     nd.set_defaults(func=cmd_node)
 

@@ -8,7 +8,8 @@ processes of a ``ProcessPoolExecutor`` with the ``spawn`` context (numba and Ope
 not fork-safe), each with half the cores for numba. Output in ``out_dir``:
 
 * ``with_mirror/`` and ``without_mirror/``: what ``mcl localize`` writes (trajectory.tum,
-  summary.json, config.yaml, trajectory.png; mirrors.json in the first);
+  health.csv, summary.json, config.yaml, trajectory.png, run.mcap unless ``mcap=False``;
+  mirrors.json in the first): open both run.mcap files in Foxglove to compare the runs;
 * ``ab.json``: ``{"with_mirror": {...}, "without_mirror": {...}, "difference": {...}}``, each
   run with ``ate_m``, ``ate_deg``, ``fail_share`` (null without ground truth),
   ``update_ms_median``, ``mirror_beam_share``, ``lost_share`` (health), the counts and the
@@ -73,7 +74,7 @@ class _spawnable_main:
 
 def _localize_job(recording: str, map_path: str, out_dir: str, config_doc: dict | None,
                   config_path: str | None, initial_pose, gt: str | None, mirror: bool,
-                  global_localization: bool) -> dict:
+                  global_localization: bool, mcap: bool = True) -> dict:
     """One run in a worker process: returns {"summary": ..., "error": str | None}."""
     from ..config import from_dict, load_config
     from ..types import Pose2D
@@ -84,7 +85,7 @@ def _localize_job(recording: str, map_path: str, out_dir: str, config_doc: dict 
         pose = Pose2D(*initial_pose) if initial_pose is not None else None
         res = localize(recording, map_path, out_dir, config=config, initial_pose=pose,
                        global_localization=global_localization, gt=gt, mirror=mirror,
-                       config_path=config_path)
+                       config_path=config_path, mcap=mcap)
         return {"summary": res.summary, "error": str(res.error) if res.error else None,
                 "kind": type(res.error).__name__ if res.error else None}
     except MclError as e:
@@ -120,9 +121,11 @@ def _metrics(summary: dict) -> dict:
 
 def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path=None,
            config=None, global_localization: bool = False, workers: int = 2,
-           progress=None) -> dict:
+           progress=None, mcap: bool = True) -> dict:
     """Run both variants (see the module docstring) and write the A/B outputs. ``config``: a
-    Config (else ``config_path`` is loaded, else the defaults). Returns the ab.json content.
+    Config (else ``config_path`` is loaded, else the defaults). ``mcap``: each run also
+    writes its ``run.mcap``, as ``mcl localize`` does (``mcl ab --no-mcap``: not). Returns
+    the ab.json content.
     Raises MclError when either run cannot start."""
     from ..config import Config, load_config
 
@@ -148,7 +151,7 @@ def run_ab(recording, map_path, out_dir, gt=None, initial_pose=None, config_path
     ctx = multiprocessing.get_context("spawn")
     args = {name: (str(recording), str(map_path), str(out / name), config_doc,
                    str(config_path) if config_path else None, pose,
-                   str(gt) if gt is not None else None, mirror, global_localization)
+                   str(gt) if gt is not None else None, mirror, global_localization, mcap)
             for name, mirror in RUNS.items()}
     results: dict[str, dict] = {}
     if workers <= 1:
@@ -422,5 +425,6 @@ def _report(ab: dict, figs: dict) -> str:
     if "errors" in figs:
         lines += ["", "![errors](errors.png)"]
     lines += ["", "Per run: `with_mirror/` and `without_mirror/` (what `mcl localize` writes; "
-              "the tracked mirrors in `with_mirror/mirrors.json`).", ""]
+              "the tracked mirrors in `with_mirror/mirrors.json`; each run's `run.mcap` for "
+              "Foxglove / RViz / evo unless `--no-mcap`).", ""]
     return "\n".join(lines)

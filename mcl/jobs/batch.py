@@ -99,7 +99,7 @@ def _run(p: dict, out: Path) -> tuple[dict, str | None]:
         res = localize(p["recording"], p["map"], out, config=config,
                        initial_pose=Pose2D(*pose) if pose else None,
                        global_localization=pose is None, gt=p["gt"], mirror=True,
-                       config_path=p["config_path"])
+                       config_path=p["config_path"], mcap=True)  # as mcl localize: run.mcap
         return _localize_metrics(res.summary), (_one_line(res.error) if res.error else None)
     if p["job"] == "ab":
         from .ab import run_ab

@@ -3,8 +3,8 @@
 With ``record`` the run writes what ``mcl localize`` writes for a replay, through the same
 :class:`mcl.recorder.RunRecorder`: trajectory.tum and health.csv (one line per processed scan,
 streamed), summary.json, mirrors.json (when the mirror stage tracked any), config.yaml (the
-effective config) and run.mcap (unless ``mcap`` is False; mcl.io.rosbag.runfile); no
-trajectory.png (plotting at exit would not fit the 2 s stop).
+effective config), run.mcap (unless ``mcap`` is False; mcl.io.rosbag.runfile) and, with
+``viz="rerun"``, run.rrd (mcl.io.rerun_run); no trajectory.png (plotting at exit would not fit the 2 s stop).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config, dump_config
+from ..errors import ConfigError
 from ..maps import OccupancyMap, load_map
 from ..types import Estimate, LaserMount, Pose2D, Scan
 
@@ -76,13 +77,22 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
              stop: Callable[[], bool] = lambda: False,
              log: Callable[[str, str], None] = lambda level, text: None,
              on_ready: Callable[[dict], None] = lambda info: None,
-             params_report: dict | None = None, mcap: bool = True) -> dict:
-    """Load, warm up, announce ready, spin until ``stop()``; returns the run summary."""
+             params_report: dict | None = None, mcap: bool = True,
+             viz: str | None = None) -> dict:
+    """Load, warm up, announce ready, spin until ``stop()``; returns the run summary.
+    ``viz`` "rerun" (with ``record``): also ``run.rrd`` (:mod:`mcl.io.rerun_run`;
+    ConfigError before any work when rerun-sdk is absent)."""
     from ..likelihood import LikelihoodField
     from ..ros2.dds_node import RosNode
     from ..ros2.node import NodeCore
     from .localize import make_stage
 
+    if viz == "rerun":
+        from ..io.rerun_run import require_rerun
+
+        require_rerun()  # before the map and the warm-up: a clear error without rerun-sdk
+    elif viz is not None:
+        raise ConfigError(f"unknown viz '{viz}' (choices: rerun)")
     t0 = time.perf_counter()
     omap = load_map(map_path) if map_path else None
     t_map = time.perf_counter()
@@ -101,7 +111,7 @@ def run_node(config: Config, options, map_path: str | None = None, mirror: bool 
         from ..recorder import RunRecorder
 
         # no trajectory.png: matplotlib at exit would break the 2 s stop of SIGINT / SIGTERM
-        recorder = RunRecorder(record, omap, title="mcl node", plot=False, mcap=mcap,
+        recorder = RunRecorder(record, omap, title="mcl node", plot=False, mcap=mcap, viz=viz,
                                frames={"map": options.global_frame_id,
                                        "odom": options.odom_frame_id,
                                        "base": options.base_frame_id})

@@ -427,10 +427,14 @@ def ab_html(out_dir, ab: dict, figures: dict, scrub: dict | None = None) -> str:
     if data is not None:
         page.embed(data, "scan-data")
         page.script(SCRUB_JS)
+    mcap = all((Path(out_dir) / n / "run.mcap").is_file()
+               for n in ("with_mirror", "without_mirror"))
     page.section("Files", "<p>Per run: <code>with_mirror/</code> and <code>without_mirror/"
                  "</code> (what <code>mcl localize</code> writes); the comparison in "
-                 "<code>ab.json</code>; the same in Markdown in <code>report.md</code>.</p>",
-                 id="files")
+                 "<code>ab.json</code>; the same in Markdown in <code>report.md</code>."
+                 + (" Open <code>with_mirror/run.mcap</code> and <code>without_mirror/"
+                    "run.mcap</code> side by side in Foxglove to watch both runs scan by "
+                    "scan." if mcap else "") + "</p>", id="files")
     return page.html()
 
 

@@ -40,7 +40,8 @@ def test_ab_cli_writes_both_runs_and_the_comparison(ab_out):
     assert "with mirror" in p.stdout and "without mirror" in p.stdout
     for name in ("with_mirror", "without_mirror"):
         d = out / name
-        for f in ("trajectory.tum", "summary.json", "config.yaml", "trajectory.png"):
+        for f in ("trajectory.tum", "summary.json", "config.yaml", "trajectory.png",
+                  "run.mcap"):  # run.mcap: each arm for Foxglove, as mcl localize writes it
             assert (d / f).is_file(), (name, f)
     assert (out / "with_mirror" / "mirrors.json").is_file()
     assert not (out / "without_mirror" / "mirrors.json").exists()
