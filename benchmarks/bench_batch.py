@@ -101,6 +101,30 @@ def one(manifest: Path, out: Path, workers: int) -> dict:
             "loadavg": loadavg()}
 
 
+def _burn(n: int) -> float:
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t0
+
+
+def ceiling_probe(n: int = 25_000_000) -> dict:
+    """What this machine gives two processes against one right now: a fixed CPU-bound loop
+    (no memory traffic, no I/O) run alone, then twice at once in two processes. Its speed-up
+    is the most any 2-worker run can reach at that moment (on a VM, other guests' load and
+    the host's clock policy show up here, not in the batch runner)."""
+    import multiprocessing as mp
+
+    one = _burn(n)
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [1000, 1000])  # start both processes before timing
+        t0 = time.perf_counter()
+        pool.map(_burn, [n, n], chunksize=1)
+        two = time.perf_counter() - t0
+    return {"one_s": one, "two_s": two, "speedup": 2 * one / two}
+
+
 def dask_task_rate(n: int = 2000) -> dict:
     """No-op tasks through a 2-worker LocalCluster: Dask's own cost per task."""
     from distributed import Client, LocalCluster
@@ -144,6 +168,12 @@ def report(res: dict) -> str:
               f"(target < 0.5 s; with 2 workers it includes the idle tail). Between two cells a"
               f" worker waits {s['gap_median_s']:.3f} s (median). Per-cell time: median "
               f"{s['cell_median_s']:.2f} s.", "",
+              "Machine ceiling: after each repeat the same 2 cores ran a fixed CPU-bound loop "
+              "(pure Python, no memory traffic) in one process, then in two at once: "
+              + ", ".join(f"{p['speedup']:.2f}x" for p in res["ceiling"])
+              + f" (median {s['ceiling']:.2f}x). That is the most any 2-process run could "
+              f"reach at that moment; the batch reached {s['efficiency']:.0%} of it (median of"
+              " the per-repeat ratios).", "",
               f"Dask itself: {res['dask']['tasks']} no-op tasks in {res['dask']['seconds']:.2f}"
               f" s = {res['dask']['tasks_per_s']:.0f} tasks/s "
               f"({res['dask']['ms_per_task']:.2f} ms per task) through a 2-worker LocalCluster "
@@ -191,6 +221,10 @@ def main() -> int:
                 rep.append(r)
             rep.sort(key=lambda r: r["workers"])
             res["repeats"].append(rep)
+            probe = ceiling_probe()
+            res.setdefault("ceiling", []).append(probe)
+            print(f"repeat {k}, machine ceiling (2 CPU-bound processes vs 1): "
+                  f"{probe['speedup']:.2f}x", flush=True)
         res["dask"] = dask_task_rate()
         print(f"dask: {res['dask']['tasks_per_s']:.0f} no-op tasks/s", flush=True)
     one_w = [rep[0] for rep in res["repeats"]]
@@ -202,7 +236,10 @@ def main() -> int:
         "overhead_1_s": statistics.median(a["overhead_per_cell_s"] for a in one_w),
         "overhead_2_s": statistics.median(b["overhead_per_cell_s"] for b in two_w),
         "gap_median_s": statistics.median(r["gap_median_s"] for r in one_w + two_w),
-        "cell_median_s": statistics.median(a["cell_median_s"] for a in one_w + two_w)}
+        "cell_median_s": statistics.median(a["cell_median_s"] for a in one_w + two_w),
+        "ceiling": statistics.median(p["speedup"] for p in res["ceiling"]),
+        "efficiency": statistics.median(a["run_s"] / b["run_s"] / p["speedup"]
+                                        for a, b, p in zip(one_w, two_w, res["ceiling"]))}
     res["meta"]["loadavg_end"] = loadavg()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -211,7 +248,8 @@ def main() -> int:
     s = res["summary"]
     print(f"speed-up 2/1 workers: run {s['speedup_run']:.2f}x, wall {s['speedup_wall']:.2f}x; "
           f"overhead/cell {s['overhead_1_s']:.3f} s (1 worker), {s['overhead_2_s']:.3f} s "
-          f"(2); results in {out.with_suffix('.md')}")
+          f"(2); machine ceiling {s['ceiling']:.2f}x, batch at {s['efficiency']:.0%} of it; "
+          f"results in {out.with_suffix('.md')}")
     return 0
 
 
