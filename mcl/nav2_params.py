@@ -57,7 +57,7 @@ NAV2_KEYS: dict[str, tuple[Any, str]] = {
     "map_topic": ("map", "node"),
     "always_reset_initial_pose": (False, "ignored: it chooses the pose after a lifecycle "
                                   "reset; the node has no lifecycle (it starts active and "
-                                  "initialises once, from the sources in the README)"),
+                                  "initialises once, from the sources listed in docs/node.md)"),
     "freespace_downsampling": (False, "ignored: uniform draws (global localization, random "
                                "particles) always use every free cell; nav2 offers it to "
                                "save memory on huge maps, mcl's free-cell index is 4 bytes a "
@@ -205,7 +205,7 @@ def load_nav2_params(path: str | Path) -> Nav2Params:
 
 
 def parameter_table() -> list[tuple[str, str, str]]:
-    """(key, nav2 default, what mcl does with it) for the README."""
+    """(key, nav2 default, what mcl does with it) for docs/node.md."""
     rows = []
     for key, (default, where) in NAV2_KEYS.items():
         if where.startswith("ignored"):

@@ -1,10 +1,10 @@
 """Issue 14 part 2 on a short slice of a real log: fr079 with its big room's south wall made a
 mirror by mcl.sim.inject.inject_mirror (tests/mirror_pre/real_cases.py; the whole logs are in
-benchmarks/bench_mirror_real.py, figures in the README). Asserts what the stage achieves
+benchmarks/bench_mirror_real.py, figures in docs/mirrors.md). Asserts what the stage achieves
 there now: the mirror confirmed on the right line (angle within the 0.5 deg target), no false
 mirror, tracking kept, most mirror images folded, few other beams. The endpoint target
 (RMSE <= 0.08 m) is not met on real data yet: one end grows ~0.15 m beyond the true end on
-this slice (0.33 m on the whole log; README, Mirrors), so the bound here is a regression
+this slice (0.33 m on the whole log; docs/mirrors.md), so the bound here is a regression
 bound, not the target."""
 
 from __future__ import annotations

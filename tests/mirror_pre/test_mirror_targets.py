@@ -83,7 +83,7 @@ def test_corridor_end_mirror_localizes_with_half_the_error(scene_runs):
     seeds the stage gives no failures, never more error than the run without it, and at most
     half its translation error over all the seeds' poses (RMS pooled; per seed the ratio was
     0.02-0.58 on seeds 3-10 in memory, at most half on 5 of them, and without the stage 3 of
-    the 8 seeds drift off; through mcl ab see README)."""
+    the 8 seeds drift off; through mcl ab see docs/mirrors.md)."""
     sq_w, sq_wo, n = 0.0, 0.0, 0
     for seed in CORRIDOR_END_SEEDS:
         sr = scene_runs("corridor_end_mirror", seed)
