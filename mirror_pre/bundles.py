@@ -76,7 +76,10 @@ TRACKER_FIELDS = ["gate_angle", "gate_distance", "max_end_gap", "gate_chi2", "q_
                   "evidence_hit", "evidence_max", "segment_tol", "confirm_scans",
                   "confirm_sigma_alpha", "confirm_sigma_rho", "evidence_miss", "bracket_max",
                   "robust_k", "mid_near", "end_good", "end_quality", "measure_every",
-                  "mature_scans", "fold_min_scans", "evidence_min", "drop_after_scans"]
+                  "mature_scans", "fold_min_scans", "evidence_min", "drop_after_scans",
+                  "bounded", "end_margin"]
+# the tracker's store (mirror_pre.tracking.TrackStore, layout in mirror_pre.track_kernels)
+TRACK_STORE_FIELDS = ["floats", "ints", "end_obs", "end_count", "end_order", "scratch"]
 
 ScanType, ScanNb = _define("Scan", SCAN_FIELDS)
 TrackLinesType, TrackLinesNb = _define("TrackLines", TRACK_FIELDS)
@@ -95,6 +98,7 @@ PointsType, PointsNb = _define("Points", POINT_FIELDS)
 FoldOptionsType, FoldOptionsNb = _define("FoldOptions", FOLD_FIELDS)
 DetectionWorkType, DetectionWorkNb = _define("DetectionWork", WORK_FIELDS)
 StepOptionsType, StepOptionsNb = _define("StepOptions", STEP_FIELDS)
+TrackStoreType, TrackStoreNb = _define("TrackStore", TRACK_STORE_FIELDS)
 # the tracker's options as one record (a structured array of one element: it costs the
 # dispatch of an array, the tracker's kernels are called many times per scan)
 TRACKER_DTYPE = np.dtype([(k, np.float64) for k in TRACKER_FIELDS])
@@ -208,6 +212,11 @@ def _new_work(tracks, cand, refl, refl_refined, refine, verdict, zones, points):
 @njit(cache=True)
 def _new_step_options(gaps, reflect, verify, measure, grow):
     return StepOptionsNb(gaps, reflect, verify, measure, grow)
+
+
+@njit(cache=True)
+def _new_track_store(floats, ints, end_obs, end_count, end_order, scratch):
+    return TrackStoreNb(floats, ints, end_obs, end_count, end_order, scratch)
 
 
 @njit(cache=True)
@@ -381,6 +390,12 @@ def fold_options(o) -> Bundle:
     return Bundle(_new_fold_options, FOLD_FIELDS, tol=float(o.fold_tol),
                   max_bounces=int(o.max_bounces), want_ends=o.fold == "reflect",
                   drop=o.fold == "drop")
+
+
+def track_store(floats, ints, end_obs, end_count, end_order, scratch):
+    """The tracker's store as the kernels take it (bundles.TrackStore over these arrays;
+    mirror_pre.tracking.TrackStore builds it again when its arrays grow)."""
+    return _new_track_store(floats, ints, end_obs, end_count, end_order, scratch)
 
 
 def tracker_options(values: dict) -> np.ndarray:

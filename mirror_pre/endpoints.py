@@ -4,7 +4,10 @@ true extent; here, robustly (see mirror_pre.tracking.Track.ends):
 
 * :func:`robust_end`: one end from the inner and outer end observations (its balance point
   _balance); :func:`sort_projections`, :func:`robust_end_ordered`: the same with the
-  projections kept sorted between calls;
+  projections kept sorted between calls (:class:`EndSightings`);
+
+The direction of an end is ``along = (tx, ty, sign)``: the line's unit tangent and +1 for the
+end at larger s, -1 for the other; the rule's options are :class:`EndOptions`.
 * :func:`end_weight`: the weight of an end observation (range and incidence);
   :func:`cos_incidence`.
 """
@@ -12,21 +15,30 @@ true extent; here, robustly (see mirror_pre.tracking.Track.ends):
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .common import sort_small
 
+#: the rule's options: the k-th most extreme inner end bounds the mirror; outer points more
+#: than mid_near inside that bound are not ends; observations weighing less than w_rel of the
+#: best are left out unless they weigh at least w_good
+EndOptions = namedtuple("EndOptions", ["k", "mid_near", "w_good", "w_rel"])
+#: one side's end observations (m, 3) (x, y, weight), the permutation ``order`` that sorted
+#: them last and over how many of them (n_sorted; new ones at the end)
+EndSightings = namedtuple("EndSightings", ["points", "order", "n_sorted"])
+
 
 @njit(cache=True)
-def robust_end(q: np.ndarray, p: np.ndarray, tx: float, ty: float, sign: float,
-               fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
-               ) -> float:
-    """One end of a track along sign * (tx, ty) from its inner (q) and outer (p) end
-    observations (x, y, weight); see mirror_pre.tracking.Track.ends. f(e) = #(q > e) -
-    #(p < e) is evaluated on the gaps between the distinct sorted values (one merge sweep:
-    f only falls along it)."""
+def robust_end(q: np.ndarray, p: np.ndarray, along, fallback: float, opt) -> float:
+    """One end of a track along sign * (tx, ty) (``along``) from its inner (q) and outer (p)
+    end observations (x, y, weight), opt: EndOptions; see mirror_pre.tracking.Track.ends.
+    f(e) = #(q > e) - #(p < e) is evaluated on the gaps between the distinct sorted values
+    (one merge sweep: f only falls along it)."""
+    tx, ty, sign = along
+    k, mid_near, w_good, w_rel = opt.k, opt.mid_near, opt.w_good, opt.w_rel
     nq = q.shape[0]
     if nq == 0:
         return fallback
@@ -107,11 +119,15 @@ def _balance(qs: np.ndarray, m: int, ps: np.ndarray, npv: int) -> float:
 
 
 @njit(cache=True)
-def sort_projections(pts: np.ndarray, order: np.ndarray, n_prev: int, tx: float, ty: float,
-                     sign: float, vals: np.ndarray) -> None:
-    """vals[:n] = the sorted sign * (t . pts[a]) of the n = len(pts) points, order[:n] the
-    permutation: the one of the previous call (over its n_prev points; new points at the
-    end) insertion-sorted, which is O(n) when the line moved little since."""
+def sort_projections(sightings, along, vals: np.ndarray) -> None:
+    """vals[:n] = the sorted sign * (t . pts[a]) of the n = len(pts) points of ``sightings``
+    (EndSightings), order[:n] the permutation: the one of the previous call (over its
+    n_sorted points; new points at the end) insertion-sorted, which is O(n) when the line
+    moved little since."""
+    pts = sightings.points
+    order = sightings.order
+    n_prev = sightings.n_sorted
+    tx, ty, sign = along
     n = pts.shape[0]
     for a in range(min(n_prev, n), n):
         order[a] = a
@@ -131,13 +147,15 @@ def sort_projections(pts: np.ndarray, order: np.ndarray, n_prev: int, tx: float,
 
 
 @njit(cache=True)
-def robust_end_ordered(q: np.ndarray, oq: np.ndarray, nq_prev: int, p: np.ndarray,
-                       op: np.ndarray, np_prev: int, tx: float, ty: float, sign: float,
-                       fallback: float, k: int, mid_near: float, w_good: float, w_rel: float
-                       ) -> float:
-    """robust_end with the points kept sorted between calls (sort_projections: oq, op the
-    permutations of q and p as last sorted, over nq_prev / np_prev points). The same
-    result."""
+def robust_end_ordered(inner, outer, along, fallback: float, opt) -> float:
+    """robust_end with the points kept sorted between calls: ``inner``, ``outer``
+    (EndSightings) the inner and outer end observations with their permutations as last
+    sorted (sort_projections). The same result."""
+    q = inner.points
+    oq = inner.order
+    p = outer.points
+    op = outer.order
+    k, mid_near, w_good, w_rel = opt.k, opt.mid_near, opt.w_good, opt.w_rel
     nq = q.shape[0]
     npp = p.shape[0]
     if nq == 0:
@@ -149,7 +167,7 @@ def robust_end_ordered(q: np.ndarray, oq: np.ndarray, nq_prev: int, p: np.ndarra
         w_best = max(w_best, p[a, 2])
     w_min = min(w_good, w_rel * w_best)
     vq = np.empty(nq)
-    sort_projections(q, oq, nq_prev, tx, ty, sign, vq)
+    sort_projections(inner, along, vq)
     m = 0
     for i in range(nq):
         if q[oq[i], 2] >= w_min:
@@ -159,7 +177,7 @@ def robust_end_ordered(q: np.ndarray, oq: np.ndarray, nq_prev: int, p: np.ndarra
         return fallback
     bound = vq[m - min(k, m)]
     vp = np.empty(max(npp, 1))
-    sort_projections(p, op, np_prev, tx, ty, sign, vp)
+    sort_projections(outer, along, vp)
     npv = 0
     for i in range(npp):
         if p[op[i], 2] >= w_min and vp[i] >= bound - mid_near:

@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 
 from .measurement import M_CANDIDATE, M_FINITE, M_I, M_J, M_SEG
+from .track_kernels import F_EVIDENCE
 
 # pane_evidence's output slots
 G_ISOLATED, G_ON, G_THROUGH, G_NORMAL, G_NORMAL_THROUGH = range(5)
@@ -304,4 +305,4 @@ class GlassScreen:
                 continue
             p1, p2 = t.ends(self.opts.endpoint_mode)
             if self.lines.covers(p1, p2, int(self.opts.glass_confirm_scans)):
-                tracker.store.F[t._k, 9] = -1e9
+                tracker.store.F[t._k, F_EVIDENCE] = -1e9

@@ -24,6 +24,10 @@ from .crossings import beam_span, span_beams, surface_hits, trace_ray
 from .endpoints import cos_incidence, end_weight
 from .raycast import band_blocked
 
+#: the columns of a growth row (zones.rows, one per track and side; map frame)
+GROW_ROW = ("grew", "side", "inner_x", "inner_y", "weight", "has_outer", "outer_x", "outer_y")
+G_GREW, G_SIDE, G_INNER_X, G_INNER_Y, G_WEIGHT, G_HAS_OUTER, G_OUTER_X, G_OUTER_Y = range(8)
+
 
 @njit(cache=True)
 def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_idx: int,
@@ -379,8 +383,8 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
 def grow_out(scan, tr_segs, zones) -> int:
     """What the growth runs mean: the beams to fold (zones.fold_range the range to the line,
     NaN none; zones.fold_end the return unfolded, NaN for no return) and per track and side
-    (side +1 first) a row of zones.rows (grew, side, inner end x, y, weight, has outer,
-    outer x, y; map frame). Returns the number of rows that grew."""
+    (side +1 first) a row of zones.rows (columns GROW_ROW: grew, side, inner end x, y,
+    weight, has outer, outer x, y; map frame). Returns the number of rows that grew."""
     r = scan.ranges
     lx = scan.laser[0]
     ly = scan.laser[1]
@@ -415,7 +419,7 @@ def grow_out(scan, tr_segs, zones) -> int:
     s = math.sin(pose[2])
     ng = 0
     for row in range(2 * tr_segs.shape[0]):
-        grow_rows[row, 0] = 0.0
+        grow_rows[row, G_GREW] = 0.0
         if ev[row, 0] == 0:
             continue
         q = row // 2
@@ -428,17 +432,17 @@ def grow_out(scan, tr_segs, zones) -> int:
         px = seg[0] + zs[a] * dx
         py = seg[1] + zs[a] * dy
         w = end_weight(zt[a], cos_incidence(-dy, dx, px, py, lx, ly))
-        grow_rows[row, 0] = 1.0
-        grow_rows[row, 1] = side
-        grow_rows[row, 2] = pose[0] + c * px - s * py
-        grow_rows[row, 3] = pose[1] + s * px + c * py
-        grow_rows[row, 4] = w
+        grow_rows[row, G_GREW] = 1.0
+        grow_rows[row, G_SIDE] = side
+        grow_rows[row, G_INNER_X] = pose[0] + c * px - s * py
+        grow_rows[row, G_INNER_Y] = pose[1] + s * px + c * py
+        grow_rows[row, G_WEIGHT] = w
         b_out = ev[row, 2]
-        grow_rows[row, 5] = 1.0 if b_out >= 0 else 0.0
+        grow_rows[row, G_HAS_OUTER] = 1.0 if b_out >= 0 else 0.0
         if b_out >= 0:
             ox = seg[0] + zs[b_out] * dx
             oy = seg[1] + zs[b_out] * dy
-            grow_rows[row, 6] = pose[0] + c * ox - s * oy
-            grow_rows[row, 7] = pose[1] + s * ox + c * oy
+            grow_rows[row, G_OUTER_X] = pose[0] + c * ox - s * oy
+            grow_rows[row, G_OUTER_Y] = pose[1] + s * ox + c * oy
         ng += 1
     return ng

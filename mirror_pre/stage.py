@@ -169,7 +169,7 @@ class MirrorStage:
         # the beams verified one by one beside or on a tracked mirror
         extra = (np.array([a[1] for a in accepted], dtype=np.float64).reshape(-1, 4)
                  if o.fold_unconfirmed and accepted else NO_SEGS)
-        segs = self.tracker.fold_segments(pose, o.end_margin, extra, scan_no, o.endpoint_mode)
+        segs = self.tracker.fold_segments(pose, extra, scan_no)
         ends = w.fold_ends
         if segs.shape[0] or grown:
             out = np.empty(n)
@@ -246,17 +246,13 @@ class MirrorStage:
         candidates, measurements and track updates. Returns (candidates, accepted, whether
         zones.fold_range holds beams to fold)."""
         tracker = self.tracker
-        st = tracker.store
         act = tracker.act()
         nt = act.size
         w = self._buffers(sb.ranges.size, nt)
         opts = self.step_options["all"].nb
         w.tracks.count[0] = nt
         if nt:  # the tracks in the robot frame; mature ones need no measurement every scan
-            TU.scan_tracks(st.F, st.I, st.E, st.EC, st.O, act,
-                           self.opts.endpoint_mode == "bounded", scan_no, tracker.tp,
-                           sb.pose, w.tracks.segs[:nt], w.tracks.confirmed[:nt],
-                           w.tracks.skip[:nt])
+            TU.scan_tracks(tracker.store.nb, act, scan_no, tracker.tp, sb.pose, w.tracks.nb)
         self._support_shift(sb)
         # 1. gaps, 2. their reflections, the beams beside the tracks, 3. the ICP of the
         # tracks' sightings (mirror_pre.detection.before_scoring)

@@ -1,6 +1,7 @@
 """numba kernels of the tracks' upkeep (method steps 4 and 5 around the measurements,
-:mod:`mirror_pre.tracking` says what they mean), on the store of :mod:`mirror_pre.
-track_kernels` (its layout, the columns F_* and I_*, is described there):
+:mod:`mirror_pre.tracking` says what they mean), on the store ``st`` (bundles.TrackStore) of
+:mod:`mirror_pre.track_kernels` (its layout, the columns F_* and I_*, is described there);
+the endpoint rule (``tp[0].bounded``) and the fold margin are tracker options:
 
 * :func:`ends` (and :func:`end_estimate`): a track's endpoint estimates, cached in the store;
 * :func:`segments`, :func:`scan_tracks`, :func:`fold_segments`: the tracks' segments (map
@@ -18,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from .common import segs_to_robot_into
-from .endpoints import robust_end_ordered
+from .endpoints import EndOptions, EndSightings, robust_end_ordered
 from .track_kernels import (
     F_ALPHA,
     F_B1_X,
@@ -45,6 +46,12 @@ from .track_kernels import (
     I_VERSION,
     INNER_HI,
     INNER_LO,
+    M_HAS_OA,
+    M_HAS_OB,
+    M_SCORE,
+    M_STAMP,
+    M_W_A,
+    M_W_B,
     MID_HI,
     MID_LO,
     NM,
@@ -61,37 +68,46 @@ from .track_kernels import (
 
 
 @njit(cache=True)
-def end_estimate(E, EC, O, k, inner, outer, tx, ty, sign, fallback, tp) -> float:
+def end_estimate(st, k, hi, fallback, tp) -> float:
+    """One bounded end of track k (the hi side, else the lo one) along the line's tangent
+    from its inner and outer end observations (endpoints.robust_end_ordered: their order is
+    kept in st.end_order between calls); ``fallback`` (the inner extreme) without any."""
+    E = st.end_obs
+    EC = st.end_count
+    inner = INNER_HI if hi else INNER_LO
+    outer = MID_HI if hi else MID_LO
     nq = EC[k, inner, 0]
     if nq == 0:
         return fallback
     npp = EC[k, outer, 0]
+    a = st.floats[k, F_ALPHA]
     o = tp[0]
-    v = robust_end_ordered(E[k, inner, :nq], O[k, inner], EC[k, inner, 2], E[k, outer, :npp],
-                           O[k, outer], EC[k, outer, 2], tx, ty, sign, fallback,
-                           int(o.robust_k), o.mid_near, o.end_good, o.end_quality)
+    v = robust_end_ordered(
+        EndSightings(E[k, inner, :nq], st.end_order[k, inner], EC[k, inner, 2]),
+        EndSightings(E[k, outer, :npp], st.end_order[k, outer], EC[k, outer, 2]),
+        (-math.sin(a), math.cos(a), 1.0 if hi else -1.0), fallback,
+        EndOptions(int(o.robust_k), o.mid_near, o.end_good, o.end_quality))
     EC[k, inner, 2] = nq
     EC[k, outer, 2] = npp
     return v
 
 
 @njit(cache=True)
-def ends(F, I, E, EC, O, k, bounded, tp):
-    """The endpoint estimates (x1, y1, x2, y2) on the current line: ``bounded`` where the
-    sightings' brackets balance (endpoints.robust_end, on the end observations kept sorted in
-    O between calls; cached in F until the next change), else the farthest pair (the inner
-    extremes)."""
+def ends(st, k, tp):
+    """The endpoint estimates (x1, y1, x2, y2) on the current line: with ``tp[0].bounded``
+    where the sightings' brackets balance (endpoints.robust_end, on the end observations kept
+    sorted between calls; cached in the store until the next change), else the farthest pair
+    (the inner extremes)."""
+    F = st.floats
+    I = st.ints  # noqa: E741
     s_lo, s_hi = span(F, k)
-    if not bounded:
+    if tp[0].bounded == 0.0:
         x1, y1 = point(F, k, s_lo)
         x2, y2 = point(F, k, s_hi)
         return x1, y1, x2, y2
     if I[k, I_ENDS_VERSION] != I[k, I_VERSION]:
-        a = F[k, F_ALPHA]
-        tx = -math.sin(a)
-        ty = math.cos(a)
-        lo = -end_estimate(E, EC, O, k, INNER_LO, MID_LO, tx, ty, -1.0, -s_lo, tp)
-        hi = end_estimate(E, EC, O, k, INNER_HI, MID_HI, tx, ty, 1.0, s_hi, tp)
+        lo = -end_estimate(st, k, False, -s_lo, tp)
+        hi = end_estimate(st, k, True, s_hi, tp)
         F[k, F_B1_X], F[k, F_B1_Y] = point(F, k, lo)
         F[k, F_B2_X], F[k, F_B2_Y] = point(F, k, hi)
         I[k, I_ENDS_VERSION] = I[k, I_VERSION]
@@ -99,10 +115,11 @@ def ends(F, I, E, EC, O, k, bounded, tp):
 
 
 @njit(cache=True)
-def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
+def segments(st, act, which, scan, tp, out) -> int:
     """Map-frame segments (x1, y1, x2, y2) into ``out`` of the tracks of act: which 0 all, 1
     confirmed (or known), 2 to fold (those and the unconfirmed ones seen in fold_min_scans
     scans, the last at most 2 scans before ``scan``). Returns how many."""
+    I = st.ints  # noqa: E741
     m = 0
     kf = tp[0].fold_min_scans
     for q in range(act.shape[0]):
@@ -113,7 +130,7 @@ def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
         if which == 2 and not (conf or (kf > 0 and I[k, I_N_SCANS] >= kf
                                         and scan - I[k, I_LAST_SEEN] <= 2)):
             continue
-        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
+        x1, y1, x2, y2 = ends(st, k, tp)
         out[m, 0] = x1
         out[m, 1] = y1
         out[m, 2] = x2
@@ -123,15 +140,19 @@ def segments(F, I, E, EC, O, act, which, bounded, scan, tp, out) -> int:
 
 
 @njit(cache=True)
-def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) -> None:
-    """At the start of a scan: every track's segment in the robot frame of ``pose``, whether
-    it is confirmed (or known) and whether it skips its measurement this scan (mature
-    tracks, measure_every)."""
+def scan_tracks(st, act, scan, tp, pose, out) -> None:
+    """At the start of a scan, into ``out`` (bundles.TrackLines, a row per track of act):
+    every track's segment in the robot frame of ``pose``, whether it is confirmed (or known)
+    and whether it skips its measurement this scan (mature tracks, measure_every)."""
+    I = st.ints  # noqa: E741
+    segs = out.segs
+    conf = out.confirmed
+    skip = out.skip
     c = math.cos(pose[2])
     s = math.sin(pose[2])
     for q in range(act.shape[0]):
         k = act[q]
-        x1, y1, x2, y2 = ends(F, I, E, EC, O, k, bounded, tp)
+        x1, y1, x2, y2 = ends(st, k, tp)
         for e in range(2):
             dx = (x1 if e == 0 else x2) - pose[0]
             dy = (y1 if e == 0 else y2) - pose[1]
@@ -145,14 +166,15 @@ def scan_tracks(F, I, E, EC, O, act, bounded, scan, tp, pose, segs, conf, skip) 
 
 
 @njit(cache=True)
-def surface(F, I, act, surf, thru, tp) -> None:
+def surface(st, act, surf, thru, tp) -> None:
     """Surface evidence: a track whose surface this scan's beams returned from (at least 5,
     more than twice those that passed it) loses evidence_miss (a wall, not a mirror)."""
     for q in range(act.shape[0]):
         if surf[q] >= 5 and surf[q] > 2 * thru[q]:
             k = act[q]
-            I[k, I_SURFACE_SCANS] += 1
-            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp[0].evidence_miss, -1e9)
+            st.ints[k, I_SURFACE_SCANS] += 1
+            st.floats[k, F_EVIDENCE] = max(st.floats[k, F_EVIDENCE] - tp[0].evidence_miss,
+                                           -1e9)
 
 
 @njit(cache=True, inline="always")
@@ -163,19 +185,23 @@ def line_as_measurement(F, kb, m) -> None:
 
 
 @njit(cache=True)
-def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
+def fuse(st, ka, kb, tp, m) -> None:
     """Merge track kb into ka: kb's line as a measurement of ka (no process noise), its ends
     and end observations, counts, stamps, evidence, flags. ``m``: (NM,) with kb's line in
     m[0:9] (line_as_measurement, as merge gated it)."""
-    m[13] = 0.0
-    m[14] = 0.0
-    m[15] = 0.0
-    m[16] = 0.0
-    m[17] = 1.0
-    m[18] = 1.0
-    al, r, ca, cb, cd = flip(m, F[ka, F_ALPHA])
-    ekf_step(F, ka, al, r, F[ka, F_P_AA], F[ka, F_P_AR], F[ka, F_P_RR], ca, cb, cd, False)
-    extend(F, I, E, EC, ka, m, tp)
+    F = st.floats
+    I = st.ints  # noqa: E741
+    E = st.end_obs
+    EC = st.end_count
+    m[M_HAS_OA] = 0.0
+    m[M_HAS_OB] = 0.0
+    m[M_STAMP] = 0.0
+    m[M_SCORE] = 0.0
+    m[M_W_A] = 1.0
+    m[M_W_B] = 1.0
+    ekf_step(F, ka, flip(m, F[ka, F_ALPHA]), (F[ka, F_P_AA], F[ka, F_P_AR], F[ka, F_P_RR]),
+             False)
+    extend(st, ka, m, tp)
     # kb's sides may be the other way round along ka's line
     same = (s_of(F, ka, F[kb, F_HI_X], F[kb, F_HI_Y])
             - s_of(F, ka, F[kb, F_LO_X], F[kb, F_LO_Y])) >= 0.0
@@ -185,7 +211,7 @@ def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
             src = sd ^ 1  # lo <-> hi
         nsrc = EC[kb, src, 0]
         for a in range(nsrc):
-            append(E, EC, ka, sd, E[kb, src, a, 0], E[kb, src, a, 1], E[kb, src, a, 2])
+            append(st, ka, sd, (E[kb, src, a, 0], E[kb, src, a, 1], E[kb, src, a, 2]))
     I[ka, I_VERSION] += 1
     I[ka, I_N_SCANS] += I[kb, I_N_SCANS]
     I[ka, I_LAST_SEEN] = max(I[ka, I_LAST_SEEN], I[kb, I_LAST_SEEN])
@@ -194,11 +220,11 @@ def fuse(F, I, E, EC, ka, kb, tp, m) -> None:
     F[ka, F_EVIDENCE] = min(max(F[ka, F_EVIDENCE], F[kb, F_EVIDENCE]), tp[0].evidence_max)
     I[ka, I_CONFIRMED] = 1 if (I[ka, I_CONFIRMED] != 0 or I[kb, I_CONFIRMED] != 0) else 0
     I[ka, I_KNOWN] = 1 if (I[ka, I_KNOWN] != 0 or I[kb, I_KNOWN] != 0) else 0
-    confirm(F, I, ka, tp)
+    confirm(st, ka, tp)
 
 
 @njit(cache=True)
-def merge(F, I, E, EC, act, tp, gone) -> int:
+def merge(st, act, tp, gone) -> int:
     """Tracks that became the same mirror are merged, in list order: each track takes the
     later ones that pass its gate (their line and ends as a measurement) and is checked
     again after a merge. ``gone[q]``: track act[q] was merged into an earlier one. Returns
@@ -219,9 +245,9 @@ def merge(F, I, E, EC, act, tp, gone) -> int:
             if gone[j]:
                 continue
             kb = act[j]
-            line_as_measurement(F, kb, m)
-            if gate(F, ka, m, tp) >= 0.0:
-                fuse(F, I, E, EC, ka, kb, tp, m)
+            line_as_measurement(st.floats, kb, m)
+            if gate(st, ka, m, tp) >= 0.0:
+                fuse(st, ka, kb, tp, m)
                 gone[j] = True
                 ng += 1
                 merged = True
@@ -231,10 +257,12 @@ def merge(F, I, E, EC, act, tp, gone) -> int:
 
 
 @njit(cache=True)
-def removable(F, I, act, scan, tp, out) -> int:
+def removable(st, act, scan, tp, out) -> int:
     """Tracks to remove (out[q]): lost their evidence (not known), unconfirmed and not seen
     for drop_after_scans, or unconfirmed after 4 x confirm_scans sightings. Returns how
     many."""
+    F = st.floats
+    I = st.ints  # noqa: E741
     cnt = 0
     for q in range(act.shape[0]):
         k = act[q]
@@ -249,12 +277,13 @@ def removable(F, I, act, scan, tp, out) -> int:
 
 
 @njit(cache=True)
-def fold_segments(F, I, E, EC, O, act, bounded, scan, tp, pose, margin, extra, out) -> int:
+def fold_segments(st, act, scan, tp, pose, extra, out) -> int:
     """The segments to fold with, robot frame of ``pose``: the tracks to fold (segments
-    which 2), each extended by ``margin`` at both ends, then the rows of ``extra`` (robot
-    frame already: the gaps verified in this scan). Returns how many rows of ``out``."""
-    m = segments(F, I, E, EC, O, act, 2, bounded, scan, tp, out)
-    segs_to_robot_into(out, m, pose, margin, out)
+    which 2), each extended by tp[0].end_margin at both ends, then the rows of ``extra``
+    (robot frame already: the gaps verified in this scan). Returns how many rows of
+    ``out``."""
+    m = segments(st, act, 2, scan, tp, out)
+    segs_to_robot_into(out, m, pose, tp[0].end_margin, out)
     for q in range(extra.shape[0]):
         for e in range(4):
             out[m, e] = extra[q, e]
@@ -263,8 +292,9 @@ def fold_segments(F, I, E, EC, O, act, bounded, scan, tp, pose, margin, extra, o
 
 
 @njit(cache=True)
-def n_confirmed(I, act) -> int:
+def n_confirmed(st, act) -> int:
     """Tracks of act that are confirmed or known."""
+    I = st.ints  # noqa: E741
     cnt = 0
     for q in range(act.shape[0]):
         k = act[q]

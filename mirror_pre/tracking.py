@@ -37,7 +37,7 @@ import numpy as np
 
 from . import track_kernels as TK
 from . import track_upkeep as TU
-from .bundles import tracker_options
+from .bundles import track_store, tracker_options
 from .geometry import wrap
 from .options import MirrorOptions
 
@@ -77,7 +77,9 @@ class Measurement:
 
 class TrackStore:
     """The arrays of the tracks (see mirror_pre.track_kernels), one slot per track; slots of
-    removed tracks are reused."""
+    removed tracks are reused. F (floats), I (ints), E (end observations), EC (their counts),
+    O (their order) and ``nb``, the bundles.TrackStore over them the kernels take (built
+    again when the arrays grow)."""
 
     def __init__(self, capacity: int = 8) -> None:
         self.F = np.zeros((capacity, TK.NF))
@@ -85,7 +87,12 @@ class TrackStore:
         self.E = np.zeros((capacity, 4, KEEP, 3))
         self.EC = np.zeros((capacity, 4, 3), dtype=np.int64)
         self.O = np.zeros((capacity, 4, KEEP), dtype=np.int64)
+        self.scratch = np.zeros(TK.NM)
         self.free = list(range(capacity - 1, -1, -1))
+        self._bundle()
+
+    def _bundle(self) -> None:
+        self.nb = track_store(self.F, self.I, self.E, self.EC, self.O, self.scratch)
 
     def take(self) -> int:
         if not self.free:
@@ -96,6 +103,7 @@ class TrackStore:
             self.EC = np.concatenate([self.EC, np.zeros_like(self.EC)])
             self.O = np.concatenate([self.O, np.zeros_like(self.O)])
             self.free = list(range(2 * c - 1, c - 1, -1))
+            self._bundle()
         return self.free.pop()
 
     def give(self, k: int) -> None:
@@ -117,7 +125,7 @@ class EndBuf:
 
     def append(self, x: float, y: float, w: float) -> None:
         st = self._t._st
-        TK.append(st.E, st.EC, self._t._k, self._side, float(x), float(y), float(w))
+        TK.append(st.nb, self._t._k, self._side, (float(x), float(y), float(w)))
 
     def __len__(self) -> int:
         return int(self._t._st.EC[self._t._k, self._side, 0])
@@ -129,7 +137,7 @@ def _fcol(c: int, doc: str):
 
     def put(self, v):
         self._st.F[self._k, c] = v
-        self._st.I[self._k, 7] += 1  # the cached ends are stale
+        self._st.I[self._k, TK.I_VERSION] += 1  # the cached ends are stale
 
     return property(get, put, doc=doc)
 
@@ -152,7 +160,7 @@ def _pcol(c: int, doc: str):
     def put(self, p):
         self._st.F[self._k, c] = p[0]
         self._st.F[self._k, c + 1] = p[1]
-        self._st.I[self._k, 7] += 1
+        self._st.I[self._k, TK.I_VERSION] += 1
 
     return property(get, put, doc=doc)
 
@@ -162,24 +170,24 @@ class Track:
 
     __slots__ = ("_st", "_k", "inner_lo", "inner_hi", "mid_lo", "mid_hi")
 
-    alpha = _fcol(0, "angle of the line's normal (rad)")
-    rho = _fcol(1, "offset of the line (m): n . x = rho")
-    p_aa = _fcol(2, "covariance of (alpha, rho)")
-    p_ar = _fcol(3, "")
-    p_rr = _fcol(4, "")
-    lo = _pcol(5, "inner extreme point (x, y) with the smaller s")
-    hi = _pcol(7, "inner extreme point with the larger s")
-    evidence = _fcol(9, "existence log-odds")
-    first_stamp = _fcol(10, "")
-    last_stamp = _fcol(11, "")
-    id = _icol(0, "")
-    created = _icol(1, "scan that made it (-1: known)")
-    last_seen = _icol(2, "")
-    n_scans = _icol(3, "scans that saw it")
-    confirmed = _icol(4, "", bool)
-    known = _icol(5, "a known mirror (mirrors.json)", bool)
-    surface_scans = _icol(6, "scans whose beams returned from its surface")
-    version = _icol(7, "bumped by every change of the line or the ends")
+    alpha = _fcol(TK.F_ALPHA, "angle of the line's normal (rad)")
+    rho = _fcol(TK.F_RHO, "offset of the line (m): n . x = rho")
+    p_aa = _fcol(TK.F_P_AA, "covariance of (alpha, rho)")
+    p_ar = _fcol(TK.F_P_AR, "")
+    p_rr = _fcol(TK.F_P_RR, "")
+    lo = _pcol(TK.F_LO_X, "inner extreme point (x, y) with the smaller s")
+    hi = _pcol(TK.F_HI_X, "inner extreme point with the larger s")
+    evidence = _fcol(TK.F_EVIDENCE, "existence log-odds")
+    first_stamp = _fcol(TK.F_FIRST_STAMP, "")
+    last_stamp = _fcol(TK.F_LAST_STAMP, "")
+    id = _icol(TK.I_ID, "")
+    created = _icol(TK.I_CREATED, "scan that made it (-1: known)")
+    last_seen = _icol(TK.I_LAST_SEEN, "")
+    n_scans = _icol(TK.I_N_SCANS, "scans that saw it")
+    confirmed = _icol(TK.I_CONFIRMED, "", bool)
+    known = _icol(TK.I_KNOWN, "a known mirror (mirrors.json)", bool)
+    surface_scans = _icol(TK.I_SURFACE_SCANS, "scans whose beams returned from its surface")
+    version = _icol(TK.I_VERSION, "bumped by every change of the line or the ends")
 
     def __init__(self, store: TrackStore, slot: int) -> None:
         self._st = store
@@ -239,8 +247,7 @@ class Track:
         are left out unless they are good anyway (END_GOOD: within ~0.1 m). Cached until the
         next change."""
         st = self._st
-        x1, y1, x2, y2 = TU.ends(st.F, st.I, st.E, st.EC, st.O, self._k, mode == "bounded",
-                                 _TP_ENDS)
+        x1, y1, x2, y2 = TU.ends(st.nb, self._k, _TP_ENDS[mode])
         return (x1, y1), (x2, y2)
 
     def normal_sigma(self, s: float | None = None) -> float:
@@ -275,9 +282,13 @@ def end_weight(range_m: float, cos_inc: float) -> float:
     return 1.0 / (0.02 ** 2 + a * a)
 
 
-def tracker_params(o: MirrorOptions) -> np.ndarray:
+def tracker_params(o: MirrorOptions, endpoint_mode: str | None = None) -> np.ndarray:
     """The tracker's options as the kernels take them (bundles.tracker_options: a record of
-    the fields of track_kernels.TPAR; angles in radians, variances)."""
+    the fields of track_kernels.TPAR; angles in radians, variances), with another endpoint
+    rule than o.endpoint_mode if given."""
+    mode = o.endpoint_mode if endpoint_mode is None else endpoint_mode
+    if mode not in ("bounded", "farthest"):
+        raise ValueError(f"endpoint_mode must be 'bounded' or 'farthest', not {mode!r}")
     v = {"gate_angle": math.radians(o.gate_angle_deg), "gate_distance": o.gate_distance,
          "max_end_gap": o.max_end_gap, "gate_chi2": o.gate_chi2,
          "q_aa": math.radians(o.process_noise_alpha_deg) ** 2,
@@ -289,11 +300,13 @@ def tracker_params(o: MirrorOptions) -> np.ndarray:
          "bracket_max": BRACKET_MAX, "robust_k": ROBUST_K, "mid_near": MID_NEAR,
          "end_good": END_GOOD, "end_quality": END_QUALITY, "measure_every": o.measure_every,
          "mature_scans": o.mature_scans, "fold_min_scans": o.fold_min_scans,
-         "evidence_min": o.evidence_min, "drop_after_scans": o.drop_after_scans}
+         "evidence_min": o.evidence_min, "drop_after_scans": o.drop_after_scans,
+         "bounded": mode == "bounded", "end_margin": o.end_margin}
     return tracker_options(v)
 
 
-_TP_ENDS = tracker_params(MirrorOptions())  # ends() reads only the fixed constants
+# Track.ends() reads only the fixed constants and the endpoint rule
+_TP_ENDS = {m: tracker_params(MirrorOptions(), m) for m in ("bounded", "farthest")}
 
 
 class Tracker:
@@ -308,7 +321,7 @@ class Tracker:
         self.n_removed = 0
         self.removed_confirmed: list[dict] = []
         self.tp = tracker_params(opts)
-        self._m = np.zeros(TK.NM)
+        self._tp_modes = {opts.endpoint_mode: self.tp}
         self._act = np.empty(0, dtype=np.int64)
         self._act_key: tuple = ()
 
@@ -332,7 +345,13 @@ class Tracker:
 
     def n_confirmed(self) -> int:
         """Tracks confirmed (or known)."""
-        return int(TU.n_confirmed(self.store.I, self.act())) if self.tracks else 0
+        return int(TU.n_confirmed(self.store.nb, self.act())) if self.tracks else 0
+
+    def _tp_for(self, mode: str) -> np.ndarray:
+        """The tracker's options with endpoint rule ``mode``."""
+        if mode not in self._tp_modes:
+            self._tp_modes[mode] = tracker_params(self.opts, mode)
+        return self._tp_modes[mode]
 
     def _own(self, t: Track) -> None:
         if t._st is not self.store:
@@ -341,11 +360,11 @@ class Tracker:
     # -- association ---------------------------------------------------------------------
     def gate(self, t: Track, m: Measurement) -> float | None:
         self._own(t)
-        d2 = TK.gate(self.store.F, t._k, m.row(), self.tp)
+        d2 = TK.gate(self.store.nb, t._k, m.row(), self.tp)
         return None if d2 < 0.0 else float(d2)
 
     def associate(self, m: Measurement) -> Track | None:
-        k = TK.associate(self.store.F, self.act(), m.row(), self.tp)
+        k = TK.associate(self.store.nb, self.act(), m.row(), self.tp)
         return None if k < 0 else self._by_slot(k)
 
     def _by_slot(self, k: int) -> Track:
@@ -359,10 +378,10 @@ class Tracker:
         """Associate m and apply it (EKF, ends, confirmation), or start a new track."""
         st = self.store
         row = m.row()
-        k = TK.associate(st.F, self.act(), row, self.tp)
+        k = TK.associate(st.nb, self.act(), row, self.tp)
         if k < 0:
             return self._new(row, scan)
-        TK.update_track(st.F, st.I, st.E, st.EC, k, row, scan, self.tp)
+        TK.update_track(st.nb, k, row, scan, self.tp)
         return self._by_slot(k)
 
     def update_rows(self, rows: np.ndarray, stamp: float, scan: int) -> None:
@@ -371,17 +390,17 @@ class Tracker:
         st = self.store
         q = 0
         while q < rows.shape[0]:
-            q = TK.update_rows(st.F, st.I, st.E, st.EC, self.act(), rows, q, stamp, scan,
-                               self.tp, self._m)
+            q = TK.update_rows(st.nb, self.act(), rows, q, stamp, scan, self.tp)
             if q < rows.shape[0]:  # no track takes row q: a new one
-                TK.meas_from_row(rows[q], stamp, self._m)
-                self._new(self._m.copy(), scan)
+                m = np.empty(TK.NM)
+                TK.meas_from_row(rows[q], stamp, m)
+                self._new(m, scan)
                 q += 1
 
     def _new(self, row: np.ndarray, scan: int) -> Track:
         st = self.store
         k = st.take()
-        TK.new_track(st.F, st.I, st.E, st.EC, k, row, self.next_id, scan, self.tp)
+        TK.new_track(st.nb, k, row, self.next_id, scan, self.tp)
         self.next_id += 1
         self.n_created += 1
         t = Track(st, k)
@@ -396,26 +415,27 @@ class Tracker:
         self._own(t)
         st = self.store
         o = outer if outer is not None else (0.0, 0.0)
-        TK.grow(st.F, st.I, st.E, st.EC, t._k, float(side), float(inner[0]),
-                float(inner[1]), outer is not None, float(o[0]), float(o[1]), float(weight),
-                self.tp)
+        g = np.array([1.0, side, inner[0], inner[1], weight, outer is not None, o[0], o[1]],
+                     dtype=np.float64)  # a growth row (growth.GROW_ROW)
+        TK.grow(st.nb, t._k, g, self.tp)
 
     def grow_rows(self, act: np.ndarray, rows: np.ndarray) -> None:
         """grow() for the rows of growth.grow_out (per track of ``act`` and side)."""
         st = self.store
-        TK.grow_all(st.F, st.I, st.E, st.EC, act, rows, self.tp)
+        TK.grow_all(st.nb, act, rows, self.tp)
 
     # -- existence -----------------------------------------------------------------------
     def surface_evidence(self, t: Track) -> None:
         """This scan's beams returned from the track's surface: a wall, not a mirror."""
         t.surface_scans += 1
         st = self.store
-        st.F[t._k, 9] = max(st.F[t._k, 9] - self.opts.evidence_miss, -1e9)
+        st.F[t._k, TK.F_EVIDENCE] = max(st.F[t._k, TK.F_EVIDENCE] - self.opts.evidence_miss,
+                                       -1e9)
 
     def surface_rows(self, act: np.ndarray, surf: np.ndarray, thru: np.ndarray) -> None:
         """surface_evidence for the tracks of ``act`` whose surface this scan's beams
         returned from (surf: beams returning from it, thru: passing it)."""
-        TU.surface(self.store.F, self.store.I, act, surf, thru, self.tp)
+        TU.surface(self.store.nb, act, surf, thru, self.tp)
 
     def maintain(self, scan: int) -> list[Track]:
         """Remove tracks that lost their evidence, unconfirmed ones not seen for long and
@@ -426,7 +446,7 @@ class Tracker:
         act = self.act()
         out = np.empty(act.size, dtype=np.bool_)
         gone = []
-        if TU.removable(st.F, st.I, act, scan, self.tp, out):
+        if TU.removable(st.nb, act, scan, self.tp, out):
             keep = []
             for t, g in zip(self.tracks, out.tolist()):
                 (gone if g else keep).append(t)
@@ -439,7 +459,7 @@ class Tracker:
             act = self.act()
         if len(self.tracks) > 1:
             merged = np.empty(act.size, dtype=np.bool_)
-            if TU.merge(st.F, st.I, st.E, st.EC, act, self.tp, merged):
+            if TU.merge(st.nb, act, self.tp, merged):
                 keep = []
                 for t, g in zip(self.tracks, merged.tolist()):
                     if g:
@@ -456,7 +476,7 @@ class Tracker:
         k = st.take()
         m = Measurement(alpha, rho, (cov[0][0], cov[0][1], cov[1][1]), tuple(p1), tuple(p2),
                         None, None).row()
-        TK.init_track(st.F, st.I, st.EC, k, m, self.next_id, -1, True, self.tp)
+        TK.init_track(st.nb, k, m, self.next_id, -1, self.tp)  # scan -1: known
         t = Track(st, k)
         if t.s_of(t.lo) > t.s_of(t.hi):
             t.lo, t.hi = t.hi, t.lo
@@ -467,16 +487,14 @@ class Tracker:
         self._act_key = ()
         return t
 
-    def fold_segments(self, pose: np.ndarray, margin: float, extra: np.ndarray, scan: int,
-                      mode: str = "bounded") -> np.ndarray:
-        """The robot-frame segments (m, 4) to fold with: the tracks to fold (see segments)
-        extended by ``margin``, then the rows of ``extra`` (robot frame)."""
+    def fold_segments(self, pose: np.ndarray, extra: np.ndarray, scan: int) -> np.ndarray:
+        """The robot-frame segments (m, 4) to fold with: the tracks to fold (see segments,
+        ends by the options' endpoint_mode) extended by the options' end_margin, then the
+        rows of ``extra`` (robot frame)."""
         if not self.tracks:
             return np.array(extra, dtype=np.float64).reshape(-1, 4)
         out = np.empty((len(self.tracks) + extra.shape[0], 4))
-        st = self.store
-        m = TU.fold_segments(st.F, st.I, st.E, st.EC, st.O, self.act(), mode == "bounded", scan,
-                             self.tp, pose, margin, extra, out)
+        m = TU.fold_segments(self.store.nb, self.act(), scan, self.tp, pose, extra, out)
         return out[:m]
 
     def segments(self, which: str = "all", mode: str = "bounded", scan: int = 0
@@ -486,7 +504,5 @@ class Tracker:
         before ``scan``)."""
         code = {"all": 0, "confirmed": 1, "fold": 2}[which]
         out = np.empty((len(self.tracks), 4))
-        st = self.store
-        m = TU.segments(st.F, st.I, st.E, st.EC, st.O, self.act(), code, mode == "bounded", scan,
-                        self.tp, out)
+        m = TU.segments(self.store.nb, self.act(), code, scan, self._tp_for(mode), out)
         return out[:m]

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from reference import robust_end_ref
 
-from mirror_pre.endpoints import robust_end, robust_end_ordered, sort_projections
+from mirror_pre.endpoints import (
+    EndOptions,
+    EndSightings,
+    robust_end,
+    robust_end_ordered,
+    sort_projections,
+)
 
 
 def test_robust_end_balances_inner_and_outer_sightings():
@@ -19,11 +25,12 @@ def test_robust_end_balances_inner_and_outer_sightings():
     p = np.column_stack([e + rng.uniform(0, 0.1, 60) + rng.normal(0, 0.01, 60), np.zeros(60),
                          np.full(60, 100.0)])
     q[0, 0] = 2.5  # a stray sighting far beyond the end
-    got = robust_end(np.ascontiguousarray(q), np.ascontiguousarray(p), 1.0, 0.0, 1.0, 0.0,
-                       3, 0.1, 96.0, 0.25)
+    opt = EndOptions(3, 0.1, 96.0, 0.25)
+    got = robust_end(np.ascontiguousarray(q), np.ascontiguousarray(p), (1.0, 0.0, 1.0), 0.0,
+                     opt)
     assert got == pytest.approx(e, abs=0.02)
-    only_inner = robust_end(np.ascontiguousarray(q), np.empty((0, 3)), 1.0, 0.0, 1.0, 0.0,
-                              3, 0.1, 96.0, 0.25)
+    only_inner = robust_end(np.ascontiguousarray(q), np.empty((0, 3)), (1.0, 0.0, 1.0), 0.0,
+                            opt)
     assert e - 0.05 < only_inner < e + 0.05  # the 3rd most extreme: the stray one is ignored
 
 
@@ -51,9 +58,12 @@ def test_robust_end_and_its_kept_sorted_version_match_the_reference():
         if step % 2 == 0:  # the kept order is per sign (a side of a track); reset for the other
             sq = sp = 0
         args = (tx, ty, sign, 0.5, 3, 0.1, 2000.0, 0.25)
+        along, opt = (tx, ty, sign), EndOptions(3, 0.1, 2000.0, 0.25)
         ref = robust_end_ref(q[:nq], p[:n_p], *args)
-        assert robust_end(q[:nq].copy(), p[:n_p].copy(), *args) == pytest.approx(ref, abs=1e-12)
-        got = robust_end_ordered(q[:nq], oq, sq, p[:n_p], op, sp, *args)
+        got = robust_end(q[:nq].copy(), p[:n_p].copy(), along, 0.5, opt)
+        assert got == pytest.approx(ref, abs=1e-12)
+        got = robust_end_ordered(EndSightings(q[:nq], oq, sq), EndSightings(p[:n_p], op, sp),
+                                 along, 0.5, opt)
         sq, sp = nq, n_p
         assert got == pytest.approx(ref, abs=1e-12)
 
@@ -66,7 +76,7 @@ def test_sort_projections_keeps_a_permutation_sorted():
     n_prev = 0
     for n in (10, 10, 30, 50, 50):
         pts[:n, :2] += rng.normal(0, 0.01, (n, 2))
-        sort_projections(pts[:n], order, n_prev, 0.6, 0.8, -1.0, vals)
+        sort_projections(EndSightings(pts[:n], order, n_prev), (0.6, 0.8, -1.0), vals)
         n_prev = n
         ref = np.sort(-1.0 * (0.6 * pts[:n, 0] + 0.8 * pts[:n, 1]))
         assert np.array_equal(vals[:n], ref)
