@@ -74,7 +74,7 @@ class MirrorFold:
         self.beams = 0
 
     def __call__(self, ranges, bearings, laser_xy, pose) -> np.ndarray:
-        from mirror_pre.folding import cross_segments
+        from mirror_pre.folding import Beams, Crossings, CrossOptions, cross_segments
 
         r = np.asarray(ranges, dtype=np.float64).copy()
         self.beams += r.size
@@ -95,8 +95,8 @@ class MirrorFold:
         idx = np.empty(r.size, dtype=np.int64)
         ends = np.empty((1, 2))
         u = np.ascontiguousarray(np.column_stack([np.cos(b), np.sin(b)]))
-        n = cross_segments(r, valid, u, float(laser_xy[0]), float(laser_xy[1]), segs,
-                             self.fold_tol, 1, False, t, idx, ends)
+        n = cross_segments(Beams(r, valid, u, float(laser_xy[0]), float(laser_xy[1])), segs,
+                           CrossOptions(self.fold_tol, 1, False), Crossings(t, idx, ends))
         if n:
             hit = idx >= 0
             r[hit] = t[hit]

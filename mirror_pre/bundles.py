@@ -78,6 +78,9 @@ TRACKER_FIELDS = ["gate_angle", "gate_distance", "max_end_gap", "gate_chi2", "q_
                   "robust_k", "mid_near", "end_good", "end_quality", "measure_every",
                   "mature_scans", "fold_min_scans", "evidence_min", "drop_after_scans",
                   "bounded", "end_margin"]
+# the glass test (mirror_pre.glass: pane_evidence's cues, then is_glass's rule)
+GLASS_FIELDS = ["window", "reach", "band", "deep", "cos_normal", "cos_surface", "cos_grazing",
+                "min_isolated", "isolated_share", "min_normal_through", "both_fit"]
 # the tracker's store (mirror_pre.tracking.TrackStore, layout in mirror_pre.track_kernels)
 TRACK_STORE_FIELDS = ["floats", "ints", "end_obs", "end_count", "end_order", "scratch"]
 
@@ -99,6 +102,7 @@ FoldOptionsType, FoldOptionsNb = _define("FoldOptions", FOLD_FIELDS)
 DetectionWorkType, DetectionWorkNb = _define("DetectionWork", WORK_FIELDS)
 StepOptionsType, StepOptionsNb = _define("StepOptions", STEP_FIELDS)
 TrackStoreType, TrackStoreNb = _define("TrackStore", TRACK_STORE_FIELDS)
+GlassOptionsType, GlassOptionsNb = _define("GlassOptions", GLASS_FIELDS)
 # the tracker's options as one record (a structured array of one element: it costs the
 # dispatch of an array, the tracker's kernels are called many times per scan)
 TRACKER_DTYPE = np.dtype([(k, np.float64) for k in TRACKER_FIELDS])
@@ -212,6 +216,13 @@ def _new_work(tracks, cand, refl, refl_refined, refine, verdict, zones, points):
 @njit(cache=True)
 def _new_step_options(gaps, reflect, verify, measure, grow):
     return StepOptionsNb(gaps, reflect, verify, measure, grow)
+
+
+@njit(cache=True)
+def _new_glass_options(window, reach, band, deep, cos_normal, cos_surface, cos_grazing,
+                       min_isolated, isolated_share, min_normal_through, both_fit):
+    return GlassOptionsNb(window, reach, band, deep, cos_normal, cos_surface, cos_grazing,
+                          min_isolated, isolated_share, min_normal_through, both_fit)
 
 
 @njit(cache=True)
@@ -390,6 +401,19 @@ def fold_options(o) -> Bundle:
     return Bundle(_new_fold_options, FOLD_FIELDS, tol=float(o.fold_tol),
                   max_bounces=int(o.max_bounces), want_ends=o.fold == "reflect",
                   drop=o.fold == "drop")
+
+
+def glass_options(window: int, reach: float, band: float, deep: float, cos_normal: float,
+                  cos_surface: float, cos_grazing: float, min_isolated: int = 2,
+                  isolated_share: float = 0.04, min_normal_through: int = 3,
+                  both_fit: float = 0.5) -> Bundle:
+    """The glass test's options (bundles.GlassOptions; mirror_pre.glass.pane_evidence's cues
+    and is_glass's rule: what each means is said there)."""
+    return Bundle(_new_glass_options, GLASS_FIELDS, window=int(window), reach=float(reach),
+                  band=float(band), deep=float(deep), cos_normal=float(cos_normal),
+                  cos_surface=float(cos_surface), cos_grazing=float(cos_grazing),
+                  min_isolated=int(min_isolated), isolated_share=float(isolated_share),
+                  min_normal_through=int(min_normal_through), both_fit=float(both_fit))
 
 
 def track_store(floats, ints, end_obs, end_count, end_order, scratch):

@@ -46,8 +46,7 @@ def before_scoring(scan, w, o):
     m1 = reflect_candidates(scan, w.tracks, w.cand, o.reflect, w.refl, w.points)
     mz = observe_tracks(scan, w.tracks, o.grow, w.refl, w.zones, w.points)
     support_points(scan, w.cand, w.refl, w.zones, w.points)
-    m2 = refine_sightings(scan, w.tracks, w.cand, w.refl, w.zones, o.verify, o.measure,
-                          o.reflect, w.refine, w.refl_refined, w.points)
+    m2 = refine_sightings(scan, w, o)
     _, _, refined_at = section_starts(m1, w.zones.passing_count[0], cnt)
     return cnt, mz, refined_at + m2
 
@@ -58,20 +57,17 @@ def after_scoring(scan, w, o, grid, scores):
     bundles.MapGrid). Returns (accepted measurements in w.verdict.measurements, growth rows
     in w.zones.rows, points of w.refl_refined to score for :func:`finish`: -1 none, the
     accepted ones are final)."""
-    any_plausible = judge_candidates(scan, w.cand, w.refl, w.zones, o.verify, grid, scores,
-                                     w.verdict)
+    any_plausible = judge_candidates(scan, w, o, grid, scores)
     grown = verify_beside_tracks(scan, w.tracks, o.grow, w.refl, w.zones, grid, scores)
     if not any_plausible:
         return 0, grown, -1
     late = choose_for_refinement(scan, w.cand, w.verdict, w.refine, o.measure)
     if late:
-        m2 = refine_chosen(scan, w.tracks, w.cand, w.refl, w.verdict, o.measure, o.reflect,
-                           w.refine, w.refl_refined)
+        m2 = refine_chosen(scan, w, o)
         return 0, grown, m2
     _, _, refined_at = section_starts(w.refl.count[0], w.zones.passing_count[0],
                                       w.cand.count[0])
-    na = verify_and_measure(scan, w.cand, w.refine, w.refl_refined, w.verdict, o.verify,
-                            o.measure, scores[refined_at:])
+    na = verify_and_measure(scan, w, o, scores[refined_at:])
     return na, grown, -1
 
 
@@ -79,5 +75,4 @@ def after_scoring(scan, w, o, grid, scores):
 def finish(scan, w, o, refined_scores) -> int:
     """The final verification and the measurements when after_scoring left the corrected
     lines' points to score (``refined_scores``). Returns the accepted measurements."""
-    return verify_and_measure(scan, w.cand, w.refine, w.refl_refined, w.verdict, o.verify,
-                              o.measure, refined_scores)
+    return verify_and_measure(scan, w, o, refined_scores)

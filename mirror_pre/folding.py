@@ -10,43 +10,60 @@
 * :func:`rerender`: reflect mode, the moved returns written into the beams that point at
   them (the stage interface carries ranges only).
 
-Conventions in :mod:`mirror_pre.gaps`.
+The crossing test takes the beams as :class:`Beams`, its options as :class:`CrossOptions` and
+writes :class:`Crossings`. Conventions in :mod:`mirror_pre.gaps`.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .common import EPS
-from .crossings import ALL_SEGMENTS, NO_BG, nearest_crossings, reflect_dir, trace_ray
+from .crossings import ALL_SEGMENTS, NO_BG, Beams, nearest_crossings, reflect_dir, trace_ray
+
+#: a crossing counts at least ``tol`` before the return; returns unfolded through up to
+#: ``max_bounces`` mirrors when ``want_ends``
+CrossOptions = namedtuple("CrossOptions", ["tol", "max_bounces", "want_ends"])
+#: per beam the range to the crossing ``t`` (n,) (NaN none), the segment ``seg`` (n,) (-1
+#: none) and (want_ends) the return unfolded ``ends`` (n, 2) (NaN for no return)
+Crossings = namedtuple("Crossings", ["t", "seg", "ends"])
 
 
 @njit(cache=True)
-def cross_segments(r: np.ndarray, valid: np.ndarray, u: np.ndarray, lx: float,
-                   ly: float, segs: np.ndarray, fold_tol: float, max_bounces: int,
-                   want_ends: bool, out_t: np.ndarray, out_seg: np.ndarray,
-                   out_end: np.ndarray) -> int:
-    """Crossing test (method step 6): for every beam, the nearest segment its ray crosses
-    before the return (at least ``fold_tol`` before it; any crossing for a no-return beam).
-    ``out_t`` the range to the crossing (NaN none), ``out_seg`` the segment (-1 none); with
-    ``want_ends`` ``out_end`` the point unfolded through the mirrors (NaN for no return).
-    Returns the number of beams that cross."""
-    return cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, NO_BG,
-                  out_t, out_seg, out_end)
+def cross_segments(beams, segs: np.ndarray, opt, out) -> int:
+    """Crossing test (method step 6): for every beam of ``beams`` (Beams), the nearest
+    segment of ``segs`` (robot frame) its ray crosses before the return (at least opt.tol
+    before it; any crossing for a no-return beam), opt: CrossOptions. Into ``out``
+    (Crossings): the range to the crossing (NaN none), the segment (-1 none); with
+    opt.want_ends the point unfolded through the mirrors (NaN for no return). Returns the
+    number of beams that cross."""
+    return cross_spanned(beams, segs, opt, NO_BG, out)
 
 
 @njit(cache=True)
-def cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, out_t, out_seg,
-           out_end) -> int:
-    """cross_segments, testing per segment only the beams beam_span gives (bg)."""
+def cross_spanned(beams, segs, opt, bg, out) -> int:
+    """cross_segments, testing per segment only the beams crossings.beam_span gives for the
+    beam geometry ``bg`` (bundles.Scan.beam_geometry; NO_BG: every beam)."""
+    r = beams.ranges
+    valid = beams.valid
+    u = beams.u
+    lx = beams.laser_x
+    ly = beams.laser_y
+    fold_tol = opt.tol
+    max_bounces = opt.max_bounces
+    want_ends = opt.want_ends
+    out_t = out.t
+    out_seg = out.seg
+    out_end = out.ends
     n = r.shape[0]
     for k in range(n):
         out_t[k] = r[k] - fold_tol if valid[k] else np.inf
         out_seg[k] = -1
-    nearest_crossings(segs, ALL_SEGMENTS, u, lx, ly, bg, 0.0, 1.0, EPS, out_t, out_seg)
+    nearest_crossings(segs, ALL_SEGMENTS, beams, bg, (0.0, 1.0, EPS), out_t, out_seg)
     cnt = 0
     for k in range(n):
         best = out_seg[k]
@@ -65,7 +82,7 @@ def cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, b
                 rx, ry = reflect_dir(segs, best, ux, uy)
                 hx = lx + tbest * ux
                 hy = ly + tbest * uy
-                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - tbest, segs, best,
+                qx, qy, _, _ = trace_ray((hx, hy, rx, ry, r[k] - tbest), segs, best,
                                          max_bounces - 1)
                 out_end[k, 0] = qx
                 out_end[k, 1] = qy
@@ -100,7 +117,9 @@ def fold_beams(scan, segs: np.ndarray, opt, use_growth: bool, grow_t: np.ndarray
     t = np.empty(n)
     seg = np.empty(n, dtype=np.int64)
     if segs.shape[0] > 0:
-        cross_spanned(r, valid, u, lx, ly, segs, fold_tol, max_bounces, want_ends, bg, t, seg, ends)
+        cross_spanned(Beams(r, valid, u, lx, ly), segs,
+                      CrossOptions(fold_tol, max_bounces, want_ends), bg,
+                      Crossings(t, seg, ends))
     else:
         for k in range(n):
             seg[k] = -1
@@ -157,7 +176,8 @@ def surface_from_segments(scan, segs: np.ndarray, reach: float, match: float,
     seg = np.empty(n, dtype=np.int64)
     ends = np.empty((1, 2))
     if m > 0:
-        cross_spanned(r, valid, u, lx, ly, ext, 0.0, 1, False, bg, t, seg, ends)
+        cross_spanned(Beams(r, valid, u, lx, ly), ext, CrossOptions(0.0, 1, False), bg,
+                      Crossings(t, seg, ends))
     kept = 0
     for k in range(n):
         if not folded[k]:
@@ -208,5 +228,5 @@ def warm_up() -> None:
     u = np.ascontiguousarray(np.column_stack([np.cos(b), np.sin(b)]))
     v = np.isfinite(r)
     segs = np.array([[1.0, -1.0, 1.0, 1.0]])
-    cross_segments(r, v, u, 0.0, 0.0, segs, 0.05, 3, True, np.empty(n),
-                   np.empty(n, dtype=np.int64), np.empty((n, 2)))
+    cross_segments(Beams(r, v, u, 0.0, 0.0), segs, CrossOptions(0.05, 3, True),
+                   Crossings(np.empty(n), np.empty(n, dtype=np.int64), np.empty((n, 2))))

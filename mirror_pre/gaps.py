@@ -23,7 +23,7 @@ from numba import njit
 
 from .bundles import scan_with_ranges
 from .common import EPS, line_through
-from .crossings import explain_beams
+from .crossings import Beams, explain_beams
 
 
 @njit(cache=True)
@@ -409,22 +409,22 @@ def find_candidates(scan, tracks, opt, cand) -> int:
     nt = tracks.count[0]
     dom = np.empty(cand.gaps.shape[0], dtype=np.int64)
     dcnt = np.empty(cand.gaps.shape[0], dtype=np.int64)
-    cnt = propose_gaps(scan, tracks.segs[:nt], tracks.confirmed[:nt], opt, cand.gaps,
-                       cand.kind, dom, dcnt)
+    cnt = propose_gaps(scan, (tracks.segs[:nt], tracks.confirmed[:nt]), opt, cand.gaps,
+                       cand.kind, (dom, dcnt))
     if cnt:
-        initial_lines(scan, cand.gaps, cnt, dom, tracks.segs[:nt], tracks.skip[:nt], opt,
-                      cand.lines, cand.fitted)
+        initial_lines(scan, cand, cnt, dom, (tracks.segs[:nt], tracks.skip[:nt]), opt)
     cand.count[0] = cnt
     return cnt
 
 
 @njit(cache=True)
-def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
+def propose_gaps(scan, tracks, opt, out, kind, dominant) -> int:
     """The candidate gaps (i, ju) of a scan, in order of (i, ju), into ``out`` (K, 2); returns
-    how many. Without confirmed tracks: :func:`find_gaps` of the scan. With them, the beams a
-    confirmed mirror explains (its ray crosses it before the return) are taken as what the
-    tracking says they are, and only what is not explained goes the full detection path (the
-    paper's tracking: a beam crossing a confirmed mirror is folded):
+    how many; tracks = (segments (nt, 4), confirmed (nt,)) in the robot frame. Without confirmed
+    tracks: :func:`find_gaps` of the scan. With them, the beams a confirmed mirror explains (its
+    ray crosses it before the return) are taken as what the tracking says they are, and only
+    what is not explained goes the full detection path (the paper's tracking: a beam crossing a
+    confirmed mirror is folded):
 
     * sightings: gaps of the scan whose returns cross one confirmed mirror for at least 60 %
       (:func:`initial_lines` keeps those on that mirror's line: the measurements of the
@@ -435,9 +435,11 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
 
     A gap of the scan that is neither (mostly explained, but by several mirrors or partly)
     is left out: its returns are, for the most part, mirror images of tracked mirrors.
-    ``kind[c]``: 1 for a sighting, 0 for detection; ``dom[c]``: the confirmed track (index
-    into tr_segs) whose crossings make at least 60 % of the gap's returns (-1 none), with
-    ``dcnt[c]`` of them."""
+    ``kind[c]``: 1 for a sighting, 0 for detection; dominant = (dom, dcnt): ``dom[c]`` the
+    confirmed track (index into the tracks) whose crossings make at least 60 % of the gap's
+    returns (-1 none), with ``dcnt[c]`` of them."""
+    tr_segs, tr_conf = tracks
+    dom, dcnt = dominant
     r = scan.ranges
     valid = scan.valid
     n = r.shape[0]
@@ -456,8 +458,8 @@ def propose_gaps(scan, tr_segs, tr_conf, opt, out, kind, dom, dcnt) -> int:
         return find_gaps_filtered(scan, opt, out, no_xq, no_pref)
     xq = np.empty(n, dtype=np.int64)
     xt = np.empty(n)
-    nx_ = explain_beams(r, valid, scan.u, scan.laser[0], scan.laser[1], tr_segs, tr_conf,
-                        opt.explain_tol, scan.beam_geometry, xq, xt)
+    nx_ = explain_beams(Beams(r, valid, scan.u, scan.laser[0], scan.laser[1]), tr_segs,
+                        tr_conf, opt.explain_tol, scan.beam_geometry, xq, xt)
     kmax = out.shape[0]
     raw = np.empty((kmax, 2), dtype=np.int64)
     if nx_ == 0:
@@ -539,13 +541,18 @@ def _dominant(valid, cands, cnt, xq, nt, dom, dcnt) -> None:
 
 
 @njit(cache=True)
-def initial_lines(scan, cands, cnt, dom, tr_segs, tr_skip, opt, lines, fitted) -> None:
-    """The initial line of every candidate (:func:`fit_lines`: the wall beside the gap,
-    else p_i-p_j; (0, 0, 0) when degenerate or dropped). A candidate whose returns are mostly
-    a confirmed track's mirror image (dom) is that mirror's image (a second bounce, say)
-    unless it lies on that mirror's line; on the line it is a new sighting of the mirror,
-    kept unless tr_skip says that track needs no measurement this scan (then it is not
-    fitted at all)."""
+def initial_lines(scan, cand, cnt, dom, tracks, opt) -> None:
+    """The initial line (cand.lines, cand.fitted) of each of the first cnt candidates
+    (cand.gaps; :func:`fit_lines`: the wall beside the gap, else p_i-p_j; (0, 0, 0) when
+    degenerate or dropped); tracks = (segments (nt, 4), skip (nt,)). A candidate whose returns
+    are mostly a confirmed track's mirror image (dom) is that mirror's image (a second bounce,
+    say) unless it lies on that mirror's line; on the line it is a new sighting of the mirror,
+    kept unless tr_skip says that track needs no measurement this scan (then it is not fitted at
+    all)."""
+    cands = cand.gaps
+    lines = cand.lines
+    fitted = cand.fitted
+    tr_segs, tr_skip = tracks
     scratch = line_fit_scratch(opt.fit_beams)
     one = np.empty((1, 2), dtype=np.int64)
     ln1 = np.empty((1, 3))

@@ -36,6 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .bundles import glass_options
 from .measurement import M_CANDIDATE, M_FINITE, M_I, M_J, M_SEG
 from .track_kernels import F_EVIDENCE
 
@@ -44,17 +45,19 @@ G_ISOLATED, G_ON, G_THROUGH, G_NORMAL, G_NORMAL_THROUGH = range(5)
 
 
 @njit(cache=True)
-def pane_evidence(scan, seg, i, j, window, reach, band, deep, cos_normal, cos_surface,
-                  cos_grazing, out) -> None:
-    """The glass cues of the gap (i, j) (j unwrapped on a full-turn scan) on the line of
+def pane_evidence(scan, seg, gap, opt, out) -> None:
+    """The glass cues of the gap = (i, j) (j unwrapped on a full-turn scan) on the line of
     ``seg`` (x1, y1, x2, y2; robot frame) over the beams i - window .. j + window that cross
     the line within ``reach`` of the segment's ends at an incidence with |cos| >=
-    ``cos_grazing``. Into ``out`` (5,): isolated returns on the line (within ``band`` of it,
-    across the line; both neighbouring beams passed it), returns on the line, beams that
-    passed it (returned from at least ``deep`` behind it, or not at all), beams within
-    acos(cos_normal) of normal incidence, and of those
-    the ones that passed. Beams within acos(cos_surface) of normal incidence (where a mirror
-    may return its surface) are left out of the first three."""
+    ``cos_grazing`` (opt: bundles.GlassOptions). Into ``out`` (5,): isolated returns on the line
+    (within ``band`` of it, across the line; both neighbouring beams passed it), returns on
+    the line, beams that passed it (returned from at least ``deep`` behind it, or not at
+    all), beams within acos(cos_normal) of normal incidence, and of those the ones that
+    passed. Beams within acos(cos_surface) of normal incidence (where a mirror may return
+    its surface) are left out of the first three."""
+    i, j = gap
+    window, reach, band, deep = opt.window, opt.reach, opt.band, opt.deep
+    cos_normal, cos_surface, cos_grazing = opt.cos_normal, opt.cos_surface, opt.cos_grazing
     r = scan.ranges
     valid = scan.valid
     u = scan.u
@@ -130,8 +133,7 @@ def pane_evidence(scan, seg, i, j, window, reach, band, deep, cos_normal, cos_su
 
 
 @njit(cache=True)
-def pane_evidence_rows(scan, rows, window, reach, band, deep, cos_normal, cos_surface,
-                       cos_grazing, out) -> None:
+def pane_evidence_rows(scan, rows, opt, out) -> None:
     """pane_evidence for every measurement row (measurement.MEAS: i, j, the segment) of a
     scan, into out (rows, 5): one call per scan."""
     seg = np.empty(4)
@@ -139,35 +141,36 @@ def pane_evidence_rows(scan, rows, window, reach, band, deep, cos_normal, cos_su
     for q in range(rows.shape[0]):
         for e in range(4):
             seg[e] = rows[q, M_SEG + e]
-        pane_evidence(scan, seg, int(rows[q, M_I]), int(rows[q, M_J]), window, reach, band,
-                      deep, cos_normal, cos_surface, cos_grazing, ev)
+        pane_evidence(scan, seg, (int(rows[q, M_I]), int(rows[q, M_J])), opt, ev)
         for e in range(5):
             out[q, e] = ev[e]
 
 
 @njit(cache=True)
-def glass_rows(ev, rows, measured, min_isolated, isolated_share, min_normal_through,
-               both_fit, out) -> bool:
-    """is_glass for every row (ev from pane_evidence_rows; measured: the candidates' scores
-    as measured, by the rows' candidate column) into out (bool); whether any is glass."""
+def glass_rows(ev, rows, measured, opt, out) -> bool:
+    """is_glass (opt: bundles.GlassOptions) for every row (ev from pane_evidence_rows; measured: the
+    candidates' scores as measured, by the rows' candidate column) into out (bool); whether
+    any is glass."""
     anyg = False
     for q in range(rows.shape[0]):
         out[q] = rows[q, M_FINITE] != 0.0 and is_glass(
-            ev[q], measured[int(rows[q, M_CANDIDATE])], min_isolated, isolated_share,
-            min_normal_through, both_fit)
+            ev[q], measured[int(rows[q, M_CANDIDATE])], opt)
         anyg = anyg or out[q]
     return anyg
 
 
 @njit(cache=True)
-def is_glass(ev: np.ndarray, measured: float, min_isolated: int, isolated_share: float,
-             min_normal_through: int, both_fit: float) -> bool:
-    """The cues of :func:`pane_evidence` say glass: at least ``min_isolated`` isolated pane
+def is_glass(ev: np.ndarray, measured: float, opt) -> bool:
+    """The cues of :func:`pane_evidence` say glass (opt: bundles.GlassOptions): at least
+    ``min_isolated`` isolated pane
     returns making at least ``isolated_share`` of the beams on or through the line; or one
     where the points as measured fit the map at least ``both_fit`` (both explanations fit, and
     a pane return says which); or at least ``min_normal_through`` beams near normal
     incidence passing the line (and three quarters of those)."""
-    iso, on, thru, nrm, nthru = ev[0], ev[1], ev[2], ev[3], ev[4]
+    min_isolated, isolated_share = opt.min_isolated, opt.isolated_share
+    min_normal_through, both_fit = opt.min_normal_through, opt.both_fit
+    iso, on, thru = ev[G_ISOLATED], ev[G_ON], ev[G_THROUGH]
+    nrm, nthru = ev[G_NORMAL], ev[G_NORMAL_THROUGH]
     if iso >= min_isolated and iso >= isolated_share * (on + thru):
         return True
     if iso >= 1 and measured >= both_fit:
@@ -251,12 +254,12 @@ class GlassScreen:
         self.lines = GlassLines()
         self.rejected = 0
         o = opts
-        self._args = (int(o.glass_window), float(o.glass_reach), float(o.glass_band),
-                      float(o.glass_deep), math.cos(math.radians(o.glass_normal_deg)),
-                      math.cos(math.radians(o.normal_return_deg)),
-                      math.cos(math.radians(o.glass_grazing_deg)))
-        self._rule = (int(o.glass_min_isolated), float(o.glass_isolated_share),
-                      int(o.glass_min_normal_through), float(o.glass_both_fit))
+        self._opt = glass_options(o.glass_window, o.glass_reach, o.glass_band, o.glass_deep,
+                                  math.cos(math.radians(o.glass_normal_deg)),
+                                  math.cos(math.radians(o.normal_return_deg)),
+                                  math.cos(math.radians(o.glass_grazing_deg)),
+                                  o.glass_min_isolated, o.glass_isolated_share,
+                                  o.glass_min_normal_through, o.glass_both_fit)
         self._ev = np.zeros((8, 5))
         self._glass = np.zeros(8, dtype=np.bool_)
 
@@ -271,9 +274,9 @@ class GlassScreen:
             self._ev = np.zeros((2 * na, 5))
             self._glass = np.zeros(2 * na, dtype=np.bool_)
         ev = self._ev[:na]
-        pane_evidence_rows(sb.nb, rows, *self._args, ev)
+        pane_evidence_rows(sb.nb, rows, self._opt.nb, ev)
         glass = self._glass[:na]
-        if not glass_rows(ev, rows, measured, *self._rule, glass) and not len(self.lines):
+        if not glass_rows(ev, rows, measured, self._opt.nb, glass) and not len(self.lines):
             return rows  # the usual case: no cue, no glass line
         keep = np.ones(na, dtype=bool)
         confirm = int(self.opts.glass_confirm_scans)

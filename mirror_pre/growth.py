@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 
 from .common import EPS, argsort_small, section_starts
-from .crossings import beam_span, span_beams, surface_hits, trace_ray
+from .crossings import Beams, SurfaceOptions, beam_span, span_beams, surface_hits, trace_ray
 from .endpoints import cos_incidence, end_weight
 from .raycast import band_blocked
 
@@ -30,8 +30,7 @@ G_GREW, G_SIDE, G_INNER_X, G_INNER_Y, G_WEIGHT, G_HAS_OUTER, G_OUTER_X, G_OUTER_
 
 
 @njit(cache=True)
-def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_idx: int,
-               opt, zones, at: int) -> int:
+def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold, opt, zones, at: int) -> int:
     """Beams of ``scan`` (bundles.Scan) whose ray crosses the line of mirror segment ``seg``
     (x1, y1, x2, y2) within opt.reach beyond its ends (and, with ``inner_too``, on the
     segment itself), at an incidence with |cos| >= opt.cos_max_incidence (opt:
@@ -41,10 +40,11 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
     opt.fold_tol, 2 no return, 3 returns from the line itself: a wall there, 4 the same
     within acos(opt.cos_normal) of normal incidence, where a mirror too returns its
     surface), and for class 1 the return reflected across the line (reflected; unfolded
-    through ``unfold`` up to opt.max_bounces, in which this mirror, if present, is row
-    ``self_idx``, -1 none) and as measured (measured). In order of beam; only the beams
-    crossings.beam_span (scan.beam_geometry) gives for the line within reach of the segment
-    are looked at. Returns how many entries."""
+    through the segments of ``unfold`` = (segments (m, 4), self_idx) up to opt.max_bounces,
+    in which this mirror, if present, is row self_idx, -1 none) and as measured (measured).
+    In order of beam; only the beams crossings.beam_span (scan.beam_geometry) gives for the
+    line within reach of the segment are looked at. Returns how many entries."""
+    unfold, self_idx = unfold
     r = scan.ranges
     valid = scan.valid
     u = scan.u
@@ -75,8 +75,8 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
     c = nx * seg[0] + ny * seg[1]
     cl = c - (nx * lx + ny * ly)
     m = 0
-    s0, e0, s1, e1 = beam_span(seg[0] - grow * dx, seg[1] - grow * dy, seg[2] + grow * dx,
-                               seg[3] + grow * dy, lx, ly, bg, n)
+    s0, e0, s1, e1 = beam_span((seg[0] - grow * dx, seg[1] - grow * dy, seg[2] + grow * dx,
+                                seg[3] + grow * dy), (lx, ly), bg, n)
     for k in span_beams(s0, e0, s1, e1):
         if m >= out_k.shape[0]:
             break
@@ -115,7 +115,7 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
             rx = ux - 2.0 * den * nx
             ry = uy - 2.0 * den * ny
             if max_bounces > 1 and unfold.shape[0] > 0:
-                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - t, unfold, self_idx,
+                qx, qy, _, _ = trace_ray((hx, hy, rx, ry, r[k] - t), unfold, self_idx,
                                          max_bounces - 1)
             else:
                 qx = hx + (r[k] - t) * rx
@@ -123,7 +123,7 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
             out_ref[m, 0] = qx
             out_ref[m, 1] = qy
             if max_bounces > 0 and unfold.shape[0] > 0:
-                px, py, _, _ = trace_ray(lx, ly, ux, uy, r[k], unfold, -1, max_bounces)
+                px, py, _, _ = trace_ray((lx, ly, ux, uy, r[k]), unfold, -1, max_bounces)
             out_dir[m, 0] = px
             out_dir[m, 1] = py
         else:
@@ -167,22 +167,27 @@ def batch_zones(scan, tracks, opt, zones) -> int:
                 cnt += 1
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
-        k = zone_beams(scan, tr_segs[q], not tr_conf[q], unfold, 0, opt, zones, m)
+        k = zone_beams(scan, tr_segs[q], not tr_conf[q], (unfold, 0), opt, zones, m)
         m += k
     offsets[nt] = m
     return m
 
 
 @njit(cache=True)
-def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk: np.ndarray,
-              zs: np.ndarray, zcls: np.ndarray, ok: np.ndarray, neutral: np.ndarray,
-              step: float, min_ok: int, max_fail: int, out_fold: np.ndarray,
-              out_ev: np.ndarray) -> int:
+def grow_runs(tracks, entries, judged, opt, out_fold: np.ndarray, out_ev: np.ndarray) -> int:
     """The run logic of the growth beside the tracks (verify_beside_tracks), every track and
-    both ends.
+    both ends: tracks = (segments (nt, 4), confirmed (nt,)); their zone entries = (offsets
+    (nt + 1,), beam, along, kind: zone_beams'); judged = (ok, neutral) per entry: the beam
+    verified, neither way; opt: bundles.GrowOptions (step, min_beams, max_fail).
     out_fold (zone entries, bool): beams to fold; out_ev (2 * tracks, 4): per track and side
     (side +1 first) whether it grew, the zone entry of the last verified beam and of the
     outer return (-1 none). Returns the number of grow events."""
+    tr_segs, tr_conf = tracks
+    offsets, zk, zs, zcls = entries
+    ok, neutral = judged
+    step = opt.step
+    min_ok = opt.min_beams
+    max_fail = opt.max_fail
     nt = tr_segs.shape[0]
     m = zs.shape[0]
     for a in range(m):
@@ -298,9 +303,9 @@ def observe_tracks(scan, tracks, opt, refl, zones, points) -> int:
     zones.count[0] = mz
     zones.passing_count[0] = nthru
     if nt:
-        surface_hits(r, valid, u, lx, ly, tr_segs, opt.fold_tol, opt.cos_max_incidence,
-                     opt.cos_normal, 0.1, scan.beam_geometry, zones.surface_hits,
-                     zones.passes)
+        surface_hits(Beams(r, valid, u, lx, ly), tr_segs,
+                     SurfaceOptions(opt.fold_tol, opt.cos_max_incidence, opt.cos_normal, 0.1),
+                     scan.beam_geometry, zones.surface_hits, zones.passes)
     pts = points.xy
     base, _, _ = section_starts(refl.count[0], nthru, 0)
     c = math.cos(pose[2])
@@ -368,11 +373,10 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
                     # whose reflection fits as well as the point as measured continues the
                     # mirror (an image on a mapped wall behind it fits both ways)
                     k = zk[a]
-                    okz[a] = band_blocked(pose, lx, ly, u[k, 0], u[k, 1], zt[a],
-                                          grid.behind_band, grid.index, grid.lut,
-                                          grid.origin, grid.resolution, grid.occupied)
-        grow_runs(tr_segs, tr_conf, zoff, zk[:mz], zs[:mz], zcls[:mz], okz[:mz],
-                  neutral[:mz], opt.step, opt.min_beams, opt.max_fail, zones.fold, ev)
+                    okz[a] = band_blocked(pose, (lx, ly, u[k, 0], u[k, 1]), zt[a],
+                                          grid.behind_band, grid)
+        grow_runs((tr_segs, tr_conf), (zoff, zk[:mz], zs[:mz], zcls[:mz]),
+                  (okz[:mz], neutral[:mz]), opt, zones.fold, ev)
     else:
         for row in range(ev.shape[0]):
             ev[row, 0] = 0

@@ -1,17 +1,29 @@
 """numba kernels of the small 2-D ICP: the beam nearest a point's bearing (_rel_angle,
 bearing_index), nearest-neighbour search among the scan points (_nearest_beam; on the padded
 scan: pad_scan, pad_set; the ICP searches it inline), the scan's normals (scan_normals) and
-the ICP itself (icp_2d, icp_padded). Conventions in :mod:`mirror_pre.gaps`.
+the ICP itself (icp_2d, icp_padded) of a point set against an :class:`IcpScan` with
+:class:`IcpOptions`. Conventions in :mod:`mirror_pre.gaps`.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .common import ATAN_TOL, EPS, TWO_PI, atan2_approx
+
+#: the scan the ICP aligns to (robot frame): its points x, y (n,), their normals (n, 2)
+#: ((0, 0): none), which to use (n,) bool, the padded copy for the neighbour search
+#: (pad_scan; one row: none, the plain search), the sensor position and the beam geometry
+#: (bearing of beam k: b0 + k inc; circular: a full turn)
+IcpScan = namedtuple("IcpScan", ["x", "y", "normals", "use", "padded", "laser_x", "laser_y",
+                                 "b0", "inc", "circular"])
+#: neighbours searched within ``window`` beams of a point's bearing (< 0: all beams); the
+#: correspondence distance shrinks from 2 max_dist to max_dist over ``iterations``
+IcpOptions = namedtuple("IcpOptions", ["window", "max_dist", "iterations"])
 
 
 @njit(cache=True, inline="always")
@@ -53,12 +65,16 @@ def bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: fl
     return int(round(_rel_angle(math.atan2(dy, dx), b0, inc) / ainc))
 
 
-@njit(cache=True)
-def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.ndarray,
-                  lx: float, ly: float, b0: float, inc: float, circular: bool, window: int,
-                  max_d2: float):
-    """Index of the nearest usable scan point to (px, py) among the beams within ``window``
-    of the point's bearing (all beams when ``window`` < 0); -1 if none within max_d2."""
+@njit(cache=True, inline="always")
+def _nearest_beam(px: float, py: float, target, window: int, max_d2: float):
+    """Index of the nearest usable point of ``target`` (IcpScan) to (px, py) among the beams
+    within ``window`` of the point's bearing (all beams when ``window`` < 0); -1 if none
+    within max_d2. (Inlined: a call per point passing the arrays would cost their
+    reference counts.)"""
+    sx = target.x
+    sy = target.y
+    use = target.use
+    circular = target.circular
     n = sx.shape[0]
     best = -1
     bd = max_d2
@@ -71,7 +87,7 @@ def _nearest_beam(px: float, py: float, sx: np.ndarray, sy: np.ndarray, use: np.
                 bd = dd
                 best = k
         return best, bd
-    kc = bearing_index(px, py, lx, ly, b0, inc)
+    kc = bearing_index(px, py, target.laser_x, target.laser_y, target.b0, target.inc)
     for dk in range(-window, window + 1):
         k = kc + dk
         if circular:  # (no integer modulo: it would dominate this loop)
@@ -132,23 +148,24 @@ def scan_normals(sx: np.ndarray, sy: np.ndarray, valid: np.ndarray, circular: bo
 
 
 @njit(cache=True)
-def icp_2d(src: np.ndarray, sx: np.ndarray, sy: np.ndarray, normals: np.ndarray,
-           use: np.ndarray, lx: float, ly: float, b0: float, inc: float, circular: bool,
-           window: int, max_dist: float, iterations: int):
-    """ICP of ``src`` (m, 2) against the scan points (sx, sy)[use]: point-to-line where the
-    scan point has a normal, point-to-point otherwise; nearest neighbours searched by bearing
-    (``window`` beams either side; all beams when < 0); Gauss-Newton with a little damping;
-    the correspondence distance shrinks from 2 max_dist to max_dist. Returns (dx, dy, dtheta,
-    correspondences, rms) of the rigid motion x -> R(dtheta) x + (dx, dy) that moves src onto
-    the scan; (0, 0, 0, k, nan) with fewer than 3 correspondences.
+def icp_2d(src: np.ndarray, target, opt):
+    """ICP of ``src`` (m, 2) against the points of ``target`` (IcpScan; its padded copy is
+    made here) with ``opt`` (IcpOptions): point-to-line where the scan point has a normal,
+    point-to-point otherwise; nearest neighbours searched by bearing (``window`` beams either
+    side; all beams when < 0); Gauss-Newton with a little damping; the correspondence
+    distance shrinks from 2 max_dist to max_dist. Returns (dx, dy, dtheta, correspondences,
+    rms) of the rigid motion x -> R(dtheta) x + (dx, dy) that moves src onto the scan; (0,
+    0, 0, k, nan) with fewer than 3 correspondences.
     """
-    n = sx.shape[0]
+    n = target.x.shape[0]
+    window = opt.window
     fast = window >= 0 and 2 * window + 1 <= n
     xyp = np.empty((n + 2 * (window + 2) if fast else 1, 2))
     if fast:
-        pad_scan(sx, sy, use, circular, window, xyp)
-    return icp_padded(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
-                iterations)
+        pad_scan(target.x, target.y, target.use, target.circular, window, xyp)
+    padded = IcpScan(target.x, target.y, target.normals, target.use, xyp, target.laser_x,
+                     target.laser_y, target.b0, target.inc, target.circular)
+    return icp_padded(src, padded, opt)
 
 
 @njit(cache=True)
@@ -195,9 +212,21 @@ def pad_set(xyp: np.ndarray, n: int, window: int, circular: bool, k: int, x: flo
 
 
 @njit(cache=True)
-def icp_padded(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window, max_dist,
-         iterations):
-    """icp_2d with the padded scan (pad_scan; one row: none, the plain search) passed in."""
+def icp_padded(src, target, opt):
+    """icp_2d with the padded scan in ``target.padded`` (pad_scan; one row: none, the plain
+    search)."""
+    sx = target.x
+    sy = target.y
+    normals = target.normals
+    xyp = target.padded
+    lx = target.laser_x
+    ly = target.laser_y
+    b0 = target.b0
+    inc = target.inc
+    circular = target.circular
+    window = opt.window
+    max_dist = opt.max_dist
+    iterations = opt.iterations
     m = src.shape[0]
     th = 0.0
     tx = 0.0
@@ -254,11 +283,9 @@ def icp_padded(src, sx, sy, normals, use, xyp, lx, ly, b0, inc, circular, window
                         while bi >= n:
                             bi -= n
                 if bi == -2:  # the bearing lies outside the padding: the plain search
-                    bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular,
-                                           window, md * md)
+                    bi, dd = _nearest_beam(x, y, target, window, md * md)
             else:
-                bi, dd = _nearest_beam(x, y, sx, sy, use, lx, ly, b0, inc, circular, window,
-                                       md * md)
+                bi, dd = _nearest_beam(x, y, target, window, md * md)
             if bi < 0:
                 continue
             ex = x - sx[bi]

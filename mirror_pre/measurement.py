@@ -27,7 +27,7 @@ from numba import njit
 
 from .common import points_to_map, section_starts
 from .endpoints import cos_incidence, end_weight
-from .icp import icp_2d, icp_padded, pad_scan, pad_set, scan_normals
+from .icp import IcpOptions, IcpScan, icp_2d, icp_padded, pad_scan, pad_set, scan_normals
 from .reflection import batch_reflect, geometric_ok
 
 # columns of a measurement row (verification.verify_and_measure, measure_gap)
@@ -53,9 +53,11 @@ def unrefined(c, lines, lines2, disp, ok) -> None:
 
 
 @njit(cache=True)
-def scan_points(scan, opt, sx, sy, normals):
-    """The scan's returns (sx, sy), their normals and (uniform scans) the padded copy for
-    the ICP's neighbour search (icp.pad_scan; one row otherwise)."""
+def scan_points(scan, opt, normals):
+    """The scan as the ICP's target (icp.IcpScan): its returns, their normals (into
+    ``normals``), a scratch mask of the points to use and (uniform scans) the padded copy for
+    the neighbour search (icp.pad_scan; one row otherwise); the beam geometry of a uniform
+    scan (the search by bearing), else none (the search over all beams)."""
     r = scan.ranges
     valid = scan.valid
     u = scan.u
@@ -64,6 +66,9 @@ def scan_points(scan, opt, sx, sy, normals):
     n = r.shape[0]
     circular = scan.circular
     window = opt.icp_window
+    sx = np.empty(n)
+    sy = np.empty(n)
+    use = np.empty(n, dtype=np.bool_)
     for k in range(n):
         if valid[k]:
             sx[k] = lx + r[k] * u[k, 0]
@@ -75,20 +80,28 @@ def scan_points(scan, opt, sx, sy, normals):
     if scan.uniform and window >= 0 and 2 * window + 1 <= n:
         xyp = np.empty((n + 2 * (window + 2), 2))
         pad_scan(sx, sy, valid, circular, window, xyp)
-        return xyp
-    return np.empty((1, 2))
+    else:
+        xyp = np.empty((1, 2))
+    if scan.uniform:
+        return IcpScan(sx, sy, normals, use, xyp, lx, ly, scan.b0, scan.inc, circular)
+    return IcpScan(sx, sy, normals, use, xyp, lx, ly, 0.0, 1.0, False)
 
 
 @njit(cache=True)
-def refine_one(c, scan, opt, cands, lines, refl, sx, sy, normals, use, xyp, refine) -> None:
-    """ICP of candidate c's reflected returns (refl) against the rest of the scan (the motion
-    (dx, dy, dtheta) for the covariance) and the line corrected by that motion: refine.motion
-    [c], refine.lines[c], refine.usable[c] (the corrected line is usable). ``use`` (n,)
-    scratch; ``xyp`` the scan padded for the neighbour search (one row: none)."""
+def refine_one(c, scan, opt, cand, refl, target, refine) -> None:
+    """ICP of candidate c's (bundles.Candidates) reflected returns (refl) against the rest
+    of the scan (``target``: scan_points; its use mask and padded copy are changed and
+    restored here) for the motion (dx, dy, dtheta) of the covariance, and the line corrected
+    by that motion: refine.motion[c], refine.lines[c], refine.usable[c] (the corrected line
+    is usable); opt: bundles.MeasureOptions."""
     r = scan.ranges
     valid = scan.valid
-    lx = scan.laser[0]
-    ly = scan.laser[1]
+    cands = cand.gaps
+    lines = cand.lines
+    sx = target.x
+    sy = target.y
+    use = target.use
+    xyp = target.padded
     lines2 = refine.lines
     disp = refine.motion
     ok = refine.usable
@@ -107,14 +120,13 @@ def refine_one(c, scan, opt, cands, lines, refl, sx, sy, normals, use, xyp, refi
         use[k] = False
         if padded and valid[k]:
             pad_set(xyp, n, window, circular, k, 1e30, 1e30)
-    if scan.uniform:
-        dx, dy, dth, nc, _ = icp_padded(cref[a0:a1], sx, sy, normals, use,
-                                        xyp if padded else xyp[:1], lx, ly, scan.b0,
-                                        scan.inc, circular, window, opt.icp_max_dist,
-                                        opt.icp_iterations)
-    else:
-        dx, dy, dth, nc, _ = icp_2d(cref[a0:a1], sx, sy, normals, use, lx, ly, 0.0, 1.0,
-                                    False, -1, opt.icp_max_dist, opt.icp_iterations)
+    if scan.uniform:  # (not padded: target.padded is the one row of none)
+        dx, dy, dth, nc, _ = icp_padded(cref[a0:a1], target,
+                                        IcpOptions(window, opt.icp_max_dist,
+                                                   opt.icp_iterations))
+    else:  # the search over all beams
+        dx, dy, dth, nc, _ = icp_2d(cref[a0:a1], target,
+                                    IcpOptions(-1, opt.icp_max_dist, opt.icp_iterations))
     if padded:
         for ku in range(cands[c, 0] + 1, cands[c, 1]):
             k = ku % n
@@ -168,7 +180,7 @@ def reflect_refined(scan, tracks, cand, ropt, refine, refl_refined) -> int:
     woff = np.empty(nw + 1, dtype=np.int64)
     m2 = 0
     if nw:
-        m2 = batch_reflect(scan, cand.gaps[:cnt], refine.lines[:cnt], which[:nw],
+        m2 = batch_reflect(scan, (cand.gaps[:cnt], refine.lines[:cnt], which[:nw]),
                            tracks.segs[:nt], ropt, refl_refined, woff)
     end = 0
     q = 0
@@ -185,16 +197,21 @@ def reflect_refined(scan, tracks, cand, ropt, refine, refl_refined) -> int:
 
 
 @njit(cache=True)
-def refine_sightings(scan, tracks, cand, refl, zones, vopt, mopt, ropt, refine, refl_refined,
-                     points) -> int:
-    """Before the scoring: the ICP and corrected lines of the sightings of confirmed tracks
-    that can be plausible (reflection.geometric_ok; refine.early marks them) when at most
-    mopt.max_refine are, and the reflections across the corrected lines, in the map frame,
-    into the last section of the score array (common.section_starts). Returns how many
-    points (0: none refined)."""
-    r = scan.ranges
+def refine_sightings(scan, w, o) -> int:
+    """Before the scoring (w: bundles.DetectionWork, o: bundles.StepOptions): the ICP and
+    corrected lines (w.refine) of the sightings (w.cand, w.refl) of confirmed tracks that can
+    be plausible (reflection.geometric_ok with o.verify; w.refine.early marks them) when at
+    most o.measure.max_refine are, and the reflections across the corrected lines
+    (w.refl_refined, o.reflect), in the map frame, into the last section of the score array
+    w.points (common.section_starts). Returns how many points (0: none refined)."""
+    tracks = w.tracks
+    cand = w.cand
+    refl = w.refl
+    refine = w.refine
+    refl_refined = w.refl_refined
+    vopt = o.verify
+    mopt = o.measure
     valid = scan.valid
-    n = r.shape[0]
     cnt = cand.count[0]
     kind = cand.kind
     ok = refine.usable
@@ -208,9 +225,7 @@ def refine_sightings(scan, tracks, cand, refl, zones, vopt, mopt, ropt, refine, 
     refl_refined.count[0] = 0
     ng = 0
     for q in range(cnt):
-        pre[q] = kind[q] == 1 and geometric_ok(valid, cand.gaps, refl.offsets, refl.depth, q,
-                                                vopt.min_depth, vopt.min_points,
-                                                vopt.min_return_share)
+        pre[q] = kind[q] == 1 and geometric_ok(valid, cand.gaps, refl, q, vopt)
         if pre[q]:
             ng += 1
     if ng > mopt.max_refine:
@@ -219,39 +234,34 @@ def refine_sightings(scan, tracks, cand, refl, zones, vopt, mopt, ropt, refine, 
         ng = 0
     if ng == 0:
         return 0
-    sx = np.empty(n)
-    sy = np.empty(n)
-    xyp = scan_points(scan, mopt, sx, sy, refine.normals)
-    use = np.empty(n, dtype=np.bool_)
+    target = scan_points(scan, mopt, refine.normals)
     for q in range(cnt):
         if pre[q]:
-            refine_one(q, scan, mopt, cand.gaps, cand.lines, refl, sx, sy, refine.normals,
-                       use, xyp, refine)
-    _, _, rbase = section_starts(refl.count[0], zones.passing_count[0], cnt)
-    m2 = reflect_refined(scan, tracks, cand, ropt, refine, refl_refined)
-    points_to_map(refl_refined.points, m2, scan.pose, points.xy, rbase)
+            refine_one(q, scan, mopt, cand, refl, target, refine)
+    _, _, rbase = section_starts(refl.count[0], w.zones.passing_count[0], cnt)
+    m2 = reflect_refined(scan, tracks, cand, o.reflect, refine, refl_refined)
+    points_to_map(refl_refined.points, m2, scan.pose, w.points.xy, rbase)
     return m2
 
 
 @njit(cache=True)
-def refine_chosen(scan, tracks, cand, refl, verdict, mopt, ropt, refine, refl_refined) -> int:
+def refine_chosen(scan, w, o) -> int:
     """After the scoring, when a candidate chosen for refinement (verification.
-    choose_for_refinement) was not refined before: its ICP, then the reflections across
-    every usable corrected line, in the map frame, in refl_refined.points (to be scored for
-    verification.verify_and_measure). Returns how many points."""
-    n = scan.ranges.shape[0]
+    choose_for_refinement: w.verdict.chosen) was not refined before: its ICP (w.refine,
+    o.measure), then the reflections across every usable corrected line (o.reflect), in the
+    map frame, in w.refl_refined.points (to be scored for verification.verify_and_measure).
+    Returns how many points."""
+    cand = w.cand
+    refine = w.refine
+    refl_refined = w.refl_refined
     cnt = cand.count[0]
-    sel = verdict.chosen
+    sel = w.verdict.chosen
     pre = refine.early
-    sx = np.empty(n)
-    sy = np.empty(n)
-    xyp = scan_points(scan, mopt, sx, sy, refine.normals)
-    use = np.empty(n, dtype=np.bool_)
+    target = scan_points(scan, o.measure, refine.normals)
     for c in range(cnt):
         if sel[c] and not pre[c]:
-            refine_one(c, scan, mopt, cand.gaps, cand.lines, refl, sx, sy, refine.normals,
-                       use, xyp, refine)
-    m2 = reflect_refined(scan, tracks, cand, ropt, refine, refl_refined)
+            refine_one(c, scan, o.measure, cand, w.refl, target, refine)
+    m2 = reflect_refined(scan, w.tracks, cand, o.reflect, refine, refl_refined)
     pts2 = refl_refined.points
     points_to_map(pts2, m2, scan.pose, pts2, 0)
     return m2
@@ -287,14 +297,17 @@ def line_to_map(alpha, rho, s11, s22, pose, cov):
 
 
 @njit(cache=True)
-def measure_gap(scan, opt, i, ju, line, d, score, candidate, row) -> None:
-    """The measurement of accepted gap (i, ju) with its final line (nx, ny, c) and ICP
+def measure_gap(scan, opt, gap, line, d, scored, row) -> None:
+    """The measurement of accepted gap = (i, ju) with its final line (nx, ny, c) and ICP
     motion d (dx, dy, dtheta; NaN: no ICP, the sigmas times opt.no_icp_factor), into ``row``
-    (columns :data:`MEAS`): the line in the map frame (alpha, rho) with its covariance
-    (:func:`line_to_map` of Sigma = diag(sigma_alpha^2 + dtheta^2, sigma_rho^2 + dx^2 + dy^2));
-    the inner ends (where the first and last beams inside the gap cross the line) and the
-    outer ones (p_i, p_j), map frame; their weights; the gap's segment on its line (robot
-    frame, for folding with the gaps verified in this scan)."""
+    (columns :data:`MEAS`; scored = (its final score, the candidate's index)): the line in
+    the map frame (alpha, rho) with its covariance (:func:`line_to_map` of Sigma =
+    diag(sigma_alpha^2 + dtheta^2, sigma_rho^2 + dx^2 + dy^2)); the inner ends (where the
+    first and last beams inside the gap cross the line) and the outer ones (p_i, p_j), map
+    frame; their weights; the gap's segment on its line (robot frame, for folding with the
+    gaps verified in this scan)."""
+    i, ju = gap
+    score, candidate = scored
     r = scan.ranges
     u = scan.u
     lx = scan.laser[0]

@@ -7,8 +7,9 @@ see verification.judge_candidates); a line through a doorway or between furnitur
 mapped structure on it where the beams pass.
 
 The grid is the one a scoring object carries (stage_inputs.score_grid: ``index`` (H, W) into
-``lut``); occupied cells are those whose score is the table's highest (distance 0 to an
-obstacle in a likelihood field), passed as ``occ``.
+``lut``), as the kernels take it: bundles.MapGrid (index, lut, origin, resolution; occupied
+cells are those whose score reaches ``occupied``, the table's highest: distance 0 to an
+obstacle in a likelihood field, :func:`occupied_level`).
 """
 
 from __future__ import annotations
@@ -30,12 +31,16 @@ def occupied_level(lut: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def ray_blocked(ax: float, ay: float, bx: float, by: float, index: np.ndarray,
-                lut: np.ndarray, origin: np.ndarray, res: float, occ: float) -> bool:
-    """True when the segment a -> b (map frame, metres) enters an occupied cell (score >=
-    occ): every cell the segment passes through is visited once (Amanatides & Woo's
-    traversal, the cell of a as in stage_inputs.grid_scores), cells off the map are free. False
-    for non-finite input."""
+def ray_blocked(ax: float, ay: float, bx: float, by: float, grid) -> bool:
+    """True when the segment a -> b (map frame, metres) enters an occupied cell of ``grid``
+    (bundles.MapGrid: score >= grid.occupied): every cell the segment passes through is
+    visited once (Amanatides & Woo's traversal, the cell of a as in stage_inputs.grid_scores),
+    cells off the map are free. False for non-finite input or a grid of resolution 0."""
+    index = grid.index
+    lut = grid.lut
+    origin = grid.origin
+    res = grid.resolution
+    occ = grid.occupied
     if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx)
             and math.isfinite(by) and res > 0.0):
         return False
@@ -116,12 +121,12 @@ def ray_blocked(ax: float, ay: float, bx: float, by: float, index: np.ndarray,
 
 
 @njit(cache=True)
-def band_blocked(pose: np.ndarray, lx: float, ly: float, ux: float, uy: float, t: float,
-                 band: float, index: np.ndarray, lut: np.ndarray, origin: np.ndarray,
-                 res: float, occ: float) -> bool:
-    """Whether the ray from the sensor (lx, ly) along (ux, uy) (robot frame, pose the robot
-    in the map) meets mapped structure within ``band`` of range ``t``: the stretch t - band
-    .. t + band (clipped at the sensor) enters an occupied cell."""
+def band_blocked(pose: np.ndarray, beam, t: float, band: float, grid) -> bool:
+    """Whether the ray ``beam`` = (lx, ly, ux, uy), from the sensor (lx, ly) along (ux, uy)
+    (robot frame, pose the robot in the map), meets mapped structure of ``grid``
+    (bundles.MapGrid) within ``band`` of range ``t``: the stretch t - band .. t + band
+    (clipped at the sensor) enters an occupied cell."""
+    lx, ly, ux, uy = beam
     t0 = max(t - band, 0.0)
     t1 = t + band
     if not (t1 > t0):
@@ -133,5 +138,4 @@ def band_blocked(pose: np.ndarray, lx: float, ly: float, ux: float, uy: float, t
     x1 = lx + t1 * ux
     y1 = ly + t1 * uy
     return ray_blocked(pose[0] + c * x0 - s * y0, pose[1] + s * x0 + c * y0,
-                       pose[0] + c * x1 - s * y1, pose[1] + s * x1 + c * y1, index, lut,
-                       origin, res, occ)
+                       pose[0] + c * x1 - s * y1, pose[1] + s * x1 + c * y1, grid)

@@ -37,10 +37,10 @@ def _similar(nx: float, ny: float, c: float, seg: np.ndarray, cos_gate: float,
 
 
 @njit(cache=True)
-def batch_reflect(scan, cands: np.ndarray, lines: np.ndarray, which: np.ndarray,
-                  tr_segs: np.ndarray, opt, out, offsets: np.ndarray) -> int:
-    """Method step 2 for the candidates ``which`` (indices into cands (K, 2) / lines (K, 3)
-    n . x = c; a line (0, 0, 0) gives none) of ``scan`` (bundles.Scan): the returns of the
+def batch_reflect(scan, chosen, tr_segs: np.ndarray, opt, out, offsets: np.ndarray) -> int:
+    """Method step 2 for the candidates chosen = (gaps, lines, which): ``which`` indices
+    into gaps (K, 2) / lines (K, 3) n . x = c (a line (0, 0, 0) gives none), of ``scan``
+    (bundles.Scan): the returns of the
     beams strictly between each candidate's i and ju (indices mod n) reflected across its
     line, p'_k = p_k - 2 (n . p_k - c) n, the reflected rays unfolded through further
     mirrors up to ``opt.max_bounces - 1`` more times (opt: bundles.ReflectOptions), the
@@ -52,6 +52,7 @@ def batch_reflect(scan, cands: np.ndarray, lines: np.ndarray, which: np.ndarray,
     ``unfolded`` as measured but unfolded through the tracks, ``measured`` as measured,
     ``beam`` the beam, ``depth`` how far behind the line the return lies (0 in front of it).
     Returns the number of points (also out.count)."""
+    cands, lines, which = chosen
     r = scan.ranges
     valid = scan.valid
     u = scan.u
@@ -132,7 +133,7 @@ def batch_reflect(scan, cands: np.ndarray, lines: np.ndarray, which: np.ndarray,
                 rx = ux - 2.0 * den * nx
                 ry = uy - 2.0 * den * ny
                 if unfold:
-                    qx, qy = trace_ray_masked(hx, hy, rx, ry, r[k] - t, segs, use,
+                    qx, qy = trace_ray_masked((hx, hy, rx, ry, r[k] - t), segs, use,
                                               max_bounces - 1, 0)
                 else:
                     qx = hx + (r[k] - t) * rx
@@ -141,7 +142,7 @@ def batch_reflect(scan, cands: np.ndarray, lines: np.ndarray, which: np.ndarray,
             out_raw[m, 1] = py
             if any_use and max_bounces > 0:
                 use[0] = False  # as measured: without this candidate
-                px, py = trace_ray_masked(lx, ly, ux, uy, r[k], segs, use, max_bounces)
+                px, py = trace_ray_masked((lx, ly, ux, uy, r[k]), segs, use, max_bounces)
                 use[0] = True
             out_ref[m, 0] = qx
             out_ref[m, 1] = qy
@@ -172,7 +173,7 @@ def reflect_candidates(scan, tracks, cand, opt, refl, points) -> int:
     refl.count[0] = 0
     if cnt:
         which = np.arange(cnt)
-        m1 = batch_reflect(scan, cand.gaps[:cnt], cand.lines[:cnt], which, tracks.segs[:nt],
+        m1 = batch_reflect(scan, (cand.gaps[:cnt], cand.lines[:cnt], which), tracks.segs[:nt],
                            opt, refl, refl.offsets)
     c = math.cos(pose[2])
     s = math.sin(pose[2])
@@ -191,9 +192,16 @@ def reflect_candidates(scan, tracks, cand, opt, refl, points) -> int:
 
 
 @njit(cache=True)
-def geometric_ok(valid, cands, offsets, depth, c, min_depth, min_points, share) -> bool:
-    """The part of the plausibility test that needs no scores: enough returns well behind
-    the line (depth >= min_depth), returns from enough of the gap's beams."""
+def geometric_ok(valid, cands, refl, c, opt) -> bool:
+    """The part of the plausibility test (opt: bundles.VerifyOptions) that needs no scores
+    for candidate c of cands (K, 2) with its reflections refl (bundles.Reflections): enough
+    returns well behind the line (depth >= opt.min_depth), returns from enough of the gap's
+    beams (opt.min_return_share; ``valid`` the scan's returned beams)."""
+    offsets = refl.offsets
+    depth = refl.depth
+    min_depth = opt.min_depth
+    min_points = opt.min_points
+    share = opt.min_return_share
     n = valid.shape[0]
     nd = 0
     for q in range(offsets[c], offsets[c + 1]):

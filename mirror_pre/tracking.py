@@ -414,8 +414,8 @@ class Tracker:
         ``inner``; ``outer`` (on the line) is where a wall returned the beam after them."""
         self._own(t)
         st = self.store
-        o = outer if outer is not None else (0.0, 0.0)
-        g = np.array([1.0, side, inner[0], inner[1], weight, outer is not None, o[0], o[1]],
+        ox, oy = outer if outer is not None else (0.0, 0.0)
+        g = np.array([1.0, side, inner[0], inner[1], weight, outer is not None, ox, oy],
                      dtype=np.float64)  # a growth row (growth.GROW_ROW)
         TK.grow(st.nb, t._k, g, self.tp)
 

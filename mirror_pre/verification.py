@@ -119,10 +119,12 @@ def _best(sc, at) -> float:
 
 
 @njit(cache=True)
-def behind_line(scan, line, beams, deep, a, b, min_points, grid, band) -> bool:
+def behind_line(scan, line, returns, min_points, grid, band) -> bool:
     """Whether at least the share grid.behind_share (and min_points) of a candidate's
-    returns well behind its line (deep, beams[a:b]) pass mapped structure where they cross
-    the line (raycast.band_blocked, within ``band``; grid: bundles.MapGrid)."""
+    returns well behind its line (``returns`` = (beams, deep, a, b): the beams[q] with
+    deep[q], q in [a, b)) pass mapped structure where they cross the line
+    (raycast.band_blocked, within ``band``; grid: bundles.MapGrid)."""
+    beams, deep, a, b = returns
     r = scan.ranges
     u = scan.u
     lx = scan.laser[0]
@@ -144,20 +146,24 @@ def behind_line(scan, line, beams, deep, a, b, min_points, grid, band) -> bool:
         if not (t > 0.0 and t < r[k]):
             continue
         m += 1
-        if band_blocked(pose, lx, ly, u[k, 0], u[k, 1], t, band, grid.index, grid.lut,
-                        grid.origin, grid.resolution, grid.occupied):
+        if band_blocked(pose, (lx, ly, u[k, 0], u[k, 1]), t, band, grid):
             nb += 1
     return m >= min_points and nb >= grid.behind_share * m
 
 
 @njit(cache=True)
-def judge_candidates(scan, cand, refl, zones, opt, grid, scores, verdict) -> bool:
-    """Per candidate (bundles: Scan, Candidates, Reflections, Zones for the layout,
-    VerifyOptions, MapGrid, the scores of the score array, Verdicts): the trimmed mean score
-    of its reflected returns well behind the line (reflected_score) and of its returns as
-    measured, with or without the known mirrors, the better of the two (measured_score);
-    plausible: enough returns, the reflection fits (>= tau or better than as measured), end
-    support. Returns whether any is plausible."""
+def judge_candidates(scan, w, o, grid, scores) -> bool:
+    """Per candidate (bundles: Scan; DetectionWork w: its cand, refl, zones for the layout,
+    the verdicts filled; StepOptions o: o.verify; MapGrid; the scores of the score array):
+    the trimmed mean score of its reflected returns well behind the line (reflected_score)
+    and of its returns as measured, with or without the known mirrors, the better of the two
+    (measured_score); plausible: enough returns, the reflection fits (>= tau or better than
+    as measured), end support. Returns whether any is plausible."""
+    cand = w.cand
+    refl = w.refl
+    zones = w.zones
+    opt = o.verify
+    verdict = w.verdict
     r = scan.ranges
     valid = scan.valid
     n = r.shape[0]
@@ -210,8 +216,8 @@ def judge_candidates(scan, cand, refl, zones, opt, grid, scores, verdict) -> boo
         # grows by as much)
         behind[c] = False
         if use_grid and base_ok and (m_dir[c] > opt.direct_max or sup < opt.end_support):
-            behind[c] = behind_line(scan, cand.lines[c], refl.beam, deep, coff[c],
-                                    coff[c + 1], min_points, grid, band)
+            behind[c] = behind_line(scan, cand.lines[c], (refl.beam, deep, coff[c], coff[c + 1]),
+                                    min_points, grid, band)
         if behind[c]:
             sup = min(_best(sc, sbase + NSUP * 2 * c), _best(sc, sbase + NSUP * (2 * c + 1)))
         plaus[c] = base_ok and sup >= opt.end_support
@@ -272,14 +278,20 @@ def choose_for_refinement(scan, cand, verdict, refine, mopt) -> bool:
 
 
 @njit(cache=True)
-def verify_and_measure(scan, cand, refine, refl_refined, verdict, opt, mopt,
-                       refined_scores) -> int:
+def verify_and_measure(scan, w, o, refined_scores) -> int:
     """Final scores (the corrected line where its reflection fits at least as well:
-    ``refined_scores`` of refl_refined's points), verification (tau, direct_max unless the
-    returns lie behind mapped structure on the line (verdict.behind_wall), direct_margin),
-    the choice of non-overlapping gaps, best first, and their measurements
-    (measurement.measure_gap) in verdict.measurements (columns measurement.MEAS). Returns
-    the number of accepted candidates, listed in verdict.order."""
+    ``refined_scores`` of w.refl_refined's points), verification (o.verify: tau, direct_max
+    unless the returns lie behind mapped structure on the line (verdict.behind_wall),
+    direct_margin), the choice of non-overlapping gaps (w.cand, w.refine), best first, and
+    their measurements (measurement.measure_gap, o.measure) in w.verdict.measurements
+    (columns measurement.MEAS). Returns the number of accepted candidates, listed in
+    w.verdict.order."""
+    cand = w.cand
+    refine = w.refine
+    refl_refined = w.refl_refined
+    verdict = w.verdict
+    opt = o.verify
+    mopt = o.measure
     r = scan.ranges
     n = r.shape[0]
     min_depth = opt.min_depth
@@ -353,7 +365,7 @@ def verify_and_measure(scan, cand, refine, refl_refined, verdict, opt, mopt,
         row = meas[na]
         for e in range(3):
             use_disp[e] = disp[c, e]
-        measure_gap(scan, mopt, cands[c, 0], cands[c, 1], final_lines[c], use_disp,
-                    final_score[c], c, row)
+        measure_gap(scan, mopt, (cands[c, 0], cands[c, 1]), final_lines[c], use_disp,
+                    (final_score[c], c), row)
         na += 1
     return na

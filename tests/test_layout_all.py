@@ -82,3 +82,85 @@ def test_transports_live_in_one_package(dep, home):
     users = sorted({m for m in MODULES for t, _ in IMPORTS[m]
                     if t == dep or t.startswith(dep + ".")})
     assert all(m.startswith(home) for m in users), users
+
+
+#: the most parameters a numba kernel takes: a kernel takes a few named bundles
+#: (mirror_pre.bundles structrefs, the namedtuples of its module, small tuples such as a ray
+#: (x, y, dx, dy, length)), not a row of positional buffers and options
+MAX_KERNEL_PARAMS = 7
+#: kernels that keep a longer signature, and why
+LONG_KERNELS = {
+    # the stage's per-scan calls from Python hand over the caller's arrays as they are: a
+    # tuple of arrays costs more to dispatch than the arrays one by one (9 arrays 3.0 us a
+    # call, 5 of them in a tuple 4.7 us, in a namedtuple 15 us; numba 0.6x, 2 loaded cores)
+    "mirror_pre/folding.py:fold_beams": "per-scan entry from Python (out, folded, ends)",
+    "mirror_pre/stage_inputs.py:scan_inputs": "per-scan entry from Python (the raw inputs)",
+    # mcl/kernels: the localizer's kernels, being reworked under issue 17 (motion, resample,
+    # estimate, the ray casts); listed here until that work lands
+    "mcl/kernels/health.py:count_fitting": "issue 17",
+    "mcl/kernels/resample.py:kld_count_along": "issue 17",
+    "mcl/kernels/resample.py:kld_resample": "issue 17",
+    "mcl/kernels/segments.py:cast_world_ray": "issue 17",
+    "mcl/kernels/segments.py:_cast_into": "issue 17",
+    "mcl/kernels/segments.py:cast_world_rays": "issue 17",
+    "mcl/kernels/segments.py:cast_world_rays_parallel": "issue 17",
+    "mcl/kernels/segments.py:cast_beam": "issue 17",
+    "mcl/kernels/sensor.py:beam_model_terms": "issue 17",
+}
+
+
+def _jitted(f: ast.FunctionDef) -> bool:
+    for d in f.decorator_list:
+        t = d.func if isinstance(d, ast.Call) else d
+        if (t.attr if isinstance(t, ast.Attribute) else getattr(t, "id", "")) in (
+                "njit", "jit", "vectorize", "guvectorize"):
+            return True
+    return False
+
+
+def _params(f: ast.FunctionDef) -> list[str]:
+    a = f.args
+    return [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+
+
+def _is_bundle_factory(path: Path, f: ast.FunctionDef) -> bool:
+    """A structref's constructor in mirror_pre/bundles.py: one parameter per field, by
+    definition (``return XNb(<its parameters, in order>)``)."""
+    if path.name != "bundles.py" or len(f.body) != 1 or not isinstance(f.body[0], ast.Return):
+        return False
+    call = f.body[0].value
+    return (isinstance(call, ast.Call) and isinstance(call.func, ast.Name)
+            and call.func.id.endswith("Nb")
+            and [getattr(x, "id", None) for x in call.args] == _params(f))
+
+
+def _kernels():
+    for pkg in ("mirror_pre", "mcl/kernels"):
+        for p in sorted((ROOT / pkg).rglob("*.py")):
+            for f in ast.walk(ast.parse(p.read_text())):
+                if isinstance(f, ast.FunctionDef) and _jitted(f):
+                    yield p, f
+
+
+def test_numba_kernels_take_a_few_named_bundles():
+    found = {f"{p.relative_to(ROOT).as_posix()}:{f.name}": len(_params(f))
+             for p, f in _kernels() if not _is_bundle_factory(p, f)}
+    assert len(found) > 150  # the kernels are found
+    long_ = {k: n for k, n in found.items() if n > MAX_KERNEL_PARAMS}
+    assert set(long_) <= set(LONG_KERNELS), sorted(set(long_) - set(LONG_KERNELS))
+    stale = sorted(k for k in LONG_KERNELS if k not in long_)
+    assert not stale, stale  # an allowed kernel that got shorter leaves the list
+
+
+def test_no_numbered_option_slots():
+    """Options travel as named fields (bundles, records), not as par[3] / ipar[14]."""
+    bad = []
+    for pkg in ("mirror_pre", "mcl/kernels"):
+        for p in sorted((ROOT / pkg).rglob("*.py")):
+            for node in ast.walk(ast.parse(p.read_text())):
+                if (isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name)
+                        and node.value.id in ("par", "ipar", "opt", "opts", "tp", "o")
+                        and isinstance(node.slice, ast.Constant)
+                        and isinstance(node.slice.value, int) and node.slice.value != 0):
+                    bad.append(f"{p.relative_to(ROOT)}:{node.lineno}")
+    assert not bad, bad

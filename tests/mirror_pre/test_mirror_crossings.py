@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from kernel_inputs import BG, N, U, crossings_ref, scene
 
-from mirror_pre.crossings import NO_BG, explain_beams, surface_hits
+from mirror_pre.crossings import NO_BG, Beams, SurfaceOptions, explain_beams, surface_hits
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -17,7 +17,7 @@ def test_explain_beams_matches_the_reference(seed):
     q = np.empty(N, dtype=np.int64)
     t = np.empty(N)
     for bg in (BG, NO_BG):
-        cnt = explain_beams(r, valid, U, lx, ly, segs, use, 0.08, bg, q, t)
+        cnt = explain_beams(Beams(r, valid, U, lx, ly), segs, use, 0.08, bg, q, t)
         best, tb = crossings_ref(r, valid, segs, lx, ly, 0.08, use)
         assert np.array_equal(q, best) and cnt == int((best >= 0).sum())
         assert np.allclose(t[best >= 0], tb[best >= 0], rtol=0, atol=1e-12)
@@ -36,7 +36,8 @@ def test_surface_hits_match_the_reference(seed):
     for bg in (BG, NO_BG):
         surf = np.empty(4, dtype=np.int64)
         thru = np.empty(4, dtype=np.int64)
-        surface_hits(r, valid, U, lx, ly, segs, 0.05, 0.2, 0.99, 0.1, bg, surf, thru)
+        surface_hits(Beams(r, valid, U, lx, ly), segs, SurfaceOptions(0.05, 0.2, 0.99, 0.1), bg,
+                     surf, thru)
         best, tb = crossings_ref(r, valid, segs, lx, ly, 0.0, vmin=0.1, inf_invalid=False)
         ref_s, ref_t = np.zeros(4, int), np.zeros(4, int)
         for k in np.flatnonzero(best >= 0):

@@ -10,8 +10,15 @@ import pytest
 from kernel_inputs import BG, N, U, crossings_ref, scan_of, scene, unit
 
 from mirror_pre.bundles import fold_options
-from mirror_pre.crossings import NO_BG
-from mirror_pre.folding import cross_segments, cross_spanned, fold_beams, surface_from_segments
+from mirror_pre.crossings import NO_BG, Beams
+from mirror_pre.folding import (
+    Crossings,
+    CrossOptions,
+    cross_segments,
+    cross_spanned,
+    fold_beams,
+    surface_from_segments,
+)
 from mirror_pre.options import MirrorOptions
 
 
@@ -28,7 +35,8 @@ def test_crossing_test_folds_the_beams_through_the_mirror(room):
     p = np.array([[-1.0, 3.0], [1.0, 3.0]]) - [x, y]
     p = p @ np.array([[c, -s], [s, c]])
     segs = np.ascontiguousarray(p.reshape(1, 4))
-    k = cross_segments(r, v, unit(b), 0.0, 0.0, segs, 0.05, 3, True, t, seg, ends)
+    k = cross_segments(Beams(r, v, unit(b), 0.0, 0.0), segs, CrossOptions(0.05, 3, True),
+                       Crossings(t, seg, ends))
     folded = seg >= 0
     assert k == folded.sum() and np.array_equal(folded, mb)
     # the range to the crossing, and the unfolded end on the real lower wall
@@ -45,7 +53,8 @@ def test_pruned_crossing_test_equals_the_full_one(seed):
         t = np.empty(N)
         sg = np.empty(N, dtype=np.int64)
         e = np.empty((N, 2))
-        k = cross_spanned(r, valid, U, lx, ly, segs, 0.05, 3, True, bg, t, sg, e)
+        k = cross_spanned(Beams(r, valid, U, lx, ly), segs, CrossOptions(0.05, 3, True), bg,
+                          Crossings(t, sg, e))
         out.append((k, t, sg, e))
     best, tb = crossings_ref(r, valid, segs, lx, ly, 0.05)
     for k, t, sg, _e in out:
@@ -71,7 +80,8 @@ def test_fold_beams_is_the_crossing_test_then_the_grown_beams(fold):
     t = np.empty(N)
     sg = np.empty(N, dtype=np.int64)
     e = np.empty((N, 2))
-    cross_segments(r, valid, U, lx, ly, segs, 0.05, 3, True, t, sg, e)
+    cross_segments(Beams(r, valid, U, lx, ly), segs, CrossOptions(0.05, 3, True),
+                   Crossings(t, sg, e))
     grown = (sg < 0) & np.isfinite(grow_t)
     ref_f = (sg >= 0) | grown
     ref_t = np.where(sg >= 0, t, grow_t)

@@ -20,7 +20,7 @@ from kernel_inputs import (
     unit,
 )
 
-from mirror_pre.crossings import explain_beams
+from mirror_pre.crossings import Beams, explain_beams
 from mirror_pre.gaps import find_gaps, find_gaps_filtered
 
 
@@ -99,7 +99,7 @@ def test_sighting_gap_search_is_the_filtered_full_search(seed):
     r, valid, seg = room_scan(seed)
     xq = np.empty(N, dtype=np.int64)
     xt = np.empty(N)
-    explain_beams(r, valid, U, 0.0, 0.0, seg, np.ones(1, bool), 0.08, BG, xq, xt)
+    explain_beams(Beams(r, valid, U, 0.0, 0.0), seg, np.ones(1, bool), 0.08, BG, xq, xt)
     pref = np.zeros((2, 2 * N + 1), dtype=np.int64)
     ku = np.arange(2 * N) % N
     pref[1, 1:] = np.cumsum(valid[ku])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from kernel_inputs import U
 
-from mirror_pre.bundles import scan_bundle
+from mirror_pre.bundles import glass_options, scan_bundle
 from mirror_pre.glass import GlassLines, is_glass, pane_evidence
 
 N = U.shape[0]
@@ -81,13 +81,19 @@ def pane_scan(seed, transmission=0.8):
     return r, valid, float(lx), float(ly)
 
 
+# the rule's options (the cues' ones do not matter to is_glass)
+RULE = glass_options(8, 0.5, 0.06, 0.3, 1.0, 1.0, 0.0, 2, 0.04, 3, 0.5).nb
+
+
 def kernel(r, valid, lx, ly, *args):
     sb = scan_bundle(N, U, -math.pi, 2 * math.pi / N, True, True, N // 2)
     sb.ranges[:] = np.where(valid, r, 0.0)
     sb.valid[:] = valid
     sb.laser[:] = (lx, ly)
     out = np.zeros(5)
-    pane_evidence(sb.nb, np.ascontiguousarray(args[0], dtype=np.float64), *args[1:], out)
+    seg, i, j, *opt = args
+    pane_evidence(sb.nb, np.ascontiguousarray(seg, dtype=np.float64), (i, j),
+                  glass_options(*opt).nb, out)
     return out
 
 
@@ -110,7 +116,7 @@ def test_a_pane_shows_isolated_returns_a_mirror_none():
     cos = [math.cos(math.radians(d)) for d in (1.0, 3.0, 80.0)]
     seg = (-2.0, 2.0, 2.0, 2.0)
     glass = kernel(*pane_scan(1, 0.8), seg, 240, 300, 8, 0.5, 0.06, 0.3, *cos)
-    assert glass[0] >= 2 and is_glass(glass, 0.0, 2, 0.04, 3, 0.5)
+    assert glass[0] >= 2 and is_glass(glass, 0.0, RULE)
     # a mirror: every beam passes the line (its image lies behind it), but those near
     # normal incidence come back from the surface
     r, valid, lx, ly = pane_scan(1, 1.0)
@@ -119,15 +125,15 @@ def test_a_pane_shows_isolated_returns_a_mirror_none():
     r[near] = (2.0 - ly) / U[near, 1]
     mirror = kernel(r, valid, lx, ly, seg, 240, 300, 8, 0.5, 0.06, 0.3, *cos)
     assert mirror[0] == 0 and mirror[1] == 0 and mirror[3] >= 1 and mirror[4] == 0
-    assert not is_glass(mirror, 0.9, 2, 0.04, 3, 0.5)
+    assert not is_glass(mirror, 0.9, RULE)
     # fully transparent: the beams near normal incidence pass, which no mirror does
     clear = kernel(*pane_scan(1, 1.0), seg, 240, 300, 8, 0.5, 0.06, 0.3, *cos)
     assert clear[4] == clear[3] >= 1
-    assert is_glass(np.array([0, 0, 20, 3, 3.0]), 0.0, 2, 0.04, 3, 0.5)
-    assert not is_glass(np.array([0, 0, 20, 4, 2.0]), 0.0, 2, 0.04, 3, 0.5)
+    assert is_glass(np.array([0, 0, 20, 3, 3.0]), 0.0, RULE)
+    assert not is_glass(np.array([0, 0, 20, 4, 2.0]), 0.0, RULE)
     # one isolated pane return is enough only where the points as measured fit too
     one = np.array([1, 3, 9, 0, 0.0])
-    assert is_glass(one, 0.8, 2, 0.04, 3, 0.5) and not is_glass(one, 0.2, 2, 0.04, 3, 0.5)
+    assert is_glass(one, 0.8, RULE) and not is_glass(one, 0.2, RULE)
 
 
 def test_glass_lines_remember_and_merge():

@@ -23,7 +23,7 @@ def test_zone_beams_pruned_equal_the_full_scan(seed):
         sb = scan_of(r, laser=(lx, ly), valid=valid)
         if not pruned:
             sb = scan_bundle(N, sb.u, sb.b0, sb.inc, False, False, N // 2, reuse=sb)
-        m = zone_beams(sb.nb, segs[0], seed % 2 == 0, segs[1:], -1, opt.nb, z.nb, 3)
+        m = zone_beams(sb.nb, segs[0], seed % 2 == 0, (segs[1:], -1), opt.nb, z.nb, 3)
         o = [z.beam, z.along, z.to_line, z.kind, z.reflected, z.measured]
         res.append((m, [a[3:3 + m].copy() for a in o]))
     assert res[0][0] == res[1][0]

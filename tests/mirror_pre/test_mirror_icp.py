@@ -11,7 +11,7 @@ from kernel_inputs import B, N, U, room_scan, unit
 from numba import njit
 
 from mirror_pre.common import ATAN_TOL, TWO_PI, atan2_approx
-from mirror_pre.icp import bearing_index, icp_2d, icp_padded, scan_normals
+from mirror_pre.icp import IcpOptions, IcpScan, bearing_index, icp_2d, icp_padded, scan_normals
 
 
 def test_icp_recovers_a_rigid_motion(room):
@@ -29,8 +29,9 @@ def test_icp_recovers_a_rigid_motion(room):
     p = np.column_stack([sx[sel], sy[sel]])
     # src = R^-1 (p - t): the ICP must find (t, th)
     src = np.ascontiguousarray((p - [tx, ty]) @ np.array([[c, -s], [s, c]]))
-    dx, dy, dth, nc, rms = icp_2d(src, sx, sy, normals, v, 0.0, 0.0, float(b[0]),
-                                     float(b[1] - b[0]), True, 6, 0.3, 20)
+    target = IcpScan(sx, sy, normals, v, np.empty((1, 2)), 0.0, 0.0, float(b[0]),
+                     float(b[1] - b[0]), True)
+    dx, dy, dth, nc, rms = icp_2d(src, target, IcpOptions(6, 0.3, 20))
     assert nc > 50
     assert dth == pytest.approx(th, abs=2e-3)
     assert dx == pytest.approx(tx, abs=0.01) and dy == pytest.approx(ty, abs=0.01)
@@ -49,9 +50,10 @@ def test_padded_neighbour_search_gives_the_plain_icp():
                                    + rng.normal(0, 0.05, (sel.size, 2)))
         use = valid.copy()
         use[rng.integers(0, N, 30)] = False
-        args = (0.15, -0.05, B[0], B[1] - B[0], True, 6, 0.3, 6)
-        fast = icp_2d(src, sx, sy, normals, use, *args)
-        plain = icp_padded(src, sx, sy, normals, use, np.empty((1, 2)), *args)
+        target = IcpScan(sx, sy, normals, use, np.empty((1, 2)), 0.15, -0.05, float(B[0]),
+                         float(B[1] - B[0]), True)
+        fast = icp_2d(src, target, IcpOptions(6, 0.3, 6))
+        plain = icp_padded(src, target, IcpOptions(6, 0.3, 6))
         assert fast[3] == plain[3] and np.allclose(fast[:3], plain[:3], rtol=0, atol=1e-12)
 
 

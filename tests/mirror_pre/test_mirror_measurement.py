@@ -109,7 +109,7 @@ def test_measurement_row_matches_the_reference(seed):
     line = np.array([math.cos(phi), math.sin(phi), rng.uniform(0.5, 3.0)])
     for d in (rng.normal(0, 0.05, 3), np.full(3, np.nan)):
         row = np.zeros(len(MEAS))
-        measure_gap(scan.nb, opt.nb, i, ju, line, d, 0.7, 5, row)
+        measure_gap(scan.nb, opt.nb, (i, ju), line, d, (0.7, 5), row)
         ref = _measure_ref(r, U, 0.15, 0.0, pose, cov, i, ju, line, d, math.radians(3.0), 0.2,
                            2.0)
         assert np.allclose(row[2:17], ref, rtol=1e-9, atol=1e-9)

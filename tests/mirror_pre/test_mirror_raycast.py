@@ -11,6 +11,12 @@ import numpy as np
 import pytest
 
 from mirror_pre import raycast as RC
+from mirror_pre.bundles import grid_bundle
+
+
+def _nb(index, lut, origin, res):
+    """The grid as the kernels take it (bundles.MapGrid; occupied: RC.occupied_level)."""
+    return grid_bundle((index, lut, origin, res), 0.5, 0.1).nb
 
 
 def _grid(seed, h=40, w=50, occ_share=0.03, yaw=0.0):
@@ -41,6 +47,7 @@ def test_ray_blocked_matches_dense_sampling(seed, yaw):
     index, lut, origin, res = _grid(seed, yaw=yaw)
     occ = RC.occupied_level(lut)
     assert occ == 1.0
+    grid = _nb(index, lut, origin, res)
     rng = np.random.default_rng(100 + seed)
     n_hit = 0
     for _ in range(400):
@@ -48,7 +55,7 @@ def test_ray_blocked_matches_dense_sampling(seed, yaw):
         c, s = math.cos(yaw), math.sin(yaw)
         a = origin[:2] + np.array([c * g[0] - s * g[1], s * g[0] + c * g[1]])
         b = a + rng.uniform(-1.5, 1.5, 2)
-        got = RC.ray_blocked(a[0], a[1], b[0], b[1], index, lut, origin, res, occ)
+        got = RC.ray_blocked(a[0], a[1], b[0], b[1], grid)
         assert got == _blocked_ref(a, b, index, lut, origin, res, occ), (a, b)
         n_hit += got
     assert 40 < n_hit < 360  # both outcomes are exercised
@@ -56,15 +63,15 @@ def test_ray_blocked_matches_dense_sampling(seed, yaw):
 
 def test_ray_blocked_degenerate_input_is_free():
     index, lut, origin, res = _grid(5, occ_share=1.0)  # everything occupied on the map
-    occ = RC.occupied_level(lut)
+    grid = _nb(index, lut, origin, res)
     x = origin[0] + 0.5
     y = origin[1] + 0.5
-    assert RC.ray_blocked(x, y, x, y, index, lut, origin, res, occ)  # a point on the map
-    assert not RC.ray_blocked(np.nan, y, x, y, index, lut, origin, res, occ)
-    assert not RC.ray_blocked(x, y, np.inf, y, index, lut, origin, res, occ)
+    assert RC.ray_blocked(x, y, x, y, grid)  # a point on the map
+    assert not RC.ray_blocked(np.nan, y, x, y, grid)
+    assert not RC.ray_blocked(x, y, np.inf, y, grid)
     off = origin[0] - 5.0
-    assert not RC.ray_blocked(off, y, off, y + 3.0, index, lut, origin, res, occ)
-    assert not RC.ray_blocked(x, y, x + 1, y, index, lut, origin, 0.0, occ)
+    assert not RC.ray_blocked(off, y, off, y + 3.0, grid)
+    assert not RC.ray_blocked(x, y, x + 1, y, _nb(index, lut, origin, 0.0))
     assert RC.occupied_level(np.array([1.0])) == math.inf
 
 
@@ -74,13 +81,11 @@ def test_band_blocked_looks_around_the_range_on_the_beam():
     index[:, 60] = 0  # a wall at x in [3.0, 3.05)
     lut = np.array([1.0, 0.5, 0.3, 0.01])
     origin = np.array([0.0, 0.0, 0.0])
-    occ = RC.occupied_level(lut)
+    grid = _nb(index, lut, origin, res)
     pose = np.array([1.0, 2.5, 0.0])  # the sensor 2 m before the wall, looking along x
     for t, band, want in [(2.0, 0.1, True), (2.3, 0.1, False), (1.5, 0.1, False),
                           (2.2, 0.25, True), (0.05, 0.1, False)]:
-        assert RC.band_blocked(pose, 0.0, 0.0, 1.0, 0.0, t, band, index, lut, origin, res,
-                               occ) == want, (t, band)
+        assert RC.band_blocked(pose, (0.0, 0.0, 1.0, 0.0), t, band, grid) == want, (t, band)
     # the robot turned by 90 deg: the same beam now runs along the wall's direction
     pose2 = np.array([1.0, 2.5, math.pi / 2])
-    assert not RC.band_blocked(pose2, 0.0, 0.0, 1.0, 0.0, 2.0, 0.1, index, lut, origin, res,
-                               occ)
+    assert not RC.band_blocked(pose2, (0.0, 0.0, 1.0, 0.0), 2.0, 0.1, grid)

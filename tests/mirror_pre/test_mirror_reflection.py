@@ -15,8 +15,9 @@ def test_reflection_lands_on_the_real_room(room):
     (i, ju), _ = mirror_gap(gaps, mb, r.size)
     refl = reflections(360)
     off = np.empty(2, np.int64)
-    m = batch_reflect(scan_of(r, b, valid=v).nb, np.array([[i, ju]]),
-                      np.array([[0.0, 1.0, 3.0]]), np.array([0]), np.empty((0, 4)),
+    m = batch_reflect(scan_of(r, b, valid=v).nb,
+                      (np.array([[i, ju]]), np.array([[0.0, 1.0, 3.0]]), np.array([0])),
+                      np.empty((0, 4)),
                       step_options(max_bounces=1)["reflect"].nb, refl.nb, off)
     pts, d = refl.points, refl.unfolded
     assert m >= 10

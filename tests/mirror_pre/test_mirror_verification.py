@@ -126,8 +126,7 @@ def test_judge_candidates_is_the_reference(room, seed):
     scores = rng.uniform(0, 1, npts)
     scores[rng.uniform(size=npts) < 0.3] = 1.0
     grid = BD.grid_bundle(None, 0.6, 0.15)
-    any_p = judge_candidates(sb.nb, w.cand.nb, w.refl.nb, w.zones.nb, o["verify"].nb,
-                             grid.nb, scores, w.verdict.nb)
+    any_p = judge_candidates(sb.nb, w.nb, o["all"].nb, grid.nb, scores)
     opt = step_options()["verify"]
     cnt, m1 = int(w.cand.count[0]), int(w.refl.count[0])
     deep = w.refl.depth[:m1] >= opt.min_depth
@@ -143,8 +142,7 @@ def test_judge_candidates_is_the_reference(room, seed):
         i, ju = w.cand.gaps[c]
         inner = np.arange(i + 1, ju) % N
         nret = int(sb.valid[inner].sum())
-        assert geometric_ok(sb.valid, w.cand.gaps, w.refl.offsets, w.refl.depth, c,
-                            opt.min_depth, opt.min_points, opt.min_return_share) == (
+        assert geometric_ok(sb.valid, w.cand.gaps, w.refl.nb, c, opt.nb) == (
             nd >= opt.min_points and nret >= opt.min_return_share * inner.size)
         sup = min(scores[3 * m1 + NSUP * 2 * c], scores[3 * m1 + NSUP * (2 * c + 1)])
         p = (nd >= opt.min_points and nret >= opt.min_return_share * inner.size
