@@ -247,7 +247,7 @@ class Track:
         are left out unless they are good anyway (END_GOOD: within ~0.1 m). Cached until the
         next change."""
         st = self._st
-        x1, y1, x2, y2 = TU.ends(st.nb, self._k, _TP_ENDS[mode])
+        x1, y1, x2, y2 = TU.ends(st.nb, self._k, _TP_ENDS[mode == "bounded"])
         return (x1, y1), (x2, y2)
 
     def normal_sigma(self, s: float | None = None) -> float:
@@ -287,8 +287,6 @@ def tracker_params(o: MirrorOptions, endpoint_mode: str | None = None) -> np.nda
     the fields of track_kernels.TPAR; angles in radians, variances), with another endpoint
     rule than o.endpoint_mode if given."""
     mode = o.endpoint_mode if endpoint_mode is None else endpoint_mode
-    if mode not in ("bounded", "farthest"):
-        raise ValueError(f"endpoint_mode must be 'bounded' or 'farthest', not {mode!r}")
     v = {"gate_angle": math.radians(o.gate_angle_deg), "gate_distance": o.gate_distance,
          "max_end_gap": o.max_end_gap, "gate_chi2": o.gate_chi2,
          "q_aa": math.radians(o.process_noise_alpha_deg) ** 2,
@@ -306,7 +304,8 @@ def tracker_params(o: MirrorOptions, endpoint_mode: str | None = None) -> np.nda
 
 
 # Track.ends() reads only the fixed constants and the endpoint rule
-_TP_ENDS = {m: tracker_params(MirrorOptions(), m) for m in ("bounded", "farthest")}
+_TP_ENDS = {b: tracker_params(MirrorOptions(), "bounded" if b else "farthest")
+            for b in (True, False)}
 
 
 class Tracker:
@@ -321,7 +320,7 @@ class Tracker:
         self.n_removed = 0
         self.removed_confirmed: list[dict] = []
         self.tp = tracker_params(opts)
-        self._tp_modes = {opts.endpoint_mode: self.tp}
+        self._tp_modes = {"bounded" if opts.endpoint_mode == "bounded" else "farthest": self.tp}
         self._act = np.empty(0, dtype=np.int64)
         self._act_key: tuple = ()
 
@@ -348,7 +347,8 @@ class Tracker:
         return int(TU.n_confirmed(self.store.nb, self.act())) if self.tracks else 0
 
     def _tp_for(self, mode: str) -> np.ndarray:
-        """The tracker's options with endpoint rule ``mode``."""
+        """The tracker's options with endpoint rule ``mode`` (bounded, else farthest)."""
+        mode = "bounded" if mode == "bounded" else "farthest"
         if mode not in self._tp_modes:
             self._tp_modes[mode] = tracker_params(self.opts, mode)
         return self._tp_modes[mode]
