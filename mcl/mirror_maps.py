@@ -74,7 +74,8 @@ class MirrorFold:
         self.beams = 0
 
     def __call__(self, ranges, bearings, laser_xy, pose) -> np.ndarray:
-        from mirror_pre.folding import Beams, Crossings, CrossOptions, cross_segments
+        from mirror_pre.crossings import Beams
+        from mirror_pre.folding import Crossings, CrossOptions, cross_segments
 
         r = np.asarray(ranges, dtype=np.float64).copy()
         self.beams += r.size
