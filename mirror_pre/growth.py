@@ -22,7 +22,7 @@ from numba import njit
 from .common import EPS, argsort_small, section_starts
 from .crossings import Beams, SurfaceOptions, beam_span, span_beams, surface_hits, trace_ray
 from .endpoints import cos_incidence, end_weight
-from .raycast import band_blocked
+from .raycast import band_blocked, grid_cells
 
 #: the columns of a growth row (zones.rows, one per track and side; map frame)
 GROW_ROW = ("grew", "side", "inner_x", "inner_y", "weight", "has_outer", "outer_x", "outer_y")
@@ -337,6 +337,7 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
     lx = scan.laser[0]
     ly = scan.laser[1]
     pose = scan.pose
+    cells = grid_cells(grid)
     nt = tracks.count[0]
     tr_segs = tracks.segs[:nt]
     tr_conf = tracks.confirmed[:nt]
@@ -374,7 +375,7 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
                     # mirror (an image on a mapped wall behind it fits both ways)
                     k = zk[a]
                     okz[a] = band_blocked(pose, (lx, ly, u[k, 0], u[k, 1]), zt[a],
-                                          grid.behind_band, grid)
+                                          grid.behind_band, cells)
         grow_runs((tr_segs, tr_conf), (zoff, zk[:mz], zs[:mz], zcls[:mz]),
                   (okz[:mz], neutral[:mz]), opt, zones.fold, ev)
     else:

@@ -7,17 +7,24 @@ see verification.judge_candidates); a line through a doorway or between furnitur
 mapped structure on it where the beams pass.
 
 The grid is the one a scoring object carries (stage_inputs.score_grid: ``index`` (H, W) into
-``lut``), as the kernels take it: bundles.MapGrid (index, lut, origin, resolution; occupied
-cells are those whose score reaches ``occupied``, the table's highest: distance 0 to an
-obstacle in a likelihood field, :func:`occupied_level`).
+``lut``), as the ray kernels take it: :class:`GridCells` (index, lut, origin, resolution;
+occupied cells are those whose score reaches ``occupied``, the table's highest: distance 0 to
+an obstacle in a likelihood field, :func:`occupied_level`), made from a bundles.MapGrid by
+:func:`grid_cells` once per kernel call (a tuple: the arrays are not reference-counted per
+ray, as a structref's fields would be).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
+
+#: the scoring grid for the ray casts: index (H, W) into lut, origin (x, y, yaw) of cell (0,
+#: 0), resolution (m; 0: no grid, nothing is blocked), the score of an occupied cell
+GridCells = namedtuple("GridCells", ["index", "lut", "origin", "resolution", "occupied"])
 
 
 def occupied_level(lut: np.ndarray) -> float:
@@ -30,10 +37,16 @@ def occupied_level(lut: np.ndarray) -> float:
     return top if math.isfinite(top) else math.inf
 
 
+@njit(cache=True, inline="always")
+def grid_cells(grid):
+    """The GridCells of a bundles.MapGrid."""
+    return GridCells(grid.index, grid.lut, grid.origin, grid.resolution, grid.occupied)
+
+
 @njit(cache=True)
 def ray_blocked(ax: float, ay: float, bx: float, by: float, grid) -> bool:
     """True when the segment a -> b (map frame, metres) enters an occupied cell of ``grid``
-    (bundles.MapGrid: score >= grid.occupied): every cell the segment passes through is
+    (GridCells: score >= grid.occupied): every cell the segment passes through is
     visited once (Amanatides & Woo's traversal, the cell of a as in stage_inputs.grid_scores),
     cells off the map are free. False for non-finite input or a grid of resolution 0."""
     index = grid.index
@@ -124,7 +137,7 @@ def ray_blocked(ax: float, ay: float, bx: float, by: float, grid) -> bool:
 def band_blocked(pose: np.ndarray, beam, t: float, band: float, grid) -> bool:
     """Whether the ray ``beam`` = (lx, ly, ux, uy), from the sensor (lx, ly) along (ux, uy)
     (robot frame, pose the robot in the map), meets mapped structure of ``grid``
-    (bundles.MapGrid) within ``band`` of range ``t``: the stretch t - band .. t + band
+    (GridCells) within ``band`` of range ``t``: the stretch t - band .. t + band
     (clipped at the sensor) enters an occupied cell."""
     lx, ly, ux, uy = beam
     t0 = max(t - band, 0.0)

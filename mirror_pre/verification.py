@@ -27,7 +27,7 @@ from numba import njit
 
 from .common import NSUP, NSUP_STEPS, argsort_small, section_starts, sort_small
 from .measurement import measure_gap, unrefined
-from .raycast import band_blocked
+from .raycast import band_blocked, grid_cells
 
 
 @njit(cache=True)
@@ -125,6 +125,7 @@ def behind_line(scan, line, returns, min_points, grid, band) -> bool:
     deep[q], q in [a, b)) pass mapped structure where they cross the line
     (raycast.band_blocked, within ``band``; grid: bundles.MapGrid)."""
     beams, deep, a, b = returns
+    cells = grid_cells(grid)
     r = scan.ranges
     u = scan.u
     lx = scan.laser[0]
@@ -146,7 +147,7 @@ def behind_line(scan, line, returns, min_points, grid, band) -> bool:
         if not (t > 0.0 and t < r[k]):
             continue
         m += 1
-        if band_blocked(pose, (lx, ly, u[k, 0], u[k, 1]), t, band, grid):
+        if band_blocked(pose, (lx, ly, u[k, 0], u[k, 1]), t, band, cells):
             nb += 1
     return m >= min_points and nb >= grid.behind_share * m
 

@@ -15,8 +15,10 @@ from mirror_pre.bundles import grid_bundle
 
 
 def _nb(index, lut, origin, res):
-    """The grid as the kernels take it (bundles.MapGrid; occupied: RC.occupied_level)."""
-    return grid_bundle((index, lut, origin, res), 0.5, 0.1).nb
+    """The grid as the ray kernels take it (RC.GridCells of the bundles.MapGrid the stage
+    makes; occupied: RC.occupied_level)."""
+    g = grid_bundle((index, lut, origin, res), 0.5, 0.1)
+    return RC.GridCells(g.index, g.lut, g.origin, g.resolution, g.occupied)
 
 
 def _grid(seed, h=40, w=50, occ_share=0.03, yaw=0.0):
