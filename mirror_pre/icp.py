@@ -65,12 +65,11 @@ def bearing_index(px: float, py: float, lx: float, ly: float, b0: float, inc: fl
     return int(round(_rel_angle(math.atan2(dy, dx), b0, inc) / ainc))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _nearest_beam(px: float, py: float, target, window: int, max_d2: float):
     """Index of the nearest usable point of ``target`` (IcpScan) to (px, py) among the beams
     within ``window`` of the point's bearing (all beams when ``window`` < 0); -1 if none
-    within max_d2. (Inlined: a call per point passing the arrays would cost their
-    reference counts.)"""
+    within max_d2."""
     sx = target.x
     sy = target.y
     use = target.use
