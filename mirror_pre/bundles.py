@@ -102,10 +102,12 @@ FoldOptionsType, FoldOptionsNb = _define("FoldOptions", FOLD_FIELDS)
 DetectionWorkType, DetectionWorkNb = _define("DetectionWork", WORK_FIELDS)
 StepOptionsType, StepOptionsNb = _define("StepOptions", STEP_FIELDS)
 TrackStoreType, TrackStoreNb = _define("TrackStore", TRACK_STORE_FIELDS)
-GlassOptionsType, GlassOptionsNb = _define("GlassOptions", GLASS_FIELDS)
 # the tracker's options as one record (a structured array of one element: it costs the
 # dispatch of an array, the tracker's kernels are called many times per scan)
 TRACKER_DTYPE = np.dtype([(k, np.float64) for k in TRACKER_FIELDS])
+# the glass test's options, a record too (called from Python once per scan with measurements)
+GLASS_INTS = ("window", "min_isolated", "min_normal_through")
+GLASS_DTYPE = np.dtype([(k, np.int64 if k in GLASS_INTS else np.float64) for k in GLASS_FIELDS])
 
 
 # -- cached factories (one per bundle; argument order = the field lists above) -------------
@@ -216,13 +218,6 @@ def _new_work(tracks, cand, refl, refl_refined, refine, verdict, zones, points):
 @njit(cache=True)
 def _new_step_options(gaps, reflect, verify, measure, grow):
     return StepOptionsNb(gaps, reflect, verify, measure, grow)
-
-
-@njit(cache=True)
-def _new_glass_options(window, reach, band, deep, cos_normal, cos_surface, cos_grazing,
-                       min_isolated, isolated_share, min_normal_through, both_fit):
-    return GlassOptionsNb(window, reach, band, deep, cos_normal, cos_surface, cos_grazing,
-                          min_isolated, isolated_share, min_normal_through, both_fit)
 
 
 @njit(cache=True)
@@ -406,14 +401,16 @@ def fold_options(o) -> Bundle:
 def glass_options(window: int, reach: float, band: float, deep: float, cos_normal: float,
                   cos_surface: float, cos_grazing: float, min_isolated: int = 2,
                   isolated_share: float = 0.04, min_normal_through: int = 3,
-                  both_fit: float = 0.5) -> Bundle:
-    """The glass test's options (bundles.GlassOptions; mirror_pre.glass.pane_evidence's cues
-    and is_glass's rule: what each means is said there)."""
-    return Bundle(_new_glass_options, GLASS_FIELDS, window=int(window), reach=float(reach),
-                  band=float(band), deep=float(deep), cos_normal=float(cos_normal),
-                  cos_surface=float(cos_surface), cos_grazing=float(cos_grazing),
-                  min_isolated=int(min_isolated), isolated_share=float(isolated_share),
-                  min_normal_through=int(min_normal_through), both_fit=float(both_fit))
+                  both_fit: float = 0.5) -> np.ndarray:
+    """The glass test's options (mirror_pre.glass.pane_evidence's cues and is_glass's rule:
+    what each means is said there) as a record array (1,) of GLASS_DTYPE (the kernels read
+    ``opt[0].window``)."""
+    rec = np.zeros(1, dtype=GLASS_DTYPE)
+    values = (window, reach, band, deep, cos_normal, cos_surface, cos_grazing, min_isolated,
+              isolated_share, min_normal_through, both_fit)
+    for k, v in zip(GLASS_FIELDS, values):
+        rec[0][k] = int(v) if k in GLASS_INTS else float(v)
+    return rec
 
 
 def track_store(floats, ints, end_obs, end_count, end_order, scratch):

@@ -46,18 +46,19 @@ G_ISOLATED, G_ON, G_THROUGH, G_NORMAL, G_NORMAL_THROUGH = range(5)
 
 @njit(cache=True)
 def pane_evidence(scan, seg, gap, opt, out) -> None:
-    """The glass cues of the gap = (i, j) (j unwrapped on a full-turn scan) on the line of
-    ``seg`` (x1, y1, x2, y2; robot frame) over the beams i - window .. j + window that cross
-    the line within ``reach`` of the segment's ends at an incidence with |cos| >=
-    ``cos_grazing`` (opt: bundles.GlassOptions). Into ``out`` (5,): isolated returns on the line
-    (within ``band`` of it, across the line; both neighbouring beams passed it), returns on
-    the line, beams that passed it (returned from at least ``deep`` behind it, or not at
-    all), beams within acos(cos_normal) of normal incidence, and of those the ones that
-    passed. Beams within acos(cos_surface) of normal incidence (where a mirror may return
-    its surface) are left out of the first three."""
+    """The glass cues of the gap = (i, j) (j unwrapped on a full-turn scan) on the line of ``seg``
+    (x1, y1, x2, y2; robot frame) over the beams i - window .. j + window that cross the line
+    within ``reach`` of the segment's ends at an incidence with |cos| >= ``cos_grazing`` (opt:
+    bundles.glass_options, a record). Into ``out`` (5,): isolated returns on the line (within
+    ``band`` of it, across the line; both neighbouring beams passed it), returns on the line,
+    beams that passed it (returned from at least ``deep`` behind it, or not at all), beams
+    within acos(cos_normal) of normal incidence, and of those the ones that passed. Beams
+    within acos(cos_surface) of normal incidence (where a mirror may return its surface) are
+    left out of the first three."""
     i, j = gap
-    window, reach, band, deep = opt.window, opt.reach, opt.band, opt.deep
-    cos_normal, cos_surface, cos_grazing = opt.cos_normal, opt.cos_surface, opt.cos_grazing
+    o = opt[0]
+    window, reach, band, deep = o.window, o.reach, o.band, o.deep
+    cos_normal, cos_surface, cos_grazing = o.cos_normal, o.cos_surface, o.cos_grazing
     r = scan.ranges
     valid = scan.valid
     u = scan.u
@@ -148,9 +149,9 @@ def pane_evidence_rows(scan, rows, opt, out) -> None:
 
 @njit(cache=True)
 def glass_rows(ev, rows, measured, opt, out) -> bool:
-    """is_glass (opt: bundles.GlassOptions) for every row (ev from pane_evidence_rows; measured: the
-    candidates' scores as measured, by the rows' candidate column) into out (bool); whether
-    any is glass."""
+    """is_glass (opt: bundles.glass_options) for every row (ev from pane_evidence_rows;
+    measured: the candidates' scores as measured, by the rows' candidate column) into out
+    (bool); whether any is glass."""
     anyg = False
     for q in range(rows.shape[0]):
         out[q] = rows[q, M_FINITE] != 0.0 and is_glass(
@@ -161,14 +162,15 @@ def glass_rows(ev, rows, measured, opt, out) -> bool:
 
 @njit(cache=True)
 def is_glass(ev: np.ndarray, measured: float, opt) -> bool:
-    """The cues of :func:`pane_evidence` say glass (opt: bundles.GlassOptions): at least
+    """The cues of :func:`pane_evidence` say glass (opt: bundles.glass_options): at least
     ``min_isolated`` isolated pane
     returns making at least ``isolated_share`` of the beams on or through the line; or one
     where the points as measured fit the map at least ``both_fit`` (both explanations fit, and
     a pane return says which); or at least ``min_normal_through`` beams near normal
     incidence passing the line (and three quarters of those)."""
-    min_isolated, isolated_share = opt.min_isolated, opt.isolated_share
-    min_normal_through, both_fit = opt.min_normal_through, opt.both_fit
+    o = opt[0]
+    min_isolated, isolated_share = o.min_isolated, o.isolated_share
+    min_normal_through, both_fit = o.min_normal_through, o.both_fit
     iso, on, thru = ev[G_ISOLATED], ev[G_ON], ev[G_THROUGH]
     nrm, nthru = ev[G_NORMAL], ev[G_NORMAL_THROUGH]
     if iso >= min_isolated and iso >= isolated_share * (on + thru):
@@ -274,9 +276,9 @@ class GlassScreen:
             self._ev = np.zeros((2 * na, 5))
             self._glass = np.zeros(2 * na, dtype=np.bool_)
         ev = self._ev[:na]
-        pane_evidence_rows(sb.nb, rows, self._opt.nb, ev)
+        pane_evidence_rows(sb.nb, rows, self._opt, ev)
         glass = self._glass[:na]
-        if not glass_rows(ev, rows, measured, self._opt.nb, glass) and not len(self.lines):
+        if not glass_rows(ev, rows, measured, self._opt, glass) and not len(self.lines):
             return rows  # the usual case: no cue, no glass line
         keep = np.ones(na, dtype=bool)
         confirm = int(self.opts.glass_confirm_scans)

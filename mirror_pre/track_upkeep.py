@@ -166,15 +166,16 @@ def scan_tracks(st, act, scan, tp, pose, out) -> None:
 
 
 @njit(cache=True)
-def surface(st, act, surf, thru, tp) -> None:
+def surface(F, I, act, surf, thru, tp) -> None:  # noqa: E741
     """Surface evidence: a track whose surface this scan's beams returned from (at least 5,
-    more than twice those that passed it) loses evidence_miss (a wall, not a mirror)."""
+    more than twice those that passed it) loses evidence_miss (a wall, not a mirror). (F, I:
+    the store's floats and ints; the kernels called from Python once per scan that read no
+    more take those two arrays, cheaper to dispatch than the store's structref.)"""
     for q in range(act.shape[0]):
         if surf[q] >= 5 and surf[q] > 2 * thru[q]:
             k = act[q]
-            st.ints[k, I_SURFACE_SCANS] += 1
-            st.floats[k, F_EVIDENCE] = max(st.floats[k, F_EVIDENCE] - tp[0].evidence_miss,
-                                           -1e9)
+            I[k, I_SURFACE_SCANS] += 1
+            F[k, F_EVIDENCE] = max(F[k, F_EVIDENCE] - tp[0].evidence_miss, -1e9)
 
 
 @njit(cache=True, inline="always")
@@ -257,12 +258,10 @@ def merge(st, act, tp, gone) -> int:
 
 
 @njit(cache=True)
-def removable(st, act, scan, tp, out) -> int:
+def removable(F, I, act, scan, tp, out) -> int:  # noqa: E741
     """Tracks to remove (out[q]): lost their evidence (not known), unconfirmed and not seen
-    for drop_after_scans, or unconfirmed after 4 x confirm_scans sightings. Returns how
-    many."""
-    F = st.floats
-    I = st.ints  # noqa: E741
+    for drop_after_scans, or unconfirmed after 4 x confirm_scans sightings (F, I: as for
+    :func:`surface`). Returns how many."""
     cnt = 0
     for q in range(act.shape[0]):
         k = act[q]
@@ -292,9 +291,8 @@ def fold_segments(st, act, scan, tp, pose, extra, out) -> int:
 
 
 @njit(cache=True)
-def n_confirmed(st, act) -> int:
-    """Tracks of act that are confirmed or known."""
-    I = st.ints  # noqa: E741
+def n_confirmed(I, act) -> int:  # noqa: E741
+    """Tracks of act that are confirmed or known (I: the store's ints)."""
     cnt = 0
     for q in range(act.shape[0]):
         k = act[q]

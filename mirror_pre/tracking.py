@@ -344,7 +344,7 @@ class Tracker:
 
     def n_confirmed(self) -> int:
         """Tracks confirmed (or known)."""
-        return int(TU.n_confirmed(self.store.nb, self.act())) if self.tracks else 0
+        return int(TU.n_confirmed(self.store.I, self.act())) if self.tracks else 0
 
     def _tp_for(self, mode: str) -> np.ndarray:
         """The tracker's options with endpoint rule ``mode`` (bounded, else farthest)."""
@@ -435,7 +435,7 @@ class Tracker:
     def surface_rows(self, act: np.ndarray, surf: np.ndarray, thru: np.ndarray) -> None:
         """surface_evidence for the tracks of ``act`` whose surface this scan's beams
         returned from (surf: beams returning from it, thru: passing it)."""
-        TU.surface(self.store.nb, act, surf, thru, self.tp)
+        TU.surface(self.store.F, self.store.I, act, surf, thru, self.tp)
 
     def maintain(self, scan: int) -> list[Track]:
         """Remove tracks that lost their evidence, unconfirmed ones not seen for long and
@@ -446,7 +446,7 @@ class Tracker:
         act = self.act()
         out = np.empty(act.size, dtype=np.bool_)
         gone = []
-        if TU.removable(st.nb, act, scan, self.tp, out):
+        if TU.removable(st.F, st.I, act, scan, self.tp, out):
             keep = []
             for t, g in zip(self.tracks, out.tolist()):
                 (gone if g else keep).append(t)

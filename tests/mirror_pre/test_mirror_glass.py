@@ -82,7 +82,7 @@ def pane_scan(seed, transmission=0.8):
 
 
 # the rule's options (the cues' ones do not matter to is_glass)
-RULE = glass_options(8, 0.5, 0.06, 0.3, 1.0, 1.0, 0.0, 2, 0.04, 3, 0.5).nb
+RULE = glass_options(8, 0.5, 0.06, 0.3, 1.0, 1.0, 0.0, 2, 0.04, 3, 0.5)
 
 
 def kernel(r, valid, lx, ly, *args):
@@ -93,7 +93,7 @@ def kernel(r, valid, lx, ly, *args):
     out = np.zeros(5)
     seg, i, j, *opt = args
     pane_evidence(sb.nb, np.ascontiguousarray(seg, dtype=np.float64), (i, j),
-                  glass_options(*opt).nb, out)
+                  glass_options(*opt), out)
     return out
 
 
