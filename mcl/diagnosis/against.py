@@ -31,7 +31,6 @@ from .pairing import (
     Pairing,
 )
 from .raydrop import drop_probability, fit_raydrop
-from .residuals import simulate
 from .segments import Beams, overlay
 
 #: a beam whose map range differs by more than this between the two poses is not compared
@@ -346,7 +345,7 @@ def _cast(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     """(z, za, zb, pa, incidence) of the real scans ``idx`` under ``model`` on the map: ``za``
     / ``zb`` the two components of beams meeting a glass pane (``pa``: probability of
     ``za``), both ``z`` elsewhere."""
-    sim = simulate(ctx.obs, ctx.caster, model.state(), idx)
+    sim = ctx.simulate(model.state(), idx)
     z = sim["z"]
     za, zb, pa = z.ravel().copy(), z.ravel().copy(), np.ones(z.size)
     if model.specular:

@@ -24,17 +24,19 @@ Uncertainties are the jackknife spread of the fold fits (:func:`jackknife`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import astuple, dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .residuals import MapCaster, Observations, SimState, edge_distance, simulate
+from .residuals import MapCaster, Observations, SimState, beam_offsets, edge_distance, simulate
 from .segments import SpecularCaster, apply_to_sim
 
 W0 = 0.9
 MAX_FIT_SCANS = 300
 GN_ITERS = 5
+SIM_CACHE_BYTES = 384 * 2 ** 20  # memoized simulations of a Context (Context.simulate)
 
 #: parameter slots of each geometric effect in the Gauss-Newton vector
 SLOTS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
@@ -107,7 +109,12 @@ class Context:
         s_n = obs.n_scans
         n_folds = max(2, min(n_folds, s_n // 5))
         self.folds = np.array_split(np.arange(s_n), n_folds)
+        self._sims: OrderedDict = OrderedDict()  # (state, scans) -> simulation (.simulate)
+        self._sim_bytes = 0
+        self.sim_calls = self.sim_hits = 0
         base = simulate(obs, caster, SimState())
+        for v in base.values():  # shared by every simulation of the base (.simulate)
+            v.flags.writeable = False
         self.base = base
         zs = base["z"]
         inc = base["incidence"]
@@ -130,6 +137,60 @@ class Context:
             self._segment_caster = sc
         return sc
 
+    def simulate(self, state: SimState, idx: np.ndarray | None = None) -> dict:
+        """:func:`mcl.diagnosis.residuals.simulate` of scans ``idx`` (None: all) under
+        ``state``, memoized: every fit and held-out score of the cross-validation asks for
+        the same simulations again (the base model on each fold, a candidate's first
+        Gauss-Newton step at the base, the fit summaries), and each scan's simulation depends
+        on that scan and the state alone. So the simulation of a state on scans already
+        simulated together (the base on all of them: ``self.base``) is taken from there, and
+        a state's stamp beam matters only with a sweep (``scan_time_s > 0``; without one it
+        changes ``jac_sweep`` only, recomputed). Exact: the arrays are those a new
+        simulation would give (cached ones returned read-only)."""
+        idx = np.arange(self.obs.n_scans) if idx is None else np.asarray(idx)
+        self.sim_calls += 1
+        sweep = state.scan_time_s > 0
+        key = state if sweep else state.copy(stamp_beam="first")
+        sim = self._lookup(key, idx)
+        if sim is None:
+            sim = simulate(self.obs, self.caster, key, idx)
+            self._store(key, idx, sim)
+        else:
+            self.sim_hits += 1
+        if not sweep and state.stamp_beam != "first":
+            frac = beam_offsets(self.obs.n_beams, 1.0, state.stamp_beam)
+            sim = dict(sim, jac_sweep=-sim["jac_delay"] * frac[None, :])
+        return sim
+
+    def _lookup(self, key: SimState, idx: np.ndarray) -> dict | None:
+        if key == SimState():
+            return _rows(np.arange(self.obs.n_scans), self.base, idx)
+        k = astuple(key)
+        for ck in reversed(self._sims):
+            if ck[0] == k:
+                have, sim, _ = self._sims[ck]
+                out = _rows(have, sim, idx)
+                if out is not None:
+                    self._sims.move_to_end(ck)
+                    return out
+        return None
+
+    def _store(self, key: SimState, idx: np.ndarray, sim: dict) -> None:
+        size = sum(v.nbytes for v in sim.values() if isinstance(v, np.ndarray))
+        if size > SIM_CACHE_BYTES // 4:
+            return
+        for v in sim.values():
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+        ck = (astuple(key), idx.tobytes())
+        if ck in self._sims:
+            self._sim_bytes -= self._sims.pop(ck)[2]
+        self._sims[ck] = (idx.copy(), sim, size)
+        self._sim_bytes += size
+        while self._sim_bytes > SIM_CACHE_BYTES and self._sims:
+            _, (_, _, n) = self._sims.popitem(last=False)
+            self._sim_bytes -= n
+
     def train_of(self, k: int) -> np.ndarray:
         return np.concatenate([f for i, f in enumerate(self.folds) if i != k])
 
@@ -137,6 +198,20 @@ class Context:
         self.n_calls += 1
         if self.progress is not None:
             self.progress(self.n_calls, None)
+
+
+def _rows(have: np.ndarray, sim: dict, idx: np.ndarray) -> dict | None:
+    """``sim`` (the simulation of scans ``have``) restricted to scans ``idx``; None unless
+    every scan of ``idx`` is in ``have``."""
+    if have.size == idx.size and np.array_equal(have, idx):
+        return sim
+    if idx.size > have.size or have.size == 0:
+        return None
+    pos = np.searchsorted(have, idx)
+    if idx.size and (pos.max() >= have.size or not np.array_equal(have[pos], idx)):
+        return None
+    return {k: v[pos] if isinstance(v, np.ndarray) and v.shape[:1] == have.shape else v
+            for k, v in sim.items()}
 
 
 def fit_scans(idx: np.ndarray) -> np.ndarray:
@@ -151,7 +226,7 @@ def residuals(ctx: Context, model: Model, idx: np.ndarray, sim: dict | None = No
                ) -> tuple[np.ndarray, np.ndarray, dict]:
     """(r over reliable real-hit beams (nan: model without return), mask (S', B), sim)."""
     if sim is None:
-        sim = simulate(ctx.obs, ctx.caster, model.state(), idx)
+        sim = ctx.simulate(model.state(), idx)
         ctx.tick()
         if model.specular:
             sim = apply_to_sim(ctx, model, sim, idx)

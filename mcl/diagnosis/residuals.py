@@ -145,11 +145,20 @@ class Observations:
     def n_beams(self) -> int:
         return int(self.z.shape[1])
 
+    @property
+    def _yaw_unwrapped(self) -> np.ndarray:
+        """The reference's heading, unwrapped (computed once per trajectory)."""
+        cached = self.__dict__.get("_yaw_cache")
+        if cached is None or cached[0] is not self.traj_p:
+            cached = (self.traj_p, np.unwrap(self.traj_p[:, 2]))
+            self.__dict__["_yaw_cache"] = cached
+        return cached[1]
+
     def poses_at(self, t: np.ndarray) -> np.ndarray:
         """Base poses at times ``t`` (any shape) -> (..., 3), clamped to the reference span."""
         t = np.asarray(t, dtype=np.float64)
         flat = t.reshape(-1)
-        yaw = np.unwrap(self.traj_p[:, 2])
+        yaw = self._yaw_unwrapped
         out = np.column_stack([np.interp(flat, self.traj_t, self.traj_p[:, 0]),
                                np.interp(flat, self.traj_t, self.traj_p[:, 1]),
                                np.interp(flat, self.traj_t, yaw)])
@@ -221,14 +230,15 @@ def simulate(obs: Observations, caster: MapCaster, state: SimState,
     t_meas = obs.stamps[idx] - state.delay_s
     if state.scan_time_s > 0:
         t = t_meas[:, None] + frac[None, :] * state.scan_time_s
-    else:
-        t = np.repeat(t_meas[:, None], b_n, axis=1)
-    base = obs.poses_at(t)  # (S', B, 3)
+    else:  # one pose per scan (the same values as per beam), broadcast over its beams
+        t = t_meas[:, None]
+    base = obs.poses_at(t)  # (S', B, 3), or (S', 1, 3) without a sweep
     vel = obs.velocities_at(t)
     c, s = np.cos(base[..., 2]), np.sin(base[..., 2])
     rmx, rmy = c * mx - s * my, s * mx + c * my  # R(yaw) m
     ox, oy = base[..., 0] + rmx, base[..., 1] + rmy
     ang = base[..., 2] + myaw + obs.bearings[None, :]
+    ox, oy = np.broadcast_to(ox, ang.shape), np.broadcast_to(oy, ang.shape)
     out = caster.cast(np.column_stack([ox.ravel(), oy.ravel()]), ang.ravel(), obs.range_max
                       * 1.0 / max(state.scale, 1e-3) + 1.0)
     shape = (s_n, b_n)
@@ -251,7 +261,8 @@ def simulate(obs: Observations, caster: MapCaster, state: SimState,
             "hit_xy": out["hit_xy"].reshape(s_n, b_n, 2), "normal": out["normal"].reshape(
                 s_n, b_n, 2), "origin": np.stack([ox, oy], axis=-1), "angle": ang,
             "jac_mount": np.stack([j_mx, j_my, j_myaw], axis=-1), "jac_delay": j_delay,
-            "jac_sweep": j_sweep, "vel": vel, "base": base, "cell": out["cell"].reshape(shape),
+            "jac_sweep": j_sweep, "vel": np.broadcast_to(vel, (s_n, b_n, 3)),
+            "base": np.broadcast_to(base, (s_n, b_n, 3)), "cell": out["cell"].reshape(shape),
             "face": out["face"].reshape(shape)}
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kernels.segments import cast_world_rays
-from .residuals import MapCaster, simulate
+from .residuals import MapCaster
 
 CARVE_M = 0.1  # as the simulator's world.carve_m
 CARVE_ANGLE_DEG = 20.0  # as the simulator's cutting of wall segments under added ones
@@ -227,7 +227,7 @@ def beams_of(ctx, model, sim: dict | None = None) -> Beams:
     computed when not given)."""
     obs = ctx.obs
     if sim is None:
-        sim = simulate(obs, ctx.caster, model.state())
+        sim = ctx.simulate(model.state())
         ctx.tick()
     use = ctx.reliable & np.isfinite(obs.z)
     flat = np.flatnonzero(use.ravel())

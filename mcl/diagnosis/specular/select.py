@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import Candidate, fit_mixture, jackknife_std, rmse
-from ..residuals import edge_distance, simulate
+from ..residuals import edge_distance
 from ..segments import Beams, SpecularCaster, apply_to_sim, beams_of, loglik, nearest, overlay
 from .propose import MAX_SEGMENTS, MIN_BEAMS, MIN_LENGTH_M, MIN_SCANS, propose
 from .segment_fit import SegmentFit
@@ -165,7 +165,7 @@ def select_specular(ctx, model) -> tuple[list, list]:
     held). Sets ``model.specular`` and returns (accepted findings, rejected candidates): at
     most one finding per kind, holding all its accepted segments."""
     sc = ctx.segment_caster
-    sim = simulate(ctx.obs, ctx.caster, model.state())
+    sim = ctx.simulate(model.state())
     ctx.tick()
     b = beams_of(ctx, model, sim)
     st = _State(sc, b, [])
