@@ -77,9 +77,11 @@ def sentence(f: dict) -> str:
                 f"{p['width_deg']:.1f} deg): too little light comes back at grazing "
                 f"incidence.")
     if n == "motion_distortion":
+        sb = p.get("stamp_beam", "first")
         return (f"Your simulator takes each scan at one instant; the real scanner sweeps over "
-                f"{1000 * p['scan_time_s']:.0f} ms while the robot moves (motion "
-                f"distortion).")
+                f"{1000 * p['scan_time_s']:.0f} ms (stamped at its {sb} beam) while the robot "
+                f"moves, so in turns and on walls across the motion its beams land where the "
+                f"robot was during the sweep (motion distortion).")
     if n == "mixed_pixels":
         return (f"Your simulator casts each beam as a thin ray; the real beam is "
                 f"{1000 * p['beam_width_rad']:.1f} mrad wide and mixes foreground and "

@@ -21,6 +21,11 @@ REPO = Path(__file__).resolve().parents[2]
 CONTROL_SCENE = REPO / "configs" / "scenes" / "control.yaml"
 CONTROL_MAP = REPO / "maps" / "control.yaml"
 SHORT_ROUTE = [[1.0, 1.2], [6.0, 1.2], [6.0, 0.7], [9.0, 0.7]]
+#: the motion-distortion cases: a shorter drive (9 s) whose 90 deg turn at 0.8 rad/s is a
+#: fifth of it: a 100 ms sweep turns the scanner 80 mrad between its first and its last beam
+#: there (16 cm at 2 m), and the 4.5 cm driven during a sweep shows on the corridor's end
+#: wall behind the robot
+TURN_ROUTE = [[1.0, 1.2], [3.0, 1.2], [3.0, 0.6]]
 
 PROFILES = {
     "control": {},
@@ -29,6 +34,10 @@ PROFILES = {
     "range_bias": {"range_bias": {"scale": 1.008, "offset_m": 0.03}, "noise": {"sigma_m": 0.03}},
     "mount_offset": {"mount_offset": {"x_m": 0.04, "y_m": -0.03, "yaw_rad": 0.02}},
     "raydrop": {"raydrop": {"incidence_deg": 60.0, "width_deg": 4.0}},
+    # a 10 Hz scanner sweeping its 360 beams over the whole 100 ms period, stamped at the
+    # first beam (what ROS drivers do); on TURN_ROUTE (ROUTES)
+    "motion_distortion": {"motion_distortion": {"scan_time_s": 0.1, "stamp_beam": "first"}},
+    "turn_control": {},
     # mixed pixels under 2 cm noise, masked by a person walking the corridor and a standing
     # object (a box the map lacks); tests/diagnosis/test_diagnosis_extra.py
     "clutter": {"mixed_pixels": {"beam_width_rad": 0.007}, "noise": {"sigma_m": 0.02},
@@ -38,10 +47,20 @@ PROFILES = {
 }
 
 
-def short_scene(tmp: Path) -> Path:
+#: motion distortion's tolerance on the sweep time (s) of a 100 ms sweep. A sweep time off by
+#: dT misplaces the mean beam in time by dT / 2 (5 ms: the latency tests' tolerance) and the
+#: last beam by dT (8 mrad at the route's 0.8 rad/s turn: 1.6 cm at 2 m, under two sigma of
+#: the 1 cm noise); the fit's jackknife spread on TURN_ROUTE is 0.1-0.3 ms
+SWEEP_TOL_S = 0.01
+
+#: the route of a profile's case where it is not SHORT_ROUTE
+ROUTES = {"motion_distortion": TURN_ROUTE, "turn_control": TURN_ROUTE}
+
+
+def short_scene(tmp: Path, route=None) -> Path:
     doc = yaml.safe_load(CONTROL_SCENE.read_text())
     doc["map"] = str(CONTROL_MAP)
-    doc["route"]["waypoints"] = SHORT_ROUTE
+    doc["route"]["waypoints"] = route or SHORT_ROUTE
     path = tmp / "scene.yaml"
     path.write_text(yaml.safe_dump(doc))
     return path
@@ -73,7 +92,7 @@ def specular_scene(tmp: Path, kinds=("mirror", "glass")) -> Path:
 
 
 def make_case(tmp: Path, name: str, seed: int | None = None, localized: bool = False) -> dict:
-    scene = short_scene(tmp)
+    scene = short_scene(tmp, ROUTES.get(name))
     prof = tmp / "profile_in.yaml"
     prof.write_text(yaml.safe_dump({"effects": PROFILES[name]}))
     sim = tmp / "sim"
@@ -130,4 +149,5 @@ def scenes():
     from types import SimpleNamespace
 
     return SimpleNamespace(short=short_scene, specular=specular_scene, control_map=CONTROL_MAP,
-                           mirror=MIRROR, glass=GLASS, glass_transmission=GLASS_TRANSMISSION)
+                           mirror=MIRROR, glass=GLASS, glass_transmission=GLASS_TRANSMISSION,
+                           sweep_tol_s=SWEEP_TOL_S)

@@ -135,6 +135,34 @@ def test_effect_missing_from_simulator(case, yours, tmp_path, name):
     assert (tmp_path / "sim_fit.png").is_file()
 
 
+def test_motion_distortion_missing_from_simulator(case, tmp_path, scenes):
+    """The real scanner sweeps its beams over 100 ms (stamped at the first); your simulator
+    takes each scan at one instant: the sweep is missing, within the tolerance of the
+    concealed-effect test (conftest SWEEP_TOL_S), and replaying it brings the simulator's
+    scans closer to the real ones held out. Your simulator with the same sweep (another
+    seed): present in both, no finding. Both on the turn route (conftest TURN_ROUTE)."""
+    real = case("motion_distortion")
+    doc = against(real, case("turn_control", 5), tmp_path / "missing")
+    f = by_effect(doc)
+    assert set(f) == {"motion_distortion"}, doc["findings"]
+    md = f["motion_distortion"]
+    assert md["relation"] == "missing"
+    assert abs(md["parameters"]["scan_time_s"] - 0.1) < scenes.sweep_tol_s
+    assert md["parameters"]["stamp_beam"] == "first"
+    assert "sweeps over 100 ms" in md["explanation"] and "first beam" in md["explanation"]
+    imp = doc["improvement"]
+    assert imp["after"]["loglik_per_beam"] > imp["before"]["loglik_per_beam"] + 0.1
+    assert imp["after"]["residual_rmse_m"] < 0.7 * imp["before"]["residual_rmse_m"]
+    assert all(k["loglik_after"] > k["loglik_before"] for k in imp["per_fold"])
+    prof = yaml.safe_load((tmp_path / "missing" / "profile.yaml").read_text())
+    sec = prof["effects"]["motion_distortion"]
+    assert abs(sec["scan_time_s"] - 0.1) < scenes.sweep_tol_s and sec["stamp_beam"] == "first"
+    both = against(real, case("motion_distortion", 5), tmp_path / "both")
+    assert both["findings"] == [], both["findings"]
+    assert {m["effect"] for m in both["matched"]} >= {"motion_distortion", "noise"}
+    assert abs(both["improvement"]["gain_per_beam"]) < 1e-9
+
+
 def test_clutter_missing_from_simulator(case, yours, tmp_path):
     """The real world has mixed pixels (beam width 7 mrad) under 2 cm noise, a person walking
     and a standing object the map lacks; your simulator has none of them and 1 cm noise."""

@@ -19,7 +19,8 @@ def findings(doc: dict) -> dict:
 def test_control_has_no_finding(case, seed):
     doc = case("control", seed)["doc"]
     assert doc["findings"] == []
-    assert {r["effect"] for r in doc["rejected"]} >= {"range_bias", "latency", "mount_offset"}
+    assert {r["effect"] for r in doc["rejected"]} >= {"range_bias", "latency", "mount_offset",
+                                                      "motion_distortion"}
 
 
 def test_latency_only_visible_in_turns(case):
@@ -47,6 +48,27 @@ def test_mount_offset(case):
     assert abs(p["x_m"] - 0.04) < 0.02 and abs(p["y_m"] + 0.03) < 0.02
     assert abs(math.degrees(p["yaw_rad"] - 0.02)) < 0.3
     assert f["mount_offset"]["explained_share"] > 0.5
+
+
+def test_motion_distortion_in_turns(case, scenes):
+    """A 100 ms sweep stamped at the first beam, on a short route with a 90 deg turn: the
+    sweep and its stamp beam are found (not a latency: the beams drift apart over the scan,
+    the whole scan does not shift), it improves every held-out fold; the control on the same
+    route has no such finding (tolerance: tests/diagnosis/conftest.py SWEEP_TOL_S)."""
+    tol = scenes.sweep_tol_s
+    f = findings(case("motion_distortion")["doc"])
+    assert set(f) == {"motion_distortion"}, list(f)
+    md = f["motion_distortion"]
+    assert abs(md["parameters"]["scan_time_s"] - 0.1) < tol
+    assert md["parameters"]["stamp_beam"] == "first"
+    assert md["uncertainty"]["scan_time_s"] < 0.25 * tol
+    assert all(g > 0 for g in md["heldout_gain_per_fold"])
+    assert md["residual_rmse_after_m"] < 0.5 * md["residual_rmse_before_m"]
+    assert "sweep" in md["explanation"] and "100 ms" in md["explanation"]
+    control = case("turn_control", 5)["doc"]
+    assert control["findings"] == []
+    rej = {r["effect"]: r for r in control["rejected"]}
+    assert rej["motion_distortion"]["parameters"]["scan_time_s"] < tol
 
 
 def test_raydrop_incidence(case):
