@@ -145,9 +145,9 @@ def report(res: dict) -> str:
     m = res["meta"]
     lines = ["# mcl batch: 2 workers vs 1 (Dask LocalCluster)", "",
              f"CPU: {m['cpu']}, {m['cores']} cores; load average at start {m['loadavg_start']}"
-             f", at end {m['loadavg_end']}. **Taken on a shared, loaded machine** (other jobs "
-             "ran on the same 2 cores): the speed-up is a lower bound of what an idle machine "
-             "gives, the per-cell times are inflated.", "",
+             f", at end {m['loadavg_end']} (the benchmark's own processes included). Other "
+             "jobs on the same cores show in the machine ceiling below (a fixed CPU-bound loop "
+             "in two processes against one, after each repeat): the batch cannot beat it.", "",
              f"Manifest: {res['manifest']['cells']} localize cells (2 simulated recordings of "
              f"{res['manifest']['scans']} scans x 2 configs x {res['manifest']['seeds']} seeds)."
              f" Command: `{m['command']}`.", "",
