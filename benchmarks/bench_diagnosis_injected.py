@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.machine import cpu_model  # noqa: E402
+from benchmarks.real_logs import REFERENCED_LOGS  # noqa: E402
 from mcl.config import Config  # noqa: E402
 from mcl.diagnosis.poses import scan_poses  # noqa: E402
 from mcl.io import open_recording  # noqa: E402
@@ -45,13 +46,7 @@ from mcl.maps import load_map  # noqa: E402
 from mcl.sim.inject import InjectedRecording, inject_mirror, inject_yaw_offset  # noqa: E402
 from mcl.trajectory import Trajectory  # noqa: E402
 
-SHARED = ROOT.parent / "shared" / "data"
-LOGS = {
-    "fr079": (ROOT / "data/radish/fr079.clf.bz2", ROOT / "maps/fr079.yaml",
-              ROOT / "data/radish/fr079_reference_poses.txt"),
-    "intel": (SHARED / "radish/intel.clf.bz2", ROOT / "maps/intel.yaml",
-              SHARED / "radish/intel_reference_poses.txt"),
-}
+LOGS = REFERENCED_LOGS
 YAW = 0.02
 MIRROR_M = 3.5
 YAW_TOL = 0.002

@@ -26,17 +26,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.machine import cpu_model  # noqa: E402
+from benchmarks.real_logs import REFERENCED_LOGS  # noqa: E402
 from mcl.io import open_recording  # noqa: E402
 from mcl.jobs.diagnose import diagnose  # noqa: E402
 from mcl.sim.inject import InjectedRecording, inject_range_bias  # noqa: E402
 
-SHARED = ROOT.parent / "shared" / "data"
-LOGS = {
-    "fr079": (ROOT / "data/radish/fr079.clf.bz2", ROOT / "maps/fr079.yaml",
-              ROOT / "data/radish/fr079_reference_poses.txt"),
-    "intel": (SHARED / "radish/intel.clf.bz2", ROOT / "maps/intel.yaml",
-              SHARED / "radish/intel_reference_poses.txt"),
-}
+LOGS = REFERENCED_LOGS
 #: findings about the sensor or the geometry (not the map, not the world's clutter)
 SENSOR_GEOMETRY = ("range_bias", "latency", "mount_offset", "motion_distortion", "noise",
                    "raydrop")

@@ -22,16 +22,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.real_logs import REAL_LOGS  # noqa: E402
 from mcl.jobs.diagnose import diagnose  # noqa: E402
 
-SHARED = ROOT.parent / "shared" / "data"
-RUNS = {
-    "fr079": (ROOT / "data/radish/fr079.clf.bz2", ROOT / "maps/fr079.yaml",
-              ROOT / "data/radish/fr079_reference_poses.txt"),
-    "intel": (SHARED / "radish/intel.clf.bz2", ROOT / "maps/intel.yaml",
-              SHARED / "radish/intel_reference_poses.txt"),
-    "lab": (SHARED / "quickmcl_lab/test_drive.bag", SHARED / "quickmcl_lab/lab.yaml", None),
-}
+RUNS = REAL_LOGS
 FIGURES = ("mismatch_map.png", "residual_image.png")
 
 
