@@ -79,8 +79,8 @@ recording:
   scan_latency: 0.0  # [-1, 1] s
 # Is it lost? (mcl.health; no nav2 equivalent) Per scan: fit = share of the valid beams whose
 # end point at the estimate lies within max(fit_sigmas * sigma_hit, fit_min_dist) m of mapped
-# structure. fit < fit_ok for lost_after s and lost_min_scans scans: the scan is matched against
-# the whole map (probe_*); lost when it fits clearly better >= probe_min_dist m / probe_min_angle
+# structure. fit < fit_ok (or below its running level by max(fit_drop, fit_drop_sigmas std))
+# for lost_after s and lost_min_scans scans: the scan is matched against the whole map (probe_*); lost when it fits clearly better >= probe_min_dist m / probe_min_angle
 # rad away, still so along the odometry on confirm_scans scans over confirm_after s; or when
 # fit < fit_lost for nowhere_after s; or at once off the map. Lost -> ok after ok_after s of
 # fit >= fit_ok with a converged cluster. Recovery (on by default): sensor resetting from the
@@ -91,6 +91,8 @@ health:
   fit_sigmas: 3.0
   fit_min_dist: 0.1
   fit_ok: 0.8
+  fit_drop: 0.05
+  fit_drop_sigmas: 3.0
   min_valid_beams: 10
   lost_after: 0.7
   lost_min_scans: 3

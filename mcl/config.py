@@ -350,6 +350,12 @@ class HealthConfig:
     fit_sigmas: float = 3.0
     fit_min_dist: float = 0.1
     fit_ok: float = 0.8  # fit >= this with a converged cluster: ok; below it: suspect
+    # ... and so is a fit that fell below its own running level (the fit of the recent good
+    # scans: what this sensor in this place gives at a correct pose) by max(fit_drop,
+    # fit_drop_sigmas standard deviations of that level); a probe finding no better match
+    # resets the level to what the scan gives
+    fit_drop: float = 0.05
+    fit_drop_sigmas: float = 3.0
     min_valid_beams: int = 10  # fewer valid beams: no evidence (uncertain, never lost)
     # Suspect for lost_after seconds and lost_min_scans scans: the scan is matched against
     # the whole map (probe_candidates uniform poses weighed, the best refined); lost when it
@@ -402,6 +408,8 @@ class HealthConfig:
         _finite("fit_min_dist", self.fit_min_dist, 0.0, 10.0)
         _finite("fit_ok", self.fit_ok, 0.0, 1.0)
         _finite("fit_lost", self.fit_lost, 0.0, 1.0)
+        _finite("fit_drop", self.fit_drop, 0.0, 1.0)
+        _finite("fit_drop_sigmas", self.fit_drop_sigmas, 0.0, 100.0)
         _check(self.fit_lost <= self.fit_ok,
                f"fit_lost ({self.fit_lost}) must be <= fit_ok ({self.fit_ok})")
         for n in ("lost_after", "ok_after", "reset_every", "probe_every", "nowhere_after",

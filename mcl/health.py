@@ -57,6 +57,13 @@ from .types import Estimate, Health, Pose2D
 __all__ = ["HealthMonitor", "Probe", "scan_fit"]
 
 OK, UNCERTAIN, LOST = "ok", "uncertain", "lost"
+# The fit's running level: averaged over about REF_SCANS good scans, used from REF_MIN on.
+REF_SCANS, REF_MIN = 20, 5
+# A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
+# followed, each moved per scan to the best of its ALT_STEP neighbours (m, m, rad).
+MAX_ALTS, ALT_SEP = 4, 0.5
+ALT_STEP = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [0.0, 0.05, 0.0],
+                     [0.0, -0.05, 0.0], [0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
 
 
 def scan_fit(field: LikelihoodField, pose: Pose2D, beams: BeamSet, band: float
@@ -150,9 +157,47 @@ class HealthMonitor:
         self.alt_scans = 0
         self.alt_fit = math.nan
         self.cands: tuple[np.ndarray, Pose2D] | None = None  # (poses (K, 3), odometry)
+        # the probe's distinct better matches (K, 3) followed along the odometry (and each
+        # nudged to its best neighbour per scan) while confirming, the odometry then
+        self.alts: np.ndarray | None = None
+        self.alts_odom: Pose2D | None = None
+        # the fit's running level on good scans (what a correct pose gives here) and variance
+        self.fit_ref = math.nan
+        self.fit_var = 0.0
+        self.ref_n = 0
         self.last: Health | None = None
         self.n_lost_episodes = 0
         self.n_probes = 0
+
+    @property
+    def in_doubt(self) -> bool:
+        """True while the pose is in doubt but not yet lost: a streak of scans that fit
+        poorly, or a better match being confirmed. Every scan is evidence then, so the
+        localizer weighs each one instead of waiting for update_min_d / update_min_a (at 2-5
+        updates per second the streaks would otherwise take seconds of travel). Once lost, the
+        recovery keeps the normal gate: weighing every scan of a lost cloud makes it confident
+        in the wrong place sooner (measured: recovery 12.9 s instead of under 10 s)."""
+        return (self.suspect_scans > 0 or self.alt is not None) and self.status != LOST
+
+    @property
+    def fit_low(self) -> float:
+        """The fit below which a scan is suspect although >= fit_ok: its running level less
+        max(fit_drop, fit_drop_sigmas standard deviations); -inf before REF_MIN good scans."""
+        if self.ref_n < REF_MIN:
+            return -math.inf
+        cfg = self.cfg
+        return self.fit_ref - max(cfg.fit_drop, cfg.fit_drop_sigmas * math.sqrt(self.fit_var))
+
+    def _track_level(self, fit: float) -> None:
+        """The running level and variance of the fit (exponential, over ~REF_SCANS scans)."""
+        if self.ref_n == 0 or not math.isfinite(self.fit_ref):
+            self.fit_ref, self.fit_var = fit, 0.0
+        else:
+            a = 1.0 / min(self.ref_n + 1, REF_SCANS)
+            d = fit - self.fit_ref
+            self.fit_ref += a * d
+            self.fit_var = (1.0 - a) * (self.fit_var + a * d * d)
+        self.ref_n += 1
 
     # -- evidence ----------------------------------------------------------------------------
     def where(self, pose: Pose2D) -> str:
@@ -194,7 +239,7 @@ class HealthMonitor:
             evidence = "none"
         elif fit < cfg.fit_lost:
             evidence = "bad"
-        elif fit >= cfg.fit_ok:
+        elif fit >= cfg.fit_ok and fit >= self.fit_low:
             evidence = "good"
         else:
             evidence = "fair"
@@ -235,15 +280,17 @@ class HealthMonitor:
         # a better match found earlier: does it still fit better, moved with the estimate?
         confirmed = False
         if self.alt is not None and self.status != LOST and evidence != "none":
-            alt = self.alt[0].compose(odom.relative_to(self.alt[1]))
-            self.alt_fit = self._fit(alt, beams)[0]
-            if self._better(self.alt_fit, fit):
+            alt, self.alt_fit = self._follow(odom, beams)
+            # the estimate gets the same nudge as the matches (a fair comparison)
+            fit_near = max(self._climb(est.pose.as_array(), beams)[1], fit)
+            if self._better(self.alt_fit, fit_near):
+                self.alt = (alt, odom)
                 self.alt_scans += 1
                 self.alt_rel = alt.relative_to(est.pose)
                 confirmed = (self.alt_scans >= cfg.confirm_scans
                              and t - self.alt_since >= cfg.confirm_after)
             else:
-                self.alt = None
+                self.alt, self.alts = None, None
         if want_probe:
             probed = probe()
             self.probe = probed
@@ -254,8 +301,15 @@ class HealthMonitor:
                 self.cands = (probed.poses, odom)
             if self.status != LOST and self.alt is None and elsewhere:
                 self.alt = (probed.pose, odom)
+                self.alts = self._alternatives(est.pose, fit, probed, beams)
+                self.alts_odom = odom
                 self.alt_rel = probed.pose.relative_to(est.pose)
                 self.alt_since, self.alt_scans, self.alt_fit = t, 1, probed.fit
+            elif self.status != LOST and not elsewhere and math.isfinite(self.fit_ref):
+                # nothing in the map fits this scan clearly better: what it gives near the
+                # estimate is what a correct pose gives here now (clutter, people, glass)
+                near = max(fit, probed.local_fit) if math.isfinite(probed.local_fit) else fit
+                self.fit_ref = min(self.fit_ref, near)
 
         if place in ("estimate outside the map", "estimate is not finite"):
             status, reason = LOST, place
@@ -267,6 +321,11 @@ class HealthMonitor:
                 status, reason = LOST, self.reason or "lost"
         elif confirmed:
             status = LOST
+            if self.alts is not None and len(self.alts):  # the followed matches first
+                base = self.cands[0] if self.cands is not None else np.zeros((0, 3))
+                rel = odom.relative_to(self.cands[1]) if self.cands is not None else None
+                moved = _move(base, rel) if rel is not None else base
+                self.cands = (np.concatenate([self.alts, moved]), odom)
             d = math.hypot(self.alt_rel.x, self.alt_rel.y)
             reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
                       f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
@@ -297,6 +356,8 @@ class HealthMonitor:
                       f"{est.n_clusters} clusters)")
         else:
             status, reason = OK, ""
+        if status == OK and evidence == "good":
+            self._track_level(fit)
         if status == LOST and self.status != LOST:
             self.lost_since = t
             self.last_reset = None
@@ -316,6 +377,59 @@ class HealthMonitor:
                    float(cov[1, 1]), float(cov[2, 2]), details)
         self.last = h
         return h
+
+    def _alternatives(self, pose: Pose2D, fit: float, probed: Probe, beams: BeamSet
+                      ) -> np.ndarray:
+        """The probe's matches (best first) that fit clearly better than the estimate (and
+        than near it) away from it, at most MAX_ALTS, ALT_SEP apart: (K, 3), K >= 1."""
+        cfg = self.cfg
+        f = max(fit, probed.local_fit) if math.isfinite(probed.local_fit) else fit
+        keep = [probed.pose.as_array()]
+        for p in probed.poses:
+            if len(keep) >= MAX_ALTS:
+                break
+            if any(math.hypot(p[0] - q[0], p[1] - q[1]) < ALT_SEP
+                   and abs(math.remainder(p[2] - q[2], 2.0 * math.pi)) < ALT_SEP for q in keep):
+                continue
+            d = math.hypot(p[0] - pose.x, p[1] - pose.y)
+            a = abs(math.remainder(p[2] - pose.yaw, 2.0 * math.pi))
+            if d < cfg.probe_min_dist and a < cfg.probe_min_angle:
+                continue
+            if self._better(self._fit(Pose2D.from_array(p), beams)[0], f):
+                keep.append(np.asarray(p, dtype=np.float64))
+        return np.array(keep, dtype=np.float64).reshape(-1, 3)
+
+    def _follow(self, odom: Pose2D, beams: BeamSet) -> tuple[Pose2D, float]:
+        """The better matches moved along the odometry to this scan, each to the best of its
+        neighbours (ALT_STEP, in its own frame: odometry drift, a probe's coarse pose);
+        the ones that no longer fit (< fit_ok) dropped unless none is left. Returns the
+        best (pose, fit)."""
+        if self.alts is None or not len(self.alts):
+            self.alts = self.alt[0].as_array()[None, :]
+            self.alts_odom = self.alt[1]
+        poses = _move(self.alts, odom.relative_to(self.alts_odom))
+        best_f = np.full(len(poses), -1.0)
+        for i in range(len(poses)):
+            poses[i], best_f[i] = self._climb(poses[i], beams)
+        keep = best_f >= self.cfg.fit_ok
+        if keep.any():
+            poses, best_f = poses[keep], best_f[keep]
+        self.alts, self.alts_odom = poses, odom
+        b = int(np.argmax(best_f))
+        return Pose2D.from_array(poses[b]), float(best_f[b])
+
+    def _climb(self, pose: np.ndarray, beams: BeamSet) -> tuple[np.ndarray, float]:
+        """The best of pose's ALT_STEP neighbours (its own frame) by fit (the pose itself on
+        a tie), and that fit (-1 when none is finite)."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        best, best_f = pose, -1.0
+        for st in ALT_STEP:
+            q = np.array([pose[0] + c * st[0] - s * st[1], pose[1] + s * st[0] + c * st[1],
+                          pose[2] + st[2]])
+            f = self._fit(Pose2D.from_array(q), beams)[0]
+            if math.isfinite(f) and f > best_f:
+                best, best_f = q, f
+        return best, best_f
 
     def _better(self, alt_fit: float, fit: float) -> bool:
         cfg = self.cfg

@@ -405,7 +405,7 @@ class Localizer:
         turned = abs(wrap_angle(odom.yaw - self._last_odom.yaw))
         pf = self.config.particle_filter
         run = (self._force or force or moved >= pf.update_min_d or turned >= pf.update_min_a
-               or self._scan_changed(scan))
+               or self._scan_changed(scan) or (self.health.in_doubt and (moved > 0 or turned > 0)))
         if not run or scan is None:
             return self._coast(odom, stamp, timing, t0)
 

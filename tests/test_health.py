@@ -350,3 +350,29 @@ def test_corrupt_odometry_record_in_a_bag_is_skipped_and_counted(small, tmp_path
     assert np.all(np.isfinite(rows)) and s["interrupted"] is False
     last = small.steps[-1].truth
     assert math.hypot(rows[-1, 1] - last[0], rows[-1, 2] - last[1]) < 0.3
+
+
+def test_a_pose_in_doubt_weighs_every_scan_not_only_after_update_min_d(demo_frames, demo_map):
+    """While the health is in doubt every scan with motion is a filter update, so the streaks
+    that decide lost take scans, not metres of travel (real logs update at 2-5 Hz)."""
+    frames, truth = demo_frames.frames, demo_frames.truth
+    k, j = 1072, 616
+    fr, tr, tk = splice(frames, truth, k, j)
+    cfg = Config().replace(particle_filter={"update_min_d": 0.6, "update_min_a": 1.0})
+    loc = Localizer(demo_map, cfg, demo_frames.mount)
+    a, b = k - 80, k + 120
+    loc.set_pose(Pose2D(*tr[a]))
+    rows, gated_ok, last = [], 0, None
+    for i in range(a, b):
+        doubt = loc.health.in_doubt
+        moved = last is not None and fr[i].odom.relative_to(last).x != 0.0
+        est = loc.update(fr[i].odom, fr[i].scan)
+        if doubt and moved:
+            assert est.updated, f"scan {i}: in doubt and moving but not weighed"
+        gated_ok += int(not doubt and moved and not est.updated)
+        last = fr[i].odom
+        rows.append((fr[i].scan.stamp, est.health.status,
+                     math.hypot(est.pose.x - tr[i, 0], est.pose.y - tr[i, 1])))
+    assert gated_ok > 20  # the gate still holds scans back while all is well
+    m = kidnap_metrics(*zip(*rows, strict=True), tk)
+    assert m["time_to_lost_s"] is not None and m["time_to_lost_s"] <= 2.0, m

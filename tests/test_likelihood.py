@@ -184,7 +184,10 @@ def test_score_points_carries_its_grid(unknown_space, yaw):
 
 def test_mirror_stage_same_with_the_grid_or_the_call():
     """The stage fed the grid-carrying score_points and a plain function wrapping it: the same
-    outputs, update for update (mirror_room, first 150 scans)."""
+    outputs, update for update (mirror_room, first 150 scans), with the one step that needs
+    the grid off in both (the behind-the-wall test, mirror option behind_share > 1: a plain
+    function carries no grid, so there it is off whatever the option; with it on the runs
+    may differ on a scan where a gap's returns pass a mapped wall)."""
     from mcl.config import Config
     from mcl.localizer import Localizer
     from mcl.sim import load_scene, scene_map, simulate
@@ -200,7 +203,7 @@ def test_mirror_stage_same_with_the_grid_or_the_call():
         name = "plain"
 
         def __init__(self):
-            self.inner = make_stage({})
+            self.inner = make_stage({"behind_share": 2.0})
             self.outs = []
 
         def reset(self):
