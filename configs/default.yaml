@@ -94,13 +94,13 @@ health:
   fit_drop: 0.05
   fit_drop_sigmas: 3.0
   min_valid_beams: 10
-  lost_after: 0.7
+  lost_after: 0.4
   lost_min_scans: 3
   probe_candidates: 50000
   probe_margin: 0.1
   probe_min_dist: 1.0
   probe_min_angle: 0.5
-  probe_every: 1.0
+  probe_every: 0.5
   confirm_scans: 3
   confirm_after: 0.5
   fit_lost: 0.3

@@ -362,13 +362,13 @@ class HealthConfig:
     # fits better by max(probe_margin, half the estimate's misfit 1 - fit), and at least
     # fit_ok, somewhere probe_min_dist m or probe_min_angle rad away. Probed again every
     # probe_every s while suspect.
-    lost_after: float = 0.7
+    lost_after: float = 0.4
     lost_min_scans: int = 3
     probe_candidates: int = 50_000
     probe_margin: float = 0.1
     probe_min_dist: float = 1.0
     probe_min_angle: float = 0.5
-    probe_every: float = 1.0
+    probe_every: float = 0.5
     # The better match is then followed with the estimate: lost once it still fits better on
     # confirm_scans scans over confirm_after s (one look-alike scan is not a kidnap).
     confirm_scans: int = 3

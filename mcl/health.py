@@ -59,6 +59,9 @@ __all__ = ["HealthMonitor", "Probe", "scan_fit"]
 OK, UNCERTAIN, LOST = "ok", "uncertain", "lost"
 # The fit's running level: averaged over about REF_SCANS good scans, used from REF_MIN on.
 REF_SCANS, REF_MIN = 20, 5
+# ... and lowered to what the scans give near the estimate after REF_MISSES probes of one
+# suspect streak found no better match (one probe of a large map can miss the true place).
+REF_MISSES = 2
 # A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
 # followed, each moved per scan to the best of its ALT_STEP neighbours (m, m, rad).
 MAX_ALTS, ALT_SEP = 4, 0.5
@@ -160,6 +163,10 @@ class HealthMonitor:
         # the probe's distinct better matches (K, 3) followed along the odometry (and each
         # nudged to its best neighbour per scan) while confirming, the odometry then
         self.alts: np.ndarray | None = None
+        # the last probe's matches (poses (K, 3), odometry then): seeds of the next probe,
+        # so that its search adds to this one's while the pose stays suspect
+        self.seeds: tuple[np.ndarray, Pose2D] | None = None
+        self.misses = 0  # probes of this suspect streak that found no better match
         self.alts_odom: Pose2D | None = None
         # the fit's running level on good scans (what a correct pose gives here) and variance
         self.fit_ref = math.nan
@@ -251,6 +258,8 @@ class HealthMonitor:
         elif evidence == "good":
             self.suspect_since, self.suspect_scans = None, 0
             self.last_probe_t = None
+            self.seeds = None
+            self.misses = 0
             if self.status != LOST:
                 self.alt = None
         if evidence == "bad":
@@ -296,6 +305,7 @@ class HealthMonitor:
             self.probe = probed
             self.last_probe_t = t
             self.n_probes += 1
+            self.seeds = (probed.poses, odom)
             elsewhere = self._elsewhere(est.pose, fit, probed)
             if self.status == LOST or (self.alt is None and elsewhere):
                 self.cands = (probed.poses, odom)
@@ -305,11 +315,15 @@ class HealthMonitor:
                 self.alts_odom = odom
                 self.alt_rel = probed.pose.relative_to(est.pose)
                 self.alt_since, self.alt_scans, self.alt_fit = t, 1, probed.fit
-            elif self.status != LOST and not elsewhere and math.isfinite(self.fit_ref):
-                # nothing in the map fits this scan clearly better: what it gives near the
-                # estimate is what a correct pose gives here now (clutter, people, glass)
-                near = max(fit, probed.local_fit) if math.isfinite(probed.local_fit) else fit
-                self.fit_ref = min(self.fit_ref, near)
+            elif self.status != LOST and not elsewhere:
+                self.misses += 1
+                if self.misses >= REF_MISSES and math.isfinite(self.fit_ref):
+                    # nothing in the map fits these scans clearly better: what they give
+                    # near the estimate is what a correct pose gives here now (clutter,
+                    # people, glass)
+                    near = (max(fit, probed.local_fit) if math.isfinite(probed.local_fit)
+                            else fit)
+                    self.fit_ref = min(self.fit_ref, near)
 
         if place in ("estimate outside the map", "estimate is not finite"):
             status, reason = LOST, place
@@ -402,7 +416,7 @@ class HealthMonitor:
     def _follow(self, odom: Pose2D, beams: BeamSet) -> tuple[Pose2D, float]:
         """The better matches moved along the odometry to this scan, each to the best of its
         neighbours (ALT_STEP, in its own frame: odometry drift, a probe's coarse pose);
-        the ones that no longer fit (< fit_ok) dropped unless none is left. Returns the
+        the ones that fit nowhere (< fit_lost) dropped unless none is left. Returns the
         best (pose, fit)."""
         if self.alts is None or not len(self.alts):
             self.alts = self.alt[0].as_array()[None, :]
@@ -411,7 +425,7 @@ class HealthMonitor:
         best_f = np.full(len(poses), -1.0)
         for i in range(len(poses)):
             poses[i], best_f[i] = self._climb(poses[i], beams)
-        keep = best_f >= self.cfg.fit_ok
+        keep = best_f >= self.cfg.fit_lost
         if keep.any():
             poses, best_f = poses[keep], best_f[keep]
         self.alts, self.alts_odom = poses, odom
@@ -433,7 +447,7 @@ class HealthMonitor:
 
     def _better(self, alt_fit: float, fit: float) -> bool:
         cfg = self.cfg
-        if not math.isfinite(alt_fit) or alt_fit < cfg.fit_ok:
+        if not math.isfinite(alt_fit) or alt_fit < cfg.fit_lost:
             return False
         f = fit if math.isfinite(fit) else 0.0
         return alt_fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f))
@@ -446,10 +460,18 @@ class HealthMonitor:
         poses, odom0 = self.cands
         return _move(poses, odom.relative_to(odom0))
 
+    def probe_seeds(self, odom: Pose2D) -> np.ndarray | None:
+        """The last probe's matches (K, 3) moved along the odometry to ``odom`` (None: no
+        probe in this suspect streak)."""
+        if self.seeds is None:
+            return None
+        poses, odom0 = self.seeds
+        return _move(poses, odom.relative_to(odom0))
+
     def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe) -> bool:
         """The probe found a clearly better match away from the estimate."""
         cfg = self.cfg
-        if not math.isfinite(probed.fit) or probed.fit < cfg.fit_ok:
+        if not math.isfinite(probed.fit) or probed.fit < cfg.fit_lost:
             return False
         f = fit if math.isfinite(fit) else 0.0
         if math.isfinite(probed.local_fit):  # what the scan gives near the estimate

@@ -200,12 +200,19 @@ class Localizer:
         """Match the scan against the whole map: probe_candidates uniform free-space poses
         weighed against it, the n_top best refined by ``rounds`` of random local search
         (n_pert perturbations each, shrinking from 0.3 m / 0.2 rad); the refined poses
-        ranked by their fit. The same search from n_local seeds around ``pose`` (the
-        estimate) gives the best fit near it (``Probe.local_fit``): what a correct pose
-        gives in this scan if the estimate is merely off by a little. A few ms; run only
-        when the health monitor suspects the pose."""
+        ranked by their fit. The last probe's matches of this suspect streak, moved along
+        the odometry, are refined with them (each probe adds its draw to the last one's:
+        one draw of a large map can miss the true place). The same search from n_local
+        seeds around ``pose`` (the estimate) gives the best fit near it
+        (``Probe.local_fit``): what a correct pose gives in this scan if the estimate is
+        merely off by a little. A few ms; run only when the health monitor suspects the
+        pose."""
         n = max(self.config.health.probe_candidates, n_top)
         cand = self._uniform_free(n)
+        seeds = (self.health.probe_seeds(self._last_odom) if self._last_odom is not None
+                 else None)
+        if seeds is not None and len(seeds):
+            cand = np.concatenate([cand, seeds[:n_top]])
         ll = self.sensor.log_likelihood(cand, beams, False)
         order = np.argsort(ll)[-n_top:]
         local = pose.as_array() + self.rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
