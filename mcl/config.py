@@ -359,8 +359,8 @@ class HealthConfig:
     min_valid_beams: int = 10  # fewer valid beams: no evidence (uncertain, never lost)
     # Suspect for lost_after seconds and lost_min_scans scans: the scan is matched against
     # the whole map (probe_candidates uniform poses weighed, the best refined); lost when it
-    # fits better by max(probe_margin, half the estimate's misfit 1 - fit), and at least
-    # fit_ok, somewhere probe_min_dist m or probe_min_angle rad away. Probed again every
+    # fits better by max(probe_margin, a quarter of the estimate's misfit 1 - fit), and at least
+    # fit_lost, somewhere probe_min_dist m or probe_min_angle rad away. Probed again every
     # probe_every s while suspect.
     lost_after: float = 0.4
     lost_min_scans: int = 3

@@ -18,8 +18,8 @@ The status, with hysteresis over scan time (seconds of scan stamps):
   - when the fit stayed below ``fit_ok`` for ``lost_after`` s and ``lost_min_scans`` scans
     (suspect), the scan is matched against the whole map (a *probe*: ``probe_candidates``
     uniform poses weighed with the sensor model, the best refined by a local search), and
-    the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 2)``, and at
-    least ``fit_ok``) than the best fit at or near the estimate, at least ``probe_min_dist``
+    the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 4)``, and at
+    least ``fit_lost``) than the best fit at or near the estimate, at least ``probe_min_dist``
     m / ``probe_min_angle`` rad away; and that match, moved along the odometry, stays better
     on ``confirm_scans`` scans over ``confirm_after`` s (one scan that happens to fit a
     look-alike room is not a kidnap). Clutter lowers the fit at the estimate but does not
@@ -62,6 +62,8 @@ REF_SCANS, REF_MIN = 20, 5
 # ... and lowered to what the scans give near the estimate after REF_MISSES probes of one
 # suspect streak found no better match (one probe of a large map can miss the true place).
 REF_MISSES = 2
+# Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
+MISFIT_SHARE = 0.25
 # A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
 # followed, each moved per scan to the best of its ALT_STEP neighbours (m, m, rad).
 MAX_ALTS, ALT_SEP = 4, 0.5
@@ -445,12 +447,17 @@ class HealthMonitor:
                 best, best_f = q, f
         return best, best_f
 
+    def _margin(self, f: float) -> float:
+        """How much better than fit f another place must fit: probe_margin, or a quarter of
+        the misfit 1 - f when that is more (a poor fit varies more from scan to scan)."""
+        return max(self.cfg.probe_margin, MISFIT_SHARE * (1.0 - f))
+
     def _better(self, alt_fit: float, fit: float) -> bool:
         cfg = self.cfg
         if not math.isfinite(alt_fit) or alt_fit < cfg.fit_lost:
             return False
         f = fit if math.isfinite(fit) else 0.0
-        return alt_fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f))
+        return alt_fit >= f + self._margin(f)
 
     def recovery_poses(self, odom: Pose2D) -> np.ndarray | None:
         """The last probe's candidates (K, 3) moved along the odometry since, to ``odom``
@@ -476,7 +483,7 @@ class HealthMonitor:
         f = fit if math.isfinite(fit) else 0.0
         if math.isfinite(probed.local_fit):  # what the scan gives near the estimate
             f = max(f, probed.local_fit)
-        if not probed.fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f)):
+        if not probed.fit >= f + self._margin(f):
             return False
         d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
         a = abs(math.remainder(probed.pose.yaw - pose.yaw, 2.0 * math.pi))

@@ -214,7 +214,7 @@ class Localizer:
         if seeds is not None and len(seeds):
             cand = np.concatenate([cand, seeds[:n_top]])
         ll = self.sensor.log_likelihood(cand, beams, False)
-        order = np.argsort(ll)[-n_top:]
+        order = _distinct_best(cand, ll, n_top)
         local = pose.as_array() + self.rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
                                                                                   0.05]
         local[0] = pose.as_array()
@@ -555,6 +555,28 @@ class Localizer:
         if self._T_map_odom is None:
             raise StateError("no estimate yet")
         return self._T_map_odom.compose(odom)
+
+
+def _distinct_best(poses: np.ndarray, score: np.ndarray, k: int, sep_xy: float = 0.5,
+                   sep_yaw: float = 0.5, pool: int = 50) -> np.ndarray:
+    """Indices of up to k poses (N, 3) of the highest score, best first, no two within
+    sep_xy m and sep_yaw rad of each other (from the best pool * k; a self-similar place,
+    a corridor, would otherwise fill the list with one pose and its neighbours)."""
+    top = np.argsort(score)[::-1][:pool * k]
+    keep: list[int] = []
+    for i in top:
+        p = poses[i]
+        if keep:
+            q = poses[keep]
+            near = ((np.hypot(q[:, 0] - p[0], q[:, 1] - p[1]) < sep_xy)
+                    & (np.abs(np.remainder(q[:, 2] - p[2] + math.pi, 2.0 * math.pi) - math.pi)
+                       < sep_yaw))
+            if near.any():
+                continue
+        keep.append(int(i))
+        if len(keep) >= k:
+            break
+    return np.array(keep, dtype=np.int64)
 
 
 def _ms(t: float) -> float:
