@@ -359,14 +359,14 @@ class HealthConfig:
     min_valid_beams: int = 10  # fewer valid beams: no evidence (uncertain, never lost)
     # Suspect for lost_after seconds and lost_min_scans scans: the scan is matched against
     # the whole map (probe_candidates uniform poses weighed, the best refined); lost when it
-    # fits better by max(probe_margin, a quarter of the estimate's misfit 1 - fit), and at least
+    # fits better by max(probe_margin, half the estimate's misfit 1 - fit), and at least
     # fit_lost, somewhere probe_min_dist m or probe_min_angle rad away. Probed again every
     # probe_every s while suspect.
     lost_after: float = 0.4
     lost_min_scans: int = 3
     probe_candidates: int = 50_000
     probe_margin: float = 0.1
-    probe_min_dist: float = 1.0
+    probe_min_dist: float = 2.0
     probe_min_angle: float = 0.5
     probe_every: float = 0.5
     # The better match is then followed with the estimate: lost once it still fits better on

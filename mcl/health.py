@@ -18,7 +18,7 @@ The status, with hysteresis over scan time (seconds of scan stamps):
   - when the fit stayed below ``fit_ok`` for ``lost_after`` s and ``lost_min_scans`` scans
     (suspect), the scan is matched against the whole map (a *probe*: ``probe_candidates``
     uniform poses weighed with the sensor model, the best refined by a local search), and
-    the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 4)``, and at
+    the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 2)``, and at
     least ``fit_lost``) than the best fit at or near the estimate, at least ``probe_min_dist``
     m / ``probe_min_angle`` rad away; and that match, moved along the odometry, stays better
     on ``confirm_scans`` scans over ``confirm_after`` s (one scan that happens to fit a
@@ -63,7 +63,7 @@ REF_SCANS, REF_MIN = 20, 5
 # suspect streak found no better match (one probe of a large map can miss the true place).
 REF_MISSES = 2
 # Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
-MISFIT_SHARE = 0.25
+MISFIT_SHARE = 0.5
 # A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
 # followed, each moved per scan to the best of its ALT_STEP neighbours (m, m, rad).
 MAX_ALTS, ALT_SEP = 4, 0.5
@@ -180,13 +180,15 @@ class HealthMonitor:
 
     @property
     def in_doubt(self) -> bool:
-        """True while the pose is in doubt but not yet lost: a streak of scans that fit
-        poorly, or a better match being confirmed. Every scan is evidence then, so the
-        localizer weighs each one instead of waiting for update_min_d / update_min_a (at 2-5
-        updates per second the streaks would otherwise take seconds of travel). Once lost, the
-        recovery keeps the normal gate: weighing every scan of a lost cloud makes it confident
-        in the wrong place sooner (measured: recovery 12.9 s instead of under 10 s)."""
-        return (self.suspect_scans > 0 or self.alt is not None) and self.status != LOST
+        """True while a streak of scans that fit poorly runs and no better match is known yet
+        (not lost). Every scan is evidence then, so the localizer weighs each one instead of
+        waiting for update_min_d / update_min_a, and the probe of the whole map comes after
+        scans, not metres of travel (real logs update at 2-5 Hz otherwise). A better match is
+        confirmed at the normal gate, on scans with motion between them: scans of a robot
+        that barely moved are one piece of evidence, not several (measured: confirming on
+        every scan gave a false lost on intel, a place 1.6 m away, 0.95 vs 0.67 for 0.7 s).
+        Once lost, the recovery keeps the normal gate too."""
+        return self.suspect_scans > 0 and self.alt is None and self.status != LOST
 
     @property
     def fit_low(self) -> float:
@@ -448,8 +450,10 @@ class HealthMonitor:
         return best, best_f
 
     def _margin(self, f: float) -> float:
-        """How much better than fit f another place must fit: probe_margin, or a quarter of
-        the misfit 1 - f when that is more (a poor fit varies more from scan to scan)."""
+        """How much better than fit f another place must fit: probe_margin, or half the
+        misfit 1 - f when that is more (it must explain at least half of the beams that do
+        not fit at the estimate: people in a crowd misfit at every pose; measured, a quarter
+        gave a false lost among people, 0.80 vs 0.67 1.5 m away)."""
         return max(self.cfg.probe_margin, MISFIT_SHARE * (1.0 - f))
 
     def _better(self, alt_fit: float, fit: float) -> bool:
