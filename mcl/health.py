@@ -180,15 +180,14 @@ class HealthMonitor:
 
     @property
     def in_doubt(self) -> bool:
-        """True while a streak of scans that fit poorly runs and no better match is known yet
-        (not lost). Every scan is evidence then, so the localizer weighs each one instead of
-        waiting for update_min_d / update_min_a, and the probe of the whole map comes after
-        scans, not metres of travel (real logs update at 2-5 Hz otherwise). A better match is
-        confirmed at the normal gate, on scans with motion between them: scans of a robot
-        that barely moved are one piece of evidence, not several (measured: confirming on
-        every scan gave a false lost on intel, a place 1.6 m away, 0.95 vs 0.67 for 0.7 s).
-        Once lost, the recovery keeps the normal gate too."""
-        return self.suspect_scans > 0 and self.alt is None and self.status != LOST
+        """True while the pose is in doubt but not yet lost: a streak of scans that fit
+        poorly, or a better match being confirmed. Every scan is evidence then, so the
+        localizer weighs each one (with any motion) instead of waiting for update_min_d /
+        update_min_a: the streaks take scans and seconds, not metres of travel (real logs
+        update at 2-5 Hz otherwise; a robot that stands still after being carried would
+        never be confirmed lost). Once lost, the recovery keeps the normal gate: weighing
+        every scan of a lost cloud makes it confident in the wrong place sooner."""
+        return (self.suspect_scans > 0 or self.alt is not None) and self.status != LOST
 
     @property
     def fit_low(self) -> float:
@@ -365,7 +364,10 @@ class HealthMonitor:
                       if beams is not None else "no scan")
         elif evidence in ("bad", "fair"):
             status = UNCERTAIN
-            reason = f"fit {fit:.2f} < fit_ok {cfg.fit_ok:g} for {suspect_for:.1f} s"
+            reason = (f"fit {fit:.2f} < fit_ok {cfg.fit_ok:g} for {suspect_for:.1f} s"
+                      if fit < cfg.fit_ok else
+                      f"fit {fit:.2f} below its level {self.fit_ref:.2f} (< {self.fit_low:.2f}) "
+                      f"for {suspect_for:.1f} s")
             if self.probe is not None and self.last_probe_t is not None:
                 reason += f" (no better match in the map: {self.probe.fit:.2f})"
         elif not est.converged:
