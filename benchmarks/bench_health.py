@@ -1,6 +1,7 @@
 """Is it lost? Kidnap and false-alarm benchmark of the health assessment, with DEFAULT options.
 
     python benchmarks/bench_health.py [--out benchmarks/results/health.md] [--quick]
+        [--seed 20261219] [--holdout-seed 7] [--only SOURCE,...]
 
 Recordings: every simulated scene in configs/scenes (rendered with mcl.jobs.simulate and read
 back through the readers), demo_office with people walking about (an effects profile laid over
@@ -18,7 +19,10 @@ part of the route (3-20 m from where the robot is; stamps shifted, odometry cont
 truth following the body); per source some random jumps and one to a look-alike place (the
 frame whose scan is most like the scan before the kidnap, at least 3 m away). Each trial tracks
 from the true pose 10 s before t_k to 25 s after. Scores: time to ``lost``, time until the
-error is under 0.3 m and stays there 3 s.
+error is under 0.3 m and stays there 3 s. Two sets of trials: those drawn with ``--seed``
+(the ones the health assessment was studied on) and a hold-out set drawn with
+``--holdout-seed`` (other kidnap frames and places, never looked at while developing),
+reported apart and together, with a per-trial table.
 """
 
 from __future__ import annotations
@@ -270,10 +274,15 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/health.md"))
     ap.add_argument("--quick", action="store_true", help="fewer sources and trials")
     ap.add_argument("--trials", type=int, default=3, help="random kidnaps per source")
+    ap.add_argument("--seed", type=int, default=20261219,
+                    help="seed of the development trials")
+    ap.add_argument("--holdout-seed", type=int, default=7,
+                    help="seed of the hold-out trials (negative: none)")
+    ap.add_argument("--only", default="", help="comma-separated sources (development aid)")
     args = ap.parse_args()
     t_all = time.perf_counter()
     cfg = Config()
-    rng = np.random.default_rng(20261219)
+    only = {x for x in args.only.split(",") if x}
     tmp = Path(tempfile.mkdtemp(prefix="mcl_health_"))
     print(f"CPU: {cpu_model()} ({platform.python_version()})", flush=True)
 
@@ -287,24 +296,29 @@ def main() -> int:
                       lambda s: _match(s.stamps, tr), "sim")
 
     scenes = SCENES if not args.quick else [p for p in SCENES if p.stem == "demo_office"]
+    if only:
+        scenes = [p for p in scenes if p.stem in only or p.stem == "demo_office"
+                  and "demo_office+people" in only]
     for p in scenes:
         sources.append(sim(p.stem, p))
         print(f"simulated {p.stem}", flush=True)
-    sources.append(sim("demo_office+people", ROOT / "configs/scenes/demo_office.yaml",
-                       {"effects": PEOPLE}))
+    if not only or "demo_office+people" in only:
+        sources.append(sim("demo_office+people", ROOT / "configs/scenes/demo_office.yaml",
+                           {"effects": PEOPLE}))
     fr = ROOT / "data/radish"
     ref079 = fr / "fr079_reference_poses.txt"
-    sources.append(Source("fr079", fr / "fr079.clf.bz2", ROOT / "maps/fr079.yaml",
-                          lambda s: _match(s.stamps, read_poses(ref079, s.mount)), "real"))
+    if not only or "fr079" in only:
+        sources.append(Source("fr079", fr / "fr079.clf.bz2", ROOT / "maps/fr079.yaml",
+                              lambda s: _match(s.stamps, read_poses(ref079, s.mount)), "real"))
     intel = SHARED / "radish/intel.clf.bz2"
-    if intel.exists() and not args.quick:
+    if intel.exists() and not args.quick and (not only or "intel" in only):
         refi = SHARED / "radish/intel_reference_poses.txt"
         sources.append(Source("intel", intel, ROOT / "maps/intel.yaml",
                               lambda s: _match(s.stamps, read_poses(refi, s.mount)), "real",
                               truth_note="reference every ~3 s"))
     lab = SHARED / "quickmcl_lab/test_drive.bag"
     lab_src = None
-    if lab.exists():
+    if lab.exists() and (not only or "lab" in only):
         lab_src = Source("lab", lab, SHARED / "quickmcl_lab/lab.yaml",
                          np.full((0, 3), np.nan), "real", init="global",
                          truth_note="no ground truth: our converged run stands in")
@@ -331,17 +345,24 @@ def main() -> int:
     kidnap_sources = [s for s in sources if s.name in (
         "demo_office", "demo_office+people", "glass_office", "mirror_office", "control",
         "corridor_mirror", "hall_side_mirror", "corner_mirror", "fr079", "intel", "lab")]
-    for src in kidnap_sources:
-        n = args.trials if not args.quick else 2
-        if src.name in ("demo_office", "fr079"):
-            n += 2
-        for k, j, how in pick_trials(src, n, rng):
-            m = kidnap_trial(src, k, j, cfg)
-            m["how"] = how
-            trials.append(m)
-            print(f"kidnap {src.name} {how} {m['jump_m']:.1f} m: lost after "
-                  f"{_fmt(m['time_to_lost_s'], '.1f')} s, recovered after "
-                  f"{_fmt(m['time_to_recover_s'], '.1f')} s", flush=True)
+    sets = [("development", args.seed)]
+    if args.holdout_seed >= 0:
+        sets.append(("hold-out", args.holdout_seed))
+    for set_name, seed in sets:
+        rng = np.random.default_rng(seed)
+        for src in kidnap_sources:
+            n = args.trials if not args.quick else 2
+            if src.name in ("demo_office", "fr079"):
+                n += 2
+            for k, j, how in pick_trials(src, n, rng):
+                if set_name == "hold-out" and how == "look-alike":
+                    continue  # the same frame pair as in the development set
+                m = kidnap_trial(src, k, j, cfg)
+                m["how"], m["set"] = how, set_name
+                trials.append(m)
+                print(f"kidnap [{set_name}] {src.name} {how} {m['jump_m']:.1f} m: lost after "
+                      f"{_fmt(m['time_to_lost_s'], '.1f')} s, recovered after "
+                      f"{_fmt(m['time_to_recover_s'], '.1f')} s", flush=True)
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -359,7 +380,7 @@ def main() -> int:
              "recovered <= 10 s | time to recover (median, max) | false lost before |",
              "|---|---|---|---|---|---|---|---|---|"]
     groups: dict = {}
-    for t in trials:
+    for t in trials:  # both sets together here; apart below
         groups.setdefault((t["source"], t["how"]), []).append(t)
     for (name, how), ts in groups.items():
         tl = [t["time_to_lost_s"] for t in ts]
@@ -372,17 +393,35 @@ def main() -> int:
             f"{sum(x is not None and x <= 10.0 for x in tr)}/{len(ts)} | "
             f"{_fmt(_med(tr), '.1f')}, {_fmt(_max(tr), '.1f')} s | "
             f"{max(t['false_lost_s'] for t in ts):.1f} s |")
-    tl = [t["time_to_lost_s"] for t in trials]
-    tr = [t["time_to_recover_s"] for t in trials]
-    lines += ["", f"All {len(trials)} trials: lost within 2 s in "
-              f"{sum(x is not None and x <= 2.0 for x in tl)}, never lost in "
-              f"{sum(x is None for x in tl)}; time to lost median {_fmt(_med(tl), '.1f')} s; "
-              f"recovered (< 0.3 m held 3 s) within 10 s in "
-              f"{sum(x is not None and x <= 10.0 for x in tr)}, never in "
-              f"{sum(x is None for x in tr)}; time to recover median "
-              f"{_fmt(_med(tr), '.1f')} s, quartiles "
-              f"{_fmt(_q(tr, 25), '.1f')} / {_fmt(_q(tr, 75), '.1f')} s.", "",
-              "## Normal runs (no kidnap)", "",
+    lines.append("")
+    for label, ts in [(f"{name} set ({sum(t['set'] == name for t in trials)} trials)",
+                       [t for t in trials if t["set"] == name]) for name, _ in sets] + [
+            (f"All {len(trials)} trials", trials)]:
+        tl = [t["time_to_lost_s"] for t in ts]
+        tr = [t["time_to_recover_s"] for t in ts]
+        lines += [f"{label}: lost within 2 s in "
+                  f"{sum(x is not None and x <= 2.0 for x in tl)}, never lost in "
+                  f"{sum(x is None for x in tl)}; time to lost median "
+                  f"{_fmt(_med(tl), '.1f')} s, max {_fmt(_max(tl), '.1f')} s; "
+                  f"recovered (< 0.3 m held 3 s) within 10 s in "
+                  f"{sum(x is not None and x <= 10.0 for x in tr)}, never in "
+                  f"{sum(x is None for x in tr)}; time to recover median "
+                  f"{_fmt(_med(tr), '.1f')} s, quartiles "
+                  f"{_fmt(_q(tr, 25), '.1f')} / {_fmt(_q(tr, 75), '.1f')} s.", ""]
+    lines += ["Seeds: development " + str(args.seed) + (
+        f", hold-out {args.holdout_seed}" if args.holdout_seed >= 0 else "") + ".", "",
+              "### Per trial", "",
+              "| set | source | kind | k | j | jump [m] | time to lost [s] | "
+              "time to recover [s] | false lost before [s] |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for t in trials:
+        late = t["time_to_lost_s"] is None or t["time_to_lost_s"] > 2.0
+        slow = t["time_to_recover_s"] is None or t["time_to_recover_s"] > 10.0
+        lines.append(f"| {t['set']} | {t['source']} | {t['how']} | {t['k']} | {t['j']} | "
+                     f"{t['jump_m']:.1f} | {_fmt(t['time_to_lost_s'], '.2f')}"
+                     f"{' **late**' if late else ''} | {_fmt(t['time_to_recover_s'], '.2f')}"
+                     f"{' **slow**' if slow else ''} | {t['false_lost_s']:.1f} |")
+    lines += ["", "## Normal runs (no kidnap)", "",
               "| source | kind | frames | lost share | uncertain share | longest false lost | "
               "probes | error RMS / max [m] | update median [ms] | of which health [ms] | "
               "health share |",
@@ -403,6 +442,13 @@ def main() -> int:
               f"the state machine, measured inside the same updates: `timing_ms['health']`). "
               f"A whole-map probe (only while suspect or lost) takes "
               f"{_fmt(_med(pm), '.1f')} ms median.", ""]
+    fr = next((r for r in normals if r["source"] == "fr079"), None)
+    if fr is not None and fr["ate_m"] is not None:
+        lines += [f"fr079 tracking ATE (RMS translation error against the reference, whole "
+                  f"log, default options): {fr['ate_m']:.3f} m, max {fr['err_max_m']:.2f} m. "
+                  f"False alarms: longest `lost` while the error is under 0.5 m "
+                  f"{max(r['false_lost_s'] for r in normals):.1f} s, largest lost share "
+                  f"{max(r['lost_share'] for r in normals):.2%} over the normal runs.", ""]
     if fig_trial is not None:
         lines += [f"Figure: `health_kidnap.png` ({fig_trial['source']}, "
                   f"{fig_trial['jump_m']:.1f} m).", ""]
