@@ -376,3 +376,96 @@ def test_a_pose_in_doubt_weighs_every_scan_not_only_after_update_min_d(demo_fram
     assert gated_ok > 20  # the gate still holds scans back while all is well
     m = kidnap_metrics(*zip(*rows, strict=True), tk)
     assert m["time_to_lost_s"] is not None and m["time_to_lost_s"] <= 2.0, m
+
+
+def test_localizers_share_no_state_with_the_mirror_stage(demo_frames, demo_map):
+    """Three localizers with the mirror stage (the grid-carrying score object) over the same
+    kidnap: one alone, two stepped in turn. Update for update the same estimates, health and
+    stage outputs: no module-level buffer, cache or RNG draw leaks from one to another (what
+    the stage sees also depends on the health: a pose in doubt weighs every scan)."""
+    from mcl.jobs.localize import make_stage
+
+    frames, truth = demo_frames.frames, demo_frames.truth
+    k, j = 1072, 616
+    fr, tr, _ = splice(frames, truth, k, j)
+    a, b = k - 30, k + 50
+    cfg = Config()
+
+    class Spy:
+        name = "spy"
+
+        def __init__(self):
+            self.inner = make_stage(cfg, True)
+            self.outs = []
+
+        def reset(self):
+            self.inner.reset()
+
+        def summary(self):
+            return self.inner.summary()
+
+        def process(self, r, bb, lxy, pose, cov, score, stamp):
+            out = self.inner.process(r, bb, lxy, pose, cov, score, stamp)
+            self.outs.append(np.array(out[0]))
+            return out
+
+    def new():
+        st = Spy()
+        loc = Localizer(demo_map, cfg, demo_frames.mount, st)
+        loc.set_pose(Pose2D(*tr[a]))
+        return loc, st, []
+
+    def step(run, i):
+        loc, _, rows = run
+        est = loc.update(fr[i].odom, fr[i].scan)
+        rows.append((est.updated, est.health.status, est.health.fit, *est.pose.as_array()))
+
+    alone = new()
+    for i in range(a, b):
+        step(alone, i)
+    x, y = new(), new()
+    for i in range(a, b):
+        step(x, i)
+        step(y, i)
+    assert any(r[1] != "ok" for r in alone[2])  # the kidnap put the health in doubt
+    for run in (x, y):
+        assert run[2] == alone[2]
+        assert len(run[1].outs) == len(alone[1].outs) > 20
+        for u, (p, q) in enumerate(zip(run[1].outs, alone[1].outs, strict=True)):
+            np.testing.assert_array_equal(p, q, err_msg=f"update {u}")
+
+
+def test_a_fit_below_its_own_level_is_suspect_and_a_probe_finding_nothing_lowers_it(
+        monitor_setup):
+    """The fit is judged against its running level too: a scan that drops from ~1.0 to 0.85
+    (>= fit_ok) is suspect; two probes that find no better match lower the level to what the
+    scan gives, so the same fit is ok again (clutter, not a kidnap)."""
+    field, truth, beams = monitor_setup
+    cfg = HealthConfig()
+    mon = HealthMonitor(cfg, field)
+    t = 0.0
+    for _ in range(30):
+        assert mon.assess(_est(truth, t), beams).status == "ok"
+        t += 0.1
+    assert mon.fit_ref > 0.95 and mon.fit_low > cfg.fit_ok
+    # 9 of 60 end points pushed off the walls: fit 0.85
+    ends = beams.endpoints.copy()
+    ends[:9] *= 0.6
+    worse = dataclasses.replace(beams, endpoints=ends)
+    f = mon.fit(truth, worse)[0]
+    assert cfg.fit_ok <= f < mon.fit_low
+    calls = []
+
+    def probe():
+        calls.append(1)
+        return Probe(truth, f, np.array([truth.as_array()]), f)
+
+    h = mon.assess(_est(truth, t), worse, probe)
+    assert h.status == "uncertain" and "below its level" in h.reason
+    t_drop = t
+    while len(calls) < 2:
+        t += 0.1
+        h = mon.assess(_est(truth, t), worse, probe)
+        assert h.status == "uncertain" and t < t_drop + 2.0
+    t += 0.1
+    assert mon.assess(_est(truth, t), worse, probe).status == "ok"

@@ -224,6 +224,10 @@ def test_rotation_gate(gated):
     here = offset(odom0, dyaw=0.25)
     to_pi = Pose2D(here.x, here.y, 3.10)
     loc.update(to_pi, scan, force=True)
+    # (the scan, taken at yaw 0, fits poorly at 3.10 rad: a pose in doubt weighs every scan
+    # with motion, mcl.health.HealthMonitor.in_doubt; this checks the gate alone)
+    loc.health.reset()
+    assert not loc.health.in_doubt
     assert not loc.update(Pose2D(here.x, here.y, -3.10), scan).updated  # 0.083 rad
 
 
