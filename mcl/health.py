@@ -259,12 +259,12 @@ class HealthMonitor:
                 self.suspect_since = t
             self.suspect_scans += 1
         elif evidence == "good":
+            # (a better match being confirmed is kept: a look-alike place can fit a scan or
+            # two well, the confirmation below drops it once it no longer fits better)
             self.suspect_since, self.suspect_scans = None, 0
             self.last_probe_t = None
             self.seeds = None
             self.misses = 0
-            if self.status != LOST:
-                self.alt = None
         if evidence == "bad":
             self.bad_since = t if self.bad_since is None else self.bad_since
         elif evidence != "none":
@@ -338,11 +338,12 @@ class HealthMonitor:
                 status, reason = LOST, self.reason or "lost"
         elif confirmed:
             status = LOST
-            if self.alts is not None and len(self.alts):  # the followed matches first
-                base = self.cands[0] if self.cands is not None else np.zeros((0, 3))
-                rel = odom.relative_to(self.cands[1]) if self.cands is not None else None
-                moved = _move(base, rel) if rel is not None else base
-                self.cands = (np.concatenate([self.alts, moved]), odom)
+            if self.alts is not None and len(self.alts):
+                # the recovery starts from the matches followed over the confirming scans,
+                # not from the probe's whole list: a look-alike of the true place fits this
+                # scan as well but has not been followed (a symmetric room: measured, the
+                # whole list let the cloud settle on the twin 21 m away)
+                self.cands = (self.alts.copy(), odom)
             d = math.hypot(self.alt_rel.x, self.alt_rel.y)
             reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
                       f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
