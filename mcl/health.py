@@ -259,12 +259,15 @@ class HealthMonitor:
                 self.suspect_since = t
             self.suspect_scans += 1
         elif evidence == "good":
-            # (a better match being confirmed is kept: a look-alike place can fit a scan or
-            # two well, the confirmation below drops it once it no longer fits better)
             self.suspect_since, self.suspect_scans = None, 0
             self.last_probe_t = None
             self.seeds = None
             self.misses = 0
+            if self.status != LOST:
+                # a good scan ends the confirmation of a better match (measured: keeping it
+                # through good scans caught a look-alike 19 m away 12 s sooner, but gave a
+                # false lost on intel, a place 3.9 m away fitting 0.92 vs 0.80)
+                self.alt, self.alts = None, None
         if evidence == "bad":
             self.bad_since = t if self.bad_since is None else self.bad_since
         elif evidence != "none":
