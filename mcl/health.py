@@ -8,6 +8,13 @@ The evidence, per sensor update:
   it does not depend on how the particles agree with each other, so a compact cloud on the
   wrong pose (a kidnap) scores low however sure of itself it is. People, glass and mirrors
   lower it too, but for a moment and only partly; that is what the hysteresis is for.
+* the fit's own level: a running mean and variance of the fit over the recent good scans
+  (~``REF_SCANS``), what this sensor gives at a correct pose in this part of the map. A fit
+  below ``level - max(fit_drop, fit_drop_sigmas * std)`` is suspect even when it is above
+  ``fit_ok`` (a simulated scan fits ~1.0 at the true pose: a kidnap along a corridor left
+  0.83-0.90 at the estimate, above fit_ok, for seconds). When ``REF_MISSES`` probes of one
+  suspect streak find no better match, the level drops to what the scan gives near the
+  estimate (clutter, people, glass: the map fits no better anywhere).
 * ``ess``, the best cluster's weight and covariance (reported; a cloud that is not converged
   makes the status ``uncertain``, never ``lost``).
 * where the estimate is: outside the map grid, or in unknown space.
@@ -15,14 +22,19 @@ The evidence, per sensor update:
 The status, with hysteresis over scan time (seconds of scan stamps):
 
 * ``lost``
-  - when the fit stayed below ``fit_ok`` for ``lost_after`` s and ``lost_min_scans`` scans
-    (suspect), the scan is matched against the whole map (a *probe*: ``probe_candidates``
-    uniform poses weighed with the sensor model, the best refined by a local search), and
+  - when the fit stayed suspect (below ``fit_ok`` or below its level) for ``lost_after`` s
+    and ``lost_min_scans`` scans, the scan is matched against the whole map (a *probe*:
+    ``probe_candidates`` uniform poses weighed with the sensor model, the best distinct
+    ones refined by a local search together with the last probe's matches, so that the
+    probes of one streak, every ``probe_every`` s, add up), and
     the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 2)``, and at
     least ``fit_lost``) than the best fit at or near the estimate, at least ``probe_min_dist``
     m / ``probe_min_angle`` rad away; and that match, moved along the odometry, stays better
     on ``confirm_scans`` scans over ``confirm_after`` s (one scan that happens to fit a
-    look-alike room is not a kidnap). Clutter lowers the fit at the estimate but does not
+    look-alike room is not a kidnap). Up to ``MAX_ALTS`` distinct better matches are
+    followed, each nudged per scan to the best of its ``ALT_STEP`` neighbours (odometry
+    drift, a probe's coarse pose), against the estimate nudged alike; while suspect or
+    confirming, every scan with motion is weighed (:attr:`HealthMonitor.in_doubt`). Clutter lowers the fit at the estimate but does not
     make another place fit better, so it stays ``uncertain``;
   - when the fit stayed below ``fit_lost`` for ``nowhere_after`` s (the scan fits nowhere
     near the estimate: the map does not describe where the estimate is);
@@ -36,8 +48,8 @@ The status, with hysteresis over scan time (seconds of scan stamps):
 * ``ok`` otherwise.
 
 While ``lost``, :meth:`HealthMonitor.recovery_share` tells the localizer which share of the
-particles to replace (sensor resetting: half around the probe's matches, moved along the
-odometry, half scan-weighted uniform poses), and the monitor probes again every
+particles to replace (sensor resetting: half around the followed matches that confirmed
+it, or the probe's matches, moved along the odometry, half scan-weighted uniform poses), and the monitor probes again every
 ``reset_every`` s for fresh candidates. Cost: the fit is one kernel call per update (~60
 lookups); a probe (a few to ~20 ms) runs only while suspect or lost.
 """
