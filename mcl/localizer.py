@@ -206,16 +206,23 @@ class Localizer:
         seeds around ``pose`` (the estimate) gives the best fit near it
         (``Probe.local_fit``): what a correct pose gives in this scan if the estimate is
         merely off by a little. A few ms; run only when the health monitor suspects the
-        pose."""
+        pose. The probe draws from its own generator (seeded from random_seed): probing
+        does not change the filter's random stream, so a run tracks alike whatever the
+        health asked for (measured: the filter's draws moved by 7 probes on fr079 let the
+        mirror stage confirm a mirror there is not)."""
+        rng = getattr(self, "_probe_rng", None)
+        if rng is None:
+            seed = abs(int(self.config.particle_filter.random_seed))
+            rng = self._probe_rng = np.random.default_rng([seed, 0x9E3779B9])
         n = max(self.config.health.probe_candidates, n_top)
-        cand = self._uniform_free(n)
+        cand = self._uniform_free(n, rng)
         seeds = (self.health.probe_seeds(self._last_odom) if self._last_odom is not None
                  else None)
         if seeds is not None and len(seeds):
             cand = np.concatenate([cand, seeds[:n_top]])
         ll = self.sensor.log_likelihood(cand, beams, False)
         order = _distinct_best(cand, ll, n_top)
-        local = pose.as_array() + self.rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
+        local = pose.as_array() + rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
                                                                                   0.05]
         local[0] = pose.as_array()
         top = np.concatenate([cand[order], local])
@@ -227,7 +234,7 @@ class Localizer:
         # third of that caught a kidnap 6 s sooner but let a place 3.9 m away fitting 0.92
         # vs 0.80 at the true pose on intel give a false lost)
         for _ in range(rounds):
-            pert = top[:, None, :] + self.rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
+            pert = top[:, None, :] + rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
             flat = pert.reshape(-1, 3)
             pll = self.sensor.log_likelihood(flat, beams, False).reshape(n_top, n_pert)
             best = np.argmax(pll, axis=1)
@@ -358,12 +365,13 @@ class Localizer:
         self.health.reset()
         self.stage.reset()
 
-    def _uniform_free(self, k: int) -> np.ndarray:
-        cells = self.rng.choice(self._free_index, size=k)
+    def _uniform_free(self, k: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        rng = self.rng if rng is None else rng
+        cells = rng.choice(self._free_index, size=k)
         iy, ix = np.divmod(cells, self.map.width)
-        g = np.stack([ix + self.rng.random(k), iy + self.rng.random(k)], axis=-1)
+        g = np.stack([ix + rng.random(k), iy + rng.random(k)], axis=-1)
         xy = self.map.grid_to_world(g)
-        yaw = self.rng.uniform(-math.pi, math.pi, size=k)
+        yaw = rng.uniform(-math.pi, math.pi, size=k)
         return np.column_stack([xy, yaw])
 
     def request_update(self) -> None:
