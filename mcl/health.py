@@ -8,6 +8,13 @@ The evidence, per sensor update:
   it does not depend on how the particles agree with each other, so a compact cloud on the
   wrong pose (a kidnap) scores low however sure of itself it is. People, glass and mirrors
   lower it too, but for a moment and only partly; that is what the hysteresis is for.
+* the fit's own level: a running mean and variance of the fit over the recent good scans
+  (~``REF_SCANS``), what this sensor gives at a correct pose in this part of the map. A fit
+  below ``level - max(fit_drop, fit_drop_sigmas * std)`` is suspect even when it is above
+  ``fit_ok`` (a simulated scan fits ~1.0 at the true pose: a kidnap along a corridor left
+  0.83-0.90 at the estimate, above fit_ok, for seconds). When ``REF_MISSES`` probes of one
+  suspect streak find no better match, the level drops to what the scan gives near the
+  estimate (clutter, people, glass: the map fits no better anywhere).
 * ``ess``, the best cluster's weight and covariance (reported; a cloud that is not converged
   makes the status ``uncertain``, never ``lost``).
 * where the estimate is: outside the map grid, or in unknown space.
@@ -15,14 +22,19 @@ The evidence, per sensor update:
 The status, with hysteresis over scan time (seconds of scan stamps):
 
 * ``lost``
-  - when the fit stayed below ``fit_ok`` for ``lost_after`` s and ``lost_min_scans`` scans
-    (suspect), the scan is matched against the whole map (a *probe*: ``probe_candidates``
-    uniform poses weighed with the sensor model, the best refined by a local search), and
+  - when the fit stayed suspect (below ``fit_ok`` or below its level) for ``lost_after`` s
+    and ``lost_min_scans`` scans, the scan is matched against the whole map (a *probe*:
+    ``probe_candidates`` uniform poses weighed with the sensor model, the best distinct
+    ones refined by a local search together with the last probe's matches, so that the
+    probes of one streak, every ``probe_every`` s, add up), and
     the best match found is clearly better (by ``max(probe_margin, (1 - fit) / 2)``, and at
-    least ``fit_ok``) than the best fit at or near the estimate, at least ``probe_min_dist``
+    least ``fit_lost``) than the best fit at or near the estimate, at least ``probe_min_dist``
     m / ``probe_min_angle`` rad away; and that match, moved along the odometry, stays better
     on ``confirm_scans`` scans over ``confirm_after`` s (one scan that happens to fit a
-    look-alike room is not a kidnap). Clutter lowers the fit at the estimate but does not
+    look-alike room is not a kidnap). Up to ``MAX_ALTS`` distinct better matches are
+    followed, each nudged per scan to the best of its ``ALT_STEP`` neighbours (odometry
+    drift, a probe's coarse pose), against the estimate nudged alike; while suspect or
+    confirming, every scan with motion is weighed (:attr:`HealthMonitor.in_doubt`). Clutter lowers the fit at the estimate but does not
     make another place fit better, so it stays ``uncertain``;
   - when the fit stayed below ``fit_lost`` for ``nowhere_after`` s (the scan fits nowhere
     near the estimate: the map does not describe where the estimate is);
@@ -36,8 +48,8 @@ The status, with hysteresis over scan time (seconds of scan stamps):
 * ``ok`` otherwise.
 
 While ``lost``, :meth:`HealthMonitor.recovery_share` tells the localizer which share of the
-particles to replace (sensor resetting: half around the probe's matches, moved along the
-odometry, half scan-weighted uniform poses), and the monitor probes again every
+particles to replace (sensor resetting: half around the followed matches that confirmed
+it, or the probe's matches, moved along the odometry, half scan-weighted uniform poses), and the monitor probes again every
 ``reset_every`` s for fresh candidates. Cost: the fit is one kernel call per update (~60
 lookups); a probe (a few to ~20 ms) runs only while suspect or lost.
 """
@@ -57,6 +69,18 @@ from .types import Estimate, Health, Pose2D
 __all__ = ["HealthMonitor", "Probe", "scan_fit"]
 
 OK, UNCERTAIN, LOST = "ok", "uncertain", "lost"
+# The fit's running level: averaged over about REF_SCANS good scans, used from REF_MIN on.
+REF_SCANS, REF_MIN = 20, 5
+# ... and lowered to what the scans give near the estimate after REF_MISSES probes of one
+# suspect streak found no better match (one probe of a large map can miss the true place).
+REF_MISSES = 2
+# Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
+MISFIT_SHARE = 0.5
+# A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
+# followed, each moved per scan to the best of its ALT_STEP neighbours (m, m, rad).
+MAX_ALTS, ALT_SEP = 4, 0.5
+ALT_STEP = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [0.0, 0.05, 0.0],
+                     [0.0, -0.05, 0.0], [0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
 
 
 def scan_fit(field: LikelihoodField, pose: Pose2D, beams: BeamSet, band: float
@@ -150,9 +174,52 @@ class HealthMonitor:
         self.alt_scans = 0
         self.alt_fit = math.nan
         self.cands: tuple[np.ndarray, Pose2D] | None = None  # (poses (K, 3), odometry)
+        # the probe's distinct better matches (K, 3) followed along the odometry (and each
+        # nudged to its best neighbour per scan) while confirming, the odometry then
+        self.alts: np.ndarray | None = None
+        # the last probe's matches (poses (K, 3), odometry then): seeds of the next probe,
+        # so that its search adds to this one's while the pose stays suspect
+        self.seeds: tuple[np.ndarray, Pose2D] | None = None
+        self.misses = 0  # probes of this suspect streak that found no better match
+        self.alts_odom: Pose2D | None = None
+        # the fit's running level on good scans (what a correct pose gives here) and variance
+        self.fit_ref = math.nan
+        self.fit_var = 0.0
+        self.ref_n = 0
         self.last: Health | None = None
         self.n_lost_episodes = 0
         self.n_probes = 0
+
+    @property
+    def in_doubt(self) -> bool:
+        """True while the pose is in doubt but not yet lost: a streak of scans that fit
+        poorly, or a better match being confirmed. Every scan is evidence then, so the
+        localizer weighs each one (with any motion) instead of waiting for update_min_d /
+        update_min_a: the streaks take scans and seconds, not metres of travel (real logs
+        update at 2-5 Hz otherwise; a robot that stands still after being carried would
+        never be confirmed lost). Once lost, the recovery keeps the normal gate: weighing
+        every scan of a lost cloud makes it confident in the wrong place sooner."""
+        return (self.suspect_scans > 0 or self.alt is not None) and self.status != LOST
+
+    @property
+    def fit_low(self) -> float:
+        """The fit below which a scan is suspect although >= fit_ok: its running level less
+        max(fit_drop, fit_drop_sigmas standard deviations); -inf before REF_MIN good scans."""
+        if self.ref_n < REF_MIN:
+            return -math.inf
+        cfg = self.cfg
+        return self.fit_ref - max(cfg.fit_drop, cfg.fit_drop_sigmas * math.sqrt(self.fit_var))
+
+    def _track_level(self, fit: float) -> None:
+        """The running level and variance of the fit (exponential, over ~REF_SCANS scans)."""
+        if self.ref_n == 0 or not math.isfinite(self.fit_ref):
+            self.fit_ref, self.fit_var = fit, 0.0
+        else:
+            a = 1.0 / min(self.ref_n + 1, REF_SCANS)
+            d = fit - self.fit_ref
+            self.fit_ref += a * d
+            self.fit_var = (1.0 - a) * (self.fit_var + a * d * d)
+        self.ref_n += 1
 
     # -- evidence ----------------------------------------------------------------------------
     def where(self, pose: Pose2D) -> str:
@@ -194,7 +261,7 @@ class HealthMonitor:
             evidence = "none"
         elif fit < cfg.fit_lost:
             evidence = "bad"
-        elif fit >= cfg.fit_ok:
+        elif fit >= cfg.fit_ok and fit >= self.fit_low:
             evidence = "good"
         else:
             evidence = "fair"
@@ -206,8 +273,13 @@ class HealthMonitor:
         elif evidence == "good":
             self.suspect_since, self.suspect_scans = None, 0
             self.last_probe_t = None
+            self.seeds = None
+            self.misses = 0
             if self.status != LOST:
-                self.alt = None
+                # a good scan ends the confirmation of a better match (measured: keeping it
+                # through good scans caught a look-alike 19 m away 12 s sooner, but gave a
+                # false lost on intel, a place 3.9 m away fitting 0.92 vs 0.80)
+                self.alt, self.alts = None, None
         if evidence == "bad":
             self.bad_since = t if self.bad_since is None else self.bad_since
         elif evidence != "none":
@@ -235,27 +307,41 @@ class HealthMonitor:
         # a better match found earlier: does it still fit better, moved with the estimate?
         confirmed = False
         if self.alt is not None and self.status != LOST and evidence != "none":
-            alt = self.alt[0].compose(odom.relative_to(self.alt[1]))
-            self.alt_fit = self._fit(alt, beams)[0]
-            if self._better(self.alt_fit, fit):
+            alt, self.alt_fit = self._follow(odom, beams)
+            # the estimate gets the same nudge as the matches (a fair comparison)
+            fit_near = max(self._climb(est.pose.as_array(), beams)[1], fit)
+            if self._better(self.alt_fit, fit_near):
+                self.alt = (alt, odom)
                 self.alt_scans += 1
                 self.alt_rel = alt.relative_to(est.pose)
                 confirmed = (self.alt_scans >= cfg.confirm_scans
                              and t - self.alt_since >= cfg.confirm_after)
             else:
-                self.alt = None
+                self.alt, self.alts = None, None
         if want_probe:
             probed = probe()
             self.probe = probed
             self.last_probe_t = t
             self.n_probes += 1
+            self.seeds = (probed.poses, odom)
             elsewhere = self._elsewhere(est.pose, fit, probed)
             if self.status == LOST or (self.alt is None and elsewhere):
                 self.cands = (probed.poses, odom)
             if self.status != LOST and self.alt is None and elsewhere:
                 self.alt = (probed.pose, odom)
+                self.alts = self._alternatives(est.pose, fit, probed, beams)
+                self.alts_odom = odom
                 self.alt_rel = probed.pose.relative_to(est.pose)
                 self.alt_since, self.alt_scans, self.alt_fit = t, 1, probed.fit
+            elif self.status != LOST and not elsewhere:
+                self.misses += 1
+                if self.misses >= REF_MISSES and math.isfinite(self.fit_ref):
+                    # nothing in the map fits these scans clearly better: what they give
+                    # near the estimate is what a correct pose gives here now (clutter,
+                    # people, glass)
+                    near = (max(fit, probed.local_fit) if math.isfinite(probed.local_fit)
+                            else fit)
+                    self.fit_ref = min(self.fit_ref, near)
 
         if place in ("estimate outside the map", "estimate is not finite"):
             status, reason = LOST, place
@@ -267,6 +353,12 @@ class HealthMonitor:
                 status, reason = LOST, self.reason or "lost"
         elif confirmed:
             status = LOST
+            if self.alts is not None and len(self.alts):
+                # the recovery starts from the matches followed over the confirming scans,
+                # not from the probe's whole list: a look-alike of the true place fits this
+                # scan as well but has not been followed (a symmetric room: measured, the
+                # whole list let the cloud settle on the twin 21 m away)
+                self.cands = (self.alts.copy(), odom)
             d = math.hypot(self.alt_rel.x, self.alt_rel.y)
             reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
                       f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
@@ -288,7 +380,10 @@ class HealthMonitor:
                       if beams is not None else "no scan")
         elif evidence in ("bad", "fair"):
             status = UNCERTAIN
-            reason = f"fit {fit:.2f} < fit_ok {cfg.fit_ok:g} for {suspect_for:.1f} s"
+            reason = (f"fit {fit:.2f} < fit_ok {cfg.fit_ok:g} for {suspect_for:.1f} s"
+                      if fit < cfg.fit_ok else
+                      f"fit {fit:.2f} below its level {self.fit_ref:.2f} (< {self.fit_low:.2f}) "
+                      f"for {suspect_for:.1f} s")
             if self.probe is not None and self.last_probe_t is not None:
                 reason += f" (no better match in the map: {self.probe.fit:.2f})"
         elif not est.converged:
@@ -297,6 +392,8 @@ class HealthMonitor:
                       f"{est.n_clusters} clusters)")
         else:
             status, reason = OK, ""
+        if status == OK and evidence == "good":
+            self._track_level(fit)
         if status == LOST and self.status != LOST:
             self.lost_since = t
             self.last_reset = None
@@ -317,12 +414,72 @@ class HealthMonitor:
         self.last = h
         return h
 
+    def _alternatives(self, pose: Pose2D, fit: float, probed: Probe, beams: BeamSet
+                      ) -> np.ndarray:
+        """The probe's matches (best first) that fit clearly better than the estimate (and
+        than near it) away from it, at most MAX_ALTS, ALT_SEP apart: (K, 3), K >= 1."""
+        cfg = self.cfg
+        f = max(fit, probed.local_fit) if math.isfinite(probed.local_fit) else fit
+        keep = [probed.pose.as_array()]
+        for p in probed.poses:
+            if len(keep) >= MAX_ALTS:
+                break
+            if any(math.hypot(p[0] - q[0], p[1] - q[1]) < ALT_SEP
+                   and abs(math.remainder(p[2] - q[2], 2.0 * math.pi)) < ALT_SEP for q in keep):
+                continue
+            d = math.hypot(p[0] - pose.x, p[1] - pose.y)
+            a = abs(math.remainder(p[2] - pose.yaw, 2.0 * math.pi))
+            if d < cfg.probe_min_dist and a < cfg.probe_min_angle:
+                continue
+            if self._better(self._fit(Pose2D.from_array(p), beams)[0], f):
+                keep.append(np.asarray(p, dtype=np.float64))
+        return np.array(keep, dtype=np.float64).reshape(-1, 3)
+
+    def _follow(self, odom: Pose2D, beams: BeamSet) -> tuple[Pose2D, float]:
+        """The better matches moved along the odometry to this scan, each to the best of its
+        neighbours (ALT_STEP, in its own frame: odometry drift, a probe's coarse pose);
+        the ones that fit nowhere (< fit_lost) dropped unless none is left. Returns the
+        best (pose, fit)."""
+        if self.alts is None or not len(self.alts):
+            self.alts = self.alt[0].as_array()[None, :]
+            self.alts_odom = self.alt[1]
+        poses = _move(self.alts, odom.relative_to(self.alts_odom))
+        best_f = np.full(len(poses), -1.0)
+        for i in range(len(poses)):
+            poses[i], best_f[i] = self._climb(poses[i], beams)
+        keep = best_f >= self.cfg.fit_lost
+        if keep.any():
+            poses, best_f = poses[keep], best_f[keep]
+        self.alts, self.alts_odom = poses, odom
+        b = int(np.argmax(best_f))
+        return Pose2D.from_array(poses[b]), float(best_f[b])
+
+    def _climb(self, pose: np.ndarray, beams: BeamSet) -> tuple[np.ndarray, float]:
+        """The best of pose's ALT_STEP neighbours (its own frame) by fit (the pose itself on
+        a tie), and that fit (-1 when none is finite)."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        best, best_f = pose, -1.0
+        for st in ALT_STEP:
+            q = np.array([pose[0] + c * st[0] - s * st[1], pose[1] + s * st[0] + c * st[1],
+                          pose[2] + st[2]])
+            f = self._fit(Pose2D.from_array(q), beams)[0]
+            if math.isfinite(f) and f > best_f:
+                best, best_f = q, f
+        return best, best_f
+
+    def _margin(self, f: float) -> float:
+        """How much better than fit f another place must fit: probe_margin, or half the
+        misfit 1 - f when that is more (it must explain at least half of the beams that do
+        not fit at the estimate: people in a crowd misfit at every pose; measured, a quarter
+        gave a false lost among people, 0.80 vs 0.67 1.5 m away)."""
+        return max(self.cfg.probe_margin, MISFIT_SHARE * (1.0 - f))
+
     def _better(self, alt_fit: float, fit: float) -> bool:
         cfg = self.cfg
-        if not math.isfinite(alt_fit) or alt_fit < cfg.fit_ok:
+        if not math.isfinite(alt_fit) or alt_fit < cfg.fit_lost:
             return False
         f = fit if math.isfinite(fit) else 0.0
-        return alt_fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f))
+        return alt_fit >= f + self._margin(f)
 
     def recovery_poses(self, odom: Pose2D) -> np.ndarray | None:
         """The last probe's candidates (K, 3) moved along the odometry since, to ``odom``
@@ -332,15 +489,23 @@ class HealthMonitor:
         poses, odom0 = self.cands
         return _move(poses, odom.relative_to(odom0))
 
+    def probe_seeds(self, odom: Pose2D) -> np.ndarray | None:
+        """The last probe's matches (K, 3) moved along the odometry to ``odom`` (None: no
+        probe in this suspect streak)."""
+        if self.seeds is None:
+            return None
+        poses, odom0 = self.seeds
+        return _move(poses, odom.relative_to(odom0))
+
     def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe) -> bool:
         """The probe found a clearly better match away from the estimate."""
         cfg = self.cfg
-        if not math.isfinite(probed.fit) or probed.fit < cfg.fit_ok:
+        if not math.isfinite(probed.fit) or probed.fit < cfg.fit_lost:
             return False
         f = fit if math.isfinite(fit) else 0.0
         if math.isfinite(probed.local_fit):  # what the scan gives near the estimate
             f = max(f, probed.local_fit)
-        if not probed.fit >= f + max(cfg.probe_margin, 0.5 * (1.0 - f)):
+        if not probed.fit >= f + self._margin(f):
             return False
         d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
         a = abs(math.remainder(probed.pose.yaw - pose.yaw, 2.0 * math.pi))

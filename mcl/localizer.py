@@ -200,15 +200,29 @@ class Localizer:
         """Match the scan against the whole map: probe_candidates uniform free-space poses
         weighed against it, the n_top best refined by ``rounds`` of random local search
         (n_pert perturbations each, shrinking from 0.3 m / 0.2 rad); the refined poses
-        ranked by their fit. The same search from n_local seeds around ``pose`` (the
-        estimate) gives the best fit near it (``Probe.local_fit``): what a correct pose
-        gives in this scan if the estimate is merely off by a little. A few ms; run only
-        when the health monitor suspects the pose."""
+        ranked by their fit. The last probe's matches of this suspect streak, moved along
+        the odometry, are refined with them (each probe adds its draw to the last one's:
+        one draw of a large map can miss the true place). The same search from n_local
+        seeds around ``pose`` (the estimate) gives the best fit near it
+        (``Probe.local_fit``): what a correct pose gives in this scan if the estimate is
+        merely off by a little. A few ms; run only when the health monitor suspects the
+        pose. The probe draws from its own generator (seeded from random_seed): probing
+        does not change the filter's random stream, so a run tracks alike whatever the
+        health asked for (measured: the filter's draws moved by 7 probes on fr079 let the
+        mirror stage confirm a mirror there is not)."""
+        rng = getattr(self, "_probe_rng", None)
+        if rng is None:
+            seed = abs(int(self.config.particle_filter.random_seed))
+            rng = self._probe_rng = np.random.default_rng([seed, 0x9E3779B9])
         n = max(self.config.health.probe_candidates, n_top)
-        cand = self._uniform_free(n)
+        cand = self._uniform_free(n, rng)
+        seeds = (self.health.probe_seeds(self._last_odom) if self._last_odom is not None
+                 else None)
+        if seeds is not None and len(seeds):
+            cand = np.concatenate([cand, seeds[:n_top]])
         ll = self.sensor.log_likelihood(cand, beams, False)
-        order = np.argsort(ll)[-n_top:]
-        local = pose.as_array() + self.rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
+        order = _distinct_best(cand, ll, n_top)
+        local = pose.as_array() + rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
                                                                                   0.05]
         local[0] = pose.as_array()
         top = np.concatenate([cand[order], local])
@@ -216,8 +230,11 @@ class Localizer:
         is_local = np.arange(len(top)) >= n_top
         n_top = len(top)
         sig = np.array([0.3, 0.3, 0.2])
+        # (the search near the estimate reaches as far, ~1 m / 0.5 rad in all: measured, a
+        # third of that caught a kidnap 6 s sooner but let a place 3.9 m away fitting 0.92
+        # vs 0.80 at the true pose on intel give a false lost)
         for _ in range(rounds):
-            pert = top[:, None, :] + self.rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
+            pert = top[:, None, :] + rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
             flat = pert.reshape(-1, 3)
             pll = self.sensor.log_likelihood(flat, beams, False).reshape(n_top, n_pert)
             best = np.argmax(pll, axis=1)
@@ -348,12 +365,13 @@ class Localizer:
         self.health.reset()
         self.stage.reset()
 
-    def _uniform_free(self, k: int) -> np.ndarray:
-        cells = self.rng.choice(self._free_index, size=k)
+    def _uniform_free(self, k: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        rng = self.rng if rng is None else rng
+        cells = rng.choice(self._free_index, size=k)
         iy, ix = np.divmod(cells, self.map.width)
-        g = np.stack([ix + self.rng.random(k), iy + self.rng.random(k)], axis=-1)
+        g = np.stack([ix + rng.random(k), iy + rng.random(k)], axis=-1)
         xy = self.map.grid_to_world(g)
-        yaw = self.rng.uniform(-math.pi, math.pi, size=k)
+        yaw = rng.uniform(-math.pi, math.pi, size=k)
         return np.column_stack([xy, yaw])
 
     def request_update(self) -> None:
@@ -405,7 +423,7 @@ class Localizer:
         turned = abs(wrap_angle(odom.yaw - self._last_odom.yaw))
         pf = self.config.particle_filter
         run = (self._force or force or moved >= pf.update_min_d or turned >= pf.update_min_a
-               or self._scan_changed(scan))
+               or self._scan_changed(scan) or (self.health.in_doubt and (moved > 0 or turned > 0)))
         if not run or scan is None:
             return self._coast(odom, stamp, timing, t0)
 
@@ -548,6 +566,20 @@ class Localizer:
         if self._T_map_odom is None:
             raise StateError("no estimate yet")
         return self._T_map_odom.compose(odom)
+
+
+def _distinct_best(poses: np.ndarray, score: np.ndarray, k: int, sep_xy: float = 0.5,
+                   sep_yaw: float = 0.5, pool: int = 50) -> np.ndarray:
+    """Indices of up to k poses (N, 3) of the highest score, best first, at most one per
+    cell of sep_xy m x sep_xy m x sep_yaw rad (from the best pool * k; a self-similar place,
+    a corridor, would otherwise fill the list with one pose and its neighbours)."""
+    top = np.argsort(score)[::-1][:pool * k]
+    p = poses[top]
+    # one per cell of sep_xy x sep_xy x sep_yaw (the best, as top is sorted), vectorized
+    cell = np.column_stack([np.floor(p[:, 0] / sep_xy), np.floor(p[:, 1] / sep_xy),
+                            np.floor(np.remainder(p[:, 2], 2.0 * math.pi) / sep_yaw)])
+    _, first = np.unique(cell, axis=0, return_index=True)
+    return top[np.sort(first)[:k]]
 
 
 def _ms(t: float) -> float:
