@@ -7,8 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels.resample import cluster_labels
-from .kernels.stats import pose_moments
+from .kernels.stats import pose_moments, set_estimate
 
 _ALL = np.empty(0, dtype=np.int64)
 
@@ -34,18 +33,18 @@ def estimate_set(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
     number of clusters): what the localizer reports per update. Clusters: connected occupied
     (x, y, yaw) histogram bins (``cluster_labels``); the best is the heaviest (the first of
     equal ones); one cluster is the whole set, share 1."""
-    p = np.ascontiguousarray(p, dtype=np.float64)
-    w = np.ascontiguousarray(w, dtype=np.float64)
-    labels = cluster_labels(p, float(bin_xy), float(bin_theta))
-    n = int(labels.max()) + 1 if len(labels) else 1
-    mean, cov, total = pose_moments(p, w, labels, -1)
-    whole = SetStats(mean, cov, float(total))
-    if n == 1:
-        return whole, SetStats(mean, cov, 1.0), 1
-    cw = np.bincount(labels, weights=w, minlength=n)
-    best = int(np.argmax(cw))
-    b_mean, b_cov, _ = pose_moments(p, w, labels, best)
-    return whole, SetStats(b_mean, b_cov, float(cw[best] / max(cw.sum(), 1e-300))), n
+    return estimate_and_bins(p, w, bin_xy, bin_theta)[:3]
+
+
+def estimate_and_bins(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
+                      ) -> tuple[SetStats, SetStats, int, np.ndarray]:
+    """:func:`estimate_set` and the histogram bin of each particle (N,) (what
+    ``ParticleSet.resample`` counts KLD bins by, when the set has not moved since)."""
+    mean, cov, total, b_mean, b_cov, share, n, bins = set_estimate(
+        np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
+        float(bin_xy), float(bin_theta))
+    return (SetStats(mean, cov, float(total)), SetStats(b_mean, b_cov, float(share)), int(n),
+            bins)
 
 
 def best_cluster(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float

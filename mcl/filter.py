@@ -10,16 +10,24 @@ from statistics import NormalDist
 import numpy as np
 
 from .config import ParticleFilterConfig
-from .kernels.resample import kld_resample, multinomial_indices, systematic_indices
+from .kernels.random import new_state
+from .kernels.resample import ResampleParams, resample_poses
 from .kernels.weights import reweigh
+
+_NO_BINS = np.empty(0, dtype=np.int64)
 
 
 class ParticleSet:
     """Particles (N, 3) [x, y, yaw] in the map frame with normalised weights (N,)."""
 
-    def __init__(self, cfg: ParticleFilterConfig, rng: np.random.Generator) -> None:
+    def __init__(self, cfg: ParticleFilterConfig, rng: np.random.Generator,
+                 stream: np.ndarray | None = None) -> None:
         self.cfg = cfg
         self.rng = rng
+        # the resampler's random stream (kernels.random; the localizer shares its own with
+        # the motion step); by default seeded from rng
+        self.stream = (stream if stream is not None
+                       else new_state(int(rng.integers(0, 2**63 - 1))))
         self.poses = np.zeros((0, 3))
         self.weights = np.zeros(0)
         # Augmented MCL: short- and long-term averages of the measurement likelihood, in logs.
@@ -27,6 +35,10 @@ class ParticleSet:
         self.log_w_fast: float | None = None
         # KLD bound quantile: pf_z is a confidence (nav2 uses the number itself as z).
         self.kld_z = NormalDist().inv_cdf(cfg.pf_z)
+        self._resampler = ResampleParams(cfg.resampler == "systematic", cfg.min_particles,
+                                         cfg.max_particles, float(cfg.kld_bin_xy),
+                                         float(cfg.kld_bin_theta), float(cfg.pf_err),
+                                         float(self.kld_z))
         self.updates_since_resample = 0
         self.last_beta = 1.0
         self._ess: tuple[np.ndarray, float] | None = None  # (the weights it is of, ESS)
@@ -125,24 +137,18 @@ class ParticleSet:
             return self.ess() < self.cfg.resample_ess_ratio * len(self)
         return True
 
-    def resample(self, draw_random, extra_share: float = 0.0) -> int:
+    def resample(self, draw_random, extra_share: float = 0.0,
+                 bins: np.ndarray | None = None) -> int:
         """Draw a new set sized by KLD-sampling; a share of it, the larger of
         ``random_share()`` and ``extra_share`` (recovery asked for by the health monitor),
         comes from ``draw_random(k) -> (k, 3)`` poses; with ``extra_share`` > 0 the set has
-        max_particles. Returns the number of random particles."""
-        cfg = self.cfg
-        n_max = cfg.max_particles
-        if cfg.resampler == "systematic":
-            idx = systematic_indices(self.weights, n_max, float(self.rng.random()))
-        else:
-            u = np.sort(self.rng.random(n_max))
-            idx = multinomial_indices(self.weights, u)
-        self.rng.shuffle(idx)  # the KLD count walks a random order of the candidates
-        if extra_share > 0.0:  # a recovery wants the whole set to search with
-            new = self.poses[idx]
-        else:  # the first n candidates, n by KLD-sampling
-            new = kld_resample(self.poses, idx, cfg.kld_bin_xy, cfg.kld_bin_theta, cfg.pf_err,
-                               self.kld_z, cfg.min_particles, n_max)
+        max_particles. ``bins``: the KLD histogram bin of each particle of the set as it is
+        now (mcl.estimate.estimate_and_bins; None: computed here). Returns the number of
+        random particles."""
+        # indices (systematic or multinomial) in a random order, the first n of them by
+        # KLD-sampling (or all n_max when a recovery wants the whole set to search with)
+        new = resample_poses(self.poses, self.weights, _NO_BINS if bins is None else bins,
+                             self._resampler, extra_share > 0.0, self.stream)
         n = len(new)
         n_rand = 0
         share = max(self.random_share(), float(extra_share))

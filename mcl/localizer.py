@@ -23,9 +23,10 @@ import numpy as np
 from .beams import BeamSet, base_bearings, select_beams
 from .config import Config
 from .errors import MapError, PoseError, StateError
-from .estimate import estimate_set, weighted_stats
+from .estimate import estimate_and_bins, weighted_stats
 from .filter import ParticleSet
 from .health import HealthMonitor, Probe
+from .kernels.random import new_state
 from .kernels.resample import systematic_indices
 from .likelihood import LikelihoodField
 from .maps import OccupancyMap
@@ -94,7 +95,10 @@ class Localizer:
         self.motion = MotionModel(self.config.motion)
         self.sensor = make_sensor_model(self.field, self.config.laser)
         self.rng = np.random.default_rng(pf.random_seed)
-        self.particles = ParticleSet(pf, self.rng)
+        # the hot path's draws (motion noise, resampling) come from a kernel-side stream of
+        # the same seed (kernels.random: no NumPy call per draw, no Generator to pass in)
+        self.stream = new_state(pf.random_seed)
+        self.particles = ParticleSet(pf, self.rng, self.stream)
         self._last_odom: Pose2D | None = None
         self._T_map_odom: Pose2D | None = None
         self._estimate: Estimate | None = None  # of the last sensor update
@@ -111,6 +115,7 @@ class Localizer:
         self.n_restored = 0  # times the particle set was restored from the last good estimate
         self._bearings_key: tuple | None = None  # the scan geometry of _bearings_cache
         self._bearings_cache = np.zeros(0)
+        self._est_bins: np.ndarray | None = None  # KLD bins of the set _make_estimate saw
 
     # -- initialisation ------------------------------------------------------------------
     def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
@@ -416,7 +421,8 @@ class Localizer:
         slip = self.config.motion.slip_ratio > 0.0 and self._estimate is not None
         finite = None
         if moved > 0.0 or turned > 0.0 or slip:
-            finite = self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
+            finite = self.motion.apply(self.particles.poses, self._last_odom, odom,
+                                       self.stream)
         restored = self._ensure_finite(poses_finite=finite)
         timing["predict"] = _ms(t)
 
@@ -446,6 +452,7 @@ class Localizer:
         if not est.pose.is_finite() or not np.all(np.isfinite(est.covariance)):
             restored = self._ensure_finite(force=True) or restored
             est = self._make_estimate(stamp, self.particles.ess(), weighed, beams, report)
+        bins = self._est_bins  # of the set as it is until the resampling
         self._T_map_odom = est.pose.compose(odom.inverse())
         self._last_odom = odom
         self._last_odom_stamp = stamp
@@ -465,7 +472,7 @@ class Localizer:
         if weighed and (recover > 0.0 or self.particles.should_resample()):
             draw = (self._reset_draw(beams, odom) if recover > 0.0
                     else self._recovery_draw(beams))
-            n_rand = self.particles.resample(draw, recover)
+            n_rand = self.particles.resample(draw, recover, bins)
             report = {**report, "random_particles": n_rand}
             restored = self._ensure_finite() or restored
         timing["resample"] = _ms(t)
@@ -490,8 +497,10 @@ class Localizer:
     # -- helpers -------------------------------------------------------------------------
     def _preprocess(self, scan: Scan, odom: Pose2D) -> tuple[np.ndarray, dict]:
         """The stage's ranges for this scan, given the predicted set's mean and covariance
-        (one path for every stage: the null stage costs the few us of the set's moments)."""
+        (not computed for the null stage, which reads neither: ~20-50 us at 2k particles)."""
         ranges = scan.ranges.astype(np.float64)
+        if type(self.stage) is NoPreprocessing:  # reads neither the moments nor the bearings
+            return ranges, {}
         st = weighted_stats(self.particles.poses, self.particles.weights)
         out, report = self.stage.process(
             ranges, self._bearings(scan), np.array([self.mount.x, self.mount.y]), st.mean, st.cov,
@@ -514,7 +523,8 @@ class Localizer:
                        report: dict) -> Estimate:
         p, w = self.particles.poses, self.particles.weights
         pf = self.config.particle_filter
-        whole, best, n_clusters = estimate_set(p, w, pf.kld_bin_xy, pf.kld_bin_theta)
+        whole, best, n_clusters, self._est_bins = estimate_and_bins(p, w, pf.kld_bin_xy,
+                                                                    pf.kld_bin_theta)
         cov = best.cov
         std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
         std_yaw = math.sqrt(max(cov[2, 2], 0.0))

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .config import MotionConfig
-from .kernels.motion import sample_differential, sample_omni, slip_and_check
+from .kernels.motion import MotionParams, move_particles, sample_differential, sample_omni
+from .kernels.random import new_state
 from .types import Pose2D, wrap_angle
 
 KERNELS = {"differential": sample_differential, "omni": sample_omni}
@@ -22,22 +23,17 @@ class MotionModel:
 
     def __init__(self, cfg: MotionConfig) -> None:
         self.cfg = cfg
-        self._kernel = KERNELS[cfg.kind]
-        self._alphas = np.array([cfg.alpha1, cfg.alpha2, cfg.alpha3, cfg.alpha4, cfg.alpha5])
-        self._slip_scale = np.array([cfg.slip_xy, cfg.slip_xy, cfg.slip_yaw])
-        self._no_draws = np.zeros(0)
+        self.params = MotionParams(
+            cfg.kind == "omni", bool(cfg.corrected),
+            np.array([cfg.alpha1, cfg.alpha2, cfg.alpha3, cfg.alpha4, cfg.alpha5]),
+            float(cfg.slip_ratio), np.array([cfg.slip_xy, cfg.slip_xy, cfg.slip_yaw]))
 
     def apply(self, particles: np.ndarray, old: Pose2D, new: Pose2D,
-              rng: np.random.Generator) -> bool:
+              stream: np.ndarray | np.random.Generator) -> bool:
         """Move ``particles`` (N, 3) in place; with slip_ratio > 0 a share of them also gets
-        the slip noise. Returns whether every particle is still finite."""
-        cfg = self.cfg
-        n = len(particles)
-        self._kernel(particles, odom_delta(old, new), old.yaw, self._alphas, cfg.corrected,
-                     rng.standard_normal((n, 3)))
-        u = jolt = self._no_draws
-        if cfg.slip_ratio > 0.0:
-            u = rng.random(n)
-            jolt = rng.standard_normal((int(np.count_nonzero(u < cfg.slip_ratio)), 3))
-        return slip_and_check(particles, u, cfg.slip_ratio, jolt.reshape(-1, 3),
-                              self._slip_scale)
+        the slip noise. Returns whether every particle is still finite. The noise is drawn
+        inside the kernel from ``stream`` (a kernels.random state, advanced; a NumPy Generator
+        seeds a fresh state from one draw of it) by kernels.motion.move_particles."""
+        if isinstance(stream, np.random.Generator):
+            stream = new_state(int(stream.integers(0, 2**63 - 1)))
+        return move_particles(particles, odom_delta(old, new), old.yaw, self.params, stream)

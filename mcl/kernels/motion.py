@@ -4,10 +4,12 @@ nav2_amcl's semantics). Noise comes in as standard normal draws so the kernels a
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from .random import fill_normal, fill_uniform
 from .trig import sincos
 
 
@@ -136,3 +138,64 @@ def slip_and_check(particles: np.ndarray, u: np.ndarray, ratio: float, jolt: np.
         if not (abs(x) < math.inf and abs(y) < math.inf and abs(a) < math.inf):
             finite = False
     return finite
+
+
+class MotionParams(NamedTuple):
+    """The motion model as :func:`move_particles` reads it (mcl.config.MotionConfig)."""
+
+    omni: bool  # robot_model_type omni (else differential)
+    corrected: bool  # nav2's "-corrected" semantics (standard deviations)
+    alphas: np.ndarray  # (5,) alpha1..alpha5
+    slip_ratio: float  # share of particles that also get the slip term (0: none)
+    slip_scale: np.ndarray  # (3,) slip standard deviations x, y, yaw
+
+
+@njit(cache=True)
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the C-contiguous array ``a`` is finite (a vectorised pass)."""
+    f = _flat(a)
+    ok = True
+    for k in range(f.size):
+        ok &= abs(f[k]) < math.inf
+    return ok
+
+
+@njit(cache=True)
+def move_particles(particles: np.ndarray, delta: np.ndarray, old_yaw: float,
+                   model: MotionParams, stream: np.ndarray) -> bool:
+    """The whole motion step in one call, its noise drawn from ``stream`` (a kernels.random
+    state, advanced): ``noise`` (N, 3) standard normals, the model (sample_differential /
+    sample_omni) with them, then with ``slip_ratio`` > 0 N uniforms ``u`` and, for the K
+    particles with ``u < slip_ratio`` in order, (K, 3) normals ``jolt``, applied as
+    :func:`slip_and_check` does. Moves ``particles`` (N, 3) in place; returns whether every
+    pose is finite afterwards.
+
+    The draws fill a buffer first, so the model's loop still vectorises. One kernel call per
+    update instead of three NumPy draws and two kernels."""
+    n = particles.shape[0]
+    noise = np.empty((n, 3))
+    fill_normal(stream, _flat(noise))
+    if model.omni:
+        sample_omni(particles, delta, old_yaw, model.alphas, model.corrected, noise)
+    else:
+        sample_differential(particles, delta, old_yaw, model.alphas, model.corrected, noise)
+    ratio = model.slip_ratio
+    if ratio > 0.0:
+        u = np.empty(n)
+        fill_uniform(stream, u)
+        slipping = np.empty(n, dtype=np.int64)
+        k = 0
+        for i in range(n):
+            if u[i] < ratio:
+                slipping[k] = i
+                k += 1
+        jolt = _flat(noise)[:3 * k]
+        fill_normal(stream, jolt)
+        sc = model.slip_scale
+        for j in range(k):
+            i = slipping[j]
+            particles[i, 0] += jolt[3 * j] * sc[0]
+            particles[i, 1] += jolt[3 * j + 1] * sc[1]
+            particles[i, 2] = (particles[i, 2] + jolt[3 * j + 2] * sc[2] + math.pi) % (
+                2.0 * math.pi) - math.pi
+    return _all_finite(particles)

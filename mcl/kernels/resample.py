@@ -6,9 +6,12 @@ Fox, "Adapting the sample size in particle filters through KLD-sampling", IJRR 2
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from .random import fill_uniform, uniform
 
 
 @njit(cache=True)
@@ -175,6 +178,74 @@ def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: f
     return out
 
 
+class ResampleParams(NamedTuple):
+    """The resampler as :func:`resample_poses` reads it (mcl.config.ParticleFilterConfig)."""
+
+    systematic: bool  # resampler "systematic" (else multinomial)
+    n_min: int  # min_particles
+    n_max: int  # max_particles
+    bin_xy: float  # kld_bin_xy (m)
+    bin_theta: float  # kld_bin_theta (rad)
+    pf_err: float  # KLD bound: error
+    z: float  # KLD bound: standard normal quantile of pf_z
+
+
+@njit(cache=True)
+def resample_poses(poses: np.ndarray, weights: np.ndarray, bin_of: np.ndarray,
+                   params: ResampleParams, whole: bool, stream: np.ndarray) -> np.ndarray:
+    """The resampled set (n, 3) in one call, its randomness drawn from ``stream`` (a
+    kernels.random state, advanced): n_max indices by :func:`systematic_indices` (offset one
+    uniform) or :func:`multinomial_indices` (n_max sorted uniforms), walked in a random order
+    (Fisher-Yates by n_max more uniforms: position j swaps with j + floor(u_j (n_max - j));
+    the KLD count needs a random order of the candidates, and only as far as it keeps them)
+    and counted by histogram bin until the count reaches the KLD bound
+    (``kld_count_along``'s rule); all n_max rows with ``whole``.
+
+    ``bin_of`` (N,): the histogram bin of each particle (0..nb-1, as :func:`cluster_bins`
+    gives them for these poses and params' bin sizes): a drawn copy is in its parent's bin,
+    so the count needs no hashing. Empty: computed here."""
+    n = poses.shape[0]
+    if bin_of.shape[0] != n:
+        bin_of = _bin_table(poses, params.bin_xy, params.bin_theta)[0]
+    n_max = params.n_max
+    u = np.empty(n_max)
+    if params.systematic:
+        idx = systematic_indices(weights, n_max, uniform(stream))
+    else:
+        fill_uniform(stream, u)
+        idx = multinomial_indices(weights, np.sort(u))
+    fill_uniform(stream, u)
+    nb = 0
+    for i in range(n):
+        nb = max(nb, bin_of[i] + 1)
+    seen = np.zeros(nb, dtype=np.uint8)
+    k = 0
+    limit = 0.0
+    m = n_max
+    for j in range(n_max):
+        r = min(j + np.int64(u[j] * (n_max - j)), n_max - 1)
+        t = idx[r]
+        idx[r] = idx[j]
+        idx[j] = t
+        if whole:
+            continue
+        b = bin_of[t]
+        if not seen[b]:
+            seen[b] = 1
+            k += 1
+            limit = kld_limit(k, params.pf_err, params.z)
+        if j + 1 >= params.n_min and j + 1 >= limit:
+            m = j + 1
+            break
+    out = np.empty((m, 3))
+    for j in range(m):
+        i = idx[j]
+        out[j, 0] = poses[i, 0]
+        out[j, 1] = poses[i, 1]
+        out[j, 2] = poses[i, 2]
+    return out
+
+
 @njit(cache=True)
 def _find(parent: np.ndarray, a: int) -> int:
     while parent[a] != a:
@@ -184,13 +255,12 @@ def _find(parent: np.ndarray, a: int) -> int:
 
 
 @njit(cache=True)
-def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np.ndarray:
-    """Connected components of occupied (x, y, yaw) histogram bins, 26-neighbourhood with the
-    yaw axis wrapped (nav2's pf_cluster_stats does the same on its kd-tree leaves).
-    Returns a label in 0..n_clusters-1 for each particle (numbered by first particle).
-
-    Bins are found through a flat hash table (no sort, no np.unique: O(N), and little to
-    compile)."""
+def _bin_table(particles: np.ndarray, bin_xy: float, bin_theta: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The occupied (x, y, yaw) histogram bins of the particles: (bin_of (N,) the bin of
+    each particle, numbered 0..nb-1 by first particle; keys (nb,) their keys; the hash table
+    (table, used, bin_of_slot) of the keys; n_theta). A flat hash table: no sort, no
+    np.unique, O(N), and little to compile."""
     n = particles.shape[0]
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
     bins = np.empty(n, dtype=np.int64)  # key per bin, in order of first particle
@@ -213,6 +283,17 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
             bin_of_slot[slot] = nb
         bin_of[i] = nb
         nb += 1
+    return bin_of, bins[:nb], table, used, bin_of_slot, n_theta
+
+
+@njit(cache=True)
+def cluster_bins(particles: np.ndarray, bin_xy: float, bin_theta: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(labels, bin_of): :func:`cluster_labels` and the histogram bin of each particle
+    (0..nb-1, numbered by first particle; what :func:`resample_poses` counts KLD bins by)."""
+    bin_of, bins, table, used, bin_of_slot, n_theta = _bin_table(particles, bin_xy, bin_theta)
+    n = particles.shape[0]
+    nb = bins.shape[0]
     parent = np.arange(nb)
     mask21 = (np.int64(1) << 21) - 1
     for b in range(nb):
@@ -242,4 +323,12 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
             root_label[r] = n_labels
             n_labels += 1
         labels[i] = root_label[r]
-    return labels
+    return labels, bin_of
+
+
+@njit(cache=True)
+def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np.ndarray:
+    """Connected components of occupied (x, y, yaw) histogram bins, 26-neighbourhood with the
+    yaw axis wrapped (nav2's pf_cluster_stats does the same on its kd-tree leaves).
+    Returns a label in 0..n_clusters-1 for each particle (numbered by first particle)."""
+    return cluster_bins(particles, bin_xy, bin_theta)[0]

@@ -9,6 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .resample import cluster_bins
 from .trig import sincos
 
 _TWO_PI = 2.0 * math.pi
@@ -110,3 +111,34 @@ def pose_moments(p: np.ndarray, w: np.ndarray, labels: np.ndarray, which: int
 def weighted_pose_stats(p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """pose_moments of every pose (the localizer calls pose_moments itself)."""
     return pose_moments(p, w, np.empty(0, dtype=np.int64), -1)
+
+
+@njit(cache=True)
+def set_estimate(p: np.ndarray, w: np.ndarray, bin_xy: float, bin_theta: float
+                 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, float, int,
+                            np.ndarray]:
+    """What the localizer reports per update, in one call: (mean, cov, total weight) of the
+    whole set, (mean, cov, weight share) of its heaviest cluster (connected (x, y, yaw)
+    histogram bins, ``cluster_labels``; the first of equal ones), the number of clusters,
+    and the histogram bin of each particle (``cluster_bins``: the resampler's KLD count
+    reuses them). One cluster: the whole set's mean and cov, share 1. The yaw sin/cos pass
+    is shared by the two moments."""
+    labels, bin_of = cluster_bins(p, bin_xy, bin_theta)
+    n_clusters = 1
+    for i in range(labels.shape[0]):
+        n_clusters = max(n_clusters, labels[i] + 1)
+    f, sn, cs = _yaw_sincos(p)
+    mean, cov, total = _moments(f, sn, cs, w, labels, -1)
+    if n_clusters == 1:
+        return mean, cov, total, mean, cov, 1.0, 1, bin_of
+    cw = np.zeros(n_clusters)
+    for i in range(labels.shape[0]):
+        cw[labels[i]] += w[i]
+    best = 0
+    s = 0.0
+    for c in range(n_clusters):
+        s += cw[c]
+        if cw[c] > cw[best]:
+            best = c
+    b_mean, b_cov, _ = _moments(f, sn, cs, w, labels, best)
+    return mean, cov, total, b_mean, b_cov, cw[best] / max(s, 1e-300), n_clusters, bin_of

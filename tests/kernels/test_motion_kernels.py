@@ -312,3 +312,43 @@ def test_motion_kernels_refuse_non_contiguous_particles():
     with pytest.raises(ValueError, match="C-contiguous"):
         sample_differential(p, np.array([0.1, 0.0, 0.0]), 0.0, np.zeros(5), True,
                             np.zeros((10, 3)))
+
+
+@pytest.mark.parametrize("omni", [False, True])
+@pytest.mark.parametrize("slip_ratio", [0.0, 0.05])
+def test_move_particles_is_the_stream_draws_then_the_kernels(omni, slip_ratio):
+    """The fused motion step (noise drawn inside the kernel) against drawing the same noise
+    from a copy of the stream, the model kernel and the NumPy slip reference: the same poses
+    bit for bit, the streams in the same state after; and against nav2's transcription."""
+    from mcl.kernels.motion import MotionParams, move_particles
+    from mcl.kernels.random import fill_normal, fill_uniform, new_state
+
+    init = np.random.default_rng(5).normal(0.0, 2.0, size=(3000, 3))
+    delta, old_yaw = np.array([0.12, -0.03, 0.2]), 0.4
+    model = MotionParams(omni, True, np.array([0.2, 0.1, 0.3, 0.15, 0.05]), slip_ratio,
+                         np.array([0.05, 0.05, 0.15]))
+    st_k, st_n = new_state(77), new_state(77)
+    got = init.copy()
+    assert move_particles(got, delta, old_yaw, model, st_k)
+    want = init.copy()
+    noise = np.empty((len(want), 3))
+    fill_normal(st_n, noise.ravel())
+    (sample_omni if omni else sample_differential)(want, delta, old_yaw, model.alphas, True,
+                                                   noise)
+    if slip_ratio > 0.0:
+        u = np.empty(len(want))
+        fill_uniform(st_n, u)
+        jolt = np.empty((int(np.count_nonzero(u < slip_ratio)), 3))
+        fill_normal(st_n, jolt.ravel())
+        assert len(jolt) > 100
+        want = ref_slip(want, u, slip_ratio, jolt, model.slip_scale)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(st_k, st_n)
+    # against the nav2 transcription fed those draws (polynomial sincos: ~1e-15)
+    ref = (ref_omni if omni else ref_differential)(init, delta, old_yaw, model.alphas, True,
+                                                   noise)
+    if slip_ratio == 0.0:
+        np.testing.assert_allclose(got[:, :2], ref[:, :2], atol=1e-12)
+    bad = init.copy()
+    bad[17, 0] = np.inf
+    assert not move_particles(bad, delta, old_yaw, model, new_state(1))

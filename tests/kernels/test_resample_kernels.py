@@ -251,3 +251,74 @@ def test_two_separated_clusters_and_diagonal_neighbours():
     labels = cluster_labels(p, 0.5, math.radians(10))
     assert labels[0] == labels[1]  # diagonal neighbours in x, y and yaw
     assert labels[2] == labels[3] != labels[0]
+
+
+def ref_resample(poses, w, systematic, whole, n_min, n_max, bxy, bth, stream):
+    """NumPy / Python: the indices by the references, then Fisher-Yates (position j swapped
+    with j + floor(u_j (n_max - j))), counting histogram bins until the KLD bound (every
+    n_max when ``whole``); the uniforms from ``stream`` (kernels.random, tested there)."""
+    from mcl.kernels.random import fill_uniform, uniform
+
+    u = np.empty(n_max)
+    if systematic:
+        idx = ref_systematic(w, n_max, uniform(stream))
+    else:
+        fill_uniform(stream, u)
+        idx = ref_multinomial(w, np.sort(u))
+    fill_uniform(stream, u)
+    seen = set()
+    for j in range(n_max):
+        r = min(j + int(u[j] * (n_max - j)), n_max - 1)
+        idx[[j, r]] = idx[[r, j]]
+        if whole:
+            continue
+        seen.add(_bin(poses[idx[j]], bxy, bth)[0])
+        if j + 1 >= n_min and j + 1 >= ref_kld_limit(len(seen), 0.05, Z99):
+            return poses[idx[:j + 1]]
+    return poses[idx]
+
+
+@pytest.mark.parametrize("systematic", [True, False])
+@pytest.mark.parametrize("whole", [False, True])
+def test_resample_poses_matches_numpy_with_the_same_draws(systematic, whole):
+    """The fused resampler (randomness drawn inside the kernel) against the NumPy reference
+    drawing from a copy of the stream; the bins given (cluster_bins) or computed in the
+    kernel; the streams end in the same state."""
+    from mcl.kernels.random import new_state
+    from mcl.kernels.resample import ResampleParams, cluster_bins, resample_poses
+
+    rng = np.random.default_rng(61)
+    n = 3000
+    poses = np.column_stack([rng.normal(0.0, 0.15, n), rng.normal(1.0, 0.15, n),
+                             rng.normal(0.0, 0.05, n)])
+    w = rng.random(n) ** 4
+    w /= w.sum()
+    bth = math.radians(10)
+    params = ResampleParams(systematic, 200, 2500, 0.25, bth, 0.05, Z99)
+    st_n = new_state(9)
+    want = ref_resample(poses, w, systematic, whole, 200, 2500, 0.25, bth, st_n)
+    assert len(want) == 2500 if whole else 200 < len(want) < 2500
+    for bins in (cluster_bins(poses, 0.25, bth)[1], np.empty(0, dtype=np.int64)):
+        st_k = new_state(9)
+        got = resample_poses(poses, w, bins, params, whole, st_k)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(st_k, st_n)
+
+
+def test_cluster_bins_are_the_histogram_bins():
+    from mcl.kernels.resample import cluster_bins
+
+    rng = np.random.default_rng(4)
+    p = _set_of(rng)
+    labels, bins = cluster_bins(p, 0.25, math.radians(10))
+    np.testing.assert_array_equal(labels, cluster_labels(p, 0.25, math.radians(10)))
+    keys = [_bin(q, 0.25, math.radians(10))[0] for q in p]
+    first = {}
+    for k in keys:
+        first.setdefault(k, len(first))
+    np.testing.assert_array_equal(bins, [first[k] for k in keys])
+
+
+def _set_of(rng):
+    return np.column_stack([rng.normal(0.0, 1.0, 2000), rng.normal(0.0, 1.0, 2000),
+                            rng.uniform(-math.pi, math.pi, 2000)])
