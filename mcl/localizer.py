@@ -18,6 +18,7 @@ import math
 import os
 import time
 
+import numba as _numba
 import numpy as np
 
 from .beams import BeamSet, base_bearings, select_beams
@@ -41,10 +42,9 @@ from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
 PARALLEL_MIN_WORK = 500_000
 
 
-def _set_threads(n: int) -> None:
-    """numba threads for the next kernels: n, at most NUMBA_NUM_THREADS and the environment's
-    MCL_MAX_THREADS (set by ``mcl ab`` for its two worker processes). Sets them only when they
-    differ (numba.set_num_threads costs more than the compare)."""
+def _thread_cap() -> int:
+    """NUMBA_NUM_THREADS, capped by the environment's MCL_MAX_THREADS (set by ``mcl ab`` for
+    its two worker processes)."""
     import numba
 
     cap = numba.config.NUMBA_NUM_THREADS
@@ -54,7 +54,15 @@ def _set_threads(n: int) -> None:
             cap = min(cap, int(env) or cap)
         except ValueError:
             pass
-    n = max(1, min(n, cap))
+    return cap
+
+
+def _set_threads(n: int) -> None:
+    """numba threads for the next kernels: n, at most :func:`_thread_cap`. Sets them only
+    when they differ (numba.set_num_threads costs more than the compare)."""
+    import numba
+
+    n = max(1, min(n, _thread_cap()))
     if numba.get_num_threads() != n:
         numba.set_num_threads(n)
 
@@ -116,6 +124,7 @@ class Localizer:
         self._bearings_key: tuple | None = None  # the scan geometry of _bearings_cache
         self._bearings_cache = np.zeros(0)
         self._est_bins: np.ndarray | None = None  # KLD bins of the set _make_estimate saw
+        self._threads: tuple[int, int] = (-1, 0)  # (work, numba threads) of the last update
 
     # -- initialisation ------------------------------------------------------------------
     def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
@@ -393,7 +402,11 @@ class Localizer:
         if self._global_pending:
             n_work = max(n_work, self.config.particle_filter.global_candidates
                          * self.config.laser.max_beams)
-        _set_threads(threads_for(n_work, self.config.particle_filter.num_threads))
+        if n_work != self._threads[0]:  # the policy once per set size, not per update
+            want = threads_for(n_work, self.config.particle_filter.num_threads)
+            self._threads = (n_work, max(1, min(want, _thread_cap())))
+        if _numba.get_num_threads() != self._threads[1]:
+            _numba.set_num_threads(self._threads[1])
         if odom is None:
             odom = self._last_odom or Pose2D(0.0, 0.0, 0.0)
         elif not odom.is_finite():
@@ -474,7 +487,8 @@ class Localizer:
                     else self._recovery_draw(beams))
             n_rand = self.particles.resample(draw, recover, bins)
             report = {**report, "random_particles": n_rand}
-            restored = self._ensure_finite() or restored
+            # copies of the (finite) weighed set are finite: only drawn poses need the check
+            restored = self._ensure_finite(poses_finite=None if n_rand else True) or restored
         timing["resample"] = _ms(t)
         if restored:
             health = dataclasses.replace(health, restored=True)

@@ -20,13 +20,19 @@ def reweigh(weights: np.ndarray, log_lik: np.ndarray, out: np.ndarray
     top + log s), ess = 1 / sum(out^2). When no particle is possible top is -inf, ``out``
     is left unspecified and s = ess = 0."""
     n = weights.shape[0]
+    # equal prior weights (after every resampling): one log for all, and the loop vectorises
+    w0 = weights[0] if n > 0 else 1.0
+    equal = True
+    for i in range(n):
+        equal &= weights[i] == w0
+    log_w0 = math.log(max(w0, 1e-300))
     top = -math.inf
     for i in range(n):
         ll = log_lik[i]
-        lw = math.log(max(weights[i], 1e-300)) + ll if abs(ll) < math.inf else -math.inf
+        lw_prior = log_w0 if equal else math.log(max(weights[i], 1e-300))
+        lw = lw_prior + ll if abs(ll) < math.inf else -math.inf
         out[i] = lw
-        if lw > top:
-            top = lw
+        top = max(top, lw)
     if not top > -math.inf:
         return -math.inf, 0.0, 0.0
     s = 0.0

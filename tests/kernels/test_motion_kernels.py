@@ -319,7 +319,8 @@ def test_motion_kernels_refuse_non_contiguous_particles():
 def test_move_particles_is_the_stream_draws_then_the_kernels(omni, slip_ratio):
     """The fused motion step (noise drawn inside the kernel) against drawing the same noise
     from a copy of the stream, the model kernel and the NumPy slip reference: the same poses
-    bit for bit, the streams in the same state after; and against nav2's transcription."""
+    (to rounding: inlined into another kernel the draws may round differently in the last
+    bit), the streams in the same state after; and against nav2's transcription."""
     from mcl.kernels.motion import MotionParams, move_particles
     from mcl.kernels.random import fill_normal, fill_uniform, new_state
 
@@ -342,7 +343,7 @@ def test_move_particles_is_the_stream_draws_then_the_kernels(omni, slip_ratio):
         fill_normal(st_n, jolt.ravel())
         assert len(jolt) > 100
         want = ref_slip(want, u, slip_ratio, jolt, model.slip_scale)
-    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(st_k, st_n)
     # against the nav2 transcription fed those draws (polynomial sincos: ~1e-15)
     ref = (ref_omni if omni else ref_differential)(init, delta, old_yaw, model.alphas, True,

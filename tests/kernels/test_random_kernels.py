@@ -74,3 +74,23 @@ def test_streams_are_seeded_distinct_and_standard():
     fill_uniform(new_state(3), u)
     assert u.min() >= 0.0 and u.max() < 1.0
     assert np.histogram(u, bins=10, range=(0, 1))[0].min() > 9_500
+
+
+def test_log_of_the_bits_is_numpy_log():
+    from numba import njit
+
+    from mcl.kernels.random import _log_bits
+
+    @njit
+    def logs(x):
+        b = x.view(np.uint64)
+        out = np.empty(x.shape[0])
+        for k in range(x.shape[0]):
+            out[k] = _log_bits(b[k])
+        return out
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.random(100_000), 1.0 - rng.random(1000) * 1e-12,
+                        [2.0 ** -53, 0.5, 1.0, np.sqrt(0.5), np.nextafter(np.sqrt(2) / 2, 1)]])
+    x = x[x > 0]
+    np.testing.assert_allclose(logs(x), np.log(x), rtol=4e-16, atol=1e-300)

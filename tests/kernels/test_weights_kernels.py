@@ -45,3 +45,20 @@ def test_reweigh_with_every_particle_impossible():
     out = np.empty(3)
     top, s, ess = reweigh(np.full(3, 1 / 3), np.array([np.nan, -np.inf, np.inf]), out)
     assert top == -math.inf and s == 0.0 and ess == 0.0
+
+
+@pytest.mark.parametrize("n", [1, 2000])
+def test_reweigh_with_equal_prior_weights_matches_numpy(n):
+    """Equal prior weights (after a resampling) take the kernel's one-log path."""
+    rng = np.random.default_rng(n)
+    w = np.full(n, 1.0 / n)
+    ll = rng.normal(-300.0, 40.0, n)
+    ll[rng.random(n) < 0.05] = -np.inf
+    ll[0] = -1.0
+    out = np.empty(n)
+    top, s, ess = reweigh(w, ll, out)
+    r_out, r_top, r_s, r_ess = ref_reweigh(w, ll)
+    assert top == r_top
+    assert s == pytest.approx(r_s, rel=1e-12)
+    assert ess == pytest.approx(r_ess, rel=1e-12)
+    np.testing.assert_allclose(out, r_out, rtol=1e-12, atol=1e-300)
