@@ -91,6 +91,7 @@ def _table_size(n: int) -> int:
 
 
 FIRST_TABLE = 1024  # slots: a converged set's few hundred bins in 17 KiB, in L1
+DENSE_CELLS = 1 << 16  # cells of the dense bin box that is always worth it (512 KiB)
 
 
 @njit(cache=True)
@@ -254,6 +255,22 @@ def _find(parent: np.ndarray, a: int) -> int:
     return a
 
 
+@njit(cache=True, error_model="numpy")  # no ZeroDivisionError branch: the loop vectorises
+def _bin_keys(particles: np.ndarray, bin_xy: float, bin_theta: float, n_theta: int
+              ) -> np.ndarray:
+    """bin_key of each particle (N,), in a pass of its own (no hashing in it)."""
+    n = particles.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    if n == 0:
+        return keys
+    if not particles.flags.c_contiguous:
+        raise ValueError("histogram bins need C-contiguous (N, 3) poses")
+    f = particles.ravel()
+    for i in range(n):
+        keys[i] = bin_key(f[3 * i], f[3 * i + 1], f[3 * i + 2], bin_xy, bin_theta, n_theta)
+    return keys
+
+
 @njit(cache=True)
 def _bin_table(particles: np.ndarray, bin_xy: float, bin_theta: float
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -265,11 +282,41 @@ def _bin_table(particles: np.ndarray, bin_xy: float, bin_theta: float
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
     bins = np.empty(n, dtype=np.int64)  # key per bin, in order of first particle
     bin_of = np.empty(n, dtype=np.int64)
+    keys = _bin_keys(particles, bin_xy, bin_theta, n_theta)
+    if n > 0:
+        # a compact set (tracking) fits a dense box of cells: one load per particle instead
+        # of a hash probe (data-dependent branches: ~17 ns a particle)
+        mask21 = (np.int64(1) << 21) - 1
+        x0 = x1 = keys[0] >> 42
+        y0 = y1 = (keys[0] >> 21) & mask21
+        for i in range(n):
+            kx = keys[i] >> 42
+            ky = (keys[i] >> 21) & mask21
+            x0 = min(x0, kx)
+            x1 = max(x1, kx)
+            y0 = min(y0, ky)
+            y1 = max(y1, ky)
+        nx, ny = x1 - x0 + 1, y1 - y0 + 1
+        if nx * ny * n_theta <= max(4 * n, DENSE_CELLS):
+            cell_bin = np.full(nx * ny * n_theta, -1, dtype=np.int64)
+            nb = 0
+            for i in range(n):
+                key = keys[i]
+                c = (((key >> 42) - x0) * ny + (((key >> 21) & mask21) - y0)) * n_theta + (
+                    key & mask21)
+                b = cell_bin[c]
+                if b < 0:
+                    b = nb
+                    cell_bin[c] = nb
+                    bins[nb] = key
+                    nb += 1
+                bin_of[i] = b
+            table, used, bin_of_slot = _rehash(bins, nb, _table_size(nb))
+            return bin_of, bins[:nb], table, used, bin_of_slot, n_theta
     table, used, bin_of_slot = _rehash(bins, 0, min(FIRST_TABLE, _table_size(n)))
     nb = 0
     for i in range(n):
-        key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
-                      n_theta)
+        key = keys[i]
         slot, seen = _slot(table, used, key)
         if seen:
             bin_of[i] = bin_of_slot[slot]

@@ -305,11 +305,13 @@ def test_resample_poses_matches_numpy_with_the_same_draws(systematic, whole):
         np.testing.assert_array_equal(st_k, st_n)
 
 
-def test_cluster_bins_are_the_histogram_bins():
+@pytest.mark.parametrize("spread", [1.0, 300.0])
+def test_cluster_bins_are_the_histogram_bins(spread):
+    """A compact set (dense cell box) and a spread one (hash table)."""
     from mcl.kernels.resample import cluster_bins
 
     rng = np.random.default_rng(4)
-    p = _set_of(rng)
+    p = _set_of(rng) * [spread, spread, 1.0]
     labels, bins = cluster_bins(p, 0.25, math.radians(10))
     np.testing.assert_array_equal(labels, cluster_labels(p, 0.25, math.radians(10)))
     keys = [_bin(q, 0.25, math.radians(10))[0] for q in p]
