@@ -507,6 +507,7 @@ def bench_sensor(d: DemoData, quick: bool, rep: Report) -> dict:
         "speedup_2t": paired_ratio(t1, t2), "quiet_rounds": res["quiet_rounds"],
         "rounds": res["rounds"]}
     set_threads(2)
+    results["ceiling"] = two_thread_ceiling(snaps, d, table, quick)
     results["contention"] = contention_test(d, snaps, table, off)
     results["env"] = section_env(env0)
 
@@ -552,6 +553,21 @@ def bench_sensor(d: DemoData, quick: bool, rep: Report) -> dict:
             f"{b['rays_per_s_2t'] / 1e6:.2f} M rays/s ({b['speedup_2t']:.2f}x; "
             f"{b['quiet_rounds']}/{b['rounds']} rounds quiet). "
             f"(MIT range_libc CDDT: ~6.1 M rays/s on one thread.)")
+    cl = results["ceiling"]
+    kern2 = {r["n"]: r for r in results["rows"] if r["input"] == "filter" and r["path"] == "kernel"}
+    rep.add(f"\n**Machine ceiling for 2 threads.** Two independent single-thread copies of the "
+            f"kernel (the serial likelihood-field sum, compiled nogil) on their own particle "
+            f"sets in two Python threads, against one copy alone, interleaved over "
+            f"{cl['rounds']} rounds: what 2 threads can give on this machine as it is now "
+            f"(shared cores, other jobs), with no thread pool, no work split and no shared "
+            f"output. Throughput ratio = 2 t(one) / t(two at once), median of the per-round "
+            f"ratios.\n")
+    rep.add(md_table(["N", "ceiling: 2 copies vs 1", "kernel 2T speed-up (above, all rounds)",
+                      "kernel / ceiling"],
+                     [[f"{r['n']:,}", f"{r['ratio']:.2f}x",
+                       (f"{kern2[r['n']]['all_speedup_2t']:.2f}x" if r["n"] in kern2 else "-"),
+                       (f"{kern2[r['n']]['all_speedup_2t'] / r['ratio']:.2f}"
+                        if r["n"] in kern2 else "-")] for r in cl["rows"]]))
     c = results["contention"]
     rep.add("\n**Contended core.** The same calls, 200 in a row each, first on the machine as "
             "it is, then with this benchmark's own spinning child process (`while True: "
@@ -570,6 +586,52 @@ def bench_sensor(d: DemoData, quick: bool, rep: Report) -> dict:
                      rows))
     rep.add("\n" + env_line(results["env"]) + "\n")
     return results
+
+
+def two_thread_ceiling(snaps: list[dict], d: DemoData, table, quick: bool) -> dict:
+    """The most 2 threads can give here: two independent nogil single-thread copies of the
+    serial likelihood-field kernel, each on its own particle set and output, run at once in
+    two Python threads, against one copy alone; rounds interleaved. Ratio per round:
+    2 t(one) / t(two at once)."""
+    import threading
+
+    from numba import njit
+
+    from mcl.kernels.sensor import sum_field_at_endpoints_serial
+
+    kern = njit(nogil=True)(sum_field_at_endpoints_serial.py_func)
+    frame = d.field.grid_frame
+    rounds = 5 if quick else 15
+    out = {"rounds": rounds, "rows": []}
+    for n in (10_000, 100_000):
+        inputs = make_inputs(d, snaps, n, "filter", seed=7 + n)[:2]
+        jobs = [(np.ascontiguousarray(x["p"]), np.ascontiguousarray(x["beams"].endpoints),
+                 np.empty(n)) for x in inputs]
+        reps = max(1, int(2_000_000 // (n * jobs[0][1].shape[0]) + 1))
+
+        def run(job, reps=reps):
+            for _ in range(reps):
+                kern(job[0], job[1], frame, table, job[2])
+
+        run(jobs[0])
+        ratios, t_one, t_two = [], [], []
+        for _ in range(rounds):
+            t = time.perf_counter()
+            run(jobs[0])
+            one = time.perf_counter() - t
+            ths = [threading.Thread(target=run, args=(j,)) for j in jobs]
+            t = time.perf_counter()
+            for th in ths:
+                th.start()
+            for th in ths:
+                th.join()
+            two = time.perf_counter() - t
+            ratios.append(2.0 * one / two)
+            t_one.append(one / reps)
+            t_two.append(two / reps)
+        out["rows"].append({"n": n, "beams": int(jobs[0][1].shape[0]), "ratio": med(ratios),
+                            "t_one_s": med(t_one), "t_two_s": med(t_two), "ratios": ratios})
+    return out
 
 
 def contention_test(d: DemoData, snaps: list[dict], table, off) -> dict:
