@@ -361,15 +361,20 @@ def cluster_bins(particles: np.ndarray, bin_xy: float, bin_theta: float
                         rb = _find(parent, bin_of_slot[slot])
                         if ra != rb:
                             parent[ra] = rb
+    # labels numbered by first particle: bins are numbered by first particle too, so the
+    # first bin of each component (in bin order) names it; then one gather per particle
     root_label = np.full(nb, -1, dtype=np.int64)
+    bin_label = np.empty(nb, dtype=np.int64)
     n_labels = 0
-    labels = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        r = _find(parent, bin_of[i])
+    for b in range(nb):
+        r = _find(parent, b)
         if root_label[r] < 0:
             root_label[r] = n_labels
             n_labels += 1
-        labels[i] = root_label[r]
+        bin_label[b] = root_label[r]
+    labels = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        labels[i] = bin_label[bin_of[i]]
     return labels, bin_of
 
 

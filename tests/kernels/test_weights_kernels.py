@@ -62,3 +62,16 @@ def test_reweigh_with_equal_prior_weights_matches_numpy(n):
     assert s == pytest.approx(r_s, rel=1e-12)
     assert ess == pytest.approx(r_ess, rel=1e-12)
     np.testing.assert_allclose(out, r_out, rtol=1e-12, atol=1e-300)
+
+
+def test_exp_shifted_is_numpy_exp():
+    from mcl.kernels.weights import exp_shifted
+
+    rng = np.random.default_rng(8)
+    x = np.concatenate([rng.uniform(-800.0, 0.0, 50_000), rng.uniform(-1.0, 0.0, 10_000),
+                        [0.0, -1e-300, -707.9, -708.0, -708.1, -np.inf]])
+    out = x + 3.5
+    s = exp_shifted(out, 3.5)
+    want = np.where(x >= -708.0, np.exp(x), 0.0)
+    np.testing.assert_allclose(out, want, rtol=1e-15, atol=0.0)  # x + 3.5 - 3.5 rounds too
+    assert s == pytest.approx(want.sum(), rel=1e-13)
