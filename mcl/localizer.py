@@ -57,16 +57,6 @@ def _thread_cap() -> int:
     return cap
 
 
-def _set_threads(n: int) -> None:
-    """numba threads for the next kernels: n, at most :func:`_thread_cap`. Sets them only
-    when they differ (numba.set_num_threads costs more than the compare)."""
-    import numba
-
-    n = max(1, min(n, _thread_cap()))
-    if numba.get_num_threads() != n:
-        numba.set_num_threads(n)
-
-
 def threads_for(work: int, num_threads: int) -> int:
     """numba threads for an update of ``work`` particle-beams: ``num_threads`` when > 0,
     else all cores for large sets and one for small ones."""
