@@ -18,14 +18,16 @@ import math
 import os
 import time
 
+import numba as _numba
 import numpy as np
 
 from .beams import BeamSet, base_bearings, select_beams
 from .config import Config
 from .errors import MapError, PoseError, StateError
-from .estimate import estimate_set, weighted_stats
+from .estimate import estimate_and_bins, weighted_stats
 from .filter import ParticleSet
 from .health import HealthMonitor, Probe
+from .kernels.random import new_state
 from .kernels.resample import systematic_indices
 from .likelihood import LikelihoodField
 from .maps import OccupancyMap
@@ -40,10 +42,9 @@ from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
 PARALLEL_MIN_WORK = 500_000
 
 
-def _set_threads(n: int) -> None:
-    """numba threads for the next kernels: n, at most NUMBA_NUM_THREADS and the environment's
-    MCL_MAX_THREADS (set by ``mcl ab`` for its two worker processes). Sets them only when they
-    differ (numba.set_num_threads costs more than the compare)."""
+def _thread_cap() -> int:
+    """NUMBA_NUM_THREADS, capped by the environment's MCL_MAX_THREADS (set by ``mcl ab`` for
+    its two worker processes)."""
     import numba
 
     cap = numba.config.NUMBA_NUM_THREADS
@@ -53,9 +54,7 @@ def _set_threads(n: int) -> None:
             cap = min(cap, int(env) or cap)
         except ValueError:
             pass
-    n = max(1, min(n, cap))
-    if numba.get_num_threads() != n:
-        numba.set_num_threads(n)
+    return cap
 
 
 def threads_for(work: int, num_threads: int) -> int:
@@ -94,7 +93,10 @@ class Localizer:
         self.motion = MotionModel(self.config.motion)
         self.sensor = make_sensor_model(self.field, self.config.laser)
         self.rng = np.random.default_rng(pf.random_seed)
-        self.particles = ParticleSet(pf, self.rng)
+        # the hot path's draws (motion noise, resampling) come from a kernel-side stream of
+        # the same seed (kernels.random: no NumPy call per draw, no Generator to pass in)
+        self.stream = new_state(pf.random_seed)
+        self.particles = ParticleSet(pf, self.rng, self.stream)
         self._last_odom: Pose2D | None = None
         self._T_map_odom: Pose2D | None = None
         self._estimate: Estimate | None = None  # of the last sensor update
@@ -111,6 +113,8 @@ class Localizer:
         self.n_restored = 0  # times the particle set was restored from the last good estimate
         self._bearings_key: tuple | None = None  # the scan geometry of _bearings_cache
         self._bearings_cache = np.zeros(0)
+        self._est_bins: np.ndarray | None = None  # KLD bins of the set _make_estimate saw
+        self._threads: tuple[int, int] = (-1, 0)  # (work, numba threads) of the last update
 
     # -- initialisation ------------------------------------------------------------------
     def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
@@ -406,7 +410,11 @@ class Localizer:
         if self._global_pending:
             n_work = max(n_work, self.config.particle_filter.global_candidates
                          * self.config.laser.max_beams)
-        _set_threads(threads_for(n_work, self.config.particle_filter.num_threads))
+        if n_work != self._threads[0]:  # the policy once per set size, not per update
+            want = threads_for(n_work, self.config.particle_filter.num_threads)
+            self._threads = (n_work, max(1, min(want, _thread_cap())))
+        if _numba.get_num_threads() != self._threads[1]:
+            _numba.set_num_threads(self._threads[1])
         if odom is None:
             odom = self._last_odom or Pose2D(0.0, 0.0, 0.0)
         elif not odom.is_finite():
@@ -434,7 +442,8 @@ class Localizer:
         slip = self.config.motion.slip_ratio > 0.0 and self._estimate is not None
         finite = None
         if moved > 0.0 or turned > 0.0 or slip:
-            finite = self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
+            finite = self.motion.apply(self.particles.poses, self._last_odom, odom,
+                                       self.stream)
         restored = self._ensure_finite(poses_finite=finite)
         timing["predict"] = _ms(t)
 
@@ -464,6 +473,7 @@ class Localizer:
         if not est.pose.is_finite() or not np.all(np.isfinite(est.covariance)):
             restored = self._ensure_finite(force=True) or restored
             est = self._make_estimate(stamp, self.particles.ess(), weighed, beams, report)
+        bins = self._est_bins  # of the set as it is until the resampling
         self._T_map_odom = est.pose.compose(odom.inverse())
         self._last_odom = odom
         self._last_odom_stamp = stamp
@@ -483,9 +493,10 @@ class Localizer:
         if weighed and (recover > 0.0 or self.particles.should_resample()):
             draw = (self._reset_draw(beams, odom) if recover > 0.0
                     else self._recovery_draw(beams))
-            n_rand = self.particles.resample(draw, recover)
+            n_rand = self.particles.resample(draw, recover, bins)
             report = {**report, "random_particles": n_rand}
-            restored = self._ensure_finite() or restored
+            # copies of the (finite) weighed set are finite: only drawn poses need the check
+            restored = self._ensure_finite(poses_finite=None if n_rand else True) or restored
         timing["resample"] = _ms(t)
         if restored:
             health = dataclasses.replace(health, restored=True)
@@ -508,8 +519,10 @@ class Localizer:
     # -- helpers -------------------------------------------------------------------------
     def _preprocess(self, scan: Scan, odom: Pose2D) -> tuple[np.ndarray, dict]:
         """The stage's ranges for this scan, given the predicted set's mean and covariance
-        (one path for every stage: the null stage costs the few us of the set's moments)."""
+        (not computed for the null stage, which reads neither: ~20-50 us at 2k particles)."""
         ranges = scan.ranges.astype(np.float64)
+        if type(self.stage) is NoPreprocessing:  # reads neither the moments nor the bearings
+            return ranges, {}
         st = weighted_stats(self.particles.poses, self.particles.weights)
         out, report = self.stage.process(
             ranges, self._bearings(scan), np.array([self.mount.x, self.mount.y]), st.mean, st.cov,
@@ -532,7 +545,8 @@ class Localizer:
                        report: dict) -> Estimate:
         p, w = self.particles.poses, self.particles.weights
         pf = self.config.particle_filter
-        whole, best, n_clusters = estimate_set(p, w, pf.kld_bin_xy, pf.kld_bin_theta)
+        whole, best, n_clusters, self._est_bins = estimate_and_bins(p, w, pf.kld_bin_xy,
+                                                                    pf.kld_bin_theta)
         cov = best.cov
         std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
         std_yaw = math.sqrt(max(cov[2, 2], 0.0))
