@@ -20,14 +20,17 @@ import numpy as np
 from numba import njit
 
 from .common import EPS, argsort_small, section_starts
-from .crossings import beam_span, span_beams, surface_hits, trace_ray
+from .crossings import Beams, SurfaceOptions, beam_span, span_beams, surface_hits, trace_ray
 from .endpoints import cos_incidence, end_weight
-from .raycast import band_blocked
+from .raycast import band_blocked, grid_cells
+
+#: the columns of a growth row (zones.rows, one per track and side; map frame)
+GROW_ROW = ("grew", "side", "inner_x", "inner_y", "weight", "has_outer", "outer_x", "outer_y")
+G_GREW, G_SIDE, G_INNER_X, G_INNER_Y, G_WEIGHT, G_HAS_OUTER, G_OUTER_X, G_OUTER_Y = range(8)
 
 
 @njit(cache=True)
-def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_idx: int,
-               opt, zones, at: int) -> int:
+def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold, opt, zones, at: int) -> int:
     """Beams of ``scan`` (bundles.Scan) whose ray crosses the line of mirror segment ``seg``
     (x1, y1, x2, y2) within opt.reach beyond its ends (and, with ``inner_too``, on the
     segment itself), at an incidence with |cos| >= opt.cos_max_incidence (opt:
@@ -37,10 +40,11 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
     opt.fold_tol, 2 no return, 3 returns from the line itself: a wall there, 4 the same
     within acos(opt.cos_normal) of normal incidence, where a mirror too returns its
     surface), and for class 1 the return reflected across the line (reflected; unfolded
-    through ``unfold`` up to opt.max_bounces, in which this mirror, if present, is row
-    ``self_idx``, -1 none) and as measured (measured). In order of beam; only the beams
-    crossings.beam_span (scan.beam_geometry) gives for the line within reach of the segment
-    are looked at. Returns how many entries."""
+    through the segments of ``unfold`` = (segments (m, 4), self_idx) up to opt.max_bounces,
+    in which this mirror, if present, is row self_idx, -1 none) and as measured (measured).
+    In order of beam; only the beams crossings.beam_span (scan.beam_geometry) gives for the
+    line within reach of the segment are looked at. Returns how many entries."""
+    unfold, self_idx = unfold
     r = scan.ranges
     valid = scan.valid
     u = scan.u
@@ -71,8 +75,8 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
     c = nx * seg[0] + ny * seg[1]
     cl = c - (nx * lx + ny * ly)
     m = 0
-    s0, e0, s1, e1 = beam_span(seg[0] - grow * dx, seg[1] - grow * dy, seg[2] + grow * dx,
-                               seg[3] + grow * dy, lx, ly, bg, n)
+    s0, e0, s1, e1 = beam_span((seg[0] - grow * dx, seg[1] - grow * dy, seg[2] + grow * dx,
+                                seg[3] + grow * dy), (lx, ly), bg, n)
     for k in span_beams(s0, e0, s1, e1):
         if m >= out_k.shape[0]:
             break
@@ -111,7 +115,7 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
             rx = ux - 2.0 * den * nx
             ry = uy - 2.0 * den * ny
             if max_bounces > 1 and unfold.shape[0] > 0:
-                qx, qy, _, _ = trace_ray(hx, hy, rx, ry, r[k] - t, unfold, self_idx,
+                qx, qy, _, _ = trace_ray((hx, hy, rx, ry, r[k] - t), unfold, self_idx,
                                          max_bounces - 1)
             else:
                 qx = hx + (r[k] - t) * rx
@@ -119,7 +123,7 @@ def zone_beams(scan, seg: np.ndarray, inner_too: bool, unfold: np.ndarray, self_
             out_ref[m, 0] = qx
             out_ref[m, 1] = qy
             if max_bounces > 0 and unfold.shape[0] > 0:
-                px, py, _, _ = trace_ray(lx, ly, ux, uy, r[k], unfold, -1, max_bounces)
+                px, py, _, _ = trace_ray((lx, ly, ux, uy, r[k]), unfold, -1, max_bounces)
             out_dir[m, 0] = px
             out_dir[m, 1] = py
         else:
@@ -163,22 +167,27 @@ def batch_zones(scan, tracks, opt, zones) -> int:
                 cnt += 1
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
-        k = zone_beams(scan, tr_segs[q], not tr_conf[q], unfold, 0, opt, zones, m)
+        k = zone_beams(scan, tr_segs[q], not tr_conf[q], (unfold, 0), opt, zones, m)
         m += k
     offsets[nt] = m
     return m
 
 
 @njit(cache=True)
-def grow_runs(tr_segs: np.ndarray, tr_conf: np.ndarray, offsets: np.ndarray, zk: np.ndarray,
-              zs: np.ndarray, zcls: np.ndarray, ok: np.ndarray, neutral: np.ndarray,
-              step: float, min_ok: int, max_fail: int, out_fold: np.ndarray,
-              out_ev: np.ndarray) -> int:
+def grow_runs(tracks, entries, judged, opt, out_fold: np.ndarray, out_ev: np.ndarray) -> int:
     """The run logic of the growth beside the tracks (verify_beside_tracks), every track and
-    both ends.
+    both ends: tracks = (segments (nt, 4), confirmed (nt,)); their zone entries = (offsets
+    (nt + 1,), beam, along, kind: zone_beams'); judged = (ok, neutral) per entry: the beam
+    verified, neither way; opt: bundles.GrowOptions (step, min_beams, max_fail).
     out_fold (zone entries, bool): beams to fold; out_ev (2 * tracks, 4): per track and side
     (side +1 first) whether it grew, the zone entry of the last verified beam and of the
     outer return (-1 none). Returns the number of grow events."""
+    tr_segs, tr_conf = tracks
+    offsets, zk, zs, zcls = entries
+    ok, neutral = judged
+    step = opt.step
+    min_ok = opt.min_beams
+    max_fail = opt.max_fail
     nt = tr_segs.shape[0]
     m = zs.shape[0]
     for a in range(m):
@@ -294,9 +303,9 @@ def observe_tracks(scan, tracks, opt, refl, zones, points) -> int:
     zones.count[0] = mz
     zones.passing_count[0] = nthru
     if nt:
-        surface_hits(r, valid, u, lx, ly, tr_segs, opt.fold_tol, opt.cos_max_incidence,
-                     opt.cos_normal, 0.1, scan.beam_geometry, zones.surface_hits,
-                     zones.passes)
+        surface_hits(Beams(r, valid, u, lx, ly), tr_segs,
+                     SurfaceOptions(opt.fold_tol, opt.cos_max_incidence, opt.cos_normal, 0.1),
+                     scan.beam_geometry, zones.surface_hits, zones.passes)
     pts = points.xy
     base, _, _ = section_starts(refl.count[0], nthru, 0)
     c = math.cos(pose[2])
@@ -328,6 +337,7 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
     lx = scan.laser[0]
     ly = scan.laser[1]
     pose = scan.pose
+    cells = grid_cells(grid)
     nt = tracks.count[0]
     tr_segs = tracks.segs[:nt]
     tr_conf = tracks.confirmed[:nt]
@@ -364,11 +374,10 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
                     # whose reflection fits as well as the point as measured continues the
                     # mirror (an image on a mapped wall behind it fits both ways)
                     k = zk[a]
-                    okz[a] = band_blocked(pose, lx, ly, u[k, 0], u[k, 1], zt[a],
-                                          grid.behind_band, grid.index, grid.lut,
-                                          grid.origin, grid.resolution, grid.occupied)
-        grow_runs(tr_segs, tr_conf, zoff, zk[:mz], zs[:mz], zcls[:mz], okz[:mz],
-                  neutral[:mz], opt.step, opt.min_beams, opt.max_fail, zones.fold, ev)
+                    okz[a] = band_blocked(pose, (lx, ly, u[k, 0], u[k, 1]), zt[a],
+                                          grid.behind_band, cells)
+        grow_runs((tr_segs, tr_conf), (zoff, zk[:mz], zs[:mz], zcls[:mz]),
+                  (okz[:mz], neutral[:mz]), opt, zones.fold, ev)
     else:
         for row in range(ev.shape[0]):
             ev[row, 0] = 0
@@ -379,8 +388,8 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
 def grow_out(scan, tr_segs, zones) -> int:
     """What the growth runs mean: the beams to fold (zones.fold_range the range to the line,
     NaN none; zones.fold_end the return unfolded, NaN for no return) and per track and side
-    (side +1 first) a row of zones.rows (grew, side, inner end x, y, weight, has outer,
-    outer x, y; map frame). Returns the number of rows that grew."""
+    (side +1 first) a row of zones.rows (columns GROW_ROW: grew, side, inner end x, y,
+    weight, has outer, outer x, y; map frame). Returns the number of rows that grew."""
     r = scan.ranges
     lx = scan.laser[0]
     ly = scan.laser[1]
@@ -415,7 +424,7 @@ def grow_out(scan, tr_segs, zones) -> int:
     s = math.sin(pose[2])
     ng = 0
     for row in range(2 * tr_segs.shape[0]):
-        grow_rows[row, 0] = 0.0
+        grow_rows[row, G_GREW] = 0.0
         if ev[row, 0] == 0:
             continue
         q = row // 2
@@ -428,17 +437,17 @@ def grow_out(scan, tr_segs, zones) -> int:
         px = seg[0] + zs[a] * dx
         py = seg[1] + zs[a] * dy
         w = end_weight(zt[a], cos_incidence(-dy, dx, px, py, lx, ly))
-        grow_rows[row, 0] = 1.0
-        grow_rows[row, 1] = side
-        grow_rows[row, 2] = pose[0] + c * px - s * py
-        grow_rows[row, 3] = pose[1] + s * px + c * py
-        grow_rows[row, 4] = w
+        grow_rows[row, G_GREW] = 1.0
+        grow_rows[row, G_SIDE] = side
+        grow_rows[row, G_INNER_X] = pose[0] + c * px - s * py
+        grow_rows[row, G_INNER_Y] = pose[1] + s * px + c * py
+        grow_rows[row, G_WEIGHT] = w
         b_out = ev[row, 2]
-        grow_rows[row, 5] = 1.0 if b_out >= 0 else 0.0
+        grow_rows[row, G_HAS_OUTER] = 1.0 if b_out >= 0 else 0.0
         if b_out >= 0:
             ox = seg[0] + zs[b_out] * dx
             oy = seg[1] + zs[b_out] * dy
-            grow_rows[row, 6] = pose[0] + c * ox - s * oy
-            grow_rows[row, 7] = pose[1] + s * ox + c * oy
+            grow_rows[row, G_OUTER_X] = pose[0] + c * ox - s * oy
+            grow_rows[row, G_OUTER_Y] = pose[1] + s * ox + c * oy
         ng += 1
     return ng
