@@ -712,7 +712,7 @@ def auto_threads(work: int) -> int | None:
     """What the Localizer's auto thread policy picks for ``work`` particle-beams (None when
     this version of mcl has no such policy)."""
     try:
-        from mcl.localizer import threads_for
+        from mcl.threads import threads_for
     except ImportError:
         return None
     return int(threads_for(work, 0))

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 
 import numba as _numba
@@ -34,37 +33,8 @@ from .maps import OccupancyMap
 from .motion import MotionModel
 from .preprocess import NoPreprocessing, require_stage
 from .sensor import make_sensor_model
+from .threads import thread_cap, threads_for
 from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
-
-# Below this many particle-beams per update one thread is faster in practice: the second
-# thread saves < 0.1 ms at 2k x 60, and when another process holds a core (any robot) OpenMP's
-# spinning workers turn that into p90 latencies of several ms (benchmarks/results/core.md).
-PARALLEL_MIN_WORK = 500_000
-
-
-def _thread_cap() -> int:
-    """NUMBA_NUM_THREADS, capped by the environment's MCL_MAX_THREADS (set by ``mcl ab`` for
-    its two worker processes)."""
-    import numba
-
-    cap = numba.config.NUMBA_NUM_THREADS
-    env = os.environ.get("MCL_MAX_THREADS")
-    if env:
-        try:
-            cap = min(cap, int(env) or cap)
-        except ValueError:
-            pass
-    return cap
-
-
-def threads_for(work: int, num_threads: int) -> int:
-    """numba threads for an update of ``work`` particle-beams: ``num_threads`` when > 0,
-    else all cores for large sets and one for small ones."""
-    import numba
-
-    if num_threads > 0:
-        return num_threads
-    return numba.config.NUMBA_NUM_THREADS if work >= PARALLEL_MIN_WORK else 1
 
 
 class Localizer:
@@ -412,7 +382,7 @@ class Localizer:
                          * self.config.laser.max_beams)
         if n_work != self._threads[0]:  # the policy once per set size, not per update
             want = threads_for(n_work, self.config.particle_filter.num_threads)
-            self._threads = (n_work, max(1, min(want, _thread_cap())))
+            self._threads = (n_work, max(1, min(want, thread_cap())))
         if _numba.get_num_threads() != self._threads[1]:
             _numba.set_num_threads(self._threads[1])
         if odom is None:
