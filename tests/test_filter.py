@@ -12,7 +12,8 @@ import pytest
 
 from mcl.config import ParticleFilterConfig
 from mcl.filter import ParticleSet
-from mcl.kernels.resample import kld_limit, kld_sample_count
+from mcl.kernels.random import new_state
+from mcl.kernels.resample import ResampleParams, kld_limit, resample_poses
 
 
 def make_set(n=1000, seed=0, spread=0.05, **cfg) -> ParticleSet:
@@ -128,16 +129,20 @@ def test_kld_sizes_a_compact_set_at_min_and_a_spread_set_at_max():
     assert len(spread) == 2000
 
 
-def test_kld_sample_count_stops_at_the_bound():
+def test_kld_count_stops_at_the_bound():
     rng = np.random.default_rng(2)
-    # 40 well separated bins, 100 particles each, in random order
+    # 40 well separated bins, 100 particles each
     centres = rng.permutation(np.repeat(np.arange(40), 100))
     p = np.column_stack([centres * 2.0 + 0.1, np.full(4000, 0.1), np.zeros(4000)])
-    n = kld_sample_count(p, 0.5, math.radians(10), 0.05, 2.326, 10, 4000)
+    w = np.full(4000, 1.0 / 4000)
+    none = np.empty(0, dtype=np.int64)
+    params = ResampleParams(True, 10, 4000, 0.5, math.radians(10), 0.05, 2.326)
+    n = len(resample_poses(p, w, none, params, False, new_state(0)))
     bound = kld_limit(40, 0.05, 2.326)
     assert math.ceil(bound) <= n <= 4000
     assert n < 4000  # the bound for 40 bins is well below the candidates
-    assert kld_sample_count(p, 0.5, math.radians(10), 0.05, 2.326, 3000, 4000) >= 3000
+    params = params._replace(n_min=3000)
+    assert len(resample_poses(p, w, none, params, False, new_state(0))) >= 3000
 
 
 # ------------------------------------------------------------------------------- schedules

@@ -98,8 +98,6 @@ LONG_KERNELS = {
     # mcl/kernels: the localizer's kernels, being reworked under issue 17 (motion, resample,
     # estimate, the ray casts); listed here until that work lands
     "mcl/kernels/health.py:count_fitting": "issue 17",
-    "mcl/kernels/resample.py:kld_count_along": "issue 17",
-    "mcl/kernels/resample.py:kld_resample": "issue 17",
     "mcl/kernels/segments.py:cast_world_ray": "issue 17",
     "mcl/kernels/segments.py:_cast_into": "issue 17",
     "mcl/kernels/segments.py:cast_world_rays": "issue 17",

@@ -126,59 +126,6 @@ def _slot(table: np.ndarray, used: np.ndarray, key: np.int64) -> tuple[int, bool
     return i, False
 
 
-@njit(cache=True)
-def kld_count_along(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
-                    pf_err: float, z: float, n_min: int, n_max: int) -> int:
-    """Walk the candidates poses[idx[0]], poses[idx[1]], ... (randomly ordered), counting
-    occupied histogram bins, and stop as soon as the count reaches the KLD bound for the bins
-    seen so far: the number of candidates to keep."""
-    n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
-    m = min(idx.shape[0], n_max)
-    keys = np.empty(m, dtype=np.int64)
-    table, used, _ = _rehash(keys, 0, min(FIRST_TABLE, _table_size(m)))
-    k = 0
-    limit = 0.0
-    for j in range(m):
-        i = idx[j]
-        key = bin_key(poses[i, 0], poses[i, 1], poses[i, 2], bin_xy, bin_theta, n_theta)
-        slot, seen = _slot(table, used, key)
-        if not seen:
-            keys[k] = key
-            if 2 * (k + 1) > table.shape[0]:
-                table, used, _ = _rehash(keys, k + 1, 2 * table.shape[0])
-            else:
-                table[slot] = key
-                used[slot] = 1
-            k += 1
-            limit = kld_limit(k, pf_err, z)
-        if j + 1 >= n_min and j + 1 >= limit:
-            return j + 1
-    return m
-
-
-@njit(cache=True)
-def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_err: float,
-                     z: float, n_min: int, n_max: int) -> int:
-    """:func:`kld_count_along` over the particles in their order."""
-    return kld_count_along(particles, np.arange(particles.shape[0]), bin_xy, bin_theta,
-                           pf_err, z, n_min, n_max)
-
-
-@njit(cache=True)
-def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
-                 pf_err: float, z: float, n_min: int, n_max: int) -> np.ndarray:
-    """The resampled set: poses[idx[:n]] (n, 3), n = kld_count_along(poses, idx, ...), without
-    building poses[idx] first (one pass to count along idx, one to copy the n rows)."""
-    n = kld_count_along(poses, idx, bin_xy, bin_theta, pf_err, z, n_min, n_max)
-    out = np.empty((n, 3))
-    for j in range(n):
-        i = idx[j]
-        out[j, 0] = poses[i, 0]
-        out[j, 1] = poses[i, 1]
-        out[j, 2] = poses[i, 2]
-    return out
-
-
 class ResampleParams(NamedTuple):
     """The resampler as :func:`resample_poses` reads it (mcl.config.ParticleFilterConfig)."""
 
@@ -200,7 +147,8 @@ def resample_poses(poses: np.ndarray, weights: np.ndarray, bin_of: np.ndarray,
     (Fisher-Yates by n_max more uniforms: position j swaps with j + floor(u_j (n_max - j));
     the KLD count needs a random order of the candidates, and only as far as it keeps them)
     and counted by histogram bin until the count reaches the KLD bound
-    (``kld_count_along``'s rule); all n_max rows with ``whole``.
+    (stop at the first j + 1 >= n_min that reaches kld_limit of the bins seen so far); all
+    n_max rows with ``whole``.
 
     ``bin_of`` (N,): the histogram bin of each particle (0..nb-1, as :func:`cluster_bins`
     gives them for these poses and params' bin sizes): a drawn copy is in its parent's bin,

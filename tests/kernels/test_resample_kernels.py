@@ -13,8 +13,6 @@ from scipy.stats import norm
 from mcl.kernels.resample import (
     cluster_labels,
     kld_limit,
-    kld_resample,
-    kld_sample_count,
     multinomial_indices,
     systematic_indices,
 )
@@ -174,38 +172,40 @@ def test_nav2_z_099_gives_a_smaller_bound():
 
 
 # -- KLD sample count ---------------------------------------------------------------------
-@pytest.mark.parametrize("seed", range(6))
-def test_kld_sample_count_matches_bin_walk(seed):
-    rng = np.random.default_rng(seed)
-    n = 3000
-    spread = [0.05, 0.5, 2.0, 10.0, 30.0, 0.5][seed]
-    particles = np.column_stack([rng.normal(3.0, spread, n), rng.normal(-7.0, spread, n),
-                                 rng.uniform(-math.pi, math.pi, n) * min(1.0, spread)])
-    for n_min, n_max in ((1, n), (100, 2000), (500, 500), (50, 5000)):
-        for bin_xy, bin_theta in ((0.5, math.radians(10)), (0.2, 0.5), (1.0, 2.0)):
-            got = kld_sample_count(particles, bin_xy, bin_theta, 0.05, Z99, n_min, n_max)
-            expected = ref_kld_count(particles, bin_xy, bin_theta, 0.05, Z99, n_min, n_max)
-            assert got == expected, (n_min, n_max, bin_xy, bin_theta)
-            assert min(n_min, n) <= got <= min(n_max, n)
+@pytest.mark.parametrize("seed", range(4))
+def test_kld_count_of_resample_poses_matches_the_bin_walk(seed):
+    """The KLD count inside resample_poses against the Python bin walk (ref_kld_count) over
+    the same drawn order, from a compact set to thousands of bins (hash table grows)."""
+    from mcl.kernels.random import new_state
+    from mcl.kernels.resample import ResampleParams, resample_poses
 
-
-@pytest.mark.parametrize("seed", range(3))
-def test_kld_resample_is_the_first_kld_count_of_the_gathered_set(seed):
     rng = np.random.default_rng(40 + seed)
-    n = 4000
-    spread = [0.05, 2.0, 30.0][seed]  # 30 m: thousands of bins, the hash table grows
-    poses = np.column_stack([rng.normal(0.0, spread, n), rng.normal(1.0, spread, n),
-                             rng.uniform(-math.pi, math.pi, n)])
-    idx = rng.integers(0, n, size=n)
+    n = 3000
+    spread = [0.05, 0.5, 2.0, 30.0][seed]
+    poses = np.column_stack([rng.normal(3.0, spread, n), rng.normal(-7.0, spread, n),
+                             rng.uniform(-math.pi, math.pi, n) * min(1.0, spread)])
+    w = np.full(n, 1.0 / n)
     for n_min, n_max in ((1, n), (100, 2000), (500, 500)):
-        m = ref_kld_count(poses[idx], 0.25, math.radians(10), 0.05, Z99, n_min, n_max)
-        got = kld_resample(poses, idx, 0.25, math.radians(10), 0.05, Z99, n_min, n_max)
-        np.testing.assert_array_equal(got, poses[idx[:m]])
+        for bxy, bth in ((0.5, math.radians(10)), (0.2, 0.5)):
+            params = ResampleParams(True, n_min, n_max, bxy, bth, 0.05, Z99)
+            got = resample_poses(poses, w, np.empty(0, dtype=np.int64), params, False,
+                                 new_state(seed))
+            whole = resample_poses(poses, w, np.empty(0, dtype=np.int64), params, True,
+                                   new_state(seed))
+            m = ref_kld_count(whole, bxy, bth, 0.05, Z99, n_min, n_max)
+            np.testing.assert_array_equal(got, whole[:m])
+            assert min(n_min, n) <= len(got) <= min(n_max, n)
 
 
-def test_kld_sample_count_one_bin_gives_min():
+def test_kld_count_one_bin_gives_min():
+    from mcl.kernels.random import new_state
+    from mcl.kernels.resample import ResampleParams, resample_poses
+
     p = np.tile([0.1, 0.1, 0.0], (1000, 1))
-    assert kld_sample_count(p, 0.5, 0.2, 0.05, Z99, 37, 1000) == 37
+    params = ResampleParams(True, 37, 1000, 0.5, 0.2, 0.05, Z99)
+    got = resample_poses(p, np.full(1000, 1e-3), np.empty(0, dtype=np.int64), params, False,
+                         new_state(0))
+    assert len(got) == 37
 
 
 # -- clustering ---------------------------------------------------------------------------
