@@ -15,57 +15,26 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 
+import numba as _numba
 import numpy as np
 
 from .beams import BeamSet, base_bearings, select_beams
 from .config import Config
 from .errors import MapError, PoseError, StateError
-from .estimate import estimate_set, weighted_stats
+from .estimate import estimate_and_bins, weighted_stats
 from .filter import ParticleSet
 from .health import HealthMonitor, Probe
+from .kernels.random import new_state
 from .kernels.resample import systematic_indices
 from .likelihood import LikelihoodField
 from .maps import OccupancyMap
 from .motion import MotionModel
 from .preprocess import NoPreprocessing, require_stage
 from .sensor import make_sensor_model
+from .threads import thread_cap, threads_for
 from .types import Estimate, LaserMount, Pose2D, Scan, wrap_angle
-
-# Below this many particle-beams per update one thread is faster in practice: the second
-# thread saves < 0.1 ms at 2k x 60, and when another process holds a core (any robot) OpenMP's
-# spinning workers turn that into p90 latencies of several ms (benchmarks/results/core.md).
-PARALLEL_MIN_WORK = 500_000
-
-
-def _set_threads(n: int) -> None:
-    """numba threads for the next kernels: n, at most NUMBA_NUM_THREADS and the environment's
-    MCL_MAX_THREADS (set by ``mcl ab`` for its two worker processes). Sets them only when they
-    differ (numba.set_num_threads costs more than the compare)."""
-    import numba
-
-    cap = numba.config.NUMBA_NUM_THREADS
-    env = os.environ.get("MCL_MAX_THREADS")
-    if env:
-        try:
-            cap = min(cap, int(env) or cap)
-        except ValueError:
-            pass
-    n = max(1, min(n, cap))
-    if numba.get_num_threads() != n:
-        numba.set_num_threads(n)
-
-
-def threads_for(work: int, num_threads: int) -> int:
-    """numba threads for an update of ``work`` particle-beams: ``num_threads`` when > 0,
-    else all cores for large sets and one for small ones."""
-    import numba
-
-    if num_threads > 0:
-        return num_threads
-    return numba.config.NUMBA_NUM_THREADS if work >= PARALLEL_MIN_WORK else 1
 
 
 class Localizer:
@@ -94,7 +63,10 @@ class Localizer:
         self.motion = MotionModel(self.config.motion)
         self.sensor = make_sensor_model(self.field, self.config.laser)
         self.rng = np.random.default_rng(pf.random_seed)
-        self.particles = ParticleSet(pf, self.rng)
+        # the hot path's draws (motion noise, resampling) come from a kernel-side stream of
+        # the same seed (kernels.random: no NumPy call per draw, no Generator to pass in)
+        self.stream = new_state(pf.random_seed)
+        self.particles = ParticleSet(pf, self.rng, self.stream)
         self._last_odom: Pose2D | None = None
         self._T_map_odom: Pose2D | None = None
         self._estimate: Estimate | None = None  # of the last sensor update
@@ -111,6 +83,8 @@ class Localizer:
         self.n_restored = 0  # times the particle set was restored from the last good estimate
         self._bearings_key: tuple | None = None  # the scan geometry of _bearings_cache
         self._bearings_cache = np.zeros(0)
+        self._est_bins: np.ndarray | None = None  # KLD bins of the set _make_estimate saw
+        self._threads: tuple[int, int] = (-1, 0)  # (work, numba threads) of the last update
 
     # -- initialisation ------------------------------------------------------------------
     def set_pose(self, pose: Pose2D, covariance: np.ndarray | None = None) -> None:
@@ -200,15 +174,29 @@ class Localizer:
         """Match the scan against the whole map: probe_candidates uniform free-space poses
         weighed against it, the n_top best refined by ``rounds`` of random local search
         (n_pert perturbations each, shrinking from 0.3 m / 0.2 rad); the refined poses
-        ranked by their fit. The same search from n_local seeds around ``pose`` (the
-        estimate) gives the best fit near it (``Probe.local_fit``): what a correct pose
-        gives in this scan if the estimate is merely off by a little. A few ms; run only
-        when the health monitor suspects the pose."""
+        ranked by their fit. The last probe's matches of this suspect streak, moved along
+        the odometry, are refined with them (each probe adds its draw to the last one's:
+        one draw of a large map can miss the true place). The same search from n_local
+        seeds around ``pose`` (the estimate) gives the best fit near it
+        (``Probe.local_fit``): what a correct pose gives in this scan if the estimate is
+        merely off by a little. A few ms; run only when the health monitor suspects the
+        pose. The probe draws from its own generator (seeded from random_seed): probing
+        does not change the filter's random stream, so a run tracks alike whatever the
+        health asked for (measured: the filter's draws moved by 7 probes on fr079 let the
+        mirror stage confirm a mirror there is not)."""
+        rng = getattr(self, "_probe_rng", None)
+        if rng is None:
+            seed = abs(int(self.config.particle_filter.random_seed))
+            rng = self._probe_rng = np.random.default_rng([seed, 0x9E3779B9])
         n = max(self.config.health.probe_candidates, n_top)
-        cand = self._uniform_free(n)
+        cand = self._uniform_free(n, rng)
+        seeds = (self.health.probe_seeds(self._last_odom) if self._last_odom is not None
+                 else None)
+        if seeds is not None and len(seeds):
+            cand = np.concatenate([cand, seeds[:n_top]])
         ll = self.sensor.log_likelihood(cand, beams, False)
-        order = np.argsort(ll)[-n_top:]
-        local = pose.as_array() + self.rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
+        order = _distinct_best(cand, ll, n_top)
+        local = pose.as_array() + rng.normal(0.0, 1.0, size=(n_local, 3)) * [0.1, 0.1,
                                                                                   0.05]
         local[0] = pose.as_array()
         top = np.concatenate([cand[order], local])
@@ -216,8 +204,11 @@ class Localizer:
         is_local = np.arange(len(top)) >= n_top
         n_top = len(top)
         sig = np.array([0.3, 0.3, 0.2])
+        # (the search near the estimate reaches as far, ~1 m / 0.5 rad in all: measured, a
+        # third of that caught a kidnap 6 s sooner but let a place 3.9 m away fitting 0.92
+        # vs 0.80 at the true pose on intel give a false lost)
         for _ in range(rounds):
-            pert = top[:, None, :] + self.rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
+            pert = top[:, None, :] + rng.normal(0.0, 1.0, size=(n_top, n_pert, 3)) * sig
             flat = pert.reshape(-1, 3)
             pll = self.sensor.log_likelihood(flat, beams, False).reshape(n_top, n_pert)
             best = np.argmax(pll, axis=1)
@@ -348,12 +339,13 @@ class Localizer:
         self.health.reset()
         self.stage.reset()
 
-    def _uniform_free(self, k: int) -> np.ndarray:
-        cells = self.rng.choice(self._free_index, size=k)
+    def _uniform_free(self, k: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        rng = self.rng if rng is None else rng
+        cells = rng.choice(self._free_index, size=k)
         iy, ix = np.divmod(cells, self.map.width)
-        g = np.stack([ix + self.rng.random(k), iy + self.rng.random(k)], axis=-1)
+        g = np.stack([ix + rng.random(k), iy + rng.random(k)], axis=-1)
         xy = self.map.grid_to_world(g)
-        yaw = self.rng.uniform(-math.pi, math.pi, size=k)
+        yaw = rng.uniform(-math.pi, math.pi, size=k)
         return np.column_stack([xy, yaw])
 
     def request_update(self) -> None:
@@ -388,7 +380,11 @@ class Localizer:
         if self._global_pending:
             n_work = max(n_work, self.config.particle_filter.global_candidates
                          * self.config.laser.max_beams)
-        _set_threads(threads_for(n_work, self.config.particle_filter.num_threads))
+        if n_work != self._threads[0]:  # the policy once per set size, not per update
+            want = threads_for(n_work, self.config.particle_filter.num_threads)
+            self._threads = (n_work, max(1, min(want, thread_cap())))
+        if _numba.get_num_threads() != self._threads[1]:
+            _numba.set_num_threads(self._threads[1])
         if odom is None:
             odom = self._last_odom or Pose2D(0.0, 0.0, 0.0)
         elif not odom.is_finite():
@@ -405,7 +401,7 @@ class Localizer:
         turned = abs(wrap_angle(odom.yaw - self._last_odom.yaw))
         pf = self.config.particle_filter
         run = (self._force or force or moved >= pf.update_min_d or turned >= pf.update_min_a
-               or self._scan_changed(scan))
+               or self._scan_changed(scan) or (self.health.in_doubt and (moved > 0 or turned > 0)))
         if not run or scan is None:
             return self._coast(odom, stamp, timing, t0)
 
@@ -416,7 +412,8 @@ class Localizer:
         slip = self.config.motion.slip_ratio > 0.0 and self._estimate is not None
         finite = None
         if moved > 0.0 or turned > 0.0 or slip:
-            finite = self.motion.apply(self.particles.poses, self._last_odom, odom, self.rng)
+            finite = self.motion.apply(self.particles.poses, self._last_odom, odom,
+                                       self.stream)
         restored = self._ensure_finite(poses_finite=finite)
         timing["predict"] = _ms(t)
 
@@ -446,6 +443,7 @@ class Localizer:
         if not est.pose.is_finite() or not np.all(np.isfinite(est.covariance)):
             restored = self._ensure_finite(force=True) or restored
             est = self._make_estimate(stamp, self.particles.ess(), weighed, beams, report)
+        bins = self._est_bins  # of the set as it is until the resampling
         self._T_map_odom = est.pose.compose(odom.inverse())
         self._last_odom = odom
         self._last_odom_stamp = stamp
@@ -465,9 +463,10 @@ class Localizer:
         if weighed and (recover > 0.0 or self.particles.should_resample()):
             draw = (self._reset_draw(beams, odom) if recover > 0.0
                     else self._recovery_draw(beams))
-            n_rand = self.particles.resample(draw, recover)
+            n_rand = self.particles.resample(draw, recover, bins)
             report = {**report, "random_particles": n_rand}
-            restored = self._ensure_finite() or restored
+            # copies of the (finite) weighed set are finite: only drawn poses need the check
+            restored = self._ensure_finite(poses_finite=None if n_rand else True) or restored
         timing["resample"] = _ms(t)
         if restored:
             health = dataclasses.replace(health, restored=True)
@@ -490,8 +489,10 @@ class Localizer:
     # -- helpers -------------------------------------------------------------------------
     def _preprocess(self, scan: Scan, odom: Pose2D) -> tuple[np.ndarray, dict]:
         """The stage's ranges for this scan, given the predicted set's mean and covariance
-        (one path for every stage: the null stage costs the few us of the set's moments)."""
+        (not computed for the null stage, which reads neither: ~20-50 us at 2k particles)."""
         ranges = scan.ranges.astype(np.float64)
+        if type(self.stage) is NoPreprocessing:  # reads neither the moments nor the bearings
+            return ranges, {}
         st = weighted_stats(self.particles.poses, self.particles.weights)
         out, report = self.stage.process(
             ranges, self._bearings(scan), np.array([self.mount.x, self.mount.y]), st.mean, st.cov,
@@ -514,7 +515,8 @@ class Localizer:
                        report: dict) -> Estimate:
         p, w = self.particles.poses, self.particles.weights
         pf = self.config.particle_filter
-        whole, best, n_clusters = estimate_set(p, w, pf.kld_bin_xy, pf.kld_bin_theta)
+        whole, best, n_clusters, self._est_bins = estimate_and_bins(p, w, pf.kld_bin_xy,
+                                                                    pf.kld_bin_theta)
         cov = best.cov
         std_xy = math.sqrt(max(cov[0, 0], cov[1, 1], 0.0))
         std_yaw = math.sqrt(max(cov[2, 2], 0.0))
@@ -548,6 +550,20 @@ class Localizer:
         if self._T_map_odom is None:
             raise StateError("no estimate yet")
         return self._T_map_odom.compose(odom)
+
+
+def _distinct_best(poses: np.ndarray, score: np.ndarray, k: int, sep_xy: float = 0.5,
+                   sep_yaw: float = 0.5, pool: int = 50) -> np.ndarray:
+    """Indices of up to k poses (N, 3) of the highest score, best first, at most one per
+    cell of sep_xy m x sep_xy m x sep_yaw rad (from the best pool * k; a self-similar place,
+    a corridor, would otherwise fill the list with one pose and its neighbours)."""
+    top = np.argsort(score)[::-1][:pool * k]
+    p = poses[top]
+    # one per cell of sep_xy x sep_xy x sep_yaw (the best, as top is sorted), vectorized
+    cell = np.column_stack([np.floor(p[:, 0] / sep_xy), np.floor(p[:, 1] / sep_xy),
+                            np.floor(np.remainder(p[:, 2], 2.0 * math.pi) / sep_yaw)])
+    _, first = np.unique(cell, axis=0, return_index=True)
+    return top[np.sort(first)[:k]]
 
 
 def _ms(t: float) -> float:

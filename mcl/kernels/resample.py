@@ -6,9 +6,12 @@ Fox, "Adapting the sample size in particle filters through KLD-sampling", IJRR 2
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from .random import fill_uniform, uniform
 
 
 @njit(cache=True)
@@ -88,6 +91,7 @@ def _table_size(n: int) -> int:
 
 
 FIRST_TABLE = 1024  # slots: a converged set's few hundred bins in 17 KiB, in L1
+DENSE_CELLS = 1 << 16  # cells of the dense bin box that is always worth it (512 KiB)
 
 
 @njit(cache=True)
@@ -122,52 +126,68 @@ def _slot(table: np.ndarray, used: np.ndarray, key: np.int64) -> tuple[int, bool
     return i, False
 
 
+class ResampleParams(NamedTuple):
+    """The resampler as :func:`resample_poses` reads it (mcl.config.ParticleFilterConfig)."""
+
+    systematic: bool  # resampler "systematic" (else multinomial)
+    n_min: int  # min_particles
+    n_max: int  # max_particles
+    bin_xy: float  # kld_bin_xy (m)
+    bin_theta: float  # kld_bin_theta (rad)
+    pf_err: float  # KLD bound: error
+    z: float  # KLD bound: standard normal quantile of pf_z
+
+
 @njit(cache=True)
-def kld_count_along(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
-                    pf_err: float, z: float, n_min: int, n_max: int) -> int:
-    """Walk the candidates poses[idx[0]], poses[idx[1]], ... (randomly ordered), counting
-    occupied histogram bins, and stop as soon as the count reaches the KLD bound for the bins
-    seen so far: the number of candidates to keep."""
-    n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
-    m = min(idx.shape[0], n_max)
-    keys = np.empty(m, dtype=np.int64)
-    table, used, _ = _rehash(keys, 0, min(FIRST_TABLE, _table_size(m)))
+def resample_poses(poses: np.ndarray, weights: np.ndarray, bin_of: np.ndarray,
+                   params: ResampleParams, whole: bool, stream: np.ndarray) -> np.ndarray:
+    """The resampled set (n, 3) in one call, its randomness drawn from ``stream`` (a
+    kernels.random state, advanced): n_max indices by :func:`systematic_indices` (offset one
+    uniform) or :func:`multinomial_indices` (n_max sorted uniforms), walked in a random order
+    (Fisher-Yates by n_max more uniforms: position j swaps with j + floor(u_j (n_max - j));
+    the KLD count needs a random order of the candidates, and only as far as it keeps them)
+    and counted by histogram bin until the count reaches the KLD bound
+    (stop at the first j + 1 >= n_min that reaches kld_limit of the bins seen so far); all
+    n_max rows with ``whole``.
+
+    ``bin_of`` (N,): the histogram bin of each particle (0..nb-1, as :func:`cluster_bins`
+    gives them for these poses and params' bin sizes): a drawn copy is in its parent's bin,
+    so the count needs no hashing. Empty: computed here."""
+    n = poses.shape[0]
+    if bin_of.shape[0] != n:
+        bin_of = _bin_table(poses, params.bin_xy, params.bin_theta)[0]
+    n_max = params.n_max
+    u = np.empty(n_max)
+    if params.systematic:
+        idx = systematic_indices(weights, n_max, uniform(stream))
+    else:
+        fill_uniform(stream, u)
+        idx = multinomial_indices(weights, np.sort(u))
+    fill_uniform(stream, u)
+    nb = 0
+    for i in range(n):
+        nb = max(nb, bin_of[i] + 1)
+    seen = np.zeros(nb, dtype=np.uint8)
     k = 0
     limit = 0.0
-    for j in range(m):
-        i = idx[j]
-        key = bin_key(poses[i, 0], poses[i, 1], poses[i, 2], bin_xy, bin_theta, n_theta)
-        slot, seen = _slot(table, used, key)
-        if not seen:
-            keys[k] = key
-            if 2 * (k + 1) > table.shape[0]:
-                table, used, _ = _rehash(keys, k + 1, 2 * table.shape[0])
-            else:
-                table[slot] = key
-                used[slot] = 1
+    m = n_max
+    for j in range(n_max):
+        r = min(j + np.int64(u[j] * (n_max - j)), n_max - 1)
+        t = idx[r]
+        idx[r] = idx[j]
+        idx[j] = t
+        if whole:
+            continue
+        b = bin_of[t]
+        if not seen[b]:
+            seen[b] = 1
             k += 1
-            limit = kld_limit(k, pf_err, z)
-        if j + 1 >= n_min and j + 1 >= limit:
-            return j + 1
-    return m
-
-
-@njit(cache=True)
-def kld_sample_count(particles: np.ndarray, bin_xy: float, bin_theta: float, pf_err: float,
-                     z: float, n_min: int, n_max: int) -> int:
-    """:func:`kld_count_along` over the particles in their order."""
-    return kld_count_along(particles, np.arange(particles.shape[0]), bin_xy, bin_theta,
-                           pf_err, z, n_min, n_max)
-
-
-@njit(cache=True)
-def kld_resample(poses: np.ndarray, idx: np.ndarray, bin_xy: float, bin_theta: float,
-                 pf_err: float, z: float, n_min: int, n_max: int) -> np.ndarray:
-    """The resampled set: poses[idx[:n]] (n, 3), n = kld_count_along(poses, idx, ...), without
-    building poses[idx] first (one pass to count along idx, one to copy the n rows)."""
-    n = kld_count_along(poses, idx, bin_xy, bin_theta, pf_err, z, n_min, n_max)
-    out = np.empty((n, 3))
-    for j in range(n):
+            limit = kld_limit(k, params.pf_err, params.z)
+        if j + 1 >= params.n_min and j + 1 >= limit:
+            m = j + 1
+            break
+    out = np.empty((m, 3))
+    for j in range(m):
         i = idx[j]
         out[j, 0] = poses[i, 0]
         out[j, 1] = poses[i, 1]
@@ -183,23 +203,68 @@ def _find(parent: np.ndarray, a: int) -> int:
     return a
 
 
-@njit(cache=True)
-def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np.ndarray:
-    """Connected components of occupied (x, y, yaw) histogram bins, 26-neighbourhood with the
-    yaw axis wrapped (nav2's pf_cluster_stats does the same on its kd-tree leaves).
-    Returns a label in 0..n_clusters-1 for each particle (numbered by first particle).
+@njit(cache=True, error_model="numpy")  # no ZeroDivisionError branch: the loop vectorises
+def _bin_keys(particles: np.ndarray, bin_xy: float, bin_theta: float, n_theta: int
+              ) -> np.ndarray:
+    """bin_key of each particle (N,), in a pass of its own (no hashing in it)."""
+    n = particles.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    if n == 0:
+        return keys
+    if not particles.flags.c_contiguous:
+        raise ValueError("histogram bins need C-contiguous (N, 3) poses")
+    f = particles.ravel()
+    for i in range(n):
+        keys[i] = bin_key(f[3 * i], f[3 * i + 1], f[3 * i + 2], bin_xy, bin_theta, n_theta)
+    return keys
 
-    Bins are found through a flat hash table (no sort, no np.unique: O(N), and little to
-    compile)."""
+
+@njit(cache=True)
+def _bin_table(particles: np.ndarray, bin_xy: float, bin_theta: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The occupied (x, y, yaw) histogram bins of the particles: (bin_of (N,) the bin of
+    each particle, numbered 0..nb-1 by first particle; keys (nb,) their keys; the hash table
+    (table, used, bin_of_slot) of the keys; n_theta). A flat hash table: no sort, no
+    np.unique, O(N), and little to compile."""
     n = particles.shape[0]
     n_theta = max(1, int(math.ceil(2.0 * math.pi / bin_theta - 1e-9)))
     bins = np.empty(n, dtype=np.int64)  # key per bin, in order of first particle
     bin_of = np.empty(n, dtype=np.int64)
+    keys = _bin_keys(particles, bin_xy, bin_theta, n_theta)
+    if n > 0:
+        # a compact set (tracking) fits a dense box of cells: one load per particle instead
+        # of a hash probe (data-dependent branches: ~17 ns a particle)
+        mask21 = (np.int64(1) << 21) - 1
+        x0 = x1 = keys[0] >> 42
+        y0 = y1 = (keys[0] >> 21) & mask21
+        for i in range(n):
+            kx = keys[i] >> 42
+            ky = (keys[i] >> 21) & mask21
+            x0 = min(x0, kx)
+            x1 = max(x1, kx)
+            y0 = min(y0, ky)
+            y1 = max(y1, ky)
+        nx, ny = x1 - x0 + 1, y1 - y0 + 1
+        if nx * ny * n_theta <= max(4 * n, DENSE_CELLS):
+            cell_bin = np.full(nx * ny * n_theta, -1, dtype=np.int64)
+            nb = 0
+            for i in range(n):
+                key = keys[i]
+                c = (((key >> 42) - x0) * ny + (((key >> 21) & mask21) - y0)) * n_theta + (
+                    key & mask21)
+                b = cell_bin[c]
+                if b < 0:
+                    b = nb
+                    cell_bin[c] = nb
+                    bins[nb] = key
+                    nb += 1
+                bin_of[i] = b
+            table, used, bin_of_slot = _rehash(bins, nb, _table_size(nb))
+            return bin_of, bins[:nb], table, used, bin_of_slot, n_theta
     table, used, bin_of_slot = _rehash(bins, 0, min(FIRST_TABLE, _table_size(n)))
     nb = 0
     for i in range(n):
-        key = bin_key(particles[i, 0], particles[i, 1], particles[i, 2], bin_xy, bin_theta,
-                      n_theta)
+        key = keys[i]
         slot, seen = _slot(table, used, key)
         if seen:
             bin_of[i] = bin_of_slot[slot]
@@ -213,6 +278,17 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
             bin_of_slot[slot] = nb
         bin_of[i] = nb
         nb += 1
+    return bin_of, bins[:nb], table, used, bin_of_slot, n_theta
+
+
+@njit(cache=True)
+def cluster_bins(particles: np.ndarray, bin_xy: float, bin_theta: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(labels, bin_of): :func:`cluster_labels` and the histogram bin of each particle
+    (0..nb-1, numbered by first particle; what :func:`resample_poses` counts KLD bins by)."""
+    bin_of, bins, table, used, bin_of_slot, n_theta = _bin_table(particles, bin_xy, bin_theta)
+    n = particles.shape[0]
+    nb = bins.shape[0]
     parent = np.arange(nb)
     mask21 = (np.int64(1) << 21) - 1
     for b in range(nb):
@@ -233,13 +309,26 @@ def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np
                         rb = _find(parent, bin_of_slot[slot])
                         if ra != rb:
                             parent[ra] = rb
+    # labels numbered by first particle: bins are numbered by first particle too, so the
+    # first bin of each component (in bin order) names it; then one gather per particle
     root_label = np.full(nb, -1, dtype=np.int64)
+    bin_label = np.empty(nb, dtype=np.int64)
     n_labels = 0
-    labels = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        r = _find(parent, bin_of[i])
+    for b in range(nb):
+        r = _find(parent, b)
         if root_label[r] < 0:
             root_label[r] = n_labels
             n_labels += 1
-        labels[i] = root_label[r]
-    return labels
+        bin_label[b] = root_label[r]
+    labels = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        labels[i] = bin_label[bin_of[i]]
+    return labels, bin_of
+
+
+@njit(cache=True)
+def cluster_labels(particles: np.ndarray, bin_xy: float, bin_theta: float) -> np.ndarray:
+    """Connected components of occupied (x, y, yaw) histogram bins, 26-neighbourhood with the
+    yaw axis wrapped (nav2's pf_cluster_stats does the same on its kd-tree leaves).
+    Returns a label in 0..n_clusters-1 for each particle (numbered by first particle)."""
+    return cluster_bins(particles, bin_xy, bin_theta)[0]

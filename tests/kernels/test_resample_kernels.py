@@ -13,8 +13,6 @@ from scipy.stats import norm
 from mcl.kernels.resample import (
     cluster_labels,
     kld_limit,
-    kld_resample,
-    kld_sample_count,
     multinomial_indices,
     systematic_indices,
 )
@@ -174,38 +172,40 @@ def test_nav2_z_099_gives_a_smaller_bound():
 
 
 # -- KLD sample count ---------------------------------------------------------------------
-@pytest.mark.parametrize("seed", range(6))
-def test_kld_sample_count_matches_bin_walk(seed):
-    rng = np.random.default_rng(seed)
-    n = 3000
-    spread = [0.05, 0.5, 2.0, 10.0, 30.0, 0.5][seed]
-    particles = np.column_stack([rng.normal(3.0, spread, n), rng.normal(-7.0, spread, n),
-                                 rng.uniform(-math.pi, math.pi, n) * min(1.0, spread)])
-    for n_min, n_max in ((1, n), (100, 2000), (500, 500), (50, 5000)):
-        for bin_xy, bin_theta in ((0.5, math.radians(10)), (0.2, 0.5), (1.0, 2.0)):
-            got = kld_sample_count(particles, bin_xy, bin_theta, 0.05, Z99, n_min, n_max)
-            expected = ref_kld_count(particles, bin_xy, bin_theta, 0.05, Z99, n_min, n_max)
-            assert got == expected, (n_min, n_max, bin_xy, bin_theta)
-            assert min(n_min, n) <= got <= min(n_max, n)
+@pytest.mark.parametrize("seed", range(4))
+def test_kld_count_of_resample_poses_matches_the_bin_walk(seed):
+    """The KLD count inside resample_poses against the Python bin walk (ref_kld_count) over
+    the same drawn order, from a compact set to thousands of bins (hash table grows)."""
+    from mcl.kernels.random import new_state
+    from mcl.kernels.resample import ResampleParams, resample_poses
 
-
-@pytest.mark.parametrize("seed", range(3))
-def test_kld_resample_is_the_first_kld_count_of_the_gathered_set(seed):
     rng = np.random.default_rng(40 + seed)
-    n = 4000
-    spread = [0.05, 2.0, 30.0][seed]  # 30 m: thousands of bins, the hash table grows
-    poses = np.column_stack([rng.normal(0.0, spread, n), rng.normal(1.0, spread, n),
-                             rng.uniform(-math.pi, math.pi, n)])
-    idx = rng.integers(0, n, size=n)
+    n = 3000
+    spread = [0.05, 0.5, 2.0, 30.0][seed]
+    poses = np.column_stack([rng.normal(3.0, spread, n), rng.normal(-7.0, spread, n),
+                             rng.uniform(-math.pi, math.pi, n) * min(1.0, spread)])
+    w = np.full(n, 1.0 / n)
     for n_min, n_max in ((1, n), (100, 2000), (500, 500)):
-        m = ref_kld_count(poses[idx], 0.25, math.radians(10), 0.05, Z99, n_min, n_max)
-        got = kld_resample(poses, idx, 0.25, math.radians(10), 0.05, Z99, n_min, n_max)
-        np.testing.assert_array_equal(got, poses[idx[:m]])
+        for bxy, bth in ((0.5, math.radians(10)), (0.2, 0.5)):
+            params = ResampleParams(True, n_min, n_max, bxy, bth, 0.05, Z99)
+            got = resample_poses(poses, w, np.empty(0, dtype=np.int64), params, False,
+                                 new_state(seed))
+            whole = resample_poses(poses, w, np.empty(0, dtype=np.int64), params, True,
+                                   new_state(seed))
+            m = ref_kld_count(whole, bxy, bth, 0.05, Z99, n_min, n_max)
+            np.testing.assert_array_equal(got, whole[:m])
+            assert min(n_min, n) <= len(got) <= min(n_max, n)
 
 
-def test_kld_sample_count_one_bin_gives_min():
+def test_kld_count_one_bin_gives_min():
+    from mcl.kernels.random import new_state
+    from mcl.kernels.resample import ResampleParams, resample_poses
+
     p = np.tile([0.1, 0.1, 0.0], (1000, 1))
-    assert kld_sample_count(p, 0.5, 0.2, 0.05, Z99, 37, 1000) == 37
+    params = ResampleParams(True, 37, 1000, 0.5, 0.2, 0.05, Z99)
+    got = resample_poses(p, np.full(1000, 1e-3), np.empty(0, dtype=np.int64), params, False,
+                         new_state(0))
+    assert len(got) == 37
 
 
 # -- clustering ---------------------------------------------------------------------------
@@ -251,3 +251,76 @@ def test_two_separated_clusters_and_diagonal_neighbours():
     labels = cluster_labels(p, 0.5, math.radians(10))
     assert labels[0] == labels[1]  # diagonal neighbours in x, y and yaw
     assert labels[2] == labels[3] != labels[0]
+
+
+def ref_resample(poses, w, systematic, whole, n_min, n_max, bxy, bth, stream):
+    """NumPy / Python: the indices by the references, then Fisher-Yates (position j swapped
+    with j + floor(u_j (n_max - j))), counting histogram bins until the KLD bound (every
+    n_max when ``whole``); the uniforms from ``stream`` (kernels.random, tested there)."""
+    from mcl.kernels.random import fill_uniform, uniform
+
+    u = np.empty(n_max)
+    if systematic:
+        idx = ref_systematic(w, n_max, uniform(stream))
+    else:
+        fill_uniform(stream, u)
+        idx = ref_multinomial(w, np.sort(u))
+    fill_uniform(stream, u)
+    seen = set()
+    for j in range(n_max):
+        r = min(j + int(u[j] * (n_max - j)), n_max - 1)
+        idx[[j, r]] = idx[[r, j]]
+        if whole:
+            continue
+        seen.add(_bin(poses[idx[j]], bxy, bth)[0])
+        if j + 1 >= n_min and j + 1 >= ref_kld_limit(len(seen), 0.05, Z99):
+            return poses[idx[:j + 1]]
+    return poses[idx]
+
+
+@pytest.mark.parametrize("systematic", [True, False])
+@pytest.mark.parametrize("whole", [False, True])
+def test_resample_poses_matches_numpy_with_the_same_draws(systematic, whole):
+    """The fused resampler (randomness drawn inside the kernel) against the NumPy reference
+    drawing from a copy of the stream; the bins given (cluster_bins) or computed in the
+    kernel; the streams end in the same state."""
+    from mcl.kernels.random import new_state
+    from mcl.kernels.resample import ResampleParams, cluster_bins, resample_poses
+
+    rng = np.random.default_rng(61)
+    n = 3000
+    poses = np.column_stack([rng.normal(0.0, 0.15, n), rng.normal(1.0, 0.15, n),
+                             rng.normal(0.0, 0.05, n)])
+    w = rng.random(n) ** 4
+    w /= w.sum()
+    bth = math.radians(10)
+    params = ResampleParams(systematic, 200, 2500, 0.25, bth, 0.05, Z99)
+    st_n = new_state(9)
+    want = ref_resample(poses, w, systematic, whole, 200, 2500, 0.25, bth, st_n)
+    assert len(want) == 2500 if whole else 200 < len(want) < 2500
+    for bins in (cluster_bins(poses, 0.25, bth)[1], np.empty(0, dtype=np.int64)):
+        st_k = new_state(9)
+        got = resample_poses(poses, w, bins, params, whole, st_k)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(st_k, st_n)
+
+
+@pytest.mark.parametrize("spread", [1.0, 300.0])
+def test_cluster_bins_are_the_histogram_bins(spread):
+    """A compact set (dense cell box) and a spread one (hash table)."""
+    from mcl.kernels.resample import cluster_bins
+
+    rng = np.random.default_rng(4)
+    p = _set_of(rng) * [spread, spread, 1.0]
+    labels, bins = cluster_bins(p, 0.25, math.radians(10))
+    np.testing.assert_array_equal(labels, cluster_labels(p, 0.25, math.radians(10)))
+    keys = [_bin(q, 0.25, math.radians(10))[0] for q in p]
+    first = {}
+    for k in keys:
+        first.setdefault(k, len(first))
+    np.testing.assert_array_equal(bins, [first[k] for k in keys])
+
+
+def _set_of(rng):
+    return np.column_stack([rng.normal(0.0, 1.0, 2000), rng.normal(0.0, 1.0, 2000),
+                            rng.uniform(-math.pi, math.pi, 2000)])
