@@ -74,6 +74,16 @@ REF_SCANS, REF_MIN = 20, 5
 # ... and lowered to what the scans give near the estimate after REF_MISSES probes of one
 # suspect streak found no better match (one probe of a large map can miss the true place).
 REF_MISSES = 2
+# After such a lowering the scans are still watched against the level from before it: while
+# they fit below it (by fit_drop), the whole map is probed every WATCH_EVERY s for up to
+# WATCH_FOR s; a clearly better match found then is confirmed as in a suspect streak. (A
+# kidnap along a corridor: the estimate slid to a pose fitting 0.92-0.95 while the true
+# place fits 1.0; the one probe of the streak found the true place at 0.92 and the lowered
+# level then called the wrong pose good for 14 s.)
+WATCH_EVERY, WATCH_FOR = 2.0, 30.0
+# Good scans in a row that a confirmation survives (they neither count nor, while the match
+# still fits them clearly better, end it).
+ALT_GOOD_MAX = 2
 # Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
 MISFIT_SHARE = 0.5
 # A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
@@ -172,6 +182,7 @@ class HealthMonitor:
         self.alt: tuple[Pose2D, Pose2D] | None = None  # (alt pose, odometry then)
         self.alt_since: float | None = None
         self.alt_scans = 0
+        self.alt_good = 0  # good scans in a row while confirming (they do not count)
         self.alt_fit = math.nan
         self.cands: tuple[np.ndarray, Pose2D] | None = None  # (poses (K, 3), odometry)
         # the probe's distinct better matches (K, 3) followed along the odometry (and each
@@ -181,6 +192,10 @@ class HealthMonitor:
         # so that its search adds to this one's while the pose stays suspect
         self.seeds: tuple[np.ndarray, Pose2D] | None = None
         self.misses = 0  # probes of this suspect streak that found no better match
+        # the level before a lowering, watched against until watch_until (NaN: no watch)
+        self.watch_ref = math.nan
+        self.watch_until = -math.inf
+        self.last_watch_t: float | None = None
         self.alts_odom: Pose2D | None = None
         # the fit's running level on good scans (what a correct pose gives here) and variance
         self.fit_ref = math.nan
@@ -265,6 +280,13 @@ class HealthMonitor:
             evidence = "good"
         else:
             evidence = "fair"
+        if self.status == LOST or t > self.watch_until:
+            self.watch_ref = math.nan
+        watching = math.isfinite(self.watch_ref)
+        if watching and evidence == "good" and fit >= self.watch_ref:
+            self.watch_ref = math.nan  # a scan fits as before the lowering again
+            watching = False
+        below_old = watching and evidence == "good" and fit < self.watch_ref - cfg.fit_drop
         # streaks: scans without evidence neither count nor break them
         if evidence in ("bad", "fair"):
             if self.suspect_since is None:
@@ -273,13 +295,9 @@ class HealthMonitor:
         elif evidence == "good":
             self.suspect_since, self.suspect_scans = None, 0
             self.last_probe_t = None
-            self.seeds = None
+            if not below_old:
+                self.seeds = None
             self.misses = 0
-            if self.status != LOST:
-                # a good scan ends the confirmation of a better match (measured: keeping it
-                # through good scans caught a look-alike 19 m away 12 s sooner, but gave a
-                # false lost on intel, a place 3.9 m away fitting 0.92 vs 0.80)
-                self.alt, self.alts = None, None
         if evidence == "bad":
             self.bad_since = t if self.bad_since is None else self.bad_since
         elif evidence != "none":
@@ -300,6 +318,11 @@ class HealthMonitor:
                       and suspect_for >= cfg.lost_after
                       and (self.last_probe_t is None
                            or t - self.last_probe_t >= cfg.probe_every))
+        watch_probe = (probe is not None and below_old and self.alt is None
+                       and (self.last_watch_t is None or t - self.last_watch_t >= WATCH_EVERY))
+        if watch_probe:
+            want_probe = True
+            self.last_watch_t = t
         if self.status == LOST and probe is not None and cfg.recovery and (
                 self.last_reset is None or t - self.last_reset >= cfg.reset_every) and (
                 self.last_probe_t is None or t - self.last_probe_t >= cfg.probe_every):
@@ -310,12 +333,24 @@ class HealthMonitor:
             alt, self.alt_fit = self._follow(odom, beams)
             # the estimate gets the same nudge as the matches (a fair comparison)
             fit_near = max(self._climb(est.pose.as_array(), beams)[1], fit)
-            if self._better(self.alt_fit, fit_near):
+            # A good scan (not below a watched level) does not count for the match; it ends
+            # the confirmation when the match fits it worse than the estimate does, and
+            # ALT_GOOD_MAX of them in a row end it anyway. (Measured: ending it on any good
+            # scan let fr079 confirm a place fitting 1.0 vs 0.85-0.90 only 3 s later, its
+            # scans 0.2 s apart, one fitting 0.90 in the middle; keeping it through good
+            # scans and counting them gave a false lost on intel, a place 3.9 m away fitting
+            # 0.92 vs 0.80 at the reference pose.)
+            neutral = evidence == "good" and not below_old
+            self.alt_good = self.alt_good + 1 if neutral else 0
+            keep = (self.alt_fit >= fit_near and self.alt_good <= ALT_GOOD_MAX if neutral
+                    else self._better(self.alt_fit, fit_near))
+            if keep:
                 self.alt = (alt, odom)
-                self.alt_scans += 1
                 self.alt_rel = alt.relative_to(est.pose)
-                confirmed = (self.alt_scans >= cfg.confirm_scans
-                             and t - self.alt_since >= cfg.confirm_after)
+                if not neutral:
+                    self.alt_scans += 1
+                    confirmed = (self.alt_scans >= cfg.confirm_scans
+                                 and t - self.alt_since >= cfg.confirm_after)
             else:
                 self.alt, self.alts = None, None
         if want_probe:
@@ -333,15 +368,23 @@ class HealthMonitor:
                 self.alts_odom = odom
                 self.alt_rel = probed.pose.relative_to(est.pose)
                 self.alt_since, self.alt_scans, self.alt_fit = t, 1, probed.fit
-            elif self.status != LOST and not elsewhere:
+                self.alt_good = 0
+            elif self.status != LOST and not elsewhere and not watch_probe:
                 self.misses += 1
                 if self.misses >= REF_MISSES and math.isfinite(self.fit_ref):
-                    # nothing in the map fits these scans clearly better: what they give
-                    # near the estimate is what a correct pose gives here now (clutter,
-                    # people, glass)
+                    # nothing in the map fits these scans clearly better: the best any pose
+                    # gives them, near the estimate or anywhere, is what a correct pose
+                    # gives here now (clutter, people, glass). Not what they give near the
+                    # estimate alone: measured, a kidnap along a corridor (0.85 near the
+                    # estimate, 0.92 found 2.9 m away, 1.0 at the true place) and one on
+                    # fr079 (0.88 vs 0.93) then fitted 'good' at the wrong pose for 7-14 s
                     near = (max(fit, probed.local_fit) if math.isfinite(probed.local_fit)
                             else fit)
-                    self.fit_ref = min(self.fit_ref, near)
+                    if not math.isfinite(self.watch_ref):
+                        self.watch_ref = self.fit_ref
+                        self.last_watch_t = None
+                    self.watch_until = t + WATCH_FOR
+                    self.fit_ref = min(self.fit_ref, max(near, probed.fit))
 
         if place in ("estimate outside the map", "estimate is not finite"):
             status, reason = LOST, place
