@@ -1,7 +1,7 @@
 """Is it lost? Kidnap and false-alarm benchmark of the health assessment, with DEFAULT options.
 
     python benchmarks/bench_health.py [--out benchmarks/results/health.md] [--quick]
-        [--seed 20261219] [--holdout-seed 7] [--only SOURCE,...]
+        [--seed 20261219] [--holdout-seed 7] [--fresh-seed 424242] [--only SOURCE,...]
 
 Recordings: every simulated scene in configs/scenes (rendered with mcl.jobs.simulate and read
 back through the readers), demo_office with people walking about (an effects profile laid over
@@ -21,8 +21,13 @@ frame whose scan is most like the scan before the kidnap, at least 3 m away). Ea
 from the true pose 10 s before t_k to 25 s after. Scores: time to ``lost``, time until the
 error is under 0.3 m and stays there 3 s. Two sets of trials: those drawn with ``--seed``
 (the ones the health assessment was studied on) and a hold-out set drawn with
-``--holdout-seed`` (other kidnap frames and places, never looked at while developing),
-reported apart and together, with a per-trial table.
+``--holdout-seed`` (other kidnap frames and places, never looked at while developing the
+first design; its misses were studied in the next session) and a fresh hold-out set drawn
+with ``--fresh-seed`` (never run before the final measurement of that session), reported
+apart and together, with a per-trial table. Detected: ``lost`` within 2 s of the kidnap.
+A trial where the filter was back under 0.3 m (held 3 s) from a moment within 2 s of the
+kidnap, before any ``lost`` (it found the true pose by itself: flagging lost then would be
+wrong), is counted apart as *recovered by itself*, never as detected.
 """
 
 from __future__ import annotations
@@ -216,6 +221,13 @@ def kidnap_trial(src: Source, k: int, j: int, cfg: Config, pre_s=10.0, post_s=25
     return m
 
 
+def self_recovered(t: dict) -> bool:
+    """The filter was back (error < 0.3 m held 3 s) from within 2 s of the kidnap, before any
+    lost: nothing to detect."""
+    tl, tr = t["time_to_lost_s"], t["time_to_recover_s"]
+    return tr is not None and tr <= 2.0 and (tl is None or tl > tr)
+
+
 def _med(v):
     v = [x for x in v if x is not None]
     return float(np.median(v)) if v else None
@@ -278,6 +290,8 @@ def main() -> int:
                     help="seed of the development trials")
     ap.add_argument("--holdout-seed", type=int, default=7,
                     help="seed of the hold-out trials (negative: none)")
+    ap.add_argument("--fresh-seed", type=int, default=424242,
+                    help="seed of the fresh hold-out trials (negative: none)")
     ap.add_argument("--only", default="", help="comma-separated sources (development aid)")
     args = ap.parse_args()
     t_all = time.perf_counter()
@@ -348,6 +362,8 @@ def main() -> int:
     sets = [("development", args.seed)]
     if args.holdout_seed >= 0:
         sets.append(("hold-out", args.holdout_seed))
+    if args.fresh_seed >= 0:
+        sets.append(("fresh hold-out", args.fresh_seed))
     for set_name, seed in sets:
         rng = np.random.default_rng(seed)
         for src in kidnap_sources:
@@ -355,7 +371,7 @@ def main() -> int:
             if src.name in ("demo_office", "fr079"):
                 n += 2
             for k, j, how in pick_trials(src, n, rng):
-                if set_name == "hold-out" and how == "look-alike":
+                if set_name != "development" and how == "look-alike":
                     continue  # the same frame pair as in the development set
                 m = kidnap_trial(src, k, j, cfg)
                 m["how"], m["set"] = how, set_name
@@ -400,7 +416,8 @@ def main() -> int:
         tl = [t["time_to_lost_s"] for t in ts]
         tr = [t["time_to_recover_s"] for t in ts]
         lines += [f"{label}: lost within 2 s in "
-                  f"{sum(x is not None and x <= 2.0 for x in tl)}, never lost in "
+                  f"{sum(x is not None and x <= 2.0 for x in tl)}, recovered by itself "
+                  f"before any lost in {sum(self_recovered(t) for t in ts)}, never lost in "
                   f"{sum(x is None for x in tl)}; time to lost median "
                   f"{_fmt(_med(tl), '.1f')} s, max {_fmt(_max(tl), '.1f')} s; "
                   f"recovered (< 0.3 m held 3 s) within 10 s in "
@@ -409,7 +426,8 @@ def main() -> int:
                   f"{_fmt(_med(tr), '.1f')} s, quartiles "
                   f"{_fmt(_q(tr, 25), '.1f')} / {_fmt(_q(tr, 75), '.1f')} s.", ""]
     lines += ["Seeds: development " + str(args.seed) + (
-        f", hold-out {args.holdout_seed}" if args.holdout_seed >= 0 else "") + ".", "",
+        f", hold-out {args.holdout_seed}" if args.holdout_seed >= 0 else "") + (
+        f", fresh hold-out {args.fresh_seed}" if args.fresh_seed >= 0 else "") + ".", "",
               "### Per trial", "",
               "| set | source | kind | k | j | jump [m] | time to lost [s] | "
               "time to recover [s] | false lost before [s] |",

@@ -97,7 +97,7 @@ health:
   lost_after: 0.4
   lost_min_scans: 3
   probe_candidates: 50000
-  probe_margin: 0.05
+  probe_margin: 0.1
   probe_min_dist: 2.0
   probe_min_angle: 0.5
   probe_every: 0.5

@@ -365,7 +365,7 @@ class HealthConfig:
     lost_after: float = 0.4
     lost_min_scans: int = 3
     probe_candidates: int = 50_000
-    probe_margin: float = 0.05
+    probe_margin: float = 0.1
     probe_min_dist: float = 2.0
     probe_min_angle: float = 0.5
     probe_every: float = 0.5

@@ -84,6 +84,10 @@ WATCH_EVERY, WATCH_FOR = 2.0, 30.0
 # Good scans in a row that a confirmation survives (they neither count nor, while the match
 # still fits them clearly better, end it).
 ALT_GOOD_MAX = 2
+# Lost also when BEATEN_PROBES probes in a row of one suspect streak each found a clearly
+# better match away from the estimate, even if not the same place each time (none of them
+# followed long enough: a look-alike found first and dropped, the true place found later).
+BEATEN_PROBES = 3
 # Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
 MISFIT_SHARE = 0.5
 # A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
@@ -192,6 +196,7 @@ class HealthMonitor:
         # so that its search adds to this one's while the pose stays suspect
         self.seeds: tuple[np.ndarray, Pose2D] | None = None
         self.misses = 0  # probes of this suspect streak that found no better match
+        self.beaten = 0  # probes in a row of this streak that found a clearly better match
         # the level before a lowering, watched against until watch_until (NaN: no watch)
         self.watch_ref = math.nan
         self.watch_until = -math.inf
@@ -297,6 +302,7 @@ class HealthMonitor:
             self.last_probe_t = None
             if not below_old:
                 self.seeds = None
+                self.beaten = 0
             self.misses = 0
         if evidence == "bad":
             self.bad_since = t if self.bad_since is None else self.bad_since
@@ -360,6 +366,7 @@ class HealthMonitor:
             self.n_probes += 1
             self.seeds = (probed.poses, odom)
             elsewhere = self._elsewhere(est.pose, fit, probed)
+            self.beaten = self.beaten + 1 if elsewhere else 0
             if self.status == LOST or (self.alt is None and elsewhere):
                 self.cands = (probed.poses, odom)
             if self.status != LOST and self.alt is None and elsewhere:
@@ -406,6 +413,13 @@ class HealthMonitor:
             reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
                       f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
                       f"{self.alt_fit:.2f} vs {fit:.2f})")
+        elif self.beaten >= BEATEN_PROBES and probed is not None:
+            status = LOST
+            self.cands = (probed.poses, odom)
+            d = math.hypot(probed.pose.x - est.pose.x, probed.pose.y - est.pose.y)
+            reason = (f"{self.beaten} probes in a row found the scan fitting the map clearly "
+                      f"better away from the estimate (last: {d:.1f} m away, fit "
+                      f"{probed.fit:.2f} vs {fit:.2f})")
         elif self.alt is not None and evidence != "none":
             status = UNCERTAIN
             reason = (f"a better match {math.hypot(self.alt_rel.x, self.alt_rel.y):.1f} m away "
@@ -438,6 +452,7 @@ class HealthMonitor:
         if status == OK and evidence == "good":
             self._track_level(fit)
         if status == LOST and self.status != LOST:
+            self.beaten = 0
             self.lost_since = t
             self.last_reset = None
             self.n_lost_episodes += 1
