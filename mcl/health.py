@@ -88,6 +88,16 @@ ALT_GOOD_MAX = 2
 # better match away from the estimate, even if not the same place each time (none of them
 # followed long enough: a look-alike found first and dropped, the true place found later).
 BEATEN_PROBES = 3
+# A narrow win: a probe's match at least NARROW_MIN better than near the estimate (and at
+# least fit_ok itself) but not by the margin is followed too, its lead (match fit less the
+# best fit near the estimate, at most probe_margin, less EVIDENCE_DRIFT) summed over the
+# scans, at least probe_min_dist m away; lost when the sum
+# reaches EVIDENCE_SUM (confirm_after s, confirm_scans scans at least), dropped when the sum
+# or the lead turns negative. A kidnap along a corridor leaves the estimate fitting
+# 0.90-0.93 and the true place 1.0, less than the margin on any one scan but on every
+# scan; the places that outscore a correct pose on intel's map (0.93-0.95 vs 0.85-0.88)
+# do so for a few scans.
+NARROW_MIN, EVIDENCE_DRIFT, EVIDENCE_SUM = 0.04, 0.02, 0.5
 # Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
 MISFIT_SHARE = 0.5
 # A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
@@ -187,6 +197,10 @@ class HealthMonitor:
         self.alt_since: float | None = None
         self.alt_scans = 0
         self.alt_good = 0  # good scans in a row while confirming (they do not count)
+        self.alt_sum = 0.0  # the match's summed lead over the estimate (see EVIDENCE_SUM)
+        self.alt_n = 0  # scans the match was kept on
+        self.alt_narrow = False  # found as a narrow win (see NARROW_MIN)
+        self.alt_first = 0.0  # when the match was found
         self.alt_fit = math.nan
         self.cands: tuple[np.ndarray, Pose2D] | None = None  # (poses (K, 3), odometry)
         # the probe's distinct better matches (K, 3) followed along the odometry (and each
@@ -348,15 +362,29 @@ class HealthMonitor:
             # 0.92 vs 0.80 at the reference pose.)
             neutral = evidence == "good" and not below_old
             self.alt_good = self.alt_good + 1 if neutral else 0
-            keep = (self.alt_fit >= fit_near and self.alt_good <= ALT_GOOD_MAX if neutral
-                    else self._better(self.alt_fit, fit_near))
+            lead = self.alt_fit - fit_near
+            self.alt_sum += min(lead, cfg.probe_margin) - EVIDENCE_DRIFT
+            # (a narrow match never confirms by single clear wins: those are measured
+            # against a nudge of the estimate, a lead the probe's wider search near the
+            # estimate did not leave it; on intel, 0.93 vs 0.70 at the estimate, 0.85 near it)
+            clear = (not neutral and not self.alt_narrow
+                     and self._better(self.alt_fit, fit_near))
+            keep = (lead >= 0.0 and self.alt_good <= ALT_GOOD_MAX if neutral
+                    else clear or (lead > 0.0 and self.alt_sum > 0.0))
             if keep:
                 self.alt = (alt, odom)
                 self.alt_rel = alt.relative_to(est.pose)
-                if not neutral:
+                self.alt_n += 1
+                if clear:
                     self.alt_scans += 1
                     confirmed = (self.alt_scans >= cfg.confirm_scans
                                  and t - self.alt_since >= cfg.confirm_after)
+                elif not neutral:  # a narrow lead: the run of clear wins starts again
+                    self.alt_scans, self.alt_since = 0, t
+                confirmed = confirmed or (
+                    self.alt_sum >= EVIDENCE_SUM and self.alt_n >= cfg.confirm_scans
+                    and t - self.alt_first >= cfg.confirm_after
+                    and math.hypot(self.alt_rel.x, self.alt_rel.y) >= cfg.probe_min_dist)
             else:
                 self.alt, self.alts = None, None
         if want_probe:
@@ -366,16 +394,18 @@ class HealthMonitor:
             self.n_probes += 1
             self.seeds = (probed.poses, odom)
             elsewhere = self._elsewhere(est.pose, fit, probed)
+            narrow = not elsewhere and self._elsewhere(est.pose, fit, probed, narrow=True)
             self.beaten = self.beaten + 1 if elsewhere else 0
-            if self.status == LOST or (self.alt is None and elsewhere):
+            if self.status == LOST or (self.alt is None and (elsewhere or narrow)):
                 self.cands = (probed.poses, odom)
-            if self.status != LOST and self.alt is None and elsewhere:
+            if self.status != LOST and self.alt is None and (elsewhere or narrow):
                 self.alt = (probed.pose, odom)
                 self.alts = self._alternatives(est.pose, fit, probed, beams)
                 self.alts_odom = odom
                 self.alt_rel = probed.pose.relative_to(est.pose)
-                self.alt_since, self.alt_scans, self.alt_fit = t, 1, probed.fit
-                self.alt_good = 0
+                self.alt_since, self.alt_scans, self.alt_fit = t, int(elsewhere), probed.fit
+                self.alt_good, self.alt_sum, self.alt_first, self.alt_n = 0, 0.0, t, 1
+                self.alt_narrow = narrow
             elif self.status != LOST and not elsewhere and not watch_probe:
                 self.misses += 1
                 if self.misses >= REF_MISSES and math.isfinite(self.fit_ref):
@@ -410,9 +440,15 @@ class HealthMonitor:
                 # whole list let the cloud settle on the twin 21 m away)
                 self.cands = (self.alts.copy(), odom)
             d = math.hypot(self.alt_rel.x, self.alt_rel.y)
-            reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
-                      f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
-                      f"{self.alt_fit:.2f} vs {fit:.2f})")
+            if self.alt_scans >= cfg.confirm_scans:
+                reason = (f"scan fits the map {d:.1f} m away better than at the estimate, "
+                          f"{self.alt_scans} scans over {t - self.alt_since:.1f} s (fit "
+                          f"{self.alt_fit:.2f} vs {fit:.2f})")
+            else:
+                reason = (f"scan fits the map {d:.1f} m away better than at the estimate on "
+                          f"every one of {self.alt_n} scans over {t - self.alt_first:.1f} s "
+                          f"(summed lead {self.alt_sum:.2f}; fit {self.alt_fit:.2f} vs "
+                          f"{fit:.2f})")
         elif self.beaten >= BEATEN_PROBES and probed is not None:
             status = LOST
             self.cands = (probed.poses, odom)
@@ -555,18 +591,23 @@ class HealthMonitor:
         poses, odom0 = self.seeds
         return _move(poses, odom.relative_to(odom0))
 
-    def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe) -> bool:
-        """The probe found a clearly better match away from the estimate."""
+    def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe, narrow: bool = False
+                   ) -> bool:
+        """The probe found a clearly better match away from the estimate (``narrow``: one
+        at least NARROW_MIN better and fitting at least fit_ok)."""
         cfg = self.cfg
-        if not math.isfinite(probed.fit) or probed.fit < cfg.fit_lost:
+        if not math.isfinite(probed.fit) or probed.fit < max(
+                cfg.fit_lost, cfg.fit_ok if narrow else 0.0):
             return False
         f = fit if math.isfinite(fit) else 0.0
         if math.isfinite(probed.local_fit):  # what the scan gives near the estimate
             f = max(f, probed.local_fit)
-        if not probed.fit >= f + self._margin(f):
+        if not probed.fit >= f + (NARROW_MIN if narrow else self._margin(f)):
             return False
         d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
         a = abs(math.remainder(probed.pose.yaw - pose.yaw, 2.0 * math.pi))
+        if narrow:  # a narrow lead counts only from another place, not a turn on the spot
+            return d >= cfg.probe_min_dist
         return d >= cfg.probe_min_dist or a >= cfg.probe_min_angle
 
     def carry(self, est: Estimate) -> Health:
