@@ -96,7 +96,10 @@ BEATEN_PROBES = 3
 # or the lead turns negative. A kidnap along a corridor leaves the estimate fitting
 # 0.90-0.93 and the true place 1.0, less than the margin on any one scan but on every
 # scan; the places that outscore a correct pose on intel's map (0.93-0.95 vs 0.85-0.88)
-# do so for a few scans.
+# do so for a few scans. Only while the scan fits at least fit_ok near the estimate (the
+# margin's floor, probe_margin, is what stops a clear win there; below it half the misfit
+# is the margin): among people a place 14 m away fitting 0.85 vs 0.72-0.77 at the true
+# pose led for 0.8 s.
 NARROW_MIN, EVIDENCE_DRIFT, EVIDENCE_SUM = 0.04, 0.02, 0.5
 # Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
 MISFIT_SHARE = 0.5
@@ -363,14 +366,16 @@ class HealthMonitor:
             neutral = evidence == "good" and not below_old
             self.alt_good = self.alt_good + 1 if neutral else 0
             lead = self.alt_fit - fit_near
-            self.alt_sum += min(lead, cfg.probe_margin) - EVIDENCE_DRIFT
+            high = fit_near >= cfg.fit_ok  # the regime of narrow leads (see NARROW_MIN)
+            if high:
+                self.alt_sum += min(lead, cfg.probe_margin) - EVIDENCE_DRIFT
             # (a narrow match never confirms by single clear wins: those are measured
             # against a nudge of the estimate, a lead the probe's wider search near the
             # estimate did not leave it; on intel, 0.93 vs 0.70 at the estimate, 0.85 near it)
             clear = (not neutral and not self.alt_narrow
                      and self._better(self.alt_fit, fit_near))
             keep = (lead >= 0.0 and self.alt_good <= ALT_GOOD_MAX if neutral
-                    else clear or (lead > 0.0 and self.alt_sum > 0.0))
+                    else clear or (lead > 0.0 and self.alt_sum > 0.0 and high))
             if keep:
                 self.alt = (alt, odom)
                 self.alt_rel = alt.relative_to(est.pose)
@@ -602,6 +607,8 @@ class HealthMonitor:
         f = fit if math.isfinite(fit) else 0.0
         if math.isfinite(probed.local_fit):  # what the scan gives near the estimate
             f = max(f, probed.local_fit)
+        if narrow and f < cfg.fit_ok:
+            return False
         if not probed.fit >= f + (NARROW_MIN if narrow else self._margin(f)):
             return False
         d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
