@@ -469,3 +469,117 @@ def test_a_fit_below_its_own_level_is_suspect_and_a_probe_finding_nothing_lowers
         assert h.status == "uncertain" and t < t_drop + 2.0
     t += 0.1
     assert mon.assess(_est(truth, t), worse, probe).status == "ok"
+
+
+# -- the monitor on scripted fits (what the scan gives where) -----------------------------
+class _ScriptedFit:
+    """Stands in for the monitor's fit lookup: ``table`` maps a place (x, y) to the fit the
+    scan gives within 0.5 m of it (``default`` elsewhere); 60 valid beams."""
+
+    def __init__(self, default: float):
+        self.default, self.table = default, {}
+
+    def __call__(self, pose: Pose2D, beams) -> tuple[float, int]:
+        for (x, y), f in self.table.items():
+            if math.hypot(pose.x - x, pose.y - y) < 0.5:
+                return f, 60
+        return self.default, 60
+
+
+def _scripted(field, default=1.0):
+    mon = HealthMonitor(HealthConfig(), field)
+    mon._fit = _ScriptedFit(default)
+    return mon, mon._fit
+
+
+def _settle(mon, pose, beams, t=0.0, n=30):
+    for _ in range(n):
+        assert mon.assess(_est(pose, t), beams).status == "ok"
+        t += 0.1
+    return t
+
+
+def test_a_small_lead_held_on_every_scan_is_lost_but_not_among_people(monitor_setup):
+    """A kidnap along a corridor: the estimate fits 0.92, the true place 3 m away 1.0, less
+    than probe_margin better on any one scan but on every one: lost within ~1.5 s (the
+    summed lead). The same lead where the scan fits below fit_ok near the estimate (a crowd
+    in front of the robot) is no evidence: never lost."""
+    field, _, beams = monitor_setup
+    est_pose, true_place = Pose2D(5.0, 9.5, 0.0), Pose2D(8.0, 9.5, 0.0)
+    for near, there, want_lost in ((0.92, 1.0, True), (0.72, 0.80, False)):
+        mon, fits = _scripted(field)
+        t = _settle(mon, est_pose, beams)
+        fits.default = near
+        fits.table[(true_place.x, true_place.y)] = there
+        probe = Probe(true_place, there, np.array([true_place.as_array()]), near)
+        sts, reasons = [], []
+        for i in range(50):
+            h = mon.assess(_est(est_pose, t + 0.1 * i), beams, lambda: probe)
+            sts.append(h.status)
+            reasons.append(h.reason)
+        if want_lost:
+            k = sts.index("lost")
+            assert 0.1 * k <= 1.6 and "summed lead" in reasons[k], reasons[k]
+        else:
+            assert "lost" not in sts
+
+
+def test_after_a_lowered_level_the_old_level_is_watched(monitor_setup):
+    """Two probes finding nothing better lower the level (the fit 0.9 is ok again); the
+    scans are still probed now and then while they fit below the old level, and a place
+    that then fits clearly better is confirmed: lost, not ok for good."""
+    field, _, beams = monitor_setup
+    est_pose, true_place = Pose2D(5.0, 9.5, 0.0), Pose2D(8.0, 9.5, 0.0)
+    mon, fits = _scripted(field)
+    t = _settle(mon, est_pose, beams)
+    fits.default = 0.85
+    found = {"p": Probe(est_pose, 0.85, np.array([est_pose.as_array()]), 0.85)}
+    calls = []
+
+    def probe():
+        calls.append(t)
+        return found["p"]
+
+    sts = []
+    for _ in range(30):
+        sts.append(mon.assess(_est(est_pose, t), beams, probe).status)
+        t += 0.1
+    assert sts[-1] == "ok" and math.isfinite(mon.watch_ref) and mon.fit_ref < 0.9
+    n_calls = len(calls)
+    # the true place shows up (as the next probe would find it)
+    fits.table[(true_place.x, true_place.y)] = 1.0
+    found["p"] = Probe(true_place, 1.0, np.array([true_place.as_array()]), 0.85)
+    sts = []
+    for _ in range(40):
+        sts.append(mon.assess(_est(est_pose, t), beams, probe).status)
+        t += 0.1
+    assert len(calls) > n_calls and "lost" in sts
+
+
+def test_three_probes_each_beating_the_estimate_are_lost(monitor_setup):
+    """Each probe of a suspect streak finds another place fitting clearly better, none of
+    them holding up when followed (the true place not yet among them): lost on the third."""
+    field, _, beams = monitor_setup
+    est_pose = Pose2D(5.0, 9.5, 0.0)
+    mon, fits = _scripted(field)
+    t = _settle(mon, est_pose, beams)
+    fits.default = 0.5
+    places = [Pose2D(9.0 + 3.0 * k, 9.5, 0.0) for k in range(6)]
+    k = {"i": -1}
+
+    def probe():
+        k["i"] += 1
+        p = places[k["i"]]
+        fits.table = {(p.x, p.y): 0.95}  # fits on the probe's scan only
+        return Probe(p, 0.95, np.array([p.as_array()]), 0.5)
+
+    sts, reasons, probes = [], [], []
+    for _ in range(30):
+        h = mon.assess(_est(est_pose, t), beams, probe)
+        fits.table = {}
+        sts.append(h.status)
+        reasons.append(h.reason)
+        probes.append(k["i"] + 1)
+        t += 0.1
+    j = sts.index("lost")
+    assert "3 probes in a row" in reasons[j] and probes[j] == 3
