@@ -13,8 +13,9 @@ The evidence, per sensor update:
   below ``level - max(fit_drop, fit_drop_sigmas * std)`` is suspect even when it is above
   ``fit_ok`` (a simulated scan fits ~1.0 at the true pose: a kidnap along a corridor left
   0.83-0.90 at the estimate, above fit_ok, for seconds). When ``REF_MISSES`` probes of one
-  suspect streak find no better match, the level drops to what the scan gives near the
-  estimate (clutter, people, glass: the map fits no better anywhere).
+  suspect streak find no clearly better match, the level drops to the best fit any pose
+  gives these scans, near the estimate or anywhere (clutter, people, glass: the map fits no
+  better anywhere).
 * ``ess``, the best cluster's weight and covariance (reported; a cloud that is not converged
   makes the status ``uncertain``, never ``lost``).
 * where the estimate is: outside the map grid, or in unknown space.
@@ -36,6 +37,16 @@ The status, with hysteresis over scan time (seconds of scan stamps):
     drift, a probe's coarse pose), against the estimate nudged alike; while suspect or
     confirming, every scan with motion is weighed (:attr:`HealthMonitor.in_doubt`). Clutter lowers the fit at the estimate but does not
     make another place fit better, so it stays ``uncertain``;
+  - when a probe's match leads the estimate on every scan by less than the margin but at
+    least ``NARROW_MIN`` (only while the scan fits at least ``fit_ok`` near the estimate,
+    where the margin's floor ``probe_margin`` stops a clear win: a kidnap along a corridor,
+    0.92 at the estimate vs 1.0), its lead summed over the scans reaching ``EVIDENCE_SUM``;
+  - when ``BEATEN_PROBES`` probes in a row of one suspect streak each found a clearly
+    better match (not necessarily the same place);
+  - after a probe-less lowering of the level, the scans are still watched against the old
+    level: while they fit below it, a probe every ``WATCH_EVERY`` s (for ``WATCH_FOR`` s)
+    looks for a better match, confirmed as above; a good scan does not end a confirmation
+    while the match still fits it at least as well (``ALT_GOOD_MAX`` in a row do);
   - when the fit stayed below ``fit_lost`` for ``nowhere_after`` s (the scan fits nowhere
     near the estimate: the map does not describe where the estimate is);
   - at once when the estimate is outside the map grid;

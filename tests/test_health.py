@@ -514,7 +514,7 @@ def test_a_small_lead_held_on_every_scan_is_lost_but_not_among_people(monitor_se
         probe = Probe(true_place, there, np.array([true_place.as_array()]), near)
         sts, reasons = [], []
         for i in range(50):
-            h = mon.assess(_est(est_pose, t + 0.1 * i), beams, lambda: probe)
+            h = mon.assess(_est(est_pose, t + 0.1 * i), beams, lambda p=probe: p)
             sts.append(h.status)
             reasons.append(h.reason)
         if want_lost:
