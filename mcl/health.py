@@ -37,16 +37,13 @@ The status, with hysteresis over scan time (seconds of scan stamps):
     drift, a probe's coarse pose), against the estimate nudged alike; while suspect or
     confirming, every scan with motion is weighed (:attr:`HealthMonitor.in_doubt`). Clutter lowers the fit at the estimate but does not
     make another place fit better, so it stays ``uncertain``;
-  - when a probe's match leads the estimate on every scan by less than the margin but at
-    least ``NARROW_MIN`` (only while the scan fits at least ``fit_ok`` near the estimate,
-    where the margin's floor ``probe_margin`` stops a clear win: a kidnap along a corridor,
-    0.92 at the estimate vs 1.0), its lead summed over the scans reaching ``EVIDENCE_SUM``;
+  - when a probe's narrower lead (at least ``NARROW_MIN``, while the estimate fits at least
+    ``fit_ok``), summed over the scans, reaches ``EVIDENCE_SUM``;
   - when ``BEATEN_PROBES`` probes in a row of one suspect streak each found a clearly
     better match (not necessarily the same place);
-  - after a probe-less lowering of the level, the scans are still watched against the old
-    level: while they fit below it, a probe every ``WATCH_EVERY`` s (for ``WATCH_FOR`` s)
-    looks for a better match, confirmed as above; a good scan does not end a confirmation
-    while the match still fits it at least as well (``ALT_GOOD_MAX`` in a row do);
+  - after a lowering of the level, while the scans fit below the old one, a probe every
+    ``WATCH_EVERY`` s (for ``WATCH_FOR`` s), its matches confirmed as above (a good scan
+    ends a confirmation only when the match fits it worse, or ``ALT_GOOD_MAX`` in a row);
   - when the fit stayed below ``fit_lost`` for ``nowhere_after`` s (the scan fits nowhere
     near the estimate: the map does not describe where the estimate is);
   - at once when the estimate is outside the map grid;
@@ -68,13 +65,13 @@ lookups); a probe (a few to ~20 ms) runs only while suspect or lost.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from .beams import BeamSet
 from .config import HealthConfig
 from .likelihood import LikelihoodField
+from .scanfit import FitGrid, Probe, climb, move_poses, scan_fit
 from .types import Estimate, Health, Pose2D
 
 __all__ = ["HealthMonitor", "Probe", "scan_fit"]
@@ -121,58 +118,6 @@ ALT_STEP = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [0.0,
                      [0.0, -0.05, 0.0], [0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
 
 
-def scan_fit(field: LikelihoodField, pose: Pose2D, beams: BeamSet, band: float
-             ) -> tuple[float, int]:
-    """(fit, n): the share of the ``n`` valid beams of ``beams`` (no-return beams at range_max
-    excluded) whose end point at base pose ``pose`` lies within ``band`` metres of mapped
-    structure (off-map points, and unknown cells when unknown space is penalized, do not);
-    NaN when n is 0."""
-    return _FitGrid(field, band)(pose, beams)
-
-
-@dataclass(frozen=True)
-class Probe:
-    """The scan matched against the whole map: the best pose found, its fit, and the best
-    few poses (K, 3) (candidates for a recovery); ``local_fit``: the best fit found near the
-    estimate (NaN: not searched)."""
-
-    pose: Pose2D
-    fit: float
-    poses: np.ndarray
-    local_fit: float = math.nan
-
-
-def _move(poses: np.ndarray, rel: Pose2D) -> np.ndarray:
-    """``p * rel`` for each row p of poses (K, 3): each pose moved by the same body-frame
-    motion."""
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    out = np.empty_like(poses)
-    out[:, 0] = poses[:, 0] + c * rel.x - s * rel.y
-    out[:, 1] = poses[:, 1] + s * rel.x + c * rel.y
-    out[:, 2] = np.remainder(poses[:, 2] + rel.yaw + math.pi, 2.0 * math.pi) - math.pi
-    return out
-
-
-class _FitGrid:
-    """The likelihood field's score grid (``field.score_points``) as the fit kernel reads it:
-    the score is monotone in the distance, so d <= band <=> score >= score(band)."""
-
-    def __init__(self, field: LikelihoodField, band: float) -> None:
-        g = field.score_points
-        self.frame = np.array([g.origin[0], g.origin[1], g.origin[2], g.resolution])
-        self.index = g.grid_index
-        self.lut = g.grid_lut
-        self.min_score = math.exp(-band * band / (2.0 * field.sigma_hit ** 2)) * (1.0 - 1e-9)
-
-    def __call__(self, pose: Pose2D, beams: BeamSet) -> tuple[float, int]:
-        from .kernels.health import count_fitting
-
-        n_fit, n = count_fitting(beams.endpoints, beams.ranges, float(beams.range_max),
-                                 np.array([pose.x, pose.y, pose.yaw]), self.frame, self.index,
-                                 self.lut, self.min_score)
-        return (float(n_fit) / n if n else math.nan), int(n)
-
-
 class HealthMonitor:
     """The health state machine of one localizer (see the module docstring).
 
@@ -185,7 +130,7 @@ class HealthMonitor:
         self.field = field
         self.map = field.map
         self.band = max(cfg.fit_sigmas * field.sigma_hit, cfg.fit_min_dist)
-        self._fit = _FitGrid(field, self.band)
+        self._fit = FitGrid(field, self.band)
         ox, oy, oyaw = self.map.origin
         self._frame = (float(ox), float(oy), math.cos(oyaw), math.sin(oyaw),
                        1.0 / self.map.resolution)
@@ -366,7 +311,7 @@ class HealthMonitor:
         if self.alt is not None and self.status != LOST and evidence != "none":
             alt, self.alt_fit = self._follow(odom, beams)
             # the estimate gets the same nudge as the matches (a fair comparison)
-            fit_near = max(self._climb(est.pose.as_array(), beams)[1], fit)
+            fit_near = max(climb(self._fit, est.pose.as_array(), beams, ALT_STEP)[1], fit)
             # A good scan (not below a watched level) does not count for the match; it ends
             # the confirmation when the match fits it worse than the estimate does, and
             # ALT_GOOD_MAX of them in a row end it anyway. (Measured: ending it on any good
@@ -553,29 +498,16 @@ class HealthMonitor:
         if self.alts is None or not len(self.alts):
             self.alts = self.alt[0].as_array()[None, :]
             self.alts_odom = self.alt[1]
-        poses = _move(self.alts, odom.relative_to(self.alts_odom))
+        poses = move_poses(self.alts, odom.relative_to(self.alts_odom))
         best_f = np.full(len(poses), -1.0)
         for i in range(len(poses)):
-            poses[i], best_f[i] = self._climb(poses[i], beams)
+            poses[i], best_f[i] = climb(self._fit, poses[i], beams, ALT_STEP)
         keep = best_f >= self.cfg.fit_lost
         if keep.any():
             poses, best_f = poses[keep], best_f[keep]
         self.alts, self.alts_odom = poses, odom
         b = int(np.argmax(best_f))
         return Pose2D.from_array(poses[b]), float(best_f[b])
-
-    def _climb(self, pose: np.ndarray, beams: BeamSet) -> tuple[np.ndarray, float]:
-        """The best of pose's ALT_STEP neighbours (its own frame) by fit (the pose itself on
-        a tie), and that fit (-1 when none is finite)."""
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        best, best_f = pose, -1.0
-        for st in ALT_STEP:
-            q = np.array([pose[0] + c * st[0] - s * st[1], pose[1] + s * st[0] + c * st[1],
-                          pose[2] + st[2]])
-            f = self._fit(Pose2D.from_array(q), beams)[0]
-            if math.isfinite(f) and f > best_f:
-                best, best_f = q, f
-        return best, best_f
 
     def _margin(self, f: float) -> float:
         """How much better than fit f another place must fit: probe_margin, or half the
@@ -597,7 +529,7 @@ class HealthMonitor:
         if self.cands is None:
             return None
         poses, odom0 = self.cands
-        return _move(poses, odom.relative_to(odom0))
+        return move_poses(poses, odom.relative_to(odom0))
 
     def probe_seeds(self, odom: Pose2D) -> np.ndarray | None:
         """The last probe's matches (K, 3) moved along the odometry to ``odom`` (None: no
@@ -605,7 +537,7 @@ class HealthMonitor:
         if self.seeds is None:
             return None
         poses, odom0 = self.seeds
-        return _move(poses, odom.relative_to(odom0))
+        return move_poses(poses, odom.relative_to(odom0))
 
     def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe, narrow: bool = False
                    ) -> bool:
