@@ -38,7 +38,8 @@ STEPS = {
     "known": ("known_mirrors", "known_sigma_alpha_deg", "known_sigma_rho"),
     "glass": ("glass_check", "glass_window", "glass_reach", "glass_band", "glass_deep",
               "glass_normal_deg", "glass_grazing_deg", "glass_min_isolated", "glass_isolated_share",
-              "glass_min_normal_through", "glass_both_fit", "glass_confirm_scans"),
+              "glass_min_normal_through", "glass_both_fit", "glass_confirm_scans",
+              "image_check", "image_miss", "image_margin", "fold_both_fit"),
 }
 # one read-only view class per step (MirrorOptions.gaps, .verification, ...)
 _VIEWS = {step: make_dataclass(step.capitalize() + "Options", list(keys), frozen=True)
@@ -149,6 +150,17 @@ class MirrorOptions:
     glass_both_fit: float = 0.5  # one isolated return is enough where the points as
     #                              measured fit the map this well (both explanations fit)
     glass_confirm_scans: int = 2  # scans with glass cues that make a line glass for the run
+    # how the image moves against the map (mirror_pre/consistency.py): a scan whose beams
+    # through a track's segment fit the map as measured and not reflected (their reflection
+    # below tau, the points as measured better by image_margin) contradicts a mirror there
+    image_check: bool = True
+    image_miss: float = 1.0  # existence log-odds a contradicting scan costs the track
+    image_margin: float = 0.1  # how much better the points as measured must fit
+    fold_both_fit: bool = False  # fold with a gap verified in this scan even when its points
+    #                              as measured fit the map (verified behind mapped structure:
+    #                              glass fits so too), and with the beams verified one by
+    #                              one beside an unconfirmed track: off, those fold once
+    #                              their track is confirmed
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -55,8 +55,9 @@ import numpy as np
 from . import detection, folding
 from . import track_upkeep as TU
 from .bundles import Bundle, ScanWork, fold_options, grid_bundle, options_bundles, scan_bundle
+from .consistency import ImageCheck
 from .glass import GlassScreen
-from .measurement import M_FINITE, M_I, M_J, M_SCORE, M_SEG
+from .measurement import M_CANDIDATE, M_FINITE, M_I, M_J, M_SCORE, M_SEG
 from .mirrors_file import load_mirrors
 from .options import MirrorOptions
 from .stage_inputs import clean_scores, grid_scores, scan_inputs, score_grid
@@ -88,6 +89,7 @@ class MirrorStage:
         # the kernels' options, one bundle per step (bundles.options_bundles)
         self.step_options = options_bundles(options)
         self._glass = GlassScreen(options)
+        self._image = ImageCheck(options)
         self.fold_options = fold_options(options)
         self._work: ScanWork | None = None
         self._scan: Bundle | None = None  # bundles.scan_bundle, kept while n stays
@@ -159,6 +161,9 @@ class MirrorStage:
         grown = False
         if detect:
             n_cand, accepted, grown = self._detect(sb, score, stamp, scan_no)
+            if o.image_check and self.tracker.tracks:
+                # how the image moves against the map (mirror_pre.consistency)
+                self._image.check(sb, lambda pts: self._score(score, pts), self.tracker)
         report["candidates"] = n_cand
         report["verified"] = len(accepted)
 
@@ -167,8 +172,9 @@ class MirrorStage:
 
         # 6. folding: beams crossing a confirmed mirror or a gap verified in this scan, and
         # the beams verified one by one beside or on a tracked mirror
-        extra = (np.array([a[1] for a in accepted], dtype=np.float64).reshape(-1, 4)
-                 if o.fold_unconfirmed and accepted else NO_SEGS)
+        fold_now = [a[1] for a in accepted if a[3]]  # not those both explanations fit
+        extra = (np.array(fold_now, dtype=np.float64).reshape(-1, 4)
+                 if o.fold_unconfirmed and fold_now else NO_SEGS)
         segs = self.tracker.fold_segments(pose, extra, scan_no)
         ends = w.fold_ends
         if segs.shape[0] or grown:
@@ -223,6 +229,7 @@ class MirrorStage:
             "known_mirrors": len(self.known),
             "glass_lines": self._glass.lines.to_list(),
             "glass_rejected": self._glass.rejected,
+            "image_contradicted": self._image.contradicted,
             "scans": self.scan_count,
             "scans_skipped_uncertain_pose": self.skipped_uncertain,
             "scans_with_mirror_beams": self.total["scans_with_mirror"],
@@ -269,6 +276,8 @@ class MirrorStage:
                                             scores)
         if mz:
             tracker.grow_rows(act, w.zones.rows)
+            if not self.opts.fold_both_fit:
+                self._unfold_unconfirmed_growth(w, nt, mz)
         if m2 >= 0:  # corrected lines that were not refined before the scoring
             refined = (self._score(score, w.refl_refined.points[:m2]) if m2
                        else np.zeros(0))
@@ -283,12 +292,31 @@ class MirrorStage:
             # 4. tracking: the measurements update (or start) tracks
             rows = (w.verdict.measurements[:na] if not self.opts.glass_check else rows)
             tracker.update_rows(rows, float(stamp), scan_no)
-            # ((i, j), the gap's segment on its line (robot frame), score)
-            accepted = [((int(row[M_I]), int(row[M_J])), row[M_SEG:M_SEG + 4], row[M_SCORE])
+            # ((i, j), the gap's segment on its line (robot frame), score, whether to fold
+            # with it now: not where it verified behind mapped structure with its points as
+            # measured fitting the map - glass fits so too - unless fold_both_fit)
+            vd = w.verdict
+            accepted = [((int(row[M_I]), int(row[M_J])), row[M_SEG:M_SEG + 4], row[M_SCORE],
+                         self.opts.fold_both_fit
+                         or not (vd.behind_wall[int(row[M_CANDIDATE])]
+                                 and vd.measured_score[int(row[M_CANDIDATE])]
+                                 > self.opts.direct_max))
                         for row in rows.tolist() if row[M_FINITE]]
         return cnt, accepted, mz > 0
 
     # -- internals -----------------------------------------------------------------------
+    @staticmethod
+    def _unfold_unconfirmed_growth(w: ScanWork, nt: int, mz: int) -> None:
+        """The beams verified one by one beside an unconfirmed track are not folded (its
+        growth still counts): through mapped structure on its line both explanations may
+        fit (glass), and folding a correct return is harm; once confirmed they are."""
+        z = w.zones
+        off = np.minimum(z.offsets[:nt + 1], mz)
+        trk = np.repeat(np.arange(nt), np.diff(off))
+        sel = z.fold[:trk.size] & ~w.tracks.confirmed[:nt][trk]
+        if sel.any():
+            z.fold_range[z.beam[:trk.size][sel]] = np.nan
+
     def _track_report(self) -> dict:
         return {"tracks": len(self.tracker.tracks), "confirmed": self.tracker.n_confirmed()}
 
