@@ -45,8 +45,9 @@ INJECTED = ("fr079_room", "fr079_corridor", "intel_hall", "intel_corridor")
 
 
 # the stage as on s7base (before issue 14's robustness work): no image-consistency test, a gap
-# verified in a scan folds at once whatever its points as measured fit
-BEFORE = {"image_check": False, "fold_both_fit": True}
+# verified in a scan folds at once whatever its points as measured fit, so do the beams
+# verified one by one beside an unconfirmed track
+BEFORE = {"image_check": False, "fold_measured_max": 1.0, "fold_unconfirmed_growth": True}
 
 
 @contextlib.contextmanager

@@ -39,7 +39,8 @@ STEPS = {
     "glass": ("glass_check", "glass_window", "glass_reach", "glass_band", "glass_deep",
               "glass_normal_deg", "glass_grazing_deg", "glass_min_isolated", "glass_isolated_share",
               "glass_min_normal_through", "glass_both_fit", "glass_confirm_scans",
-              "image_check", "image_miss", "image_margin", "fold_both_fit"),
+              "image_check", "image_miss", "image_margin", "fold_measured_max",
+              "fold_unconfirmed_growth"),
 }
 # one read-only view class per step (MirrorOptions.gaps, .verification, ...)
 _VIEWS = {step: make_dataclass(step.capitalize() + "Options", list(keys), frozen=True)
@@ -156,11 +157,14 @@ class MirrorOptions:
     image_check: bool = True
     image_miss: float = 1.0  # existence log-odds a contradicting scan costs the track
     image_margin: float = 0.1  # how much better the points as measured must fit
-    fold_both_fit: bool = False  # fold with a gap verified in this scan even when its points
-    #                              as measured fit the map (verified behind mapped structure:
-    #                              glass fits so too), and with the beams verified one by
-    #                              one beside an unconfirmed track: off, those fold once
-    #                              their track is confirmed
+    fold_measured_max: float = 0.1  # a gap verified in this scan folds at once only where
+    #                                 its points as measured fit the map at most this well (a
+    #                                 mirror's image lies where the map has nothing); one that
+    #                                 fits more (glass behind a mapped pane, a room symmetric
+    #                                 about a line) folds once its track is confirmed: both
+    #                                 explanations may fit, and folding a correct return is harm
+    fold_unconfirmed_growth: bool = False  # fold the beams verified one by one beside an
+    #                                        unconfirmed track (off: once it is confirmed)
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -276,7 +276,7 @@ class MirrorStage:
                                             scores)
         if mz:
             tracker.grow_rows(act, w.zones.rows)
-            if not self.opts.fold_both_fit:
+            if not self.opts.fold_unconfirmed_growth:
                 self._unfold_unconfirmed_growth(w, nt, mz)
         if m2 >= 0:  # corrected lines that were not refined before the scoring
             refined = (self._score(score, w.refl_refined.points[:m2]) if m2
@@ -293,14 +293,12 @@ class MirrorStage:
             rows = (w.verdict.measurements[:na] if not self.opts.glass_check else rows)
             tracker.update_rows(rows, float(stamp), scan_no)
             # ((i, j), the gap's segment on its line (robot frame), score, whether to fold
-            # with it now: not where it verified behind mapped structure with its points as
-            # measured fitting the map - glass fits so too - unless fold_both_fit)
-            vd = w.verdict
+            # with it now: only where its points as measured fit the map at most
+            # fold_measured_max - where they fit, both explanations may)
+            ms = w.verdict.measured_score
+            fmax = self.opts.fold_measured_max
             accepted = [((int(row[M_I]), int(row[M_J])), row[M_SEG:M_SEG + 4], row[M_SCORE],
-                         self.opts.fold_both_fit
-                         or not (vd.behind_wall[int(row[M_CANDIDATE])]
-                                 and vd.measured_score[int(row[M_CANDIDATE])]
-                                 > self.opts.direct_max))
+                         fmax >= 1.0 or ms[int(row[M_CANDIDATE])] <= fmax)
                         for row in rows.tolist() if row[M_FINITE]]
         return cnt, accepted, mz > 0
 
