@@ -7,8 +7,7 @@ doorway between two pieces of furniture) fits only from some poses: from the oth
 reflection of the same beams misses the map while the points as measured fit it - from
 there no mirror explains the beams, the room as mapped does.
 
-Per scan, for every unconfirmed track (a confirmed one every measure_every-th scan; known
-mirrors never), :func:`image_points` takes the beams
+Per scan, for every track that is not a known mirror, :func:`image_points` takes the beams
 that cross the track's segment (its ends by the stage's endpoint_mode, END_MARGIN inside
 them, at an incidence less edge-on than ``cos_grazing``) and return at least ``min_depth``
 beyond it, and gives their points as measured and reflected across the segment's line (map
@@ -150,15 +149,11 @@ class ImageCheck:
                                   opts.min_depth, opts.verify_trim)
         self.contradicted = 0  # track-scans contradicted over the run
 
-    def check(self, sb, score, tracker, scan: int = 0) -> int:
+    def check(self, sb, score, tracker) -> int:
         """One scan (``sb``: the stage's scan bundle, pose set; ``score``: map-frame points
-        (k, 2) -> [0, 1]; ``scan``: its number): unconfirmed tracks every scan, confirmed
-        ones (already consistent over confirm_scans scans) every measure_every-th (cost);
-        returns the tracks contradicted."""
+        (k, 2) -> [0, 1]); returns the tracks contradicted."""
         o = self.opts
-        every = max(1, int(o.measure_every))
-        tracks = [t for t in tracker.tracks
-                  if not t.known and (not t.confirmed or scan % every == 0)]
+        tracks = [t for t in tracker.tracks if not t.known]
         if not tracks:
             return 0
         segs = np.empty((len(tracks), 4))

@@ -163,8 +163,7 @@ class MirrorStage:
             n_cand, accepted, grown = self._detect(sb, score, stamp, scan_no)
             if o.image_check and self.tracker.tracks:
                 # how the image moves against the map (mirror_pre.consistency)
-                self._image.check(sb, lambda pts: self._score(score, pts), self.tracker,
-                                  scan_no)
+                self._image.check(sb, lambda pts: self._score(score, pts), self.tracker)
         report["candidates"] = n_cand
         report["verified"] = len(accepted)
 

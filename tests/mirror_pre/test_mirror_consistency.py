@@ -112,7 +112,7 @@ def room_ranges(o, far_x):
 def check(far_x, line_x):
     opts = MirrorOptions()
     F = np.zeros((1, F_EVIDENCE + 1))
-    t = SimpleNamespace(known=False, confirmed=False, _k=0, ends=lambda mode: ((line_x, -2.0), (line_x, 2.0)))
+    t = SimpleNamespace(known=False, _k=0, ends=lambda mode: ((line_x, -2.0), (line_x, 2.0)))
     tracker = SimpleNamespace(tracks=[t], store=SimpleNamespace(F=F))
     r = room_ranges((0.0, 0.0), far_x)
     ic = ImageCheck(opts)
