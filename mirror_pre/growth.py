@@ -27,6 +27,15 @@ from .raycast import band_blocked, grid_cells
 #: the columns of a growth row (zones.rows, one per track and side; map frame)
 GROW_ROW = ("grew", "side", "inner_x", "inner_y", "weight", "has_outer", "outer_x", "outer_y")
 G_GREW, G_SIDE, G_INNER_X, G_INNER_Y, G_WEIGHT, G_HAS_OUTER, G_OUTER_X, G_OUTER_Y = range(8)
+#: the wall beside a track as this scan measures it (wall_line): returns first taken within
+#: WALL_BAND of the track's line (seen from the predicted pose, whose yaw may be off by a few
+#: degrees), then within WALL_TOL of the line fitted to them; at least WALL_MIN_POINTS of
+#: them spanning WALL_MIN_EXTENT along it, at most WALL_MAX_TURN from the track's direction
+WALL_BAND = 0.35
+WALL_TOL = 0.04
+WALL_MIN_POINTS = 6
+WALL_MIN_EXTENT = 0.4
+WALL_MAX_TURN = math.radians(10.0)
 
 
 @njit(cache=True)
@@ -385,6 +394,137 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
 
 
 @njit(cache=True)
+def _fit_band(px, py, use, line, band):
+    """Total least squares line (nx, ny, c; n . p = c) through the points px, py with
+    |n . p - c| <= band of ``line`` (all flagged in ``use``); (count, extent along it, nx,
+    ny, c); count 0 when fewer than two."""
+    n0x, n0y, c0 = line
+    sx = 0.0
+    sy = 0.0
+    m = 0
+    for a in range(px.shape[0]):
+        if use[a] and abs(n0x * px[a] + n0y * py[a] - c0) <= band:
+            sx += px[a]
+            sy += py[a]
+            m += 1
+    if m < 2:
+        return 0, 0.0, n0x, n0y, c0
+    mx = sx / m
+    my = sy / m
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    for a in range(px.shape[0]):
+        if use[a] and abs(n0x * px[a] + n0y * py[a] - c0) <= band:
+            ex = px[a] - mx
+            ey = py[a] - my
+            sxx += ex * ex
+            sxy += ex * ey
+            syy += ey * ey
+    # the direction of largest spread; the normal is perpendicular to it
+    th = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+    dx = math.cos(th)
+    dy = math.sin(th)
+    nx = -dy
+    ny = dx
+    if nx * n0x + ny * n0y < 0.0:
+        nx = -nx
+        ny = -ny
+    lo = 1e300
+    hi = -1e300
+    for a in range(px.shape[0]):
+        if use[a] and abs(n0x * px[a] + n0y * py[a] - c0) <= band:
+            t = dx * px[a] + dy * py[a]
+            lo = min(lo, t)
+            hi = max(hi, t)
+    return m, hi - lo, nx, ny, nx * mx + ny * my
+
+
+@njit(cache=True)
+def wall_line(scan, seg: np.ndarray, zones, span):
+    """The wall beside mirror segment ``seg`` (robot frame) as this scan measures it: the
+    returns of the zone entries zones.*[span[0]:span[1]] (the beams crossing the segment's
+    line beyond its ends) that lie on a straight line near the segment's (WALL_BAND, then
+    WALL_TOL of their fit, twice). Returns (ok, nx, ny, c): the line n . p = c in the robot
+    frame, ok when WALL_MIN_POINTS of them span WALL_MIN_EXTENT and it turns at most
+    WALL_MAX_TURN from ``seg``."""
+    a0, a1 = span
+    r = scan.ranges
+    valid = scan.valid
+    u = scan.u
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    m = a1 - a0
+    if ln < EPS or m < WALL_MIN_POINTS:
+        return False, 0.0, 0.0, 0.0
+    nx = -ey / ln
+    ny = ex / ln
+    line = (nx, ny, nx * seg[0] + ny * seg[1])
+    px = np.empty(m)
+    py = np.empty(m)
+    use = np.zeros(m, dtype=np.bool_)
+    for q in range(m):
+        k = zones.beam[a0 + q]
+        if valid[k]:
+            px[q] = lx + r[k] * u[k, 0]
+            py[q] = ly + r[k] * u[k, 1]
+            use[q] = True
+        else:
+            px[q] = 0.0
+            py[q] = 0.0
+    cnt, ext, fx, fy, fc = _fit_band(px, py, use, line, WALL_BAND)
+    for _ in range(2):
+        if cnt < WALL_MIN_POINTS:
+            return False, 0.0, 0.0, 0.0
+        cnt, ext, fx, fy, fc = _fit_band(px, py, use, (fx, fy, fc), WALL_TOL)
+    if cnt < WALL_MIN_POINTS or ext < WALL_MIN_EXTENT:
+        return False, 0.0, 0.0, 0.0
+    if fx * nx + fy * ny < math.cos(WALL_MAX_TURN):
+        return False, 0.0, 0.0, 0.0
+    return True, fx, fy, fc
+
+
+@njit(cache=True)
+def placed_on_wall(scan, k: int, wall, track_map) -> tuple:
+    """Where beam k crosses the measured wall ``wall`` = (nx, ny, c) (robot frame, wall_line),
+    in the map frame with the predicted pose turned so that the measured wall lies along the
+    track's line (track_map = (x1, y1, x2, y2), map frame), snapped onto that line: the
+    yaw error of the prediction moves a crossing at range t along the line by about
+    t * dyaw / cos(incidence), which the scan's own wall takes out; what is left is the
+    pose's error along the line. (NaN, NaN) when the beam does not cross the wall ahead."""
+    nx, ny, c = wall
+    lx = scan.laser[0]
+    ly = scan.laser[1]
+    pose = scan.pose
+    den = nx * scan.u[k, 0] + ny * scan.u[k, 1]
+    if abs(den) < EPS:
+        return np.nan, np.nan
+    t = (c - nx * lx - ny * ly) / den
+    if t <= 0.0:
+        return np.nan, np.nan
+    hx = lx + t * scan.u[k, 0]
+    hy = ly + t * scan.u[k, 1]
+    x1, y1, x2, y2 = track_map
+    ln = math.sqrt((x2 - x1) ** 2 + (y2 - y1) ** 2)
+    dx = (x2 - x1) / ln
+    dy = (y2 - y1) / ln
+    # the wall's direction in the map frame with the predicted yaw, against the track's
+    wa = math.atan2(nx, -ny) + pose[2]
+    turn = math.atan2(dy, dx) - wa
+    turn = (turn + 0.5 * math.pi) % math.pi - 0.5 * math.pi
+    th = pose[2] + turn
+    cth = math.cos(th)
+    sth = math.sin(th)
+    mx = pose[0] + cth * hx - sth * hy
+    my = pose[1] + sth * hx + cth * hy
+    s = dx * (mx - x1) + dy * (my - y1)
+    return x1 + s * dx, y1 + s * dy
+
+
+@njit(cache=True)
 def grow_out(scan, tr_segs, zones) -> int:
     """What the growth runs mean: the beams to fold (zones.fold_range the range to the line,
     NaN none; zones.fold_end the return unfolded, NaN for no return) and per track and side
@@ -449,5 +589,22 @@ def grow_out(scan, tr_segs, zones) -> int:
             oy = seg[1] + zs[b_out] * dy
             grow_rows[row, G_OUTER_X] = pose[0] + c * ox - s * oy
             grow_rows[row, G_OUTER_Y] = pose[1] + s * ox + c * oy
+        if True:
+            # where the wall beside the mirror is in this scan, place the ends on it
+            # (the prediction's yaw error taken out)
+            ok, wx, wy, wc = wall_line(scan, seg, zones, (zones.offsets[q],
+                                                          zones.offsets[q + 1]))
+            if ok:
+                tm = (pose[0] + c * seg[0] - s * seg[1], pose[1] + s * seg[0] + c * seg[1],
+                      pose[0] + c * seg[2] - s * seg[3], pose[1] + s * seg[2] + c * seg[3])
+                qx, qy = placed_on_wall(scan, zk[a], (wx, wy, wc), tm)
+                if math.isfinite(qx):
+                    grow_rows[row, G_INNER_X] = qx
+                    grow_rows[row, G_INNER_Y] = qy
+                if b_out >= 0:
+                    qx, qy = placed_on_wall(scan, zk[b_out], (wx, wy, wc), tm)
+                    if math.isfinite(qx):
+                        grow_rows[row, G_OUTER_X] = qx
+                        grow_rows[row, G_OUTER_Y] = qy
         ng += 1
     return ng

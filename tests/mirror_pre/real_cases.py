@@ -131,9 +131,10 @@ class Run:
 
 
 def localize_frames(frames, omap, mount, reference, mirror: bool,
-                    options: dict | None = None) -> Run:
+                    options: dict | None = None, seed: int | None = None) -> Run:
     """Track from the reference pose at the first frame (default config, the README's main
-    job's settings), with or without the stage (recording every scan it processed)."""
+    job's settings; ``seed`` another particle_filter.random_seed), with or without the stage
+    (recording every scan it processed)."""
     from mcl.config import Config
     from mcl.evaluation import evaluate
     from mcl.localizer import Localizer
@@ -143,6 +144,8 @@ def localize_frames(frames, omap, mount, reference, mirror: bool,
     from mirror_pre import make_stage
 
     config = Config()
+    if seed is not None:
+        config = config.replace(particle_filter={"random_seed": int(seed)})
     stage = make_stage(options or {}) if mirror else None
     if stage is not None:
         stage.record = True
@@ -202,8 +205,13 @@ def score_case(case: Case, with_stage: Run, without: Run) -> dict:
     }
 
 
-def run_case(name: str, scans: tuple | None = None, options: dict | None = None) -> dict:
+def run_case(name: str, scans: tuple | None = None, options: dict | None = None,
+             seed: int | None = None) -> dict:
+    """make_case, then localize_frames with and without the stage (the same ``seed``), then
+    score_case."""
     case = make_case(name, scans)
-    w = localize_frames(case.frames, case.omap, case.mount, case.reference, True, options)
-    wo = localize_frames(case.frames, case.omap, case.mount, case.reference, False)
-    return score_case(case, w, wo)
+    w = localize_frames(case.frames, case.omap, case.mount, case.reference, True, options, seed)
+    wo = localize_frames(case.frames, case.omap, case.mount, case.reference, False, None, seed)
+    r = score_case(case, w, wo)
+    r["seed"] = seed
+    return r
