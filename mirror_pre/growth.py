@@ -177,6 +177,17 @@ def batch_zones(scan, tracks, opt, zones) -> int:
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
         k = zone_beams(scan, tr_segs[q], not tr_conf[q], (unfold, 0), opt, zones, m)
+        if tr_conf[q] and k >= WALL_MIN_POINTS:
+            # the wall beside a confirmed mirror as this scan measures it: its beams are
+            # classified against that line, not the track's line as the predicted pose puts
+            # it (a yaw error of a degree moves it 0.1 m at 6 m: grazing wall returns beyond
+            # the end would pass it and their reflections fit the wall as well)
+            ok, wx, wy, wc = wall_line(scan, tr_segs[q], zones, (m, m + k))
+            if ok:
+                seg2 = seg_on_wall(tr_segs[q], (wx, wy, wc))
+                if unfold.shape[0] > 0:
+                    unfold[0] = seg2
+                k = zone_beams(scan, seg2, False, (unfold, 0), opt, zones, m)
         m += k
     offsets[nt] = m
     return m
@@ -488,6 +499,32 @@ def wall_line(scan, seg: np.ndarray, zones, span):
 
 
 @njit(cache=True)
+def seg_on_wall(seg: np.ndarray, wall) -> np.ndarray:
+    """Segment ``seg`` (x1, y1, x2, y2) moved onto the line ``wall`` = (nx, ny, c): its
+    middle projected onto it, the same length along it, p1 on p1's side."""
+    nx, ny, c = wall
+    mx = 0.5 * (seg[0] + seg[2])
+    my = 0.5 * (seg[1] + seg[3])
+    off = nx * mx + ny * my - c
+    mx -= off * nx
+    my -= off * ny
+    dx = -ny
+    dy = nx
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    if dx * ex + dy * ey < 0.0:
+        dx = -dx
+        dy = -dy
+    h = 0.5 * math.sqrt(ex * ex + ey * ey)
+    out = np.empty(4)
+    out[0] = mx - h * dx
+    out[1] = my - h * dy
+    out[2] = mx + h * dx
+    out[3] = my + h * dy
+    return out
+
+
+@njit(cache=True)
 def placed_on_wall(scan, k: int, wall, track_map) -> tuple:
     """Where beam k crosses the measured wall ``wall`` = (nx, ny, c) (robot frame, wall_line),
     in the map frame with the predicted pose turned so that the measured wall lies along the
@@ -594,6 +631,7 @@ def grow_out(scan, tr_segs, zones) -> int:
             # (the prediction's yaw error taken out)
             ok, wx, wy, wc = wall_line(scan, seg, zones, (zones.offsets[q],
                                                           zones.offsets[q + 1]))
+            placed = False
             if ok:
                 tm = (pose[0] + c * seg[0] - s * seg[1], pose[1] + s * seg[0] + c * seg[1],
                       pose[0] + c * seg[2] - s * seg[3], pose[1] + s * seg[2] + c * seg[3])
@@ -601,6 +639,14 @@ def grow_out(scan, tr_segs, zones) -> int:
                 if math.isfinite(qx):
                     grow_rows[row, G_INNER_X] = qx
                     grow_rows[row, G_INNER_Y] = qy
+                    placed = True
+            if not placed:
+                # no wall in this scan to take the prediction's yaw error out: the end
+                # lies where the predicted pose puts it, t * sigma_yaw / cos(incidence) off
+                sy = math.sqrt(max(scan.cov[2, 2], 0.0))
+                w = end_weight(zt[a] * max(sy, 0.0175) / 0.0175,
+                               cos_incidence(-dy, dx, px, py, lx, ly))
+                grow_rows[row, G_WEIGHT] = w
                 if b_out >= 0:
                     qx, qy = placed_on_wall(scan, zk[b_out], (wx, wy, wc), tm)
                     if math.isfinite(qx):
