@@ -36,6 +36,7 @@ WALL_TOL = 0.04
 WALL_MIN_POINTS = 6
 WALL_MIN_EXTENT = 0.4
 WALL_MAX_TURN = math.radians(10.0)
+WALL_REACH = 1.5  # the wall is looked for this much farther beyond the track's ends (m)
 
 
 @njit(cache=True)
@@ -177,17 +178,19 @@ def batch_zones(scan, tracks, opt, zones) -> int:
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
         k = zone_beams(scan, tr_segs[q], not tr_conf[q], (unfold, 0), opt, zones, m)
-        if tr_conf[q] and k >= WALL_MIN_POINTS:
+        if tr_conf[q]:
             # the wall beside a confirmed mirror as this scan measures it: its beams are
             # classified against that line, not the track's line as the predicted pose puts
             # it (a yaw error of a degree moves it 0.1 m at 6 m: grazing wall returns beyond
             # the end would pass it and their reflections fit the wall as well)
-            ok, wx, wy, wc = wall_line(scan, tr_segs[q], zones, (m, m + k))
+            ok, wx, wy, wc = measured_wall(scan, tr_segs[q], opt, zones, m)
             if ok:
                 seg2 = seg_on_wall(tr_segs[q], (wx, wy, wc))
                 if unfold.shape[0] > 0:
                     unfold[0] = seg2
                 k = zone_beams(scan, seg2, False, (unfold, 0), opt, zones, m)
+            else:
+                k = zone_beams(scan, tr_segs[q], False, (unfold, 0), opt, zones, m)
         m += k
     offsets[nt] = m
     return m
@@ -401,7 +404,7 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
     else:
         for row in range(ev.shape[0]):
             ev[row, 0] = 0
-    return grow_out(scan, tr_segs, zones)
+    return grow_out(scan, tr_segs, opt, zones)
 
 
 @njit(cache=True)
@@ -499,6 +502,28 @@ def wall_line(scan, seg: np.ndarray, zones, span):
 
 
 @njit(cache=True)
+def measured_wall(scan, seg: np.ndarray, opt, zones, at: int):
+    """:func:`wall_line` of the beams crossing the line of ``seg`` (robot frame) up to
+    WALL_REACH + opt.reach beyond its ends and on it (zone_beams into ``zones`` from entry
+    ``at`` on: scratch), so that the wall is found while a track is still short of the
+    true ends. Returns wall_line's (ok, nx, ny, c)."""
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < EPS:
+        return False, 0.0, 0.0, 0.0
+    dx = ex / ln * WALL_REACH
+    dy = ey / ln * WALL_REACH
+    ext = np.empty(4)
+    ext[0] = seg[0] - dx
+    ext[1] = seg[1] - dy
+    ext[2] = seg[2] + dx
+    ext[3] = seg[3] + dy
+    k = zone_beams(scan, ext, True, (np.empty((0, 4)), -1), opt, zones, at)
+    return wall_line(scan, seg, zones, (at, at + k))
+
+
+@njit(cache=True)
 def seg_on_wall(seg: np.ndarray, wall) -> np.ndarray:
     """Segment ``seg`` (x1, y1, x2, y2) moved onto the line ``wall`` = (nx, ny, c): its
     middle projected onto it, the same length along it, p1 on p1's side."""
@@ -562,11 +587,14 @@ def placed_on_wall(scan, k: int, wall, track_map) -> tuple:
 
 
 @njit(cache=True)
-def grow_out(scan, tr_segs, zones) -> int:
+def grow_out(scan, tr_segs, opt, zones) -> int:
     """What the growth runs mean: the beams to fold (zones.fold_range the range to the line,
     NaN none; zones.fold_end the return unfolded, NaN for no return) and per track and side
     (side +1 first) a row of zones.rows (columns GROW_ROW: grew, side, inner end x, y,
-    weight, has outer, outer x, y; map frame). Returns the number of rows that grew."""
+    weight, has outer, outer x, y; map frame). Where this scan measures the wall beside the
+    track (measured_wall, opt: bundles.GrowOptions; scratch entries after zones.count), the
+    ends are placed on it (placed_on_wall: the prediction's yaw error taken out), else they
+    are weighed by the pose's yaw spread. Returns the number of rows that grew."""
     r = scan.ranges
     lx = scan.laser[0]
     ly = scan.laser[1]
@@ -629,8 +657,7 @@ def grow_out(scan, tr_segs, zones) -> int:
         if True:
             # where the wall beside the mirror is in this scan, place the ends on it
             # (the prediction's yaw error taken out)
-            ok, wx, wy, wc = wall_line(scan, seg, zones, (zones.offsets[q],
-                                                          zones.offsets[q + 1]))
+            ok, wx, wy, wc = measured_wall(scan, seg, opt, zones, mz)
             placed = False
             if ok:
                 tm = (pose[0] + c * seg[0] - s * seg[1], pose[1] + s * seg[0] + c * seg[1],
