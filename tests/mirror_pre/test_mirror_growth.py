@@ -58,7 +58,7 @@ def _wall_scan(seed, dyaw):
 
 def _wall_line_ref(px, py, seg):
     """NumPy reference of growth.wall_line on the return points px, py."""
-    from mirror_pre import growth as G
+    from mirror_pre import wall as G
 
     d = (seg[2:] - seg[:2]) / np.linalg.norm(seg[2:] - seg[:2])
     n0 = np.array([-d[1], d[0]])
@@ -91,7 +91,7 @@ def _wall_line_ref(px, py, seg):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_wall_line_and_placed_ends_match_the_reference(seed):
-    from mirror_pre.growth import placed_on_wall, wall_line
+    from mirror_pre.wall import placed_on_wall, wall_line
 
     dyaw = math.radians((-4.0, 2.5, 6.0)[seed])
     sb, r, seg, track_map, beams = _wall_scan(seed, dyaw)
@@ -119,7 +119,7 @@ def test_placed_ends_take_out_the_predicted_yaw_error():
     """With the prediction 4 deg off, a beam's crossing with the track's line (as seen from the
     predicted pose) lies ~0.2 m along the wall from where it hits; placed on the measured wall
     it is within the pose's position error (2 cm) plus the range noise of the fit."""
-    from mirror_pre.growth import placed_on_wall, wall_line
+    from mirror_pre.wall import placed_on_wall, wall_line
 
     sb, r, seg, track_map, beams = _wall_scan(7, math.radians(4.0))
     w = ScanWork(N, 1)
@@ -147,7 +147,7 @@ def test_placed_ends_take_out_the_predicted_yaw_error():
 def test_wall_line_needs_a_wall():
     """Scattered returns (no straight wall beside the mirror): no line, the ends stay where
     the predicted pose puts them."""
-    from mirror_pre.growth import wall_line
+    from mirror_pre.wall import wall_line
 
     rng = np.random.default_rng(5)
     sb, r, seg, track_map, beams = _wall_scan(5, 0.0)
@@ -160,7 +160,7 @@ def test_wall_line_needs_a_wall():
 
 @pytest.mark.parametrize("seed", range(3))
 def test_seg_on_wall_matches_the_reference(seed):
-    from mirror_pre.growth import seg_on_wall
+    from mirror_pre.wall import seg_on_wall
 
     rng = np.random.default_rng(seed)
     seg = rng.uniform(-3, 3, 4)
