@@ -23,10 +23,12 @@ from .common import EPS, argsort_small, section_starts
 from .crossings import Beams, SurfaceOptions, beam_span, span_beams, surface_hits, trace_ray
 from .endpoints import cos_incidence, end_weight
 from .raycast import band_blocked, grid_cells
+from .wall import placed_on_wall, seg_on_wall, wall_line
 
 #: the columns of a growth row (zones.rows, one per track and side; map frame)
 GROW_ROW = ("grew", "side", "inner_x", "inner_y", "weight", "has_outer", "outer_x", "outer_y")
 G_GREW, G_SIDE, G_INNER_X, G_INNER_Y, G_WEIGHT, G_HAS_OUTER, G_OUTER_X, G_OUTER_Y = range(8)
+WALL_REACH = 1.5  # the wall is looked for this much farther beyond the track's ends (m)
 
 
 @njit(cache=True)
@@ -168,6 +170,19 @@ def batch_zones(scan, tracks, opt, zones) -> int:
         if max_bounces <= 1:
             unfold = np.empty((0, 4))
         k = zone_beams(scan, tr_segs[q], not tr_conf[q], (unfold, 0), opt, zones, m)
+        if tr_conf[q]:
+            # the wall beside a confirmed mirror as this scan measures it: its beams are
+            # classified against that line, not the track's line as the predicted pose puts
+            # it (a yaw error of a degree moves it 0.1 m at 6 m: grazing wall returns beyond
+            # the end would pass it and their reflections fit the wall as well)
+            ok, wx, wy, wc = measured_wall(scan, tr_segs[q], opt, zones, m)
+            if ok:
+                seg2 = seg_on_wall(tr_segs[q], (wx, wy, wc))
+                if unfold.shape[0] > 0:
+                    unfold[0] = seg2
+                k = zone_beams(scan, seg2, False, (unfold, 0), opt, zones, m)
+            else:
+                k = zone_beams(scan, tr_segs[q], False, (unfold, 0), opt, zones, m)
         m += k
     offsets[nt] = m
     return m
@@ -381,15 +396,40 @@ def verify_beside_tracks(scan, tracks, opt, refl, zones, grid, scores) -> int:
     else:
         for row in range(ev.shape[0]):
             ev[row, 0] = 0
-    return grow_out(scan, tr_segs, zones)
+    return grow_out(scan, tr_segs, opt, zones)
 
 
 @njit(cache=True)
-def grow_out(scan, tr_segs, zones) -> int:
+def measured_wall(scan, seg: np.ndarray, opt, zones, at: int):
+    """:func:`wall_line` of the beams crossing the line of ``seg`` (robot frame) up to
+    WALL_REACH + opt.reach beyond its ends and on it (zone_beams into ``zones`` from entry
+    ``at`` on: scratch), so that the wall is found while a track is still short of the
+    true ends. Returns wall_line's (ok, nx, ny, c)."""
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < EPS:
+        return False, 0.0, 0.0, 0.0
+    dx = ex / ln * WALL_REACH
+    dy = ey / ln * WALL_REACH
+    ext = np.empty(4)
+    ext[0] = seg[0] - dx
+    ext[1] = seg[1] - dy
+    ext[2] = seg[2] + dx
+    ext[3] = seg[3] + dy
+    k = zone_beams(scan, ext, True, (np.empty((0, 4)), -1), opt, zones, at)
+    return wall_line(scan, seg, zones, (at, at + k))
+
+
+@njit(cache=True)
+def grow_out(scan, tr_segs, opt, zones) -> int:
     """What the growth runs mean: the beams to fold (zones.fold_range the range to the line,
     NaN none; zones.fold_end the return unfolded, NaN for no return) and per track and side
     (side +1 first) a row of zones.rows (columns GROW_ROW: grew, side, inner end x, y,
-    weight, has outer, outer x, y; map frame). Returns the number of rows that grew."""
+    weight, has outer, outer x, y; map frame). Where this scan measures the wall beside the
+    track (measured_wall, opt: bundles.GrowOptions; scratch entries after zones.count), the
+    ends are placed on it (placed_on_wall: the prediction's yaw error taken out), else they
+    are weighed by the pose's yaw spread. Returns the number of rows that grew."""
     r = scan.ranges
     lx = scan.laser[0]
     ly = scan.laser[1]
@@ -449,5 +489,30 @@ def grow_out(scan, tr_segs, zones) -> int:
             oy = seg[1] + zs[b_out] * dy
             grow_rows[row, G_OUTER_X] = pose[0] + c * ox - s * oy
             grow_rows[row, G_OUTER_Y] = pose[1] + s * ox + c * oy
+        if True:
+            # where the wall beside the mirror is in this scan, place the ends on it
+            # (the prediction's yaw error taken out)
+            ok, wx, wy, wc = measured_wall(scan, seg, opt, zones, mz)
+            placed = False
+            if ok:
+                tm = (pose[0] + c * seg[0] - s * seg[1], pose[1] + s * seg[0] + c * seg[1],
+                      pose[0] + c * seg[2] - s * seg[3], pose[1] + s * seg[2] + c * seg[3])
+                qx, qy = placed_on_wall(scan, zk[a], (wx, wy, wc), tm)
+                if math.isfinite(qx):
+                    grow_rows[row, G_INNER_X] = qx
+                    grow_rows[row, G_INNER_Y] = qy
+                    placed = True
+            if not placed:
+                # no wall in this scan to take the prediction's yaw error out: the end
+                # lies where the predicted pose puts it, t * sigma_yaw / cos(incidence) off
+                sy = math.sqrt(max(scan.cov[2, 2], 0.0))
+                w = end_weight(zt[a] * max(sy, 0.0175) / 0.0175,
+                               cos_incidence(-dy, dx, px, py, lx, ly))
+                grow_rows[row, G_WEIGHT] = w
+                if b_out >= 0:
+                    qx, qy = placed_on_wall(scan, zk[b_out], (wx, wy, wc), tm)
+                    if math.isfinite(qx):
+                        grow_rows[row, G_OUTER_X] = qx
+                        grow_rows[row, G_OUTER_Y] = qy
         ng += 1
     return ng
