@@ -23,6 +23,7 @@ structures the kernels take), ``options``, ``common``, ``crossings`` and ``rayca
 
 from __future__ import annotations
 
+from . import jit as _jit  # noqa: F401  (first: hooks numba before any kernel compiles)
 from .mirrors_file import MirrorSpec, load_mirrors, parse_mirrors, save_mirrors
 from .options import FOLD_MODES, MirrorConfigError, MirrorOptions
 from .stage import MirrorStage
