@@ -46,6 +46,20 @@ def _ours(dispatcher) -> bool:
     return mod == __package__ or mod.startswith(__package__ + ".")
 
 
+def _plain(ty):
+    """``ty`` without literal types, inside named tuples too (numba's unliteral stops there)."""
+    from numba.core import types
+
+    if isinstance(ty, types.BaseNamedTuple):
+        members = [_plain(t) for t in ty.types]
+        if members != list(ty.types):
+            return types.NamedTuple(members, ty.instance_class)
+        return ty
+    if isinstance(ty, types.BaseAnonymousTuple):
+        return types.BaseTuple.from_types([_plain(t) for t in ty.types])
+    return types.unliteral(ty)
+
+
 def install() -> None:
     """Hook numba's compile events and its CPU code library (once per process)."""
     global _installed
@@ -69,14 +83,14 @@ def install() -> None:
             return None
         return original(self)
 
-    from numba.core import dispatcher, errors, types
+    from numba.core import dispatcher, errors
 
     literal_template = dispatcher._DispatcherBase.get_call_template
 
     def get_call_template(self, args, kws):
         if _ours(self):
-            plain = tuple(types.unliteral(a) for a in args)
-            plain_kws = {k: types.unliteral(v) for k, v in kws.items()}
+            plain = tuple(_plain(a) for a in args)
+            plain_kws = {k: _plain(v) for k, v in kws.items()}
             if plain != tuple(args) or plain_kws != kws:
                 try:
                     return literal_template(self, plain, plain_kws)
