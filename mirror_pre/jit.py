@@ -94,8 +94,8 @@ def install() -> None:
             if plain != tuple(args) or plain_kws != kws:
                 try:
                     return literal_template(self, plain, plain_kws)
-                except errors.TypingError:
-                    pass  # the callee needs a constant (a tuple index, literal_unroll)
+                except (errors.TypingError, errors.ForceLiteralArg):
+                    pass  # the callee needs a constant (a tuple index, literally)
         return literal_template(self, args, kws)
 
     event.register("numba:compile", _Depth())
