@@ -249,7 +249,10 @@ def surface_hits(beams, segs: np.ndarray, opt, bg: np.ndarray, out_surface: np.n
         out_through[s] = 0
     tb = np.full(n, np.inf)
     best = np.full(n, -1, dtype=np.int64)
-    nearest_crossings(segs, ALL_SEGMENTS, beams, bg, (shrink, 1.0 - shrink, EPS), tb, best)
+    # a copy: mutable like the other callers' arrays (a global is a read-only constant), so
+    # nearest_crossings compiles once
+    nearest_crossings(segs, ALL_SEGMENTS.copy(), beams, bg, (shrink, 1.0 - shrink, EPS), tb,
+                      best)
     for k in range(n):
         s = best[k]
         if s < 0:

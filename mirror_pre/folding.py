@@ -41,7 +41,7 @@ def cross_segments(beams, segs: np.ndarray, opt, out) -> int:
     (Crossings): the range to the crossing (NaN none), the segment (-1 none); with
     opt.want_ends the point unfolded through the mirrors (NaN for no return). Returns the
     number of beams that cross."""
-    return cross_spanned(beams, segs, opt, NO_BG, out)
+    return cross_spanned(beams, segs, opt, NO_BG.copy(), out)  # mutable: one specialisation
 
 
 @njit(cache=True)
@@ -63,7 +63,7 @@ def cross_spanned(beams, segs, opt, bg, out) -> int:
     for k in range(n):
         out_t[k] = r[k] - fold_tol if valid[k] else np.inf
         out_seg[k] = -1
-    nearest_crossings(segs, ALL_SEGMENTS, beams, bg, (0.0, 1.0, EPS), out_t, out_seg)
+    nearest_crossings(segs, ALL_SEGMENTS.copy(), beams, bg, (0.0, 1.0, EPS), out_t, out_seg)
     cnt = 0
     for k in range(n):
         best = out_seg[k]

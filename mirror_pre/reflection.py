@@ -142,7 +142,7 @@ def batch_reflect(scan, chosen, tr_segs: np.ndarray, opt, out, offsets: np.ndarr
             out_raw[m, 1] = py
             if any_use and max_bounces > 0:
                 use[0] = False  # as measured: without this candidate
-                px, py = trace_ray_masked((lx, ly, ux, uy, r[k]), segs, use, max_bounces)
+                px, py = trace_ray_masked((lx, ly, ux, uy, r[k]), segs, use, max_bounces, -1)
                 use[0] = True
             out_ref[m, 0] = qx
             out_ref[m, 1] = qy
