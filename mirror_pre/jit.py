@@ -85,7 +85,7 @@ def install() -> None:
 
     from numba.core import dispatcher, errors
 
-    literal_template = dispatcher._DispatcherBase.get_call_template
+    literal_template = dispatcher.Dispatcher.get_call_template
 
     def get_call_template(self, args, kws):
         if _ours(self):
@@ -100,7 +100,7 @@ def install() -> None:
 
     event.register("numba:compile", _Depth())
     codegen.CPUCodeLibrary._optimize_final_module = _optimize_final_module
-    dispatcher._DispatcherBase.get_call_template = get_call_template
+    dispatcher.Dispatcher.get_call_template = get_call_template
     _installed = True
 
 
