@@ -25,7 +25,8 @@ type inference, lowering to LLVM IR text and parsing it back.
 
 ``--baseline TREE``: the same cold and warm runs with ``PYTHONPATH=TREE`` (another checkout,
 e.g. ``git archive s7base | tar -x -C /tmp/base``) in the same invocation, before this tree's,
-each with its own empty cache; both are printed.
+each with its own empty cache; both are printed. ``--full-opt``: with ``MIRROR_PRE_FULL_OPT=1``
+(mirror_pre.jit's compile hooks off: numba's own way of compiling the stage, for comparisons).
 """
 
 from __future__ import annotations
@@ -143,6 +144,8 @@ def main(argv=None) -> int:
                     help="also every function compiled, with its exclusive CPU seconds")
     ap.add_argument("--baseline", metavar="TREE",
                     help="also the runs of another checkout, in the same invocation")
+    ap.add_argument("--full-opt", action="store_true",
+                    help="MIRROR_PRE_FULL_OPT=1: the stage compiled the way numba does by itself")
     ap.add_argument("--_worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     mirror = not a.no_mirror
@@ -160,6 +163,8 @@ def main(argv=None) -> int:
         runs = {}
         with tempfile.TemporaryDirectory() as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=tree)
+            if a.full_opt:
+                env["MIRROR_PRE_FULL_OPT"] = "1"
             for name in ("cold", "warm"):
                 cmd = [sys.executable, __file__, "--_worker", a.recording, a.map]
                 p = subprocess.run(cmd + ([] if mirror else ["--no-mirror"]), env=env,
