@@ -264,6 +264,7 @@ class RunRecorder:
             self.n_restored += 1
             self.note("particle set was not finite: restored from the last good estimate")
         p = est.pose
+        self.n_frames += 1  # counted before its rows are visible (the files are line-buffered)
         write_tum_line(self._tum, scan_stamp, p.x, p.y, p.yaw)
         status = h.status if h is not None else "uncertain"
         if h is not None:
@@ -279,7 +280,6 @@ class RunRecorder:
         self.stamps.append(float(scan_stamp))
         self.poses.append((p.x, p.y, p.yaw))
         self.statuses.append(status)
-        self.n_frames += 1
         if est.updated:
             self.n_updates += 1
             self.update_ms.append(est.timing_ms.get("total", 0.0))
