@@ -54,6 +54,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from benchmarks.real_logs import REAL_LOGS  # noqa: E402
+
 
 class _Capture:
     """While active: every ``MirrorStage.process`` call's inputs and the beams the localizer
@@ -115,16 +117,9 @@ def record_inputs(scene_name: str):
     return omap, cap.inputs, cap.beams, len(run.scans)
 
 
-SHARED = ROOT.parent / "shared" / "data"  # ../shared beside the checkout
 # the real recordings (--real): recording, map, reference poses for the start (None: global
-# localization, as `mcl localize` without --initial-pose)
-REAL = {
-    "fr079": (ROOT / "data/radish/fr079.clf.bz2", ROOT / "maps/fr079.yaml",
-              ROOT / "data/radish/fr079_reference_poses.txt"),
-    "intel": (SHARED / "radish/intel.clf.bz2", ROOT / "maps/intel.yaml",
-              SHARED / "radish/intel_reference_poses.txt"),
-    "lab": (SHARED / "quickmcl_lab/test_drive.bag", SHARED / "quickmcl_lab/lab.yaml", None),
-}
+# localization, as `mcl localize` without --initial-pose); the table benchmarks/real_logs.py holds
+REAL = REAL_LOGS
 
 
 def record_real(name: str, max_scans: int):
