@@ -20,7 +20,7 @@ from mcl.sim import load_scene, rasterize_world
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",
           "corridor_end_mirror", "hall_side_mirror", "corner_mirror", "glass_front",
-          "glass_partitions")
+          "glass_partitions", "long_corridor_mirror")
 
 
 def scene_raster(name: str):

@@ -36,7 +36,7 @@ from mcl.types import LaserMount
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "configs" / "scenes"
 SHIPPED = ("corridor_mirror", "control", "mirror_room", "glass_office", "mirror_office",
-           "corridor_end_mirror", "hall_side_mirror", "corner_mirror")
+           "corridor_end_mirror", "hall_side_mirror", "corner_mirror", "long_corridor_mirror")
 MIRROR, GLASS, WALL, OBJECT = (MATERIAL_CODES[k] for k in ("mirror", "glass", "wall", "object"))
 
 
