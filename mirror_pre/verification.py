@@ -30,6 +30,11 @@ from .measurement import measure_gap, unrefined
 from .raycast import band_blocked, grid_cells
 
 
+# the relative and absolute margin of judge_candidates' bounds on the trimmed means (far
+# above the rounding of a sum of at most a few thousand scores in [0, 1])
+BOUND_TOL = 1e-9
+
+
 @njit(cache=True)
 def trimmed_mean(scores, a, b, use, trim):
     """Trimmed mean (the best 1 - trim share) of scores[a:b] where use[a:b]; (trimmed, mean,
@@ -159,7 +164,11 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
     the trimmed mean score of its reflected returns well behind the line (reflected_score)
     and of its returns as measured, with or without the known mirrors, the better of the two
     (measured_score); plausible: enough returns, the reflection fits (>= tau or better than
-    as measured), end support. Returns whether any is plausible."""
+    as measured), end support. Returns whether any is plausible. A candidate that bounds on
+    the trimmed means rule out (too few returns, or the reflection's upper bound below tau
+    and below the lower bound as measured) is not plausible without them: its
+    reflected_score holds that upper bound, measured_score the lower one (the decisions are
+    those of the exact means: the bounds keep a margin of BOUND_TOL)."""
     cand = w.cand
     refl = w.refl
     zones = w.zones
@@ -190,23 +199,56 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
     use_grid = grid.available
     shift = scan.support_shift
     band = grid.behind_band + max(shift[0], shift[1])
+    # no tracks: nothing unfolds, the points as measured with and without the known
+    # mirrors are the same (reflection.batch_reflect), so are their scores
+    unfolds = w.tracks.count[0] > 0
     for c in range(cnt):
         a0 = coff[c]
         a1 = coff[c + 1]
-        tr, _, nd = trimmed_mean(sc, a0, a1, deep, trim)
-        # as measured, judged like the reflection (the same trimmed mean): with or without
-        # the known mirrors, the better fit counts
-        md, _, _ = trimmed_mean(sc[m1:], a0, a1, deep, trim)
-        mw, _, _ = trimmed_mean(sc[2 * m1:], a0, a1, deep, trim)
-        t_ref[c] = tr
-        m_dir[c] = max(md, mw)
         span = cands[c, 1] - cands[c, 0] - 1
         nret = 0
         for ku in range(cands[c, 0] + 1, cands[c, 1]):
             if valid[ku % n]:
                 nret += 1
+        # bounds first (one pass, no sort): the trimmed mean of the reflection is at most
+        # min(max, sum / k), the ones as measured at least their mean (scores >= 0); where
+        # they rule the candidate out (most gaps of a scan: doorways, furniture, people),
+        # the trimmed means are not needed
+        nd = 0
+        s_r = 0.0
+        x_r = 0.0
+        s_d = 0.0
+        s_w = 0.0
+        for q in range(a0, a1):
+            if deep[q]:
+                nd += 1
+                v = sc[q]
+                s_r += v
+                x_r = max(x_r, v)
+                s_d += sc[m1 + q]
+                s_w += sc[2 * m1 + q]
+        hi = 0.0
+        lo = 0.0
+        if nd:
+            k = max(1, int(math.ceil(nd * (1.0 - trim))))
+            hi = min(x_r, s_r / k) * (1.0 + BOUND_TOL) + BOUND_TOL
+            lo = max(s_d, s_w) / nd * (1.0 - BOUND_TOL) - BOUND_TOL
         base_ok = (nd >= min_points and nret >= opt.min_return_share * span
-                   and (tr >= tau or tr > m_dir[c]))
+                   and (hi >= tau or hi >= lo))
+        if base_ok:
+            tr, _, _ = trimmed_mean(sc, a0, a1, deep, trim)
+            # as measured, judged like the reflection (the same trimmed mean): with or
+            # without the known mirrors, the better fit counts
+            md, _, _ = trimmed_mean(sc[m1:], a0, a1, deep, trim)
+            mw = md
+            if unfolds:
+                mw, _, _ = trimmed_mean(sc[2 * m1:], a0, a1, deep, trim)
+            t_ref[c] = tr
+            m_dir[c] = max(md, mw)
+            base_ok = tr >= tau or tr > m_dir[c]
+        else:  # ruled out: the bounds (the reflection's upper, as measured the lower)
+            t_ref[c] = hi
+            m_dir[c] = lo
         sup = min(sc[sbase + NSUP * 2 * c], sc[sbase + NSUP * (2 * c + 1)])
         # returns behind mapped structure on the line (the map has a wall where the mirror
         # is and the beams went through it): for those the fit as measured is no argument

@@ -125,6 +125,10 @@ def test_judge_candidates_is_the_reference(room, seed):
     sb, w, o, npts = _detect_upto_scoring(room, pose, seed)
     scores = rng.uniform(0, 1, npts)
     scores[rng.uniform(size=npts) < 0.3] = 1.0
+    m1 = int(w.refl.count[0])
+    # no tracks: the points as measured with and without them are the same points, and a
+    # scoring function gives them the same scores (judge_candidates scores them once)
+    scores[2 * m1:3 * m1] = scores[m1:2 * m1]
     grid = BD.grid_bundle(None, 0.6, 0.15)
     any_p = judge_candidates(sb.nb, w.nb, o["all"].nb, grid.nb, scores)
     opt = step_options()["verify"]
@@ -137,11 +141,17 @@ def test_judge_candidates_is_the_reference(room, seed):
         tr, _, nd = _trimmed_ref(scores[a0:a1], use, opt.trim)
         md = max(_trimmed_ref(scores[m1 + a0:m1 + a1], use, opt.trim)[0],
                  _trimmed_ref(scores[2 * m1 + a0:2 * m1 + a1], use, opt.trim)[0])
-        assert w.verdict.reflected_score[c] == pytest.approx(tr, abs=1e-12)
-        assert w.verdict.measured_score[c] == pytest.approx(md, abs=1e-12)
         i, ju = w.cand.gaps[c]
         inner = np.arange(i + 1, ju) % N
         nret = int(sb.valid[inner].sum())
+        base_ok = (nd >= opt.min_points and nret >= opt.min_return_share * inner.size
+                   and (tr >= opt.tau or tr > md))
+        if base_ok:  # the exact trimmed means
+            assert w.verdict.reflected_score[c] == pytest.approx(tr, abs=1e-12)
+            assert w.verdict.measured_score[c] == pytest.approx(md, abs=1e-12)
+        else:  # or, where bounds ruled the candidate out, those bounds
+            assert w.verdict.reflected_score[c] >= tr - 1e-12
+            assert w.verdict.measured_score[c] <= md + 1e-12
         assert geometric_ok(sb.valid, w.cand.gaps, w.refl.nb, c, opt.nb) == (
             nd >= opt.min_points and nret >= opt.min_return_share * inner.size)
         sup = min(scores[3 * m1 + NSUP * 2 * c], scores[3 * m1 + NSUP * (2 * c + 1)])
