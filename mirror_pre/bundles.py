@@ -55,7 +55,7 @@ GROW_FIELDS = ["enabled", "reach", "tau", "step", "min_beams", "max_fail", "fold
                "cos_max_incidence", "cos_normal", "max_bounces", "min_depth", "direct_max",
                "direct_margin"]
 GRID_FIELDS = ["index", "lut", "origin", "resolution", "occupied", "behind_share",
-               "behind_band", "available"]
+               "behind_band", "available", "lookup"]
 CANDIDATE_FIELDS = ["gaps", "kind", "lines", "fitted", "count"]
 REFLECTION_FIELDS = ["offsets", "points", "unfolded", "measured", "beam", "depth", "count"]
 REFINE_FIELDS = ["lines", "motion", "usable", "early", "normals", "count"]
@@ -64,7 +64,7 @@ VERDICT_FIELDS = ["reflected_score", "measured_score", "plausible", "behind_wall
 ZONE_FIELDS = ["beam", "along", "to_line", "kind", "reflected", "measured", "offsets",
                "passing", "count", "passing_count", "fold", "runs", "fold_range", "fold_end",
                "rows", "surface_hits", "passes"]
-POINT_FIELDS = ["xy"]
+POINT_FIELDS = ["xy", "scores"]
 FOLD_FIELDS = ["tol", "max_bounces", "want_ends", "drop"]
 # one scan's work buffers and the step options, each one structref holding the per-step ones
 # (one argument for the detection drivers: a structref costs about 1 us to dispatch)
@@ -170,9 +170,10 @@ def _new_grow_options(enabled, reach, tau, step, min_beams, max_fail, fold_tol,
 
 
 @njit(cache=True)
-def _new_grid(index, lut, origin, resolution, occupied, behind_share, behind_band, available):
+def _new_grid(index, lut, origin, resolution, occupied, behind_share, behind_band, available,
+              lookup):
     return MapGridNb(index, lut, origin, resolution, occupied, behind_share, behind_band,
-                     available)
+                     available, lookup)
 
 
 @njit(cache=True)
@@ -206,8 +207,8 @@ def _new_zones(beam, along, to_line, kind, reflected, measured, offsets, passing
 
 
 @njit(cache=True)
-def _new_points(xy):
-    return PointsNb(xy)
+def _new_points(xy, scores):
+    return PointsNb(xy, scores)
 
 
 @njit(cache=True)
@@ -285,7 +286,8 @@ class ScanWork:
       (growth events, the beams to fold with range and moved return) and the surface
       evidence (beams meeting each track's surface / passing it);
     * ``points``: every map-frame point of the scan to score, in one array (sections in
-      common.section_starts);
+      common.section_starts), and their scores where the kernels look them up in the map
+      grid themselves (detection.after_scoring without scores);
     * ``fold_ends``: the moved returns of folded beams (reflect mode).
     """
 
@@ -296,8 +298,9 @@ class ScanWork:
         zc = n * nt1
         i64, f64, b1 = np.int64, np.float64, np.bool_
         self.n, self.nt_cap = n, nt1
-        self.points = Bundle(_new_points, POINT_FIELDS,
-                             xy=np.empty((4 * cap + 2 * zc + 2 * NSUP * mc, 2)))
+        npt = 4 * cap + 2 * zc + 2 * NSUP * mc
+        self.points = Bundle(_new_points, POINT_FIELDS, xy=np.empty((npt, 2)),
+                             scores=np.empty(npt))
         xy = self.points.xy
         self.tracks = Bundle(_new_tracks, TRACK_FIELDS, segs=np.empty((nt1, 4)),
                              confirmed=np.empty(nt1, b1), skip=np.empty(nt1, b1),
@@ -443,17 +446,19 @@ NO_LUT = np.zeros(1)
 
 def grid_bundle(grid, behind_share: float, behind_band: float) -> Bundle:
     """The map grid for the behind-the-wall test (stage_inputs.score_grid of the scoring
-    object: index, lut, origin, resolution; None: the test is off)."""
+    object: index, lut, origin, resolution; None: the test is off) and for the kernels'
+    own score lookups (``lookup``: stage_inputs.grid_scores, the scores the scoring object
+    gives)."""
     from .raycast import occupied_level
 
     if grid is None:
         return Bundle(_new_grid, GRID_FIELDS, index=NO_INDEX, lut=NO_LUT, origin=np.zeros(3),
                       resolution=0.0, occupied=0.0, behind_share=float(behind_share),
-                      behind_band=float(behind_band), available=False)
+                      behind_band=float(behind_band), available=False, lookup=False)
     index, lut, origin, res = grid
     res = float(res)
     return Bundle(_new_grid, GRID_FIELDS, index=index, lut=lut,
                   origin=np.array([origin[0], origin[1], origin[2]], dtype=np.float64),
                   resolution=res, occupied=float(occupied_level(lut)),
                   behind_share=float(behind_share), behind_band=float(behind_band),
-                  available=bool(res > 0.0 and behind_share <= 1.0))
+                  available=bool(res > 0.0 and behind_share <= 1.0), lookup=bool(res > 0.0))

@@ -31,6 +31,7 @@ from .reflection import reflect_candidates
 from .verification import (
     choose_for_refinement,
     judge_candidates,
+    score_range,
     support_points,
     verify_and_measure,
 )
@@ -56,18 +57,31 @@ def after_scoring(scan, w, o, grid, scores):
     """Steps 2-5 after the scoring (``scores`` of the points before_scoring left; grid:
     bundles.MapGrid). Returns (accepted measurements in w.verdict.measurements, growth rows
     in w.zones.rows, points of w.refl_refined to score for :func:`finish`: -1 none, the
-    accepted ones are final)."""
+    accepted ones are final). ``scores`` empty: the kernels look up the scores they need in
+    the grid (grid.lookup: the scoring object's own numbers, stage_inputs.grid_scores) into
+    w.points.scores, the candidates' only where their geometry passes
+    (verification.judge_candidates), and the corrected lines' too (then no finish)."""
+    lazy = scores.shape[0] == 0
+    sc = w.points.scores if lazy else scores
     any_plausible = judge_candidates(scan, w, o, grid, scores)
-    grown = verify_beside_tracks(scan, w.tracks, o.grow, w.refl, w.zones, grid, scores)
+    zone, _, refined_at = section_starts(w.refl.count[0], w.zones.passing_count[0],
+                                         w.cand.count[0])
+    if lazy:
+        score_range(w.points.xy, zone, zone + 2 * w.zones.passing_count[0], grid, sc)
+    grown = verify_beside_tracks(scan, w.tracks, o.grow, w.refl, w.zones, grid, sc)
     if not any_plausible:
         return 0, grown, -1
     late = choose_for_refinement(scan, w.cand, w.verdict, w.refine, o.measure)
     if late:
         m2 = refine_chosen(scan, w, o)
-        return 0, grown, m2
-    _, _, refined_at = section_starts(w.refl.count[0], w.zones.passing_count[0],
-                                      w.cand.count[0])
-    na = verify_and_measure(scan, w, o, scores[refined_at:])
+        if not lazy:
+            return 0, grown, m2
+        # scored where the sightings' corrected lines were (finish takes only these)
+        score_range(w.refl_refined.points, 0, m2, grid, sc[refined_at:])
+        return verify_and_measure(scan, w, o, sc[refined_at:refined_at + m2]), grown, -1
+    if lazy:
+        score_range(w.points.xy, refined_at, refined_at + w.refl_refined.count[0], grid, sc)
+    na = verify_and_measure(scan, w, o, sc[refined_at:])
     return na, grown, -1
 
 

@@ -64,6 +64,7 @@ from .stage_inputs import clean_scores, grid_scores, scan_inputs, score_grid
 from .tracking import Tracker
 
 NO_SEGS = np.empty((0, 4))
+NO_SCORES = np.empty(0)
 
 
 class MirrorStage:
@@ -268,12 +269,14 @@ class MirrorStage:
             tracker.surface_rows(act, w.zones.surface_hits[:nt], w.zones.passes[:nt])
         if npts == 0:
             return cnt, [], False
-        # the likelihood field's scores of every point, in one call
-        scores = self._score(score, w.points.xy[:npts])
+        grid = self._map_grid(score)
+        # the likelihood field's scores: looked up in the kernels, as needed, where the
+        # scoring object carries its grid; else of every point, in one call
+        scores = NO_SCORES if self._grid is not None else self._score(score,
+                                                                      w.points.xy[:npts])
         # 2. verification, 4./5. the beams beside the tracks verified one by one and the
         # runs that grow the tracks, 3. the ICP of the chosen candidates, measurements
-        na, _, m2 = detection.after_scoring(sb.nb, w.nb, opts, self._map_grid(score).nb,
-                                            scores)
+        na, _, m2 = detection.after_scoring(sb.nb, w.nb, opts, grid.nb, scores)
         if mz:
             tracker.grow_rows(act, w.zones.rows)
             if not self.opts.fold_unconfirmed_growth:

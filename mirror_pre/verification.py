@@ -28,11 +28,20 @@ from numba import njit
 from .common import NSUP, NSUP_STEPS, argsort_small, section_starts, sort_small
 from .measurement import measure_gap, unrefined
 from .raycast import band_blocked, grid_cells
+from .stage_inputs import grid_scores
 
 
 # the relative and absolute margin of judge_candidates' bounds on the trimmed means (far
 # above the rounding of a sum of at most a few thousand scores in [0, 1])
 BOUND_TOL = 1e-9
+
+
+@njit(cache=True)
+def score_range(xy, a, b, grid, out) -> None:
+    """The scores of the map-frame points xy[a:b] from the map grid (bundles.MapGrid with
+    lookup; stage_inputs.grid_scores: the scoring object's numbers) into out[a:b]."""
+    if b > a:
+        grid_scores(xy[a:b], grid.index, grid.lut, grid.origin, grid.resolution, out[a:b])
 
 
 @njit(cache=True)
@@ -167,8 +176,10 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
     as measured), end support. Returns whether any is plausible. A candidate that bounds on
     the trimmed means rule out (too few returns, or the reflection's upper bound below tau
     and below the lower bound as measured) is not plausible without them: its
-    reflected_score holds that upper bound, measured_score the lower one (the decisions are
-    those of the exact means: the bounds keep a margin of BOUND_TOL)."""
+    reflected_score holds that upper bound, measured_score the lower one (1 and 0 where too
+    few returns; the decisions are those of the exact means: the bounds keep a margin of
+    BOUND_TOL). ``scores`` empty: the kernel looks the scores it needs up in the map grid
+    (grid.lookup; :func:`score_range`) into w.points.scores, at the score array's places."""
     cand = w.cand
     refl = w.refl
     zones = w.zones
@@ -202,6 +213,10 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
     # no tracks: nothing unfolds, the points as measured with and without the known
     # mirrors are the same (reflection.batch_reflect), so are their scores
     unfolds = w.tracks.count[0] > 0
+    lazy = scores.shape[0] == 0  # look the scores up here, those needed only
+    if lazy:
+        sc = w.points.scores
+    xy = w.points.xy
     for c in range(cnt):
         a0 = coff[c]
         a1 = coff[c + 1]
@@ -210,31 +225,39 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
         for ku in range(cands[c, 0] + 1, cands[c, 1]):
             if valid[ku % n]:
                 nret += 1
-        # bounds first (one pass, no sort): the trimmed mean of the reflection is at most
-        # min(max, sum / k), the ones as measured at least their mean (scores >= 0); where
-        # they rule the candidate out (most gaps of a scan: doorways, furniture, people),
-        # the trimmed means are not needed
         nd = 0
-        s_r = 0.0
-        x_r = 0.0
-        s_d = 0.0
-        s_w = 0.0
         for q in range(a0, a1):
             if deep[q]:
                 nd += 1
-                v = sc[q]
-                s_r += v
-                x_r = max(x_r, v)
-                s_d += sc[m1 + q]
-                s_w += sc[2 * m1 + q]
-        hi = 0.0
+        base_ok = nd >= min_points and nret >= opt.min_return_share * span
+        hi = 1.0  # too few returns: the bounds are those of any score
         lo = 0.0
-        if nd:
+        if base_ok:
+            if lazy:
+                score_range(xy, a0, a1, grid, sc)
+                score_range(xy, m1 + a0, m1 + a1, grid, sc)
+                if unfolds:
+                    score_range(xy, 2 * m1 + a0, 2 * m1 + a1, grid, sc)
+            # bounds first (one pass, no sort): the trimmed mean of the reflection is at
+            # most min(max, sum / k), the ones as measured at least their mean (scores >=
+            # 0); where they rule the candidate out (most gaps of a scan: doorways,
+            # furniture, people), the trimmed means are not needed
+            s_r = 0.0
+            x_r = 0.0
+            s_d = 0.0
+            s_w = 0.0
+            for q in range(a0, a1):
+                if deep[q]:
+                    v = sc[q]
+                    s_r += v
+                    x_r = max(x_r, v)
+                    s_d += sc[m1 + q]
+                    if unfolds:
+                        s_w += sc[2 * m1 + q]
             k = max(1, int(math.ceil(nd * (1.0 - trim))))
             hi = min(x_r, s_r / k) * (1.0 + BOUND_TOL) + BOUND_TOL
             lo = max(s_d, s_w) / nd * (1.0 - BOUND_TOL) - BOUND_TOL
-        base_ok = (nd >= min_points and nret >= opt.min_return_share * span
-                   and (hi >= tau or hi >= lo))
+            base_ok = hi >= tau or hi >= lo
         if base_ok:
             tr, _, _ = trimmed_mean(sc, a0, a1, deep, trim)
             # as measured, judged like the reflection (the same trimmed mean): with or
@@ -249,6 +272,12 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
         else:  # ruled out: the bounds (the reflection's upper, as measured the lower)
             t_ref[c] = hi
             m_dir[c] = lo
+        behind[c] = False
+        plaus[c] = False
+        if not base_ok:
+            continue
+        if lazy:  # the end support (both ends, the shifted points too)
+            score_range(xy, sbase + NSUP * 2 * c, sbase + NSUP * (2 * c + 2), grid, sc)
         sup = min(sc[sbase + NSUP * 2 * c], sc[sbase + NSUP * (2 * c + 1)])
         # returns behind mapped structure on the line (the map has a wall where the mirror
         # is and the beams went through it): for those the fit as measured is no argument
@@ -257,13 +286,12 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
         # fit), and that structure is the support: the ends may lie within the pose's
         # uncertainty of mapped structure (support_shift; the band searched on the beams
         # grows by as much)
-        behind[c] = False
-        if use_grid and base_ok and (m_dir[c] > opt.direct_max or sup < opt.end_support):
+        if use_grid and (m_dir[c] > opt.direct_max or sup < opt.end_support):
             behind[c] = behind_line(scan, cand.lines[c], (refl.beam, deep, coff[c], coff[c + 1]),
                                     min_points, grid, band)
         if behind[c]:
             sup = min(_best(sc, sbase + NSUP * 2 * c), _best(sc, sbase + NSUP * (2 * c + 1)))
-        plaus[c] = base_ok and sup >= opt.end_support
+        plaus[c] = sup >= opt.end_support
         any_plaus = any_plaus or plaus[c]
     return any_plaus
 
