@@ -95,7 +95,9 @@ def batch_reflect(scan, chosen, tr_segs: np.ndarray, opt, out, offsets: np.ndarr
         segs[0, 1] = cc * ny - 50.0 * nx
         segs[0, 2] = cc * nx - 50.0 * ny
         segs[0, 3] = cc * ny + 50.0 * nx
-        unfold = max_bounces > 1
+        # (without tracks trace_ray_masked has only the candidate's own line, which it skips
+        # on the first leg: its walk ends where the straight one does, the same numbers)
+        unfold = max_bounces > 1 and nt > 0
         cl = cc - (nx * lx + ny * ly)
         i = cands[c, 0]
         ju = cands[c, 1]

@@ -89,6 +89,7 @@ class MirrorStage:
                 self.tracker.add_known(m.p1, m.p2, alpha=m.alpha, rho=m.rho, cov=cov)
         # the kernels' options, one bundle per step (bundles.options_bundles)
         self.step_options = options_bundles(options)
+        self._opts_nb = self.step_options["all"].nb
         self._glass = GlassScreen(options)
         self._image = ImageCheck(options)
         self.fold_options = fold_options(options)
@@ -176,7 +177,8 @@ class MirrorStage:
         fold_now = [a[1] for a in accepted if a[3]]  # not those both explanations fit
         extra = (np.array(fold_now, dtype=np.float64).reshape(-1, 4)
                  if o.fold_unconfirmed and fold_now else NO_SEGS)
-        segs = self.tracker.fold_segments(pose, extra, scan_no)
+        # (no tracks: the segments are those of the gaps, as Tracker.fold_segments says)
+        segs = self.tracker.fold_segments(pose, extra, scan_no) if self.tracker.tracks else extra
         ends = w.fold_ends
         if segs.shape[0] or grown:
             out = np.empty(n)
@@ -257,7 +259,7 @@ class MirrorStage:
         act = tracker.act()
         nt = act.size
         w = self._buffers(sb.ranges.size, nt)
-        opts = self.step_options["all"].nb
+        opts = self._opts_nb
         w.tracks.count[0] = nt
         if nt:  # the tracks in the robot frame; mature ones need no measurement every scan
             TU.scan_tracks(tracker.store.nb, act, scan_no, tracker.tp, sb.pose, w.tracks.nb)
