@@ -45,7 +45,8 @@ SCAN_FIELDS = ["ranges", "valid", "u", "laser", "pose", "cov", "support_shift", 
                "circular", "uniform", "beam_geometry", "max_span"]
 TRACK_FIELDS = ["segs", "confirmed", "skip", "count"]
 GAP_FIELDS = ["distance", "segment_tol", "min_length", "cos_max_incidence", "max_checks",
-              "fit_beams", "fit_tol", "explain_tol", "cos_gate", "gate_distance"]
+              "fit_beams", "fit_tol", "explain_tol", "cos_gate", "gate_distance",
+              "min_return_share"]
 REFLECT_FIELDS = ["max_bounces", "cos_gate", "gate_distance", "max_points"]
 VERIFY_FIELDS = ["min_depth", "trim", "tau", "min_return_share", "min_points", "direct_max",
                  "direct_margin", "end_support"]
@@ -135,9 +136,11 @@ def _new_tracks(segs, confirmed, skip, count):
 
 @njit(cache=True)
 def _new_gap_options(distance, segment_tol, min_length, cos_max_incidence, max_checks,
-                     fit_beams, fit_tol, explain_tol, cos_gate, gate_distance):
+                     fit_beams, fit_tol, explain_tol, cos_gate, gate_distance,
+                     min_return_share):
     return GapOptionsNb(distance, segment_tol, min_length, cos_max_incidence, max_checks,
-                        fit_beams, fit_tol, explain_tol, cos_gate, gate_distance)
+                        fit_beams, fit_tol, explain_tol, cos_gate, gate_distance,
+                        min_return_share)
 
 
 @njit(cache=True)
@@ -391,7 +394,8 @@ def gap_options(o, max_checks: int = MAX_CHECKS) -> Bundle:
                   max_checks=int(max_checks), fit_beams=int(o.line_fit_beams),
                   fit_tol=float(o.line_fit_tol), explain_tol=float(o.fold_tol),
                   cos_gate=math.cos(math.radians(o.gate_angle_deg)),
-                  gate_distance=float(o.gate_distance))
+                  gate_distance=float(o.gate_distance),
+                  min_return_share=float(o.min_return_share))
 
 
 def fold_options(o) -> Bundle:

@@ -548,7 +548,9 @@ def initial_lines(scan, cand, cnt, dom, tracks, opt) -> None:
     are mostly a confirmed track's mirror image (dom) is that mirror's image (a second bounce,
     say) unless it lies on that mirror's line; on the line it is a new sighting of the mirror,
     kept unless tr_skip says that track needs no measurement this scan (then it is not fitted at
-    all)."""
+    all). A candidate with returns from fewer than opt.min_return_share of its beams gets no
+    line either (the verification rejects it whatever its line: reflection gives it no
+    points)."""
     cands = cand.gaps
     lines = cand.lines
     fitted = cand.fitted
@@ -557,11 +559,24 @@ def initial_lines(scan, cand, cnt, dom, tracks, opt) -> None:
     one = np.empty((1, 2), dtype=np.int64)
     ln1 = np.empty((1, 3))
     ft1 = np.empty(1, dtype=np.bool_)
+    r = scan.ranges
+    valid = scan.valid
+    n = r.shape[0]
+    short = np.zeros(max(cnt, 1), dtype=np.bool_)
     for c in range(cnt):
         lines[c, 0] = 0.0
         lines[c, 1] = 0.0
         lines[c, 2] = 0.0
         fitted[c] = False
+        # returns from too few of its beams (opt.min_return_share, the verification's
+        # rule): it cannot be verified, nor measured; no line
+        nret = 0
+        for ku in range(cands[c, 0] + 1, cands[c, 1]):
+            if valid[ku % n]:
+                nret += 1
+        short[c] = nret < opt.min_return_share * (cands[c, 1] - cands[c, 0] - 1)
+        if short[c]:
+            continue
         if dom[c] < 0:
             one[0, 0] = cands[c, 0]
             one[0, 1] = cands[c, 1]
@@ -572,7 +587,7 @@ def initial_lines(scan, cand, cnt, dom, tracks, opt) -> None:
             fitted[c] = ft1[0]
     for c in range(cnt):
         q = dom[c]
-        if q < 0 or tr_skip[q]:
+        if q < 0 or tr_skip[q] or short[c]:
             continue
         one[0, 0] = cands[c, 0]
         one[0, 1] = cands[c, 1]

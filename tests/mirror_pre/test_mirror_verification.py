@@ -69,7 +69,13 @@ def test_candidates_reflections_and_support_are_the_references(room, seed):
     # step 1 without tracks: the gap search, each line fitted to the wall beside the gap
     gaps, _ = gaps_of(r, B)
     assert cnt == len(gaps) > 0 and np.array_equal(w.cand.gaps[:cnt], gaps)
+    share = step_options()["verify"].min_return_share
     for c, (i, ju) in enumerate(gaps):
+        if valid[np.arange(i + 1, ju) % N].sum() < share * (ju - i - 1):
+            # returns from too few of its beams: no line (no reflected points)
+            assert not w.cand.fitted[c] and not w.cand.lines[c].any()
+            assert w.refl.offsets[c + 1] == w.refl.offsets[c]
+            continue
         nx, ny, cc, k = fit_line(r, valid, sb.u, int(i), int(ju), 5, 0.03, 0.05, True)
         if k >= 3:
             ref = np.array([nx, ny, cc]) * (1.0 if cc >= 0 else -1.0)
