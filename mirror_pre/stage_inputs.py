@@ -92,21 +92,33 @@ def grid_scores(pts: np.ndarray, index: np.ndarray, lut: np.ndarray, origin: np.
     ``out`` (K,), as clean_scores leaves them: the cell (floor(gx), floor(gy)) of gx = (c dx + s
     dy) / res, gy = (-s dx + c dy) / res, (dx, dy) = p - origin[:2], (c, s) of origin[2]; its
     lut[index] on the map, lut[-1] off it (or for a point that is not finite, or an index out
-    of the table); clipped to [0, 1], non-finite as 0."""
+    of the table); clipped to [0, 1], non-finite as 0 (one point: :func:`grid_score`)."""
+    frame = grid_frame(origin, res)
+    for k in range(pts.shape[0]):
+        out[k] = grid_score(index, lut, frame, pts[k, 0], pts[k, 1])
+
+
+@njit(cache=True)
+def grid_frame(origin: np.ndarray, res: float):
+    """The map frame of a grid lookup as :func:`grid_score` takes it: (x, y, cos(yaw),
+    sin(yaw), resolution) of origin (x, y, yaw) and res."""
+    return (origin[0], origin[1], math.cos(origin[2]), math.sin(origin[2]), res)
+
+
+@njit(cache=True)
+def grid_score(index: np.ndarray, lut: np.ndarray, frame, x: float, y: float) -> float:
+    """The score of the map-frame point (x, y) (:func:`grid_scores`; frame:
+    :func:`grid_frame`)."""
     h, w = index.shape
     nl = lut.shape[0]
-    c = math.cos(origin[2])
-    s = math.sin(origin[2])
-    ox = origin[0]
-    oy = origin[1]
-    for k in range(pts.shape[0]):
-        dx = pts[k, 0] - ox
-        dy = pts[k, 1] - oy
-        gx = (c * dx + s * dy) / res
-        gy = (-s * dx + c * dy) / res
-        v = lut[nl - 1]
-        if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h:
-            q = index[int(gy), int(gx)]
-            if 0 <= q < nl:
-                v = lut[q]
-        out[k] = min(max(v, 0.0), 1.0) if math.isfinite(v) else 0.0
+    ox, oy, c, s, res = frame
+    dx = x - ox
+    dy = y - oy
+    gx = (c * dx + s * dy) / res
+    gy = (-s * dx + c * dy) / res
+    v = lut[nl - 1]
+    if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h:
+        q = index[int(gy), int(gx)]
+        if 0 <= q < nl:
+            v = lut[q]
+    return min(max(v, 0.0), 1.0) if math.isfinite(v) else 0.0

@@ -28,7 +28,7 @@ from numba import njit
 from .common import NSUP, NSUP_STEPS, argsort_small, section_starts, sort_small
 from .measurement import measure_gap, unrefined
 from .raycast import band_blocked, grid_cells
-from .stage_inputs import grid_scores
+from .stage_inputs import grid_frame, grid_score, grid_scores
 
 
 # the relative and absolute margin of judge_candidates' bounds on the trimmed means (far
@@ -217,6 +217,7 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
     if lazy:
         sc = w.points.scores
     xy = w.points.xy
+    frame = grid_frame(grid.origin, grid.resolution)
     for c in range(cnt):
         a0 = coff[c]
         a1 = coff[c + 1]
@@ -233,31 +234,47 @@ def judge_candidates(scan, w, o, grid, scores) -> bool:
         hi = 1.0  # too few returns: the bounds are those of any score
         lo = 0.0
         if base_ok:
+            # bounds first (no sort): the trimmed mean of the reflection is at most min(max,
+            # sum / k), the ones as measured at least their mean (scores >= 0), and so at
+            # least the sum of any of their scores / nd: where these rule the candidate out
+            # (most gaps of a scan: doorways, furniture, people), neither the trimmed means
+            # nor the rest of its scores as measured are needed
             if lazy:
                 score_range(xy, a0, a1, grid, sc)
-                score_range(xy, m1 + a0, m1 + a1, grid, sc)
-                if unfolds:
-                    score_range(xy, 2 * m1 + a0, 2 * m1 + a1, grid, sc)
-            # bounds first (one pass, no sort): the trimmed mean of the reflection is at
-            # most min(max, sum / k), the ones as measured at least their mean (scores >=
-            # 0); where they rule the candidate out (most gaps of a scan: doorways,
-            # furniture, people), the trimmed means are not needed
             s_r = 0.0
             x_r = 0.0
-            s_d = 0.0
-            s_w = 0.0
             for q in range(a0, a1):
                 if deep[q]:
                     v = sc[q]
                     s_r += v
                     x_r = max(x_r, v)
-                    s_d += sc[m1 + q]
-                    if unfolds:
-                        s_w += sc[2 * m1 + q]
             k = max(1, int(math.ceil(nd * (1.0 - trim))))
             hi = min(x_r, s_r / k) * (1.0 + BOUND_TOL) + BOUND_TOL
-            lo = max(s_d, s_w) / nd * (1.0 - BOUND_TOL) - BOUND_TOL
-            base_ok = hi >= tau or hi >= lo
+            s_d = 0.0
+            out = False
+            if hi < tau:  # as measured, point by point until it fits better than hi can
+                for q in range(a0, a1):
+                    if deep[q]:
+                        if lazy:
+                            sc[m1 + q] = grid_score(grid.index, grid.lut, frame,
+                                                    xy[m1 + q, 0], xy[m1 + q, 1])
+                        s_d += sc[m1 + q]
+                        lo = s_d / nd * (1.0 - BOUND_TOL) - BOUND_TOL
+                        if lo > hi:
+                            out = True
+                            break
+            elif lazy:
+                score_range(xy, m1 + a0, m1 + a1, grid, sc)
+            if not out and unfolds:
+                if lazy:
+                    score_range(xy, 2 * m1 + a0, 2 * m1 + a1, grid, sc)
+                s_w = 0.0
+                for q in range(a0, a1):
+                    if deep[q]:
+                        s_w += sc[2 * m1 + q]
+                lo = max(lo, s_w / nd * (1.0 - BOUND_TOL) - BOUND_TOL)
+                out = hi < tau and lo > hi
+            base_ok = not out
         if base_ok:
             tr, _, _ = trimmed_mean(sc, a0, a1, deep, trim)
             # as measured, judged like the reflection (the same trimmed mean): with or
