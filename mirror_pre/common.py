@@ -2,8 +2,9 @@
 :mod:`mirror_pre.gaps`): the tolerance EPS and TWO_PI, sorts for short arrays (sort_small,
 argsort_small), the line through two points (line_through), a polynomial atan2 (atan2_approx,
 within ATAN_TOL's margin of math.atan2), map-frame segments moved into the robot frame
-(segs_to_robot_into), robot-frame points moved to the map frame (points_to_map) and the
-layout of a scan's score array (section_starts). Depends on numpy, numba and math only: the
+(segs_to_robot_into), robot-frame points moved to the map frame (points_to_map), the
+layout of a scan's score array (section_starts) and whether a line lies on a track segment
+(on_track_line). Depends on numpy, numba and math only: the
 other kernel modules import from here, never the reverse.
 """
 
@@ -154,3 +155,19 @@ def segs_to_robot_into(segs: np.ndarray, m: int, pose: np.ndarray, margin: float
                 out[q, 1] -= margin * ey
                 out[q, 2] += margin * ex
                 out[q, 3] += margin * ey
+
+
+@njit(cache=True, inline="always")
+def on_track_line(nx, ny, c, seg, cos_gate, dist_gate) -> bool:
+    """Whether the line n . x = c lies on the track segment ``seg`` (within the gate angle,
+    both ends within dist_gate; reflection._similar with a tighter degenerate-length test):
+    gaps.initial_lines' test of a sighting."""
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln < 1e-12:
+        return False
+    if abs(nx * (-ey / ln) + ny * (ex / ln)) < cos_gate:
+        return False
+    return (abs(nx * seg[0] + ny * seg[1] - c) < dist_gate
+            and abs(nx * seg[2] + ny * seg[3] - c) < dist_gate)

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from .bundles import scan_with_ranges
-from .common import EPS, line_through
+from .common import EPS, line_through, on_track_line
 from .crossings import Beams, explain_beams
 
 
@@ -592,24 +592,9 @@ def initial_lines(scan, cand, cnt, dom, tracks, opt) -> None:
         one[0, 0] = cands[c, 0]
         one[0, 1] = cands[c, 1]
         fit_lines(scan, one, opt, ln1, ft1, scratch)
-        if _on_track_line(ln1[0, 0], ln1[0, 1], ln1[0, 2], tr_segs[q], opt.cos_gate,
+        if on_track_line(ln1[0, 0], ln1[0, 1], ln1[0, 2], tr_segs[q], opt.cos_gate,
                           opt.gate_distance):
             lines[c, 0] = ln1[0, 0]
             lines[c, 1] = ln1[0, 1]
             lines[c, 2] = ln1[0, 2]
             fitted[c] = ft1[0]
-
-
-@njit(cache=True, inline="always")
-def _on_track_line(nx, ny, c, seg, cos_gate, dist_gate) -> bool:
-    """Whether the line n . x = c lies on the track segment ``seg`` (within the gate angle,
-    both ends within dist_gate; reflection._similar with a tighter degenerate-length test)."""
-    ex = seg[2] - seg[0]
-    ey = seg[3] - seg[1]
-    ln = math.sqrt(ex * ex + ey * ey)
-    if ln < 1e-12:
-        return False
-    if abs(nx * (-ey / ln) + ny * (ex / ln)) < cos_gate:
-        return False
-    return (abs(nx * seg[0] + ny * seg[1] - c) < dist_gate
-            and abs(nx * seg[2] + ny * seg[3] - c) < dist_gate)

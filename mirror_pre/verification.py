@@ -30,7 +30,6 @@ from .measurement import measure_gap, unrefined
 from .raycast import band_blocked, grid_cells
 from .stage_inputs import grid_frame, grid_score, grid_scores
 
-
 # the relative and absolute margin of judge_candidates' bounds on the trimmed means (far
 # above the rounding of a sum of at most a few thousand scores in [0, 1])
 BOUND_TOL = 1e-9
