@@ -64,6 +64,7 @@ from .stage_inputs import clean_scores, grid_scores, scan_inputs, score_grid
 from .tracking import Tracker
 
 NO_SEGS = np.empty((0, 4))
+NO_SCORES = np.empty(0)
 
 
 class MirrorStage:
@@ -88,6 +89,7 @@ class MirrorStage:
                 self.tracker.add_known(m.p1, m.p2, alpha=m.alpha, rho=m.rho, cov=cov)
         # the kernels' options, one bundle per step (bundles.options_bundles)
         self.step_options = options_bundles(options)
+        self._opts_nb = self.step_options["all"].nb
         self._glass = GlassScreen(options)
         self._image = ImageCheck(options)
         self.fold_options = fold_options(options)
@@ -175,7 +177,8 @@ class MirrorStage:
         fold_now = [a[1] for a in accepted if a[3]]  # not those both explanations fit
         extra = (np.array(fold_now, dtype=np.float64).reshape(-1, 4)
                  if o.fold_unconfirmed and fold_now else NO_SEGS)
-        segs = self.tracker.fold_segments(pose, extra, scan_no)
+        # (no tracks: the segments are those of the gaps, as Tracker.fold_segments says)
+        segs = self.tracker.fold_segments(pose, extra, scan_no) if self.tracker.tracks else extra
         ends = w.fold_ends
         if segs.shape[0] or grown:
             out = np.empty(n)
@@ -256,7 +259,7 @@ class MirrorStage:
         act = tracker.act()
         nt = act.size
         w = self._buffers(sb.ranges.size, nt)
-        opts = self.step_options["all"].nb
+        opts = self._opts_nb
         w.tracks.count[0] = nt
         if nt:  # the tracks in the robot frame; mature ones need no measurement every scan
             TU.scan_tracks(tracker.store.nb, act, scan_no, tracker.tp, sb.pose, w.tracks.nb)
@@ -268,12 +271,14 @@ class MirrorStage:
             tracker.surface_rows(act, w.zones.surface_hits[:nt], w.zones.passes[:nt])
         if npts == 0:
             return cnt, [], False
-        # the likelihood field's scores of every point, in one call
-        scores = self._score(score, w.points.xy[:npts])
+        grid = self._map_grid(score)
+        # the likelihood field's scores: looked up in the kernels, as needed, where the
+        # scoring object carries its grid; else of every point, in one call
+        scores = NO_SCORES if self._grid is not None else self._score(score,
+                                                                      w.points.xy[:npts])
         # 2. verification, 4./5. the beams beside the tracks verified one by one and the
         # runs that grow the tracks, 3. the ICP of the chosen candidates, measurements
-        na, _, m2 = detection.after_scoring(sb.nb, w.nb, opts, self._map_grid(score).nb,
-                                            scores)
+        na, _, m2 = detection.after_scoring(sb.nb, w.nb, opts, grid.nb, scores)
         if mz:
             tracker.grow_rows(act, w.zones.rows)
             if not self.opts.fold_unconfirmed_growth:

@@ -69,7 +69,13 @@ def test_candidates_reflections_and_support_are_the_references(room, seed):
     # step 1 without tracks: the gap search, each line fitted to the wall beside the gap
     gaps, _ = gaps_of(r, B)
     assert cnt == len(gaps) > 0 and np.array_equal(w.cand.gaps[:cnt], gaps)
+    share = step_options()["verify"].min_return_share
     for c, (i, ju) in enumerate(gaps):
+        if valid[np.arange(i + 1, ju) % N].sum() < share * (ju - i - 1):
+            # returns from too few of its beams: no line (no reflected points)
+            assert not w.cand.fitted[c] and not w.cand.lines[c].any()
+            assert w.refl.offsets[c + 1] == w.refl.offsets[c]
+            continue
         nx, ny, cc, k = fit_line(r, valid, sb.u, int(i), int(ju), 5, 0.03, 0.05, True)
         if k >= 3:
             ref = np.array([nx, ny, cc]) * (1.0 if cc >= 0 else -1.0)
@@ -125,6 +131,10 @@ def test_judge_candidates_is_the_reference(room, seed):
     sb, w, o, npts = _detect_upto_scoring(room, pose, seed)
     scores = rng.uniform(0, 1, npts)
     scores[rng.uniform(size=npts) < 0.3] = 1.0
+    m1 = int(w.refl.count[0])
+    # no tracks: the points as measured with and without them are the same points, and a
+    # scoring function gives them the same scores (judge_candidates scores them once)
+    scores[2 * m1:3 * m1] = scores[m1:2 * m1]
     grid = BD.grid_bundle(None, 0.6, 0.15)
     any_p = judge_candidates(sb.nb, w.nb, o["all"].nb, grid.nb, scores)
     opt = step_options()["verify"]
@@ -137,11 +147,17 @@ def test_judge_candidates_is_the_reference(room, seed):
         tr, _, nd = _trimmed_ref(scores[a0:a1], use, opt.trim)
         md = max(_trimmed_ref(scores[m1 + a0:m1 + a1], use, opt.trim)[0],
                  _trimmed_ref(scores[2 * m1 + a0:2 * m1 + a1], use, opt.trim)[0])
-        assert w.verdict.reflected_score[c] == pytest.approx(tr, abs=1e-12)
-        assert w.verdict.measured_score[c] == pytest.approx(md, abs=1e-12)
         i, ju = w.cand.gaps[c]
         inner = np.arange(i + 1, ju) % N
         nret = int(sb.valid[inner].sum())
+        base_ok = (nd >= opt.min_points and nret >= opt.min_return_share * inner.size
+                   and (tr >= opt.tau or tr > md))
+        if base_ok:  # the exact trimmed means
+            assert w.verdict.reflected_score[c] == pytest.approx(tr, abs=1e-12)
+            assert w.verdict.measured_score[c] == pytest.approx(md, abs=1e-12)
+        else:  # or, where bounds ruled the candidate out, those bounds
+            assert w.verdict.reflected_score[c] >= tr - 1e-12
+            assert w.verdict.measured_score[c] <= md + 1e-12
         assert geometric_ok(sb.valid, w.cand.gaps, w.refl.nb, c, opt.nb) == (
             nd >= opt.min_points and nret >= opt.min_return_share * inner.size)
         sup = min(scores[3 * m1 + NSUP * 2 * c], scores[3 * m1 + NSUP * (2 * c + 1)])
