@@ -27,6 +27,8 @@ from .model import (
 )
 
 EFFECTS = ("range_bias", "latency", "mount_offset", "motion_distortion")
+#: the mount offset fitted as a yaw alone (:meth:`Geometric.cv_mount`)
+MOUNT_YAW_ONLY = frozenset({("mount_offset", "x_m"), ("mount_offset", "y_m")})
 MOTION = ("latency", "motion_distortion")  # need motion (odometry / a moving reference)
 
 #: smallest effect that matters (practical significance, on top of the held-out gain)
@@ -39,12 +41,16 @@ PROFILE_KEYS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
 
 
 def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
-                  stamp_beam: str | None = None) -> Candidate:
+                  stamp_beam: str | None = None, held: frozenset = frozenset()) -> Candidate:
+    """The candidate ``name`` on top of ``base``, cross-validated (fitted with the base's
+    effects on the training folds, scored on the held-out one against ``base_fits``);
+    ``held``: slots of ``name`` held at their default (0) in every fit."""
     gains, fold_params, n_beams = [], [], 0
     free = list(base.geometric) + [name]
+    held = frozenset(base.held) | frozenset(held)
     for k, test in enumerate(ctx.folds):
         train = ctx.train_of(k)
-        m = fit_geometric(ctx, base, free, train, stamp_beam)
+        m = fit_geometric(ctx, base, free, train, stamp_beam, held=held)
         ws = fit_sigma(ctx, m, train)
         ll_new, _ = heldout_range(ctx, m, ws, test)
         bm, bws = base_fits[k]
@@ -53,9 +59,9 @@ def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
         fold_params.append(m.geometric[name])
         n_beams += int(ctx.obs.z[test].size)
     allidx = np.arange(ctx.obs.n_scans)
-    full = fit_geometric(ctx, base, free, allidx, stamp_beam)
+    full = fit_geometric(ctx, base, free, allidx, stamp_beam, held=held)
     params = dict(full.geometric[name])
-    unc = jackknife(fold_params, SLOTS[name])
+    unc = jackknife(fold_params, [p for p in SLOTS[name] if (name, p) not in held])
     if name == "motion_distortion":
         params["stamp_beam"] = full.stamp_beam
     return Candidate(name, params, unc, gains, n_beams, float(sum(gains)) / max(n_beams, 1),
@@ -118,6 +124,11 @@ class Geometric:
             return (f"Each scan was measured {1000 * p['delay_s']:.1f} ms before its stamp, so the"
                     f" whole scan is shifted by the robot's motion over that delay (rotated in "
                     f"turns): a timestamp latency between the scanner and the robot clock.")
+        if name == "mount_offset" and p.get("fitted") == "yaw":
+            return (f"The laser is turned {math.degrees(p['yaw_rad']):+.2f} deg on its declared "
+                    f"mount (fitted as a yaw alone: freeing its x and y as well gained less "
+                    f"than the margin held out): an extrinsic calibration error that rotates "
+                    f"every scan.")
         if name == "mount_offset":
             return (f"The laser sits {100 * p['x_m']:+.1f} cm / {100 * p['y_m']:+.1f} cm and "
                     f"{math.degrees(p['yaw_rad']):+.2f} deg off its declared mount: an extrinsic "
@@ -133,6 +144,54 @@ class Geometric:
         for k, v in unc.items():
             out[f"{k}_std"] = v
         return out
+
+    def cv_mount(self, ctx: Context, model: Model, bf: list) -> Candidate:
+        """The mount offset, in full (x, y, yaw) and in yaw alone (the laser turned on its
+        declared mount, x and y held at 0); the full one only when its held-out gain beats
+        the yaw alone by the margin. On a map built from the recording's own scans a few cm
+        of lateral and forward offset trade against the yaw (and against the range offset:
+        ahead of a 180 deg scanner, x moves the returns along their rays), so two more free
+        parameters fit the map's error and pull the yaw short (fr079, laser yawed 0.02 rad:
+        x -1.1 cm, y +1.2 cm, 10.5 mrad), while a real lever-arm offset gains held out by
+        far more than the margin. The yaw-alone fit is made only when the full one gains at
+        all (it costs a cross-validation)."""
+        full = cv_geometric(ctx, model, bf, "mount_offset")
+        if full.gain_per_beam <= 0:
+            return full
+        yaw = cv_geometric(ctx, model, bf, "mount_offset", held=MOUNT_YAW_ONLY)
+        if full.gain_per_beam > yaw.gain_per_beam + ctx.margin:
+            full.params["fitted"] = "x, y, yaw"
+            return full
+        yaw.params["fitted"] = "yaw"
+        yaw.params["full_fit_gain_per_beam"] = full.gain_per_beam
+        return yaw
+
+    def recheck_mount(self, ctx: Context, model: Model, accepted: list, notes: list
+                      ) -> Model:
+        """A mount offset accepted in full (x, y, yaw) before other geometric effects joined
+        is cross-validated again, full against yaw alone, on top of them (a range offset
+        accepted later takes back what the forward offset x stood for); the yaw alone
+        replaces it when the full one no longer beats it by the margin. Returns the model."""
+        mo = next((c for c in accepted if c.name == "mount_offset"), None)
+        if mo is None or mo.params.get("fitted") != "x, y, yaw" or accepted[-1] is mo:
+            return model
+        others = Model({k: dict(v) for k, v in model.geometric.items() if k != "mount_offset"},
+                       model.stamp_beam, map_error=model.map_error,
+                       held=model.held - MOUNT_YAW_ONLY)
+        c = self.cv_mount(ctx, others, base_fits(ctx, others))
+        if c.params.get("fitted") != "yaw":
+            return model
+        accept(ctx, c, self.significant(c.name, c.params, ctx.nominal_sigma))
+        if not c.accepted:
+            return model
+        notes.append(f"mount_offset: refitted as a yaw alone on top of the other geometric "
+                     f"effects (held-out gain {c.gain_per_beam:.4f} nats/beam; x, y and yaw "
+                     f"together {c.params['full_fit_gain_per_beam']:.4f})")
+        for k in ("params", "uncertainty", "gains", "n_beams", "gain_per_beam"):
+            setattr(mo, k, getattr(c, k))
+        m = c.model
+        return Model({k: dict(v) for k, v in m.geometric.items()}, m.stamp_beam,
+                     map_error=m.map_error, held=m.held)
 
     def refit(self, ctx: Context, model: Model, accepted: list) -> Model:
         """The accepted effects of ``model`` refitted jointly on all scans without its map
@@ -174,6 +233,8 @@ class Geometric:
                         if best is None or c.gain_per_beam > best.gain_per_beam:
                             best = c
                     c = best
+                elif name == "mount_offset":
+                    c = self.cv_mount(ctx, model, bf)
                 else:
                     c = cv_geometric(ctx, model, bf, name)
                 accept(ctx, c, self.significant(c.name, c.params, ctx.nominal_sigma))
@@ -194,7 +255,8 @@ class Geometric:
             accepted.append(best)
             last.pop(best.name)
             model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam,
-                          map_error=newm.map_error)
+                          map_error=newm.map_error, held=newm.held)
+        model = self.recheck_mount(ctx, model, accepted, notes)
         # final geometric parameters, jointly refitted
         if model.geometric:
             model = fit_geometric(ctx, model, list(model.geometric),

@@ -58,6 +58,9 @@ class Model:
     #: {"offsets": per map cell (flat) the real surface's distance behind the map's along its
     #: normal (m), "lam": the shrinkage sigma^2 / tau^2, ...}; None: the map is taken as exact
     map_error: dict | None = None
+    #: geometric parameter slots (effect, parameter) held at their value by every fit (e.g.
+    #: a mount offset fitted in yaw alone holds x_m and y_m at 0, :mod:`.geometric`)
+    held: frozenset = frozenset()
 
     def state(self) -> SimState:
         g = self.geometric
@@ -385,24 +388,97 @@ def range_loglik(r: np.ndarray, w: float, sigma: float, rmax: float) -> float:
     return float(np.log(g + u).sum() + (~fin).sum() * math.log(u))
 
 
+LINE_STEPS = (1.0, 2.0, 4.0, 8.0)  # step multiples tried while the likelihood improves
+LINE_BACK = (0.5, 0.25)  # and when the full step does not
+CONVERGED_NATS_PER_BEAM = 1e-6
+
+
+def _mixture_score(ctx: Context, m: Model, idx: np.ndarray) -> tuple[float, tuple]:
+    """The range log-likelihood of model ``m`` on scans ``idx`` with its hit mixture (w,
+    sigma) fitted: the quantity every candidate is scored by held out. Returns (loglik,
+    (r, mask, sim, w, sigma))."""
+    r, mask, sim = residuals(ctx, m, idx)
+    w, s = fit_mixture(r[mask], ctx.obs.range_max)
+    return range_loglik(r[mask], w, s, ctx.obs.range_max), (r, mask, sim, w, s)
+
+
+def _moved(m: Model, slots: list, step: np.ndarray, lims: np.ndarray) -> Model:
+    g = {k: dict(v) for k, v in m.geometric.items()}
+    for (name, p), d in zip(slots, np.clip(step, -lims, lims)):
+        if np.isfinite(d):
+            g[name][p] += float(d)
+    if "motion_distortion" in g:
+        md = g["motion_distortion"]
+        md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
+    return Model(g, m.stamp_beam, m.raydrop, map_error=m.map_error, held=m.held)
+
+
+def _line_search(ctx: Context, m: Model, slots: list, step: np.ndarray, lims: np.ndarray,
+                 ll: float, idx: np.ndarray) -> tuple | None:
+    """The best of ``m`` moved by multiples of the Gauss-Newton ``step`` (LINE_STEPS while the
+    likelihood keeps improving, else LINE_BACK), by the mixture likelihood; None when none
+    improves on ``ll``. The Gauss-Newton step is short on a map built from noisy scans: the
+    range derivatives come from wall normals estimated from a few cells, and their noise
+    dilutes the least-squares slope (errors in the regressors), by a factor two for the
+    mount yaw on fr079 (0.0093 rad for 0.02 in one step, the likelihood peaking at 0.020)."""
+    best = None
+    for a in LINE_STEPS:
+        mm = _moved(m, slots, a * step, lims)
+        l2, aux = _mixture_score(ctx, mm, idx)
+        if l2 > (best[0] if best else ll):
+            best = (l2, mm, aux)
+        else:
+            break
+    if best is None:
+        for a in LINE_BACK:
+            mm = _moved(m, slots, a * step, lims)
+            l2, aux = _mixture_score(ctx, mm, idx)
+            if l2 > ll:
+                return l2, mm, aux
+    return best
+
+
 def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
-                  stamp_beam: str | None = None) -> Model:
+                  stamp_beam: str | None = None, held: frozenset | None = None) -> Model:
     """Gauss-Newton over the parameters of the ``free`` geometric effects on scans ``idx``
-    (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``."""
+    (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``; the slots of
+    ``held`` (default: the model's own) stay where they are. Without a map error in the
+    model the fit maximizes the range likelihood every candidate is scored by: each step is
+    weighted by the hit mixture's responsibilities and taken by a line search on that
+    likelihood (:func:`_line_search`), until it improves by less than
+    CONVERGED_NATS_PER_BEAM (at most GN_ITERS steps). With a map error (per-cell offsets, a
+    nuisance projected out of every step) the robust Gauss-Newton steps are taken in full."""
     idx = fit_scans(idx)
+    held = model.held if held is None else frozenset(held)
     m = Model({k: dict(v) for k, v in model.geometric.items()},
-              stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error)
+              stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error,
+              held=held)
     for name in free:
         m.geometric.setdefault(name, _default_params(name))
-    slots = [(name, p) for name in free for p in SLOTS[name]]
+    slots = [(name, p) for name in free for p in SLOTS[name] if (name, p) not in held]
+    if not slots:
+        return m
+    lims = np.array([{"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
+                      "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p] for _, p in slots])
+    search = m.map_error is None
+    rmax = ctx.obs.range_max
+    if search:
+        ll, cur = _mixture_score(ctx, m, idx)
     for _ in range(GN_ITERS):
-        r, mask, sim = residuals(ctx, m, idx)
+        if search:
+            r, mask, sim, w_hit, s_hit = cur
+        else:
+            r, mask, sim = residuals(ctx, m, idx)
         use = mask & np.isfinite(r)
         if use.sum() < 50:
             break
         rr = r[use]
-        s_rob = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 0.003)
-        wts = (np.abs(rr - np.median(rr)) < 3.0 * s_rob).astype(np.float64)
+        if search:  # the hit mixture's responsibilities (EM weights of the scored likelihood)
+            g = w_hit * np.exp(-0.5 * (rr / s_hit) ** 2) / (s_hit * math.sqrt(2 * math.pi))
+            wts = g / (g + (1 - w_hit) / rmax)
+        else:
+            s_rob = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 0.003)
+            wts = (np.abs(rr - np.median(rr)) < 3.0 * s_rob).astype(np.float64)
         st = m.state()
         cols = []
         for name, p in slots:
@@ -431,15 +507,17 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
             step = np.linalg.solve(hess, jw.T @ rr)
         except np.linalg.LinAlgError:
             break
-        for (name, p), d in zip(slots, step):
-            if not np.isfinite(d):
-                continue
-            lim = {"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
-                   "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p]
-            m.geometric[name][p] += float(np.clip(d, -lim, lim))
-        if "motion_distortion" in m.geometric:
-            md = m.geometric["motion_distortion"]
-            md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
+        step = np.where(np.isfinite(step), step, 0.0)
+        if search:
+            found = _line_search(ctx, m, slots, step, lims, ll, idx)
+            if found is None:
+                break
+            gain = found[0] - ll
+            ll, m, cur = found
+            if gain < CONVERGED_NATS_PER_BEAM * max(int(mask.sum()), 1):
+                break
+            continue
+        m = _moved(m, slots, step, lims)
         if np.all(np.abs(step) < 1e-6):
             break
     if m.map_error is not None:

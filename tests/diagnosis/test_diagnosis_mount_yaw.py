@@ -1,0 +1,75 @@
+"""The geometric fit on a map whose wall normals are noisy (a map built from noisy scans): the
+range derivatives are taken from those normals, so one Gauss-Newton step falls short (errors
+in the regressors dilute the least-squares slope); the line search on the range likelihood
+(:func:`mcl.diagnosis.model.fit_geometric`) reaches the likelihood's peak, and a mount
+offset fitted as a yaw alone holds x and y at 0 (:data:`mcl.diagnosis.geometric.
+MOUNT_YAW_ONLY`). A few dozen scans on the control map, no recording: a few seconds."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcl.diagnosis import model as dm
+from mcl.diagnosis.geometric import MOUNT_YAW_ONLY
+from mcl.diagnosis.model import Context, Model, fit_geometric, fit_mixture, range_loglik
+from mcl.diagnosis.residuals import MapCaster, SimState, make_observations, simulate
+from mcl.maps import load_map
+
+CONTROL_MAP = Path(__file__).resolve().parents[2] / "maps" / "control.yaml"
+YAW = 0.02
+
+
+@pytest.fixture(scope="module")
+def noisy_ctx():
+    rng = np.random.default_rng(7)
+    caster = MapCaster(load_map(CONTROL_MAP))
+    # wall normals off by 0.3 rad RMS from cell to cell, as on a map drawn from noisy scans
+    caster.normal = caster.normal + rng.normal(0.0, 0.3, caster.normal.shape)
+    n = 40
+    t = np.arange(n) * 0.1
+    poses = np.column_stack([np.linspace(1.5, 8.5, n), np.full(n, 1.2),
+                             0.3 * np.sin(np.linspace(0.0, 6.0, n))])
+    bearings = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    blank = make_observations(t, np.zeros((n, bearings.size)), bearings, (0.0, 0.0, 0.0),
+                              0.05, 20.0, t, poses, False, 0.0)
+    truth = simulate(blank, caster, SimState(mount_offset=(0.0, 0.0, YAW)))
+    z = truth["z"] + rng.normal(0.0, 0.01, truth["z"].shape)
+    obs = make_observations(t, z, bearings, (0.0, 0.0, 0.0), 0.05, 20.0, t, poses, False, 0.0)
+    return Context(obs, caster, skip_motion=True)
+
+
+def loglik(ctx, m):
+    idx = np.arange(ctx.obs.n_scans)
+    r, mask, _ = dm.residuals(ctx, m, idx)
+    w, s = fit_mixture(r[mask], ctx.obs.range_max)
+    return range_loglik(r[mask], w, s, ctx.obs.range_max) / max(int(mask.sum()), 1)
+
+
+def test_yaw_alone_reaches_the_likelihood_peak(noisy_ctx, monkeypatch):
+    idx = np.arange(noisy_ctx.obs.n_scans)
+    m = fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
+    p = m.geometric["mount_offset"]
+    assert p["x_m"] == 0.0 and p["y_m"] == 0.0
+    assert m.held == MOUNT_YAW_ONLY
+    assert abs(p["yaw_rad"] - YAW) < 1e-3
+    # one plain Gauss-Newton step (no line search) falls short of it, and scores lower
+    monkeypatch.setattr(dm, "LINE_STEPS", (1.0,))
+    monkeypatch.setattr(dm, "GN_ITERS", 1)
+    one = fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
+    assert abs(one.geometric["mount_offset"]["yaw_rad"] - YAW) > abs(p["yaw_rad"] - YAW)
+    assert loglik(noisy_ctx, m) > loglik(noisy_ctx, one)
+
+
+def test_held_slots_stay_through_later_fits(noisy_ctx):
+    """A model holding x and y keeps them held when refitted with another effect free."""
+    idx = np.arange(noisy_ctx.obs.n_scans)
+    m = fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
+    m2 = fit_geometric(noisy_ctx, m, ["mount_offset", "range_bias"], idx)
+    assert m2.geometric["mount_offset"]["x_m"] == 0.0
+    assert m2.geometric["mount_offset"]["y_m"] == 0.0
+    assert abs(m2.geometric["range_bias"]["offset_m"]) < 0.005
+    assert abs(m2.geometric["mount_offset"]["yaw_rad"] - YAW) < 1e-3
