@@ -53,6 +53,16 @@ YAW_TOL = 0.002
 SEG_TOL = 0.1
 
 
+def git_commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
 def frame_poses(frames, rec, poses_path) -> Trajectory:
     """Base poses at every frame's scan stamp (the reference along the odometry)."""
     m = rec.laser_mount
@@ -177,6 +187,10 @@ def main() -> None:
             mo = fs.get("mount_offset", {}).get("parameters", {})
             row = {"wall_s": wall, "scans": doc["scans"], "truth": truth, "findings": summary(doc),
                    "rejected": {r["effect"]: r.get("reason", "") for r in doc["rejected"]},
+                   "rejected_mount_offset": next(
+                       ({k: v for k, v in r["parameters"].items() if k != "where"}
+                        for r in doc["rejected"] if r["effect"] == "mount_offset"), None),
+                   "code": git_commit(),
                    "notes": [n for n in doc["notes"] if "reference poses" in n]}
             if case == "mirror":
                 segs = fs.get("mirror", {}).get("parameters", {}).get("segments", [])
