@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from .map_error import band_note
 from .model import (
     SLOTS,
     Candidate,
@@ -20,6 +21,7 @@ from .model import (
     accept,
     base_fits,
     fit_geometric,
+    fit_scans,
     fit_sigma,
     heldout_range,
     jackknife,
@@ -265,6 +267,9 @@ class Geometric:
                 c.params.update({k: v for k, v in model.geometric[c.name].items()})
                 if c.name == "range_bias":
                     offset_interval(ctx, model, c)
+                    note = band_note(ctx, model, fit_scans(np.arange(ctx.obs.n_scans)))
+                    if note:
+                        notes.append(note)
         return model, accepted, list(last.values()), notes
 
 

@@ -43,6 +43,79 @@ PLACE_M = 0.01
 TOP_PLACES = 6
 
 
+BAND_MAX_CELLS = 6
+#: a band profile whose deep bands (3+ cells) sit this far (m, along the normal) behind its
+#: one-cell walls says the map draws surfaces as bands (a map built from scans)
+BAND_STEP_M = 0.01
+BAND_MIN_BEAMS = 200
+
+
+def band_depth(caster, sim: dict, use: np.ndarray) -> np.ndarray:
+    """Per beam of ``use`` (a mask over the simulation ``sim``'s beams, each hitting a cell):
+    how many occupied cells in a row the map has from the hit cell on along the surface
+    normal, into the wall (1 .. BAND_MAX_CELLS). A drawn wall is as deep as it is thick; a map
+    built from scans draws a surface as a band as deep as the scans' end points scatter."""
+    blk = caster.blocked
+    h, w = blk.shape
+    c = sim["cell"][use]
+    iy, ix = c // w, c % w
+    n = sim["normal"][use]
+    co, so = math.cos(-caster.oyaw), math.sin(-caster.oyaw)
+    ngx, ngy = co * n[:, 0] - so * n[:, 1], so * n[:, 0] + co * n[:, 1]
+    cnt = np.ones(c.size, dtype=np.int64)
+    alive = np.ones(c.size, dtype=bool)
+    for k in range(1, BAND_MAX_CELLS):
+        px = np.floor(ix + 0.5 + k * ngx).astype(np.int64)
+        py = np.floor(iy + 0.5 + k * ngy).astype(np.int64)
+        inside = (px >= 0) & (px < w) & (py >= 0) & (py < h)
+        occ = np.zeros(c.size, dtype=bool)
+        occ[inside] = blk[py[inside], px[inside]] > 0
+        alive &= occ
+        cnt += alive
+    return cnt
+
+
+def band_profile(ctx: Context, model: Model, idx: np.ndarray) -> dict:
+    """The model's residuals on scans ``idx`` (inliers within 0.3 m, along the surface normal:
+    r cos(incidence)) by the depth of the band of occupied cells each beam meets
+    (:func:`band_depth`): {cells: (median m, beams)} for depths with BAND_MIN_BEAMS beams."""
+    r, mask, sim = residuals(ctx, model, idx)
+    use = mask & np.isfinite(r) & (sim["cell"] >= 0) & (np.abs(np.nan_to_num(r, nan=1.0)) < 0.3)
+    if use.sum() < BAND_MIN_BEAMS:
+        return {}
+    cnt = band_depth(ctx.caster, sim, use)
+    rn = r[use] / offset_gain(sim["incidence"][use])
+    out = {}
+    for k in range(1, BAND_MAX_CELLS + 1):
+        sel = cnt == k
+        if sel.sum() >= BAND_MIN_BEAMS:
+            out[k] = (float(np.median(rn[sel])), int(sel.sum()))
+    return out
+
+
+def band_note(ctx: Context, model: Model, idx: np.ndarray) -> str | None:
+    """A note when the residual grows with the depth of the map's bands of occupied cells (by
+    BAND_STEP_M or more from one-cell walls to bands of 3 cells or deeper): then the map draws
+    its surfaces as bands, as one built from scans does, and where the surface lies in its
+    band (the mapper's convention) is in a constant range offset against it; None otherwise."""
+    prof = band_profile(ctx, model, idx)
+    deep = [v for k, v in prof.items() if k >= 3]
+    if 1 not in prof or not deep:
+        return None
+    r1 = prof[1][0]
+    rd = sum(m * n for m, n in deep) / sum(n for _, n in deep)
+    if rd - r1 < BAND_STEP_M:
+        return None
+    cells = ", ".join(f"{1000 * m:+.0f} mm at {k}" for k, (m, _) in sorted(prof.items()))
+    return (f"range offset and the map: against this map the residual along the surface normal "
+            f"grows with the depth of the band of occupied cells a beam meets ({cells} cells "
+            f"deep, medians): the map draws its surfaces as bands a few cells deep, as a map "
+            f"built from scans does, and where a surface lies in its band is the mapper's "
+            f"convention, not the sensor's; a constant range offset against such a map is "
+            f"not the sensor's alone (a map built from the same sensor's scans carries its "
+            f"offset)")
+
+
 def places(ctx: Context, me: dict, top: int = TOP_PLACES) -> list[dict]:
     """Connected groups of seen map cells whose surface is off by more than PLACE_M in the same
     direction, largest first: {min_xy, max_xy (map frame, m), cells, mean_offset_m}."""

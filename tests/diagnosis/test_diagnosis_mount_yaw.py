@@ -73,3 +73,46 @@ def test_held_slots_stay_through_later_fits(noisy_ctx):
     assert m2.geometric["mount_offset"]["y_m"] == 0.0
     assert abs(m2.geometric["range_bias"]["offset_m"]) < 0.005
     assert abs(m2.geometric["mount_offset"]["yaw_rad"] - YAW) < 1e-3
+
+
+def band_room():
+    """A 3 x 3 m room (5 cm cells): the left and lower walls one cell thick, the right and
+    upper ones three cells deep (a map drawing its surfaces as bands)."""
+    from mcl.maps import FREE, OCCUPIED, OccupancyMap
+
+    data = np.full((64, 64), FREE, dtype=np.int8)
+    data[:, 2] = data[2, :] = OCCUPIED
+    data[:, 59:62] = data[59:62, :] = OCCUPIED
+    return OccupancyMap(data, 0.05, origin=(0.0, 0.0, 0.0))
+
+
+def test_band_depth_and_note():
+    from mcl.diagnosis.map_error import band_depth, band_note
+
+    caster = MapCaster(band_room())
+    n = 20
+    t = np.arange(n) * 0.1
+    poses = np.column_stack([np.linspace(1.2, 1.8, n), np.linspace(1.3, 1.7, n), np.zeros(n)])
+    bearings = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    blank = make_observations(t, np.zeros((n, 360)), bearings, (0.0, 0.0, 0.0), 0.05, 20.0, t,
+                              poses, False, 0.0)
+    sim = simulate(blank, caster, SimState())
+    hit = np.isfinite(sim["z"]) & (sim["cell"] >= 0)
+    depth = band_depth(caster, sim, hit)
+    # beams straight right (bearing 0) meet the 3-cell wall, straight left the 1-cell one
+    row = np.zeros_like(sim["z"], dtype=np.int64)
+    row[hit] = depth
+    assert (row[:, 180] == 3).all() and (row[:, 0] == 1).all()
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, 0.005, sim["z"].shape)
+    # drawn walls: the real surface is the band's near face, no note
+    ctx = Context(make_observations(t, sim["z"] + noise, bearings, (0.0, 0.0, 0.0), 0.05, 20.0,
+                                    t, poses, False, 0.0), caster, skip_motion=True)
+    assert band_note(ctx, Model(), np.arange(n)) is None
+    # a map built from scans: the surface at the band's centre, one cell behind its near one
+    behind = np.zeros_like(sim["z"])
+    behind[hit] = (depth - 1) / 2 * 0.05 / np.cos(sim["incidence"][hit])
+    ctx = Context(make_observations(t, sim["z"] + behind + noise, bearings, (0.0, 0.0, 0.0),
+                                    0.05, 20.0, t, poses, False, 0.0), caster, skip_motion=True)
+    note = band_note(ctx, Model(), np.arange(n))
+    assert note is not None and "+0 mm at 1" in note and "+50 mm at 3" in note
