@@ -398,8 +398,32 @@ def _mixture_score(ctx: Context, m: Model, idx: np.ndarray) -> tuple[float, tupl
     sigma) fitted: the quantity every candidate is scored by held out. Returns (loglik,
     (r, mask, sim, w, sigma))."""
     r, mask, sim = residuals(ctx, m, idx)
-    w, s = fit_mixture(r[mask], ctx.obs.range_max)
-    return range_loglik(r[mask], w, s, ctx.obs.range_max), (r, mask, sim, w, s)
+    rs = r[mask]
+    if m.map_error is not None:
+        rs = _profiled(m, r, mask, sim)
+    w, s = fit_mixture(rs, ctx.obs.range_max)
+    return range_loglik(rs, w, s, ctx.obs.range_max), (r, mask, sim, w, s)
+
+
+def _profiled(m: Model, r: np.ndarray, mask: np.ndarray, sim: dict) -> np.ndarray:
+    """The residuals ``r[mask]`` with the map's per-cell surface offsets profiled out (what
+    the fit of the geometry with a map error moves: the ridge projection of
+    :func:`project_cells` over the inliers, 3.5 robust sigma) instead of held at the model's
+    offsets, so that the line search scores the geometry as the step was computed."""
+    rs = r[mask].copy()
+    face = sim["face"][mask]
+    ok = np.isfinite(rs) & (face >= 0)
+    if ok.sum() < 50:
+        return rs
+    raw = rs[ok] + map_shift(m.map_error["offsets"], {"face": face[ok][None, :],
+                                                      "incidence": sim["incidence"][mask][
+                                                          ok][None, :]})[0]
+    s_rob = max(1.4826 * float(np.median(np.abs(rs[ok] - np.median(rs[ok])))), 0.003)
+    wts = (np.abs(rs[ok] - np.median(rs[ok])) < 3.5 * s_rob).astype(np.float64)
+    g = offset_gain(sim["incidence"][mask][ok])
+    _, cell = np.unique(face[ok], return_inverse=True)
+    rs[ok] = project_cells(raw, cell, g, wts, m.map_error["lam"])
+    return rs
 
 
 def _moved(m: Model, slots: list, step: np.ndarray, lims: np.ndarray) -> Model:
@@ -442,12 +466,13 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
                   stamp_beam: str | None = None, held: frozenset | None = None) -> Model:
     """Gauss-Newton over the parameters of the ``free`` geometric effects on scans ``idx``
     (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``; the slots of
-    ``held`` (default: the model's own) stay where they are. Without a map error in the
-    model the fit maximizes the range likelihood every candidate is scored by: each step is
-    weighted by the hit mixture's responsibilities and taken by a line search on that
-    likelihood (:func:`_line_search`), until it improves by less than
-    CONVERGED_NATS_PER_BEAM (at most GN_ITERS steps). With a map error (per-cell offsets, a
-    nuisance projected out of every step) the robust Gauss-Newton steps are taken in full."""
+    ``held`` (default: the model's own) stay where they are. The fit maximizes the range
+    likelihood every candidate is scored by: each Gauss-Newton step is taken by a line search
+    on that likelihood (:func:`_line_search`), until it improves by less than
+    CONVERGED_NATS_PER_BEAM (at most GN_ITERS steps). Without a map error the steps are
+    weighted by the hit mixture's responsibilities; with one (per-cell surface offsets, a
+    nuisance) by the robust inliers, the offsets projected out of every step and profiled
+    out of the likelihood the line search compares (:func:`_profiled`)."""
     idx = fit_scans(idx)
     held = model.held if held is None else frozenset(held)
     m = Model({k: dict(v) for k, v in model.geometric.items()},
@@ -460,20 +485,15 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
         return m
     lims = np.array([{"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
                       "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p] for _, p in slots])
-    search = m.map_error is None
     rmax = ctx.obs.range_max
-    if search:
-        ll, cur = _mixture_score(ctx, m, idx)
+    ll, cur = _mixture_score(ctx, m, idx)
     for _ in range(GN_ITERS):
-        if search:
-            r, mask, sim, w_hit, s_hit = cur
-        else:
-            r, mask, sim = residuals(ctx, m, idx)
+        r, mask, sim, w_hit, s_hit = cur
         use = mask & np.isfinite(r)
         if use.sum() < 50:
             break
         rr = r[use]
-        if search:  # the hit mixture's responsibilities (EM weights of the scored likelihood)
+        if m.map_error is None:  # the hit mixture's responsibilities (EM weights of the score)
             g = w_hit * np.exp(-0.5 * (rr / s_hit) ** 2) / (s_hit * math.sqrt(2 * math.pi))
             wts = g / (g + (1 - w_hit) / rmax)
         else:
@@ -508,17 +528,12 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
         except np.linalg.LinAlgError:
             break
         step = np.where(np.isfinite(step), step, 0.0)
-        if search:
-            found = _line_search(ctx, m, slots, step, lims, ll, idx)
-            if found is None:
-                break
-            gain = found[0] - ll
-            ll, m, cur = found
-            if gain < CONVERGED_NATS_PER_BEAM * max(int(mask.sum()), 1):
-                break
-            continue
-        m = _moved(m, slots, step, lims)
-        if np.all(np.abs(step) < 1e-6):
+        found = _line_search(ctx, m, slots, step, lims, ll, idx)
+        if found is None:
+            break
+        gain = found[0] - ll
+        ll, m, cur = found
+        if gain < CONVERGED_NATS_PER_BEAM * max(int(mask.sum()), 1):
             break
     if m.map_error is not None:
         m.map_error = fit_map_offsets(ctx, m, idx)
