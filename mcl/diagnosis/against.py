@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import Context, Model, fit_geometric, fit_mixture, rmse
+from .geometric import fit_geometric
+from .model import Context, Model, fit_mixture, rmse
 from .pairing import (
     BeamMap,
     Pairing,

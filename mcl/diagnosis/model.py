@@ -12,10 +12,11 @@ Beam likelihood (per held-out beam, nats), two independent parts:
   incidence_deg) / width_deg))`` (raydrop).
 
 Geometric effects are parameters of :class:`mcl.diagnosis.residuals.SimState` (``SLOTS``),
-fitted jointly by Gauss-Newton (robust weights, re-cast after every step,
-:func:`fit_geometric`). Each candidate is scored by block cross-validation over contiguous
-trajectory segments (``Context.folds``): fitted on the other folds, scored on the held-out
-one, against the model without it fitted on the same scans (:func:`base_fits`). An effect is
+fitted jointly by Gauss-Newton (re-cast after every step, a line search on the range
+likelihood, :func:`mcl.diagnosis.geometric.fit_geometric`). Each candidate is scored by
+block cross-validation over contiguous trajectory segments (``Context.folds``): fitted on
+the other folds, scored on the held-out one, against the model without it fitted on the
+same scans (:func:`mcl.diagnosis.geometric.base_fits`). An effect is
 accepted (:func:`accept`) when the held-out gain per beam exceeds ``margin``, is positive in
 all but at most one fold, and its family finds the fitted value practically significant.
 Uncertainties are the jackknife spread of the fold fits (:func:`jackknife`).
@@ -35,7 +36,6 @@ from .segments import SpecularCaster, apply_to_sim
 
 W0 = 0.9
 MAX_FIT_SCANS = 300
-GN_ITERS = 5
 SIM_CACHE_BYTES = 384 * 2 ** 20  # memoized simulations of a Context (Context.simulate)
 
 #: parameter slots of each geometric effect in the Gauss-Newton vector
@@ -87,12 +87,6 @@ class Model:
                 sec.setdefault("transmission", []).append(float(s["transmission"]))
         return out
 
-
-
-def _default_params(name: str) -> dict:
-    return {"range_bias": {"scale": 1.0, "offset_m": 0.0}, "latency": {"delay_s": 0.0},
-            "mount_offset": {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0},
-            "motion_distortion": {"scan_time_s": 0.0}}[name]
 
 
 class Context:
@@ -388,158 +382,6 @@ def range_loglik(r: np.ndarray, w: float, sigma: float, rmax: float) -> float:
     return float(np.log(g + u).sum() + (~fin).sum() * math.log(u))
 
 
-LINE_STEPS = (1.0, 2.0, 4.0, 8.0)  # step multiples tried while the likelihood improves
-LINE_BACK = (0.5, 0.25)  # and when the full step does not
-CONVERGED_NATS_PER_BEAM = 1e-6
-
-
-def _mixture_score(ctx: Context, m: Model, idx: np.ndarray) -> tuple[float, tuple]:
-    """The range log-likelihood of model ``m`` on scans ``idx`` with its hit mixture (w,
-    sigma) fitted: the quantity every candidate is scored by held out. Returns (loglik,
-    (r, mask, sim, w, sigma))."""
-    r, mask, sim = residuals(ctx, m, idx)
-    rs = r[mask]
-    if m.map_error is not None:
-        rs = _profiled(m, r, mask, sim)
-    w, s = fit_mixture(rs, ctx.obs.range_max)
-    return range_loglik(rs, w, s, ctx.obs.range_max), (r, mask, sim, w, s)
-
-
-def _profiled(m: Model, r: np.ndarray, mask: np.ndarray, sim: dict) -> np.ndarray:
-    """The residuals ``r[mask]`` with the map's per-cell surface offsets profiled out (what
-    the fit of the geometry with a map error moves: the ridge projection of
-    :func:`project_cells` over the inliers, 3.5 robust sigma) instead of held at the model's
-    offsets, so that the line search scores the geometry as the step was computed."""
-    rs = r[mask].copy()
-    face = sim["face"][mask]
-    ok = np.isfinite(rs) & (face >= 0)
-    if ok.sum() < 50:
-        return rs
-    raw = rs[ok] + map_shift(m.map_error["offsets"], {"face": face[ok][None, :],
-                                                      "incidence": sim["incidence"][mask][
-                                                          ok][None, :]})[0]
-    s_rob = max(1.4826 * float(np.median(np.abs(rs[ok] - np.median(rs[ok])))), 0.003)
-    wts = (np.abs(rs[ok] - np.median(rs[ok])) < 3.5 * s_rob).astype(np.float64)
-    g = offset_gain(sim["incidence"][mask][ok])
-    _, cell = np.unique(face[ok], return_inverse=True)
-    rs[ok] = project_cells(raw, cell, g, wts, m.map_error["lam"])
-    return rs
-
-
-def _moved(m: Model, slots: list, step: np.ndarray, lims: np.ndarray) -> Model:
-    g = {k: dict(v) for k, v in m.geometric.items()}
-    for (name, p), d in zip(slots, np.clip(step, -lims, lims)):
-        if np.isfinite(d):
-            g[name][p] += float(d)
-    if "motion_distortion" in g:
-        md = g["motion_distortion"]
-        md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
-    return Model(g, m.stamp_beam, m.raydrop, map_error=m.map_error, held=m.held)
-
-
-def _line_search(ctx: Context, m: Model, slots: list, step: np.ndarray, lims: np.ndarray,
-                 ll: float, idx: np.ndarray) -> tuple | None:
-    """The best of ``m`` moved by multiples of the Gauss-Newton ``step`` (LINE_STEPS while the
-    likelihood keeps improving, else LINE_BACK), by the mixture likelihood; None when none
-    improves on ``ll``. The Gauss-Newton step is short on a map built from noisy scans: the
-    range derivatives come from wall normals estimated from a few cells, and their noise
-    dilutes the least-squares slope (errors in the regressors), by a factor two for the
-    mount yaw on fr079 (0.0093 rad for 0.02 in one step, the likelihood peaking at 0.020)."""
-    best = None
-    for a in LINE_STEPS:
-        mm = _moved(m, slots, a * step, lims)
-        l2, aux = _mixture_score(ctx, mm, idx)
-        if l2 > (best[0] if best else ll):
-            best = (l2, mm, aux)
-        else:
-            break
-    if best is None:
-        for a in LINE_BACK:
-            mm = _moved(m, slots, a * step, lims)
-            l2, aux = _mixture_score(ctx, mm, idx)
-            if l2 > ll:
-                return l2, mm, aux
-    return best
-
-
-def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
-                  stamp_beam: str | None = None, held: frozenset | None = None) -> Model:
-    """Gauss-Newton over the parameters of the ``free`` geometric effects on scans ``idx``
-    (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``; the slots of
-    ``held`` (default: the model's own) stay where they are. The fit maximizes the range
-    likelihood every candidate is scored by: each Gauss-Newton step is taken by a line search
-    on that likelihood (:func:`_line_search`), until it improves by less than
-    CONVERGED_NATS_PER_BEAM (at most GN_ITERS steps). Without a map error the steps are
-    weighted by the hit mixture's responsibilities; with one (per-cell surface offsets, a
-    nuisance) by the robust inliers, the offsets projected out of every step and profiled
-    out of the likelihood the line search compares (:func:`_profiled`)."""
-    idx = fit_scans(idx)
-    held = model.held if held is None else frozenset(held)
-    m = Model({k: dict(v) for k, v in model.geometric.items()},
-              stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error,
-              held=held)
-    for name in free:
-        m.geometric.setdefault(name, _default_params(name))
-    slots = [(name, p) for name in free for p in SLOTS[name] if (name, p) not in held]
-    if not slots:
-        return m
-    lims = np.array([{"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
-                      "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p] for _, p in slots])
-    rmax = ctx.obs.range_max
-    ll, cur = _mixture_score(ctx, m, idx)
-    for _ in range(GN_ITERS):
-        r, mask, sim, w_hit, s_hit = cur
-        use = mask & np.isfinite(r)
-        if use.sum() < 50:
-            break
-        rr = r[use]
-        if m.map_error is None:  # the hit mixture's responsibilities (EM weights of the score)
-            g = w_hit * np.exp(-0.5 * (rr / s_hit) ** 2) / (s_hit * math.sqrt(2 * math.pi))
-            wts = g / (g + (1 - w_hit) / rmax)
-        else:
-            s_rob = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 0.003)
-            wts = (np.abs(rr - np.median(rr)) < 3.0 * s_rob).astype(np.float64)
-        st = m.state()
-        cols = []
-        for name, p in slots:
-            if name == "range_bias":
-                cols.append(sim["z_geom"][use] if p == "scale" else np.ones(rr.size))
-            elif name == "latency":
-                cols.append(st.scale * sim["jac_delay"][use])
-            elif name == "mount_offset":
-                cols.append(st.scale * sim["jac_mount"][..., ("x_m", "y_m", "yaw_rad"
-                                                              ).index(p)][use])
-            else:
-                cols.append(st.scale * sim["jac_sweep"][use])
-        jac = np.column_stack(cols)
-        if m.map_error is not None:
-            # the map's per-cell surface offsets are free nuisance parameters: only what they
-            # cannot explain (along the ray rather than the surface normal, varying between
-            # scans) moves the geometry
-            cell, g = sim["face"][use], offset_gain(sim["incidence"][use])
-            rr = project_cells(rr, cell, g, wts, m.map_error["lam"])
-            jac = np.column_stack([project_cells(c, cell, g, wts, m.map_error["lam"])
-                                   for c in jac.T])
-        jw = jac * wts[:, None]
-        hess = jw.T @ jac
-        hess += np.eye(len(slots)) * 1e-9 * max(np.trace(hess), 1e-12)
-        try:
-            step = np.linalg.solve(hess, jw.T @ rr)
-        except np.linalg.LinAlgError:
-            break
-        step = np.where(np.isfinite(step), step, 0.0)
-        found = _line_search(ctx, m, slots, step, lims, ll, idx)
-        if found is None:
-            break
-        gain = found[0] - ll
-        ll, m, cur = found
-        if gain < CONVERGED_NATS_PER_BEAM * max(int(mask.sum()), 1):
-            break
-    if m.map_error is not None:
-        m.map_error = fit_map_offsets(ctx, m, idx)
-    return m
-
-
 def fit_sigma(ctx: Context, model: Model, idx: np.ndarray) -> tuple[float, float]:
     """(w, sigma) of the hit mixture of the model's residuals on scans ``idx``."""
     idx = fit_scans(idx)
@@ -610,30 +452,6 @@ def accept(ctx: Context, c: Candidate, significant: bool) -> None:
         c.reason = "the fitted value is too small to matter"
     else:
         c.accepted = True
-
-
-def with_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> Model:
-    """A copy of ``model`` with its map offsets refitted on scans ``idx`` only (what the held-
-    out folds are scored with); the model itself when it has none."""
-    if model.map_error is None:
-        return model
-    from dataclasses import replace
-
-    m = replace(model)
-    m.map_error = fit_map_offsets(ctx, model, idx)
-    return m
-
-
-def base_fits(ctx: Context, base: Model) -> list:
-    out = []
-    for k in range(len(ctx.folds)):
-        train = ctx.train_of(k)
-        if base.geometric:
-            m = fit_geometric(ctx, base, list(base.geometric), train)
-        else:
-            m = with_map_offsets(ctx, base, train)
-        out.append((m, fit_sigma(ctx, m, train)))
-    return out
 
 
 @runtime_checkable

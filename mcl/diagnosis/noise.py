@@ -15,12 +15,12 @@ import math
 
 import numpy as np
 
+from .geometric import base_fits
 from .model import (
     Candidate,
     Context,
     Model,
     accept,
-    base_fits,
     fit_mixture,
     fit_scans,
     jackknife,

@@ -1,7 +1,7 @@
 """The geometric fit on a map whose wall normals are noisy (a map built from noisy scans): the
 range derivatives are taken from those normals, so one Gauss-Newton step falls short (errors
 in the regressors dilute the least-squares slope); the line search on the range likelihood
-(:func:`mcl.diagnosis.model.fit_geometric`) reaches the likelihood's peak, and a mount
+(:func:`mcl.diagnosis.geometric.fit_geometric`) reaches the likelihood's peak, and a mount
 offset fitted as a yaw alone holds x and y at 0 (:data:`mcl.diagnosis.geometric.
 MOUNT_YAW_ONLY`). A few dozen scans on the control map, no recording: a few seconds."""
 
@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mcl.diagnosis import geometric as gn
 from mcl.diagnosis import model as dm
-from mcl.diagnosis.geometric import MOUNT_YAW_ONLY
-from mcl.diagnosis.model import Context, Model, fit_geometric, fit_mixture, range_loglik
+from mcl.diagnosis.geometric import MOUNT_YAW_ONLY, fit_geometric
+from mcl.diagnosis.model import Context, Model, fit_mixture, range_loglik
 from mcl.diagnosis.residuals import MapCaster, SimState, make_observations, simulate
 from mcl.maps import load_map
 
@@ -57,8 +58,8 @@ def test_yaw_alone_reaches_the_likelihood_peak(noisy_ctx, monkeypatch):
     assert m.held == MOUNT_YAW_ONLY
     assert abs(p["yaw_rad"] - YAW) < 1e-3
     # one plain Gauss-Newton step (no line search) falls short of it, and scores lower
-    monkeypatch.setattr(dm, "LINE_STEPS", (1.0,))
-    monkeypatch.setattr(dm, "GN_ITERS", 1)
+    monkeypatch.setattr(gn, "LINE_STEPS", (1.0,))
+    monkeypatch.setattr(gn, "GN_ITERS", 1)
     one = fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
     assert abs(one.geometric["mount_offset"]["yaw_rad"] - YAW) > abs(p["yaw_rad"] - YAW)
     assert loglik(noisy_ctx, m) > loglik(noisy_ctx, one)
