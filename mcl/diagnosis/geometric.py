@@ -12,21 +12,213 @@ import math
 
 import numpy as np
 
+from .map_error import band_note
 from .model import (
     SLOTS,
     Candidate,
     Context,
     Model,
     accept,
-    base_fits,
-    fit_geometric,
+    fit_map_offsets,
+    fit_mixture,
+    fit_scans,
     fit_sigma,
     heldout_range,
     jackknife,
+    map_shift,
+    offset_gain,
+    project_cells,
+    range_loglik,
+    residuals,
     rmse,
 )
 
+GN_ITERS = 5
+LINE_STEPS = (1.0, 2.0, 4.0, 8.0)  # step multiples tried while the likelihood improves
+LINE_BACK = (0.5, 0.25)  # and when the full step does not
+CONVERGED_NATS_PER_BEAM = 1e-6
+
+
+def _mixture_score(ctx: Context, m: Model, idx: np.ndarray) -> tuple[float, tuple]:
+    """The range log-likelihood of model ``m`` on scans ``idx`` with its hit mixture (w,
+    sigma) fitted: the quantity every candidate is scored by held out. Returns (loglik,
+    (r, mask, sim, w, sigma))."""
+    r, mask, sim = residuals(ctx, m, idx)
+    rs = r[mask]
+    if m.map_error is not None:
+        rs = _profiled(m, r, mask, sim)
+    w, s = fit_mixture(rs, ctx.obs.range_max)
+    return range_loglik(rs, w, s, ctx.obs.range_max), (r, mask, sim, w, s)
+
+
+def _profiled(m: Model, r: np.ndarray, mask: np.ndarray, sim: dict) -> np.ndarray:
+    """The residuals ``r[mask]`` with the map's per-cell surface offsets profiled out (what
+    the fit of the geometry with a map error moves: the ridge projection of
+    :func:`project_cells` over the inliers, 3.5 robust sigma) instead of held at the model's
+    offsets, so that the line search scores the geometry as the step was computed."""
+    rs = r[mask].copy()
+    face = sim["face"][mask]
+    ok = np.isfinite(rs) & (face >= 0)
+    if ok.sum() < 50:
+        return rs
+    raw = rs[ok] + map_shift(m.map_error["offsets"], {"face": face[ok][None, :],
+                                                      "incidence": sim["incidence"][mask][
+                                                          ok][None, :]})[0]
+    s_rob = max(1.4826 * float(np.median(np.abs(rs[ok] - np.median(rs[ok])))), 0.003)
+    wts = (np.abs(rs[ok] - np.median(rs[ok])) < 3.5 * s_rob).astype(np.float64)
+    g = offset_gain(sim["incidence"][mask][ok])
+    _, cell = np.unique(face[ok], return_inverse=True)
+    rs[ok] = project_cells(raw, cell, g, wts, m.map_error["lam"])
+    return rs
+
+
+def _moved(m: Model, slots: list, step: np.ndarray, lims: np.ndarray) -> Model:
+    g = {k: dict(v) for k, v in m.geometric.items()}
+    for (name, p), d in zip(slots, np.clip(step, -lims, lims)):
+        if np.isfinite(d):
+            g[name][p] += float(d)
+    if "motion_distortion" in g:
+        md = g["motion_distortion"]
+        md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
+    return Model(g, m.stamp_beam, m.raydrop, map_error=m.map_error, held=m.held)
+
+
+def _line_search(ctx: Context, m: Model, slots: list, step: np.ndarray, lims: np.ndarray,
+                 ll: float, idx: np.ndarray) -> tuple | None:
+    """The best of ``m`` moved by multiples of the Gauss-Newton ``step`` (LINE_STEPS while the
+    likelihood keeps improving, else LINE_BACK), by the mixture likelihood; None when none
+    improves on ``ll``. The Gauss-Newton step is short on a map built from noisy scans: the
+    range derivatives come from wall normals estimated from a few cells, and their noise
+    dilutes the least-squares slope (errors in the regressors), by a factor two for the
+    mount yaw on fr079 (0.0093 rad for 0.02 in one step, the likelihood peaking at 0.020)."""
+    best = None
+    for a in LINE_STEPS:
+        mm = _moved(m, slots, a * step, lims)
+        l2, aux = _mixture_score(ctx, mm, idx)
+        if l2 > (best[0] if best else ll):
+            best = (l2, mm, aux)
+        else:
+            break
+    if best is None:
+        for a in LINE_BACK:
+            mm = _moved(m, slots, a * step, lims)
+            l2, aux = _mixture_score(ctx, mm, idx)
+            if l2 > ll:
+                return l2, mm, aux
+    return best
+
+
+def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
+                  stamp_beam: str | None = None, held: frozenset | None = None) -> Model:
+    """Gauss-Newton over the parameters of the ``free`` geometric effects on scans ``idx``
+    (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``; the slots of
+    ``held`` (default: the model's own) stay where they are. The fit maximizes the range
+    likelihood every candidate is scored by: each Gauss-Newton step is taken by a line search
+    on that likelihood (:func:`_line_search`), until it improves by less than
+    CONVERGED_NATS_PER_BEAM (at most GN_ITERS steps). Without a map error the steps are
+    weighted by the hit mixture's responsibilities; with one (per-cell surface offsets, a
+    nuisance) by the robust inliers, the offsets projected out of every step and profiled
+    out of the likelihood the line search compares (:func:`_profiled`)."""
+    idx = fit_scans(idx)
+    held = model.held if held is None else frozenset(held)
+    m = Model({k: dict(v) for k, v in model.geometric.items()},
+              stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error,
+              held=held)
+    for name in free:
+        m.geometric.setdefault(name, default_params(name))
+    slots = [(name, p) for name in free for p in SLOTS[name] if (name, p) not in held]
+    if not slots:
+        return m
+    lims = np.array([{"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
+                      "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p] for _, p in slots])
+    rmax = ctx.obs.range_max
+    ll, cur = _mixture_score(ctx, m, idx)
+    for _ in range(GN_ITERS):
+        r, mask, sim, w_hit, s_hit = cur
+        use = mask & np.isfinite(r)
+        if use.sum() < 50:
+            break
+        rr = r[use]
+        if m.map_error is None:  # the hit mixture's responsibilities (EM weights of the score)
+            g = w_hit * np.exp(-0.5 * (rr / s_hit) ** 2) / (s_hit * math.sqrt(2 * math.pi))
+            wts = g / (g + (1 - w_hit) / rmax)
+        else:
+            s_rob = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 0.003)
+            wts = (np.abs(rr - np.median(rr)) < 3.0 * s_rob).astype(np.float64)
+        st = m.state()
+        cols = []
+        for name, p in slots:
+            if name == "range_bias":
+                cols.append(sim["z_geom"][use] if p == "scale" else np.ones(rr.size))
+            elif name == "latency":
+                cols.append(st.scale * sim["jac_delay"][use])
+            elif name == "mount_offset":
+                cols.append(st.scale * sim["jac_mount"][..., ("x_m", "y_m", "yaw_rad"
+                                                              ).index(p)][use])
+            else:
+                cols.append(st.scale * sim["jac_sweep"][use])
+        jac = np.column_stack(cols)
+        if m.map_error is not None:
+            # the map's per-cell surface offsets are free nuisance parameters: only what they
+            # cannot explain (along the ray rather than the surface normal, varying between
+            # scans) moves the geometry
+            cell, g = sim["face"][use], offset_gain(sim["incidence"][use])
+            rr = project_cells(rr, cell, g, wts, m.map_error["lam"])
+            jac = np.column_stack([project_cells(c, cell, g, wts, m.map_error["lam"])
+                                   for c in jac.T])
+        jw = jac * wts[:, None]
+        hess = jw.T @ jac
+        hess += np.eye(len(slots)) * 1e-9 * max(np.trace(hess), 1e-12)
+        try:
+            step = np.linalg.solve(hess, jw.T @ rr)
+        except np.linalg.LinAlgError:
+            break
+        step = np.where(np.isfinite(step), step, 0.0)
+        found = _line_search(ctx, m, slots, step, lims, ll, idx)
+        if found is None:
+            break
+        gain = found[0] - ll
+        ll, m, cur = found
+        if gain < CONVERGED_NATS_PER_BEAM * max(int(mask.sum()), 1):
+            break
+    if m.map_error is not None:
+        m.map_error = fit_map_offsets(ctx, m, idx)
+    return m
+
+
+def default_params(name: str) -> dict:
+    return {"range_bias": {"scale": 1.0, "offset_m": 0.0}, "latency": {"delay_s": 0.0},
+            "mount_offset": {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0},
+            "motion_distortion": {"scan_time_s": 0.0}}[name]
+
+
+def with_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> Model:
+    """A copy of ``model`` with its map offsets refitted on scans ``idx`` only (what the held-
+    out folds are scored with); the model itself when it has none."""
+    if model.map_error is None:
+        return model
+    from dataclasses import replace
+
+    m = replace(model)
+    m.map_error = fit_map_offsets(ctx, model, idx)
+    return m
+
+
+def base_fits(ctx: Context, base: Model) -> list:
+    out = []
+    for k in range(len(ctx.folds)):
+        train = ctx.train_of(k)
+        if base.geometric:
+            m = fit_geometric(ctx, base, list(base.geometric), train)
+        else:
+            m = with_map_offsets(ctx, base, train)
+        out.append((m, fit_sigma(ctx, m, train)))
+    return out
+
+
 EFFECTS = ("range_bias", "latency", "mount_offset", "motion_distortion")
+#: the mount offset fitted as a yaw alone (:meth:`Geometric.cv_mount`)
+MOUNT_YAW_ONLY = frozenset({("mount_offset", "x_m"), ("mount_offset", "y_m")})
 MOTION = ("latency", "motion_distortion")  # need motion (odometry / a moving reference)
 
 #: smallest effect that matters (practical significance, on top of the held-out gain)
@@ -39,12 +231,16 @@ PROFILE_KEYS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
 
 
 def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
-                  stamp_beam: str | None = None) -> Candidate:
+                  stamp_beam: str | None = None, held: frozenset = frozenset()) -> Candidate:
+    """The candidate ``name`` on top of ``base``, cross-validated (fitted with the base's
+    effects on the training folds, scored on the held-out one against ``base_fits``);
+    ``held``: slots of ``name`` held at their default (0) in every fit."""
     gains, fold_params, n_beams = [], [], 0
     free = list(base.geometric) + [name]
+    held = frozenset(base.held) | frozenset(held)
     for k, test in enumerate(ctx.folds):
         train = ctx.train_of(k)
-        m = fit_geometric(ctx, base, free, train, stamp_beam)
+        m = fit_geometric(ctx, base, free, train, stamp_beam, held=held)
         ws = fit_sigma(ctx, m, train)
         ll_new, _ = heldout_range(ctx, m, ws, test)
         bm, bws = base_fits[k]
@@ -53,9 +249,9 @@ def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
         fold_params.append(m.geometric[name])
         n_beams += int(ctx.obs.z[test].size)
     allidx = np.arange(ctx.obs.n_scans)
-    full = fit_geometric(ctx, base, free, allidx, stamp_beam)
+    full = fit_geometric(ctx, base, free, allidx, stamp_beam, held=held)
     params = dict(full.geometric[name])
-    unc = jackknife(fold_params, SLOTS[name])
+    unc = jackknife(fold_params, [p for p in SLOTS[name] if (name, p) not in held])
     if name == "motion_distortion":
         params["stamp_beam"] = full.stamp_beam
     return Candidate(name, params, unc, gains, n_beams, float(sum(gains)) / max(n_beams, 1),
@@ -118,6 +314,11 @@ class Geometric:
             return (f"Each scan was measured {1000 * p['delay_s']:.1f} ms before its stamp, so the"
                     f" whole scan is shifted by the robot's motion over that delay (rotated in "
                     f"turns): a timestamp latency between the scanner and the robot clock.")
+        if name == "mount_offset" and p.get("fitted") == "yaw":
+            return (f"The laser is turned {math.degrees(p['yaw_rad']):+.2f} deg on its declared "
+                    f"mount (fitted as a yaw alone: freeing its x and y as well gained less "
+                    f"than the margin held out): an extrinsic calibration error that rotates "
+                    f"every scan.")
         if name == "mount_offset":
             return (f"The laser sits {100 * p['x_m']:+.1f} cm / {100 * p['y_m']:+.1f} cm and "
                     f"{math.degrees(p['yaw_rad']):+.2f} deg off its declared mount: an extrinsic "
@@ -133,6 +334,54 @@ class Geometric:
         for k, v in unc.items():
             out[f"{k}_std"] = v
         return out
+
+    def cv_mount(self, ctx: Context, model: Model, bf: list) -> Candidate:
+        """The mount offset, in full (x, y, yaw) and in yaw alone (the laser turned on its
+        declared mount, x and y held at 0); the full one only when its held-out gain beats
+        the yaw alone by the margin. On a map built from the recording's own scans a few cm
+        of lateral and forward offset trade against the yaw (and against the range offset:
+        ahead of a 180 deg scanner, x moves the returns along their rays), so two more free
+        parameters fit the map's error and pull the yaw short (fr079, laser yawed 0.02 rad:
+        x -1.1 cm, y +1.2 cm, 10.5 mrad), while a real lever-arm offset gains held out by
+        far more than the margin. The yaw-alone fit is made only when the full one gains at
+        all (it costs a cross-validation)."""
+        full = cv_geometric(ctx, model, bf, "mount_offset")
+        if full.gain_per_beam <= 0:
+            return full
+        yaw = cv_geometric(ctx, model, bf, "mount_offset", held=MOUNT_YAW_ONLY)
+        if full.gain_per_beam > yaw.gain_per_beam + ctx.margin:
+            full.params["fitted"] = "x, y, yaw"
+            return full
+        yaw.params["fitted"] = "yaw"
+        yaw.params["full_fit_gain_per_beam"] = full.gain_per_beam
+        return yaw
+
+    def recheck_mount(self, ctx: Context, model: Model, accepted: list, notes: list
+                      ) -> Model:
+        """A mount offset accepted in full (x, y, yaw) before other geometric effects joined
+        is cross-validated again, full against yaw alone, on top of them (a range offset
+        accepted later takes back what the forward offset x stood for); the yaw alone
+        replaces it when the full one no longer beats it by the margin. Returns the model."""
+        mo = next((c for c in accepted if c.name == "mount_offset"), None)
+        if mo is None or mo.params.get("fitted") != "x, y, yaw" or accepted[-1] is mo:
+            return model
+        others = Model({k: dict(v) for k, v in model.geometric.items() if k != "mount_offset"},
+                       model.stamp_beam, map_error=model.map_error,
+                       held=model.held - MOUNT_YAW_ONLY)
+        c = self.cv_mount(ctx, others, base_fits(ctx, others))
+        if c.params.get("fitted") != "yaw":
+            return model
+        accept(ctx, c, self.significant(c.name, c.params, ctx.nominal_sigma))
+        if not c.accepted:
+            return model
+        notes.append(f"mount_offset: refitted as a yaw alone on top of the other geometric "
+                     f"effects (held-out gain {c.gain_per_beam:.4f} nats/beam; x, y and yaw "
+                     f"together {c.params['full_fit_gain_per_beam']:.4f})")
+        for k in ("params", "uncertainty", "gains", "n_beams", "gain_per_beam"):
+            setattr(mo, k, getattr(c, k))
+        m = c.model
+        return Model({k: dict(v) for k, v in m.geometric.items()}, m.stamp_beam,
+                     map_error=m.map_error, held=m.held)
 
     def refit(self, ctx: Context, model: Model, accepted: list) -> Model:
         """The accepted effects of ``model`` refitted jointly on all scans without its map
@@ -174,6 +423,8 @@ class Geometric:
                         if best is None or c.gain_per_beam > best.gain_per_beam:
                             best = c
                     c = best
+                elif name == "mount_offset":
+                    c = self.cv_mount(ctx, model, bf)
                 else:
                     c = cv_geometric(ctx, model, bf, name)
                 accept(ctx, c, self.significant(c.name, c.params, ctx.nominal_sigma))
@@ -194,7 +445,8 @@ class Geometric:
             accepted.append(best)
             last.pop(best.name)
             model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam,
-                          map_error=newm.map_error)
+                          map_error=newm.map_error, held=newm.held)
+        model = self.recheck_mount(ctx, model, accepted, notes)
         # final geometric parameters, jointly refitted
         if model.geometric:
             model = fit_geometric(ctx, model, list(model.geometric),
@@ -203,6 +455,9 @@ class Geometric:
                 c.params.update({k: v for k, v in model.geometric[c.name].items()})
                 if c.name == "range_bias":
                     offset_interval(ctx, model, c)
+                    note = band_note(ctx, model, fit_scans(np.arange(ctx.obs.n_scans)))
+                    if note:
+                        notes.append(note)
         return model, accepted, list(last.values()), notes
 
 

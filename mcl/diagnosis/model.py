@@ -12,10 +12,11 @@ Beam likelihood (per held-out beam, nats), two independent parts:
   incidence_deg) / width_deg))`` (raydrop).
 
 Geometric effects are parameters of :class:`mcl.diagnosis.residuals.SimState` (``SLOTS``),
-fitted jointly by Gauss-Newton (robust weights, re-cast after every step,
-:func:`fit_geometric`). Each candidate is scored by block cross-validation over contiguous
-trajectory segments (``Context.folds``): fitted on the other folds, scored on the held-out
-one, against the model without it fitted on the same scans (:func:`base_fits`). An effect is
+fitted jointly by Gauss-Newton (re-cast after every step, a line search on the range
+likelihood, :func:`mcl.diagnosis.geometric.fit_geometric`). Each candidate is scored by
+block cross-validation over contiguous trajectory segments (``Context.folds``): fitted on
+the other folds, scored on the held-out one, against the model without it fitted on the
+same scans (:func:`mcl.diagnosis.geometric.base_fits`). An effect is
 accepted (:func:`accept`) when the held-out gain per beam exceeds ``margin``, is positive in
 all but at most one fold, and its family finds the fitted value practically significant.
 Uncertainties are the jackknife spread of the fold fits (:func:`jackknife`).
@@ -35,7 +36,6 @@ from .segments import SpecularCaster, apply_to_sim
 
 W0 = 0.9
 MAX_FIT_SCANS = 300
-GN_ITERS = 5
 SIM_CACHE_BYTES = 384 * 2 ** 20  # memoized simulations of a Context (Context.simulate)
 
 #: parameter slots of each geometric effect in the Gauss-Newton vector
@@ -58,6 +58,9 @@ class Model:
     #: {"offsets": per map cell (flat) the real surface's distance behind the map's along its
     #: normal (m), "lam": the shrinkage sigma^2 / tau^2, ...}; None: the map is taken as exact
     map_error: dict | None = None
+    #: geometric parameter slots (effect, parameter) held at their value by every fit (e.g.
+    #: a mount offset fitted in yaw alone holds x_m and y_m at 0, :mod:`.geometric`)
+    held: frozenset = frozenset()
 
     def state(self) -> SimState:
         g = self.geometric
@@ -84,12 +87,6 @@ class Model:
                 sec.setdefault("transmission", []).append(float(s["transmission"]))
         return out
 
-
-
-def _default_params(name: str) -> dict:
-    return {"range_bias": {"scale": 1.0, "offset_m": 0.0}, "latency": {"delay_s": 0.0},
-            "mount_offset": {"x_m": 0.0, "y_m": 0.0, "yaw_rad": 0.0},
-            "motion_distortion": {"scan_time_s": 0.0}}[name]
 
 
 class Context:
@@ -385,68 +382,6 @@ def range_loglik(r: np.ndarray, w: float, sigma: float, rmax: float) -> float:
     return float(np.log(g + u).sum() + (~fin).sum() * math.log(u))
 
 
-def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
-                  stamp_beam: str | None = None) -> Model:
-    """Gauss-Newton over the parameters of the ``free`` geometric effects on scans ``idx``
-    (at most MAX_FIT_SCANS of them, evenly spread), starting from ``model``."""
-    idx = fit_scans(idx)
-    m = Model({k: dict(v) for k, v in model.geometric.items()},
-              stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error)
-    for name in free:
-        m.geometric.setdefault(name, _default_params(name))
-    slots = [(name, p) for name in free for p in SLOTS[name]]
-    for _ in range(GN_ITERS):
-        r, mask, sim = residuals(ctx, m, idx)
-        use = mask & np.isfinite(r)
-        if use.sum() < 50:
-            break
-        rr = r[use]
-        s_rob = max(1.4826 * float(np.median(np.abs(rr - np.median(rr)))), 0.003)
-        wts = (np.abs(rr - np.median(rr)) < 3.0 * s_rob).astype(np.float64)
-        st = m.state()
-        cols = []
-        for name, p in slots:
-            if name == "range_bias":
-                cols.append(sim["z_geom"][use] if p == "scale" else np.ones(rr.size))
-            elif name == "latency":
-                cols.append(st.scale * sim["jac_delay"][use])
-            elif name == "mount_offset":
-                cols.append(st.scale * sim["jac_mount"][..., ("x_m", "y_m", "yaw_rad"
-                                                              ).index(p)][use])
-            else:
-                cols.append(st.scale * sim["jac_sweep"][use])
-        jac = np.column_stack(cols)
-        if m.map_error is not None:
-            # the map's per-cell surface offsets are free nuisance parameters: only what they
-            # cannot explain (along the ray rather than the surface normal, varying between
-            # scans) moves the geometry
-            cell, g = sim["face"][use], offset_gain(sim["incidence"][use])
-            rr = project_cells(rr, cell, g, wts, m.map_error["lam"])
-            jac = np.column_stack([project_cells(c, cell, g, wts, m.map_error["lam"])
-                                   for c in jac.T])
-        jw = jac * wts[:, None]
-        hess = jw.T @ jac
-        hess += np.eye(len(slots)) * 1e-9 * max(np.trace(hess), 1e-12)
-        try:
-            step = np.linalg.solve(hess, jw.T @ rr)
-        except np.linalg.LinAlgError:
-            break
-        for (name, p), d in zip(slots, step):
-            if not np.isfinite(d):
-                continue
-            lim = {"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
-                   "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p]
-            m.geometric[name][p] += float(np.clip(d, -lim, lim))
-        if "motion_distortion" in m.geometric:
-            md = m.geometric["motion_distortion"]
-            md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
-        if np.all(np.abs(step) < 1e-6):
-            break
-    if m.map_error is not None:
-        m.map_error = fit_map_offsets(ctx, m, idx)
-    return m
-
-
 def fit_sigma(ctx: Context, model: Model, idx: np.ndarray) -> tuple[float, float]:
     """(w, sigma) of the hit mixture of the model's residuals on scans ``idx``."""
     idx = fit_scans(idx)
@@ -517,30 +452,6 @@ def accept(ctx: Context, c: Candidate, significant: bool) -> None:
         c.reason = "the fitted value is too small to matter"
     else:
         c.accepted = True
-
-
-def with_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> Model:
-    """A copy of ``model`` with its map offsets refitted on scans ``idx`` only (what the held-
-    out folds are scored with); the model itself when it has none."""
-    if model.map_error is None:
-        return model
-    from dataclasses import replace
-
-    m = replace(model)
-    m.map_error = fit_map_offsets(ctx, model, idx)
-    return m
-
-
-def base_fits(ctx: Context, base: Model) -> list:
-    out = []
-    for k in range(len(ctx.folds)):
-        train = ctx.train_of(k)
-        if base.geometric:
-            m = fit_geometric(ctx, base, list(base.geometric), train)
-        else:
-            m = with_map_offsets(ctx, base, train)
-        out.append((m, fit_sigma(ctx, m, train)))
-    return out
 
 
 @runtime_checkable
