@@ -31,7 +31,17 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .residuals import MapCaster, Observations, SimState, beam_offsets, edge_distance, simulate
+from .residuals import (
+    WIDE_SCALE,
+    MapCaster,
+    Observations,
+    SimState,
+    beam_offsets,
+    cast_range,
+    edge_distance,
+    rescaled,
+    simulate,
+)
 from .segments import SpecularCaster, apply_to_sim
 
 W0 = 0.9
@@ -110,6 +120,7 @@ class Context:
         self._sim_bytes = 0
         self.sim_calls = self.sim_hits = 0
         base = simulate(obs, caster, SimState())
+        base["gain"] = offset_gain(base["incidence"])
         for v in base.values():  # shared by every simulation of the base (.simulate)
             v.flags.writeable = False
         self.base = base
@@ -142,16 +153,30 @@ class Context:
         on that scan and the state alone. So the simulation of a state on scans already
         simulated together (the base on all of them: ``self.base``) is taken from there, and
         a state's stamp beam matters only with a sweep (``scan_time_s > 0``; without one it
-        changes ``jac_sweep`` only, recomputed). Exact: the arrays are those a new
-        simulation would give (cached ones returned read-only)."""
+        changes ``jac_sweep`` only, recomputed). A range scale and offset change no ray: the
+        states that differ in them alone share one cast of their geometry (scale 1, offset 0,
+        cast as far as a scale of WIDE_SCALE needs), rescaled
+        (:func:`mcl.diagnosis.residuals.rescaled`). Exact: the arrays are those a new
+        simulation would give (cached ones returned read-only), with ``gain`` (the beams'
+        :func:`offset_gain`) added."""
         idx = np.arange(self.obs.n_scans) if idx is None else np.asarray(idx)
         self.sim_calls += 1
         sweep = state.scan_time_s > 0
         key = state if sweep else state.copy(stamp_beam="first")
-        sim = self._lookup(key, idx)
+        sim = self._lookup(astuple(key), idx)
         if sim is None:
-            sim = simulate(self.obs, self.caster, key, idx)
-            self._store(key, idx, sim)
+            if (key.scale, key.offset_m) != (1.0, 0.0) and key.scale >= WIDE_SCALE:
+                gk = ("geometry",) + astuple(key.copy(scale=1.0, offset_m=0.0))
+                geo = self._lookup(gk, idx)
+                if geo is None:
+                    geo = simulate(self.obs, self.caster, key.copy(scale=1.0, offset_m=0.0),
+                                   idx, max_range=cast_range(self.obs, WIDE_SCALE))
+                    self._store(gk, idx, geo)
+                sim = rescaled(self.obs, self.caster, geo, key)
+            else:
+                sim = simulate(self.obs, self.caster, key, idx)
+            sim["gain"] = offset_gain(sim["incidence"])
+            self._store(astuple(key), idx, sim)
         else:
             self.sim_hits += 1
         if not sweep and state.stamp_beam != "first":
@@ -159,10 +184,9 @@ class Context:
             sim = dict(sim, jac_sweep=-sim["jac_delay"] * frac[None, :])
         return sim
 
-    def _lookup(self, key: SimState, idx: np.ndarray) -> dict | None:
-        if key == SimState():
+    def _lookup(self, k: tuple, idx: np.ndarray) -> dict | None:
+        if k == _BASE_KEY:
             return _rows(np.arange(self.obs.n_scans), self.base, idx)
-        k = astuple(key)
         for ck in reversed(self._sims):
             if ck[0] == k:
                 have, sim, _ = self._sims[ck]
@@ -172,14 +196,14 @@ class Context:
                     return out
         return None
 
-    def _store(self, key: SimState, idx: np.ndarray, sim: dict) -> None:
+    def _store(self, k: tuple, idx: np.ndarray, sim: dict) -> None:
         size = sum(v.nbytes for v in sim.values() if isinstance(v, np.ndarray))
         if size > SIM_CACHE_BYTES // 4:
             return
         for v in sim.values():
             if isinstance(v, np.ndarray):
                 v.flags.writeable = False
-        ck = (astuple(key), idx.tobytes())
+        ck = (k, idx.tobytes())
         if ck in self._sims:
             self._sim_bytes -= self._sims.pop(ck)[2]
         self._sims[ck] = (idx.copy(), sim, size)
@@ -195,6 +219,9 @@ class Context:
         self.n_calls += 1
         if self.progress is not None:
             self.progress(self.n_calls, None)
+
+
+_BASE_KEY = astuple(SimState())
 
 
 def _rows(have: np.ndarray, sim: dict, idx: np.ndarray) -> dict | None:
@@ -252,7 +279,7 @@ def map_shift(offsets: np.ndarray, sim: dict) -> np.ndarray:
     ok = face >= 0
     d = np.zeros(face.shape)
     d[ok] = offsets[face[ok]]
-    return d * offset_gain(sim["incidence"])
+    return d * (sim["gain"] if "gain" in sim else offset_gain(sim["incidence"]))
 
 
 def project_cells(v: np.ndarray, cell: np.ndarray, g: np.ndarray, w: np.ndarray,
@@ -274,19 +301,48 @@ def scan_part(y: np.ndarray, scan: np.ndarray, jac: np.ndarray, w: np.ndarray, n
     weighted least-squares (x, y, yaw) of the laser, ``jac`` (beams, 3) the range derivatives
     (the simulation's ``jac_mount``), ``scan`` the beams' scan (0..n-1). Returns (that part,
     how many scans were corrected)."""
-    a = np.empty((n, 3, 3))
-    b = np.empty((n, 3))
-    for i in range(3):
-        b[:, i] = np.bincount(scan, w * jac[:, i] * y, minlength=n)
-        for j in range(i, 3):
-            a[:, i, j] = a[:, j, i] = np.bincount(scan, w * jac[:, i] * jac[:, j], minlength=n)
-    ok = np.bincount(scan, w, minlength=n) >= SCAN_MIN_BEAMS
-    delta = np.zeros((n, 3))
-    if ok.any():
-        aa = a[ok] + np.eye(3)[None] * 1e-9 * np.maximum(np.trace(a[ok], axis1=1, axis2=2),
-                                                           1e-12)[:, None, None]
-        delta[ok] = np.linalg.solve(aa, b[ok][..., None])[..., 0]
-    return (jac * delta[scan]).sum(1), int(ok.sum())
+    return ScanPart(scan, jac, n)(y, w)
+
+
+class ScanPart:
+    """:func:`scan_part` of beams ``scan`` / ``jac`` for many ``y``: the per-scan normal
+    equations are formed once per weights ``w`` (the same arithmetic as one call each)."""
+
+    def __init__(self, scan: np.ndarray, jac: np.ndarray, n: int) -> None:
+        self.scan, self.jac, self.n = scan, jac, n
+        self.cols = [np.ascontiguousarray(jac[:, i]) for i in range(3)]
+        self._w = None
+        self._eq = None
+
+    def _normal(self, w: np.ndarray) -> tuple:
+        """(w * jac per column, the corrected scans' matrices with their ridge, the mask of
+        the corrected scans) for weights ``w``."""
+        if self._w is not None and (self._w is w or np.array_equal(self._w, w)):
+            return self._eq
+        scan, n = self.scan, self.n
+        wj = [w * c for c in self.cols]
+        a = np.empty((n, 3, 3))
+        for i in range(3):
+            for j in range(i, 3):
+                a[:, i, j] = a[:, j, i] = np.bincount(scan, wj[i] * self.cols[j], minlength=n)
+        ok = np.bincount(scan, w, minlength=n) >= SCAN_MIN_BEAMS
+        aa = None
+        if ok.any():
+            aa = a[ok] + np.eye(3)[None] * 1e-9 * np.maximum(np.trace(a[ok], axis1=1, axis2=2),
+                                                               1e-12)[:, None, None]
+        self._w, self._eq = np.array(w, copy=True), (wj, aa, ok)
+        return self._eq
+
+    def __call__(self, y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, int]:
+        wj, aa, ok = self._normal(w)
+        n = self.n
+        b = np.empty((n, 3))
+        for i in range(3):
+            b[:, i] = np.bincount(self.scan, wj[i] * y, minlength=n)
+        delta = np.zeros((n, 3))
+        if aa is not None:
+            delta[ok] = np.linalg.solve(aa, b[ok][..., None])[..., 0]
+        return (self.jac * delta[self.scan]).sum(1), int(ok.sum())
 
 
 def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
@@ -308,7 +364,7 @@ def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     r, mask, sim = residuals(ctx, bare, idx)
     use = mask & np.isfinite(r) & (sim["face"] >= 0)
     rr, cell = r[use], sim["face"][use]
-    g = offset_gain(sim["incidence"][use])
+    g = (sim["gain"] if "gain" in sim else offset_gain(sim["incidence"]))[use]
     si = np.nonzero(use)[0]  # each beam's scan (row of idx)
     jac = sim["jac_mount"][use]
     size = 2 * int(ctx.caster.blocked.size)  # per cell and side of its wall line
@@ -326,6 +382,7 @@ def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     inl = np.ones(rr.size)
     pose = np.zeros(rr.size)  # the reference poses' own per-scan error, a third component
     n_s = int(r.shape[0])
+    part = ScanPart(si, jac, n_s)
     for it in range(12):
         e = rr - d[ci] * g - pose
         if it < 4:  # robust inlier set (outliers: clutter, people, glass ...)
@@ -335,7 +392,7 @@ def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
         a = np.bincount(ci, inl * g * g, minlength=k)
         d = np.bincount(ci, inl * g * (rr - pose), minlength=k) / (a + lam)
         post = sig ** 2 / (a + lam)  # posterior variance of each d_c
-        pose, n_corr = scan_part(rr - d[ci] * g, si, jac, inl, n_s)
+        pose, n_corr = part(rr - d[ci] * g, inl)
         e = rr - d[ci] * g - pose
         dof = float((a / (a + lam)).sum()) + 3.0 * n_corr
         n_in = float(inl.sum())
@@ -367,11 +424,21 @@ def fit_mixture(r: np.ndarray, rmax: float) -> tuple[float, float]:
     w = W0
     u = 1.0 / rmax
     n_all = r.size
-    for _ in range(8):
-        g = w * np.exp(-0.5 * (fin / sigma) ** 2) / (sigma * math.sqrt(2 * math.pi))
-        resp = g / (g + (1 - w) * u)
-        sigma = max(math.sqrt(float((resp * fin ** 2).sum() / max(resp.sum(), 1e-9))), 1e-3)
-        w = float(np.clip(resp.sum() / n_all, 0.05, 0.999))
+    fin2 = fin ** 2
+    g = np.empty(fin.size)
+    den = np.empty(fin.size)
+    for _ in range(8):  # in place: g = w exp(-(fin / sigma)^2 / 2) / (sigma sqrt(2 pi))
+        np.divide(fin, sigma, out=g)
+        np.square(g, out=g)
+        g *= -0.5
+        np.exp(g, out=g)
+        g *= w
+        g /= sigma * math.sqrt(2 * math.pi)
+        np.add(g, (1 - w) * u, out=den)
+        resp = np.divide(g, den, out=den)
+        rsum = resp.sum()
+        sigma = max(math.sqrt(float((resp * fin2).sum() / max(rsum, 1e-9))), 1e-3)
+        w = float(np.clip(rsum / n_all, 0.05, 0.999))
     return w, sigma
 
 

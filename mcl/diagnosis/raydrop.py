@@ -27,7 +27,10 @@ def drop_probability(inc_deg: np.ndarray, eps: float, i0: float | None, width: f
 
 
 def drop_loglik(y: np.ndarray, p: np.ndarray) -> float:
-    return float(np.where(y, np.log(p), np.log1p(-p)).sum())
+    """Sum of log p over the dropped beams ``y`` and log(1 - p) over the others."""
+    ll = np.log1p(-p)
+    ll[y] = np.log(p[y])
+    return float(ll.sum())
 
 
 def drop_data(ctx: Context, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -55,14 +55,18 @@ class MapCaster:
         self.blocked = occ.astype(np.uint8)
         self.skip = np.minimum(distance_transform(occ), 1e6).astype(np.float32)
         self.normal = wall_normals(occ)
+        self.normal_cos = np.ascontiguousarray(np.cos(self.normal))  # looked up per hit
+        self.normal_sin = np.ascontiguousarray(np.sin(self.normal))
         self.oyaw = float(omap.origin[2])
 
-    def cast(self, origins_xy: np.ndarray, angles: np.ndarray, max_range: float) -> dict:
+    def cast(self, origins_xy: np.ndarray, angles: np.ndarray, max_range: float,
+             keep_cells: bool = False) -> dict:
         """Rays from map points (R, 2) along map angles (R,). Returns range_m (R,) (inf: no
         return within max_range), incidence_rad, normal (R, 2) map frame, dz_do (R, 2) and
         dz_dphi (R,) (m per rad), hit_xy (R, 2), cell (R,) the hit cell's flat index
         ``row * width + column`` (-1: no return), face (R,) ``2 * cell + side`` (which side of
-        the cell's wall line the ray comes from)."""
+        the cell's wall line the ray comes from); ``keep_cells``: also ``cells`` (R,), the grid
+        cast's own ranges (cells, ``max_range / res``: none; :func:`rescaled`)."""
         o = np.asarray(origins_xy, dtype=np.float64).reshape(-1, 2)
         a = np.asarray(angles, dtype=np.float64).reshape(-1)
         og = self.omap.world_to_grid(o)
@@ -70,7 +74,10 @@ class MapCaster:
         max_cells = max_range / self.res
         zc = cast_rays(self.blocked, self.skip, np.ascontiguousarray(og),
                        np.ascontiguousarray(ag), float(max_cells))
-        return self.surface(o, a, zc, max_range)
+        out = self._surface(o, a, og, zc, max_range)
+        if keep_cells:
+            out["cells"] = zc
+        return out
 
     def surface(self, origins_xy: np.ndarray, angles: np.ndarray, zc: np.ndarray,
                 max_range) -> dict:
@@ -79,20 +86,26 @@ class MapCaster:
         same grid (mcl.diagnosis.specular): the hit refined to the wall line of that cell.
         ``max_range``: one for all rays or one per ray."""
         o = np.asarray(origins_xy, dtype=np.float64).reshape(-1, 2)
-        a = np.asarray(angles, dtype=np.float64).reshape(-1)
-        og = self.omap.world_to_grid(o)
+        return self._surface(o, np.asarray(angles, dtype=np.float64).reshape(-1),
+                             self.omap.world_to_grid(o), zc, max_range)
+
+    def _surface(self, o: np.ndarray, a: np.ndarray, og: np.ndarray, zc: np.ndarray,
+                 max_range) -> dict:
+        """:meth:`surface` of map points ``o`` (R, 2), grid points ``og`` (the same points in
+        cells) and map angles ``a`` (R,)."""
         ag = a - self.oyaw
         max_cells = max_range / self.res
         zc = np.asarray(zc, dtype=np.float64).reshape(-1)
         hit = zc < max_cells - 1e-6
         dgx, dgy = np.cos(ag), np.sin(ag)
         h, w = self.blocked.shape
-        px = og[:, 0] + (zc + 1e-3) * dgx
-        py = og[:, 1] + (zc + 1e-3) * dgy
+        zp = zc + 1e-3
+        px = og[:, 0] + zp * dgx
+        py = og[:, 1] + zp * dgy
         ix = np.clip(np.floor(px).astype(np.int64), 0, w - 1)
         iy = np.clip(np.floor(py).astype(np.int64), 0, h - 1)
-        nang = self.normal[iy, ix]
-        ngx, ngy = np.cos(nang), np.sin(nang)
+        flat = iy * w + ix
+        ngx, ngy = self.normal_cos.ravel()[flat], self.normal_sin.ravel()[flat]
         dn = dgx * ngx + dgy * ngy
         flip = dn < 0
         ngx = np.where(flip, -ngx, ngx)
@@ -104,21 +117,25 @@ class MapCaster:
         z = np.where(hit, zs * self.res, np.inf)
         z = np.where(z < max_range, z, np.inf)
         hit = np.isfinite(z)
-        c, s = math.cos(self.oyaw), math.sin(self.oyaw)
-        nx, ny = c * ngx - s * ngy, s * ngx + c * ngy
-        dx, dy = np.cos(a), np.sin(a)
+        miss = ~hit
+        if self.oyaw == 0.0:  # the grid's axes are the map's (c = 1, s = 0 below)
+            nx, ny, dx, dy = ngx, ngy, dgx, dgy
+        else:
+            c, s = math.cos(self.oyaw), math.sin(self.oyaw)
+            nx, ny = c * ngx - s * ngy, s * ngx + c * ngy
+            dx, dy = np.cos(a), np.sin(a)
         dz_do = np.column_stack([-nx / dn_safe, -ny / dn_safe])
         perp_n = -dy * nx + dx * ny
         zz = np.where(hit, z, 0.0)
         dz_dphi = -zz * perp_n / dn_safe
         hit_xy = o + np.column_stack([dx, dy]) * zz[:, None]
         inc = np.arccos(np.clip(dn, 0.0, 1.0))
-        dz_do[~hit] = 0.0
-        dz_dphi[~hit] = 0.0
+        dz_do[miss] = 0.0
+        dz_dphi[miss] = 0.0
         return {"range_m": z, "incidence_rad": np.where(hit, inc, np.nan),
                 "normal": np.column_stack([nx, ny]), "dz_do": dz_do, "dz_dphi": dz_dphi,
-                "hit_xy": hit_xy, "cell": np.where(hit, iy * w + ix, -1),
-                "face": np.where(hit, 2 * (iy * w + ix) + flip, -1)}
+                "hit_xy": hit_xy, "cell": np.where(hit, flat, -1),
+                "face": np.where(hit, 2 * flat + flip, -1)}
 
 
 @dataclass
@@ -218,11 +235,24 @@ def beam_offsets(n: int, scan_time_s: float, stamp_beam: str) -> np.ndarray:
     return (np.arange(n) - ref) / n
 
 
+def cast_range(obs: Observations, scale: float) -> float:
+    """The ray casts' max range (m) of a simulation with range scale ``scale``: a geometric
+    range beyond it is scaled beyond range_max."""
+    return obs.range_max * 1.0 / max(scale, 1e-3) + 1.0
+
+
+#: smallest range scale whose simulation :func:`rescaled` takes from one cast of the geometry
+#: (:class:`mcl.diagnosis.model.Context`): those casts reach cast_range(obs, WIDE_SCALE)
+WIDE_SCALE = 0.9
+
+
 def simulate(obs: Observations, caster: MapCaster, state: SimState,
-             scans: np.ndarray | None = None) -> dict:
+             scans: np.ndarray | None = None, max_range: float | None = None) -> dict:
     """Simulated ranges (S', B) of ``scans`` (indices; None: all) under ``state``, with the
     per-beam geometry and the derivatives of the geometric range (before range_bias) with
-    respect to the mount offset (3), the delay and the sweep time."""
+    respect to the mount offset (3), the delay and the sweep time. ``max_range``: the ray
+    casts' (default :func:`cast_range` of the state's scale); a longer one keeps the grid
+    casts' own ranges (``cells``) for :func:`rescaled`."""
     idx = np.arange(obs.n_scans) if scans is None else np.asarray(scans)
     s_n, b_n = idx.size, obs.n_beams
     mx, my, myaw = (obs.mount[i] + state.mount_offset[i] for i in range(3))
@@ -239,8 +269,9 @@ def simulate(obs: Observations, caster: MapCaster, state: SimState,
     ox, oy = base[..., 0] + rmx, base[..., 1] + rmy
     ang = base[..., 2] + myaw + obs.bearings[None, :]
     ox, oy = np.broadcast_to(ox, ang.shape), np.broadcast_to(oy, ang.shape)
-    out = caster.cast(np.column_stack([ox.ravel(), oy.ravel()]), ang.ravel(), obs.range_max
-                      * 1.0 / max(state.scale, 1e-3) + 1.0)
+    wide = max_range is not None
+    out = caster.cast(np.column_stack([ox.ravel(), oy.ravel()]), ang.ravel(),
+                      max_range if wide else cast_range(obs, state.scale), keep_cells=wide)
     shape = (s_n, b_n)
     zg = out["range_m"].reshape(shape)
     dzo = out["dz_do"].reshape(s_n, b_n, 2)
@@ -255,15 +286,60 @@ def simulate(obs: Observations, caster: MapCaster, state: SimState,
             + dzo[..., 1] * (vel[..., 1] + vel[..., 2] * lever_y) + dzp * vel[..., 2])
     j_delay = -move
     j_sweep = move * frac[None, :]
+    sim = {"z": _scaled(obs, zg, state), "z_geom": zg,
+           "incidence": out["incidence_rad"].reshape(shape),
+           "hit_xy": out["hit_xy"].reshape(s_n, b_n, 2), "normal": out["normal"].reshape(
+               s_n, b_n, 2), "origin": np.stack([ox, oy], axis=-1), "angle": ang,
+           "jac_mount": np.stack([j_mx, j_my, j_myaw], axis=-1), "jac_delay": j_delay,
+           "jac_sweep": j_sweep, "vel": np.broadcast_to(vel, (s_n, b_n, 3)),
+           "base": np.broadcast_to(base, (s_n, b_n, 3)), "cell": out["cell"].reshape(shape),
+           "face": out["face"].reshape(shape)}
+    if wide:
+        sim["cells"] = out["cells"].reshape(shape)
+        sim["max_range"] = float(max_range)
+    return sim
+
+
+def _scaled(obs: Observations, zg: np.ndarray, state: SimState) -> np.ndarray:
+    """The simulated ranges from the geometric ones: range_bias applied, cut at range_max."""
     z = state.scale * zg + state.offset_m
-    z = np.where(np.isfinite(z) & (z < obs.range_max), z, np.inf)
-    return {"z": z, "z_geom": zg, "incidence": out["incidence_rad"].reshape(shape),
-            "hit_xy": out["hit_xy"].reshape(s_n, b_n, 2), "normal": out["normal"].reshape(
-                s_n, b_n, 2), "origin": np.stack([ox, oy], axis=-1), "angle": ang,
-            "jac_mount": np.stack([j_mx, j_my, j_myaw], axis=-1), "jac_delay": j_delay,
-            "jac_sweep": j_sweep, "vel": np.broadcast_to(vel, (s_n, b_n, 3)),
-            "base": np.broadcast_to(base, (s_n, b_n, 3)), "cell": out["cell"].reshape(shape),
-            "face": out["face"].reshape(shape)}
+    return np.where(np.isfinite(z) & (z < obs.range_max), z, np.inf)
+
+
+def rescaled(obs: Observations, caster: MapCaster, geo: dict, state: SimState) -> dict:
+    """:func:`simulate` under ``state`` from ``geo``, the simulation of the same scans and
+    geometric state with scale 1 and offset 0 cast to a longer max range (``geo["max_range"]``
+    at least the state's :func:`cast_range`). Exact: a grid cast meets the same cell whatever
+    its max range once it meets one within it, so the rays the state's shorter cast would not
+    return are those ``geo`` returns from beyond it (its ``cells`` or its range): they get the
+    values of a ray without return (no range, incidence nan, end point at the origin, cell and
+    face -1, zero derivatives; the normal of the cell at the shorter cast's end)."""
+    max_range = cast_range(obs, state.scale)
+    if max_range > geo["max_range"]:
+        raise ValueError(f"a cast to {geo['max_range']} m cannot stand for one to {max_range} m")
+    max_cells = max_range / caster.res
+    zc = geo["cells"]
+    zg = geo["z_geom"]
+    gone = ((zc >= max_cells - 1e-6) | ~(zg < max_range)) & np.isfinite(zg)
+    sim = {k: v for k, v in geo.items() if k not in ("cells", "max_range")}
+    renormal = zc >= max_cells  # the shorter cast ends elsewhere: another end cell's normal
+    if gone.any():
+        zg = np.where(gone, np.inf, zg)
+        sim["z_geom"] = zg
+        sim["incidence"] = np.where(gone, np.nan, geo["incidence"])
+        sim["hit_xy"] = np.where(gone[..., None], geo["origin"], geo["hit_xy"])
+        for k in ("cell", "face"):
+            sim[k] = np.where(gone, -1, geo[k])
+        for k in ("jac_mount", "jac_delay", "jac_sweep"):
+            sim[k] = np.where(gone[..., None] if geo[k].ndim == 3 else gone, 0.0, geo[k])
+    if renormal.any():
+        nrm = geo["normal"].copy()
+        nrm[renormal] = caster.surface(geo["origin"][renormal], geo["angle"][renormal],
+                                       np.full(int(renormal.sum()), max_cells),
+                                       max_range)["normal"]
+        sim["normal"] = nrm
+    sim["z"] = _scaled(obs, zg, state)
+    return sim
 
 
 def edge_distance(z_sim: np.ndarray, jump: float = EDGE_JUMP_M,

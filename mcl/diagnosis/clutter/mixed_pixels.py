@@ -151,35 +151,34 @@ def _mp_parts(th: np.ndarray, e: EdgeBeams, w: float):
     return deff, sa, sc, so
 
 
+def _nodes(th: np.ndarray, e: EdgeBeams, w: float):
+    """(deff, sa, sc, so) of :func:`_mp_parts` and the sub-ray share beyond the edge ``q``
+    (GH_NODES, beams) at each Gauss-Hermite node of the edge position."""
+    deff, sa, sc, so = _mp_parts(th, e, w)
+    return deff, sa, sc, so, mixed_fraction(deff[None, :] + sa[None, :] * _GH_X[:, None], w)
+
+
 def mp_density(th: np.ndarray, e: EdgeBeams, w: float) -> np.ndarray:
     """Per-beam density of the real range (without the outlier term)."""
-    deff, sa, sc, so = _mp_parts(th, e, w)
-    p = np.zeros(e.size)
-    for g, om in zip(_GH_X, _GH_W):
-        q = mixed_fraction(deff + sa * g, w)
-        z = e.zc + (e.zo - e.zc) * q
-        sb = sc + (so - sc) * q
-        p += om * np.exp(-0.5 * ((e.zr - z) / sb) ** 2) / (sb * SQ2PI)
-    return p
+    _, _, sc, so, q = _nodes(th, e, w)
+    z = e.zc + (e.zo - e.zc) * q
+    sb = sc + (so - sc) * q
+    p = _GH_W[:, None] * np.exp(-0.5 * ((e.zr - z) / sb) ** 2) / (sb * SQ2PI)
+    return p.sum(0) if p.shape[1] else np.zeros(e.size)
 
 
 def mp_expected(th: np.ndarray, e: EdgeBeams, w: float) -> np.ndarray:
     """The expected simulated range of each beam (edge position integrated out)."""
-    deff, sa, _, _ = _mp_parts(th, e, w)
-    z = np.zeros(e.size)
-    for g, om in zip(_GH_X, _GH_W):
-        z += om * (e.zc + (e.zo - e.zc) * mixed_fraction(deff + sa * g, w))
-    return z
+    q = _nodes(th, e, w)[4]
+    z = _GH_W[:, None] * (e.zc + (e.zo - e.zc) * q)
+    return z.sum(0) if z.shape[1] else np.zeros(e.size)
 
 
 def mp_between(th: np.ndarray, e: EdgeBeams, w: float) -> np.ndarray:
     """Per beam, the probability that it returns between the two surfaces (0 < q < 1)."""
-    deff, sa, _, _ = _mp_parts(th, e, w)
-    p = np.zeros(e.size)
-    for g, om in zip(_GH_X, _GH_W):
-        q = mixed_fraction(deff + sa * g, w)
-        p += om * ((q > 0) & (q < 1))
-    return p
+    q = _nodes(th, e, w)[4]
+    p = _GH_W[:, None] * ((q > 0) & (q < 1))
+    return p.sum(0) if p.shape[1] else np.zeros(e.size)
 
 
 def mp_loglik(th: np.ndarray, e: EdgeBeams, w: float, per_beam: bool = False):
