@@ -50,7 +50,8 @@ from pathlib import Path
 import numpy as np
 case, rec, mp, poses, out, scans = sys.argv[1:7]
 from mcl.jobs.diagnose import diagnose
-import mcl.diagnosis.selection, mcl.diagnosis.figures, matplotlib.pyplot, scipy.optimize, scipy.stats
+import mcl.diagnosis.selection, mcl.diagnosis.figures, matplotlib.pyplot  # noqa: E401
+import scipy.optimize, scipy.stats  # noqa: E401
 if case == "fr079_yaw":
     from mcl.config import Config
     from mcl.io import open_recording
