@@ -7,6 +7,9 @@ the map lacks."""
 
 from __future__ import annotations
 
+import fcntl
+import os
+import pickle
 from pathlib import Path
 
 import pytest
@@ -106,6 +109,34 @@ def make_case(tmp: Path, name: str, seed: int | None = None, localized: bool = F
     return {"sim": sim, "info": info, "doc": doc, "out": tmp / "diag"}
 
 
+def shared(tmp_path_factory, key: str, build):
+    """``build(folder)`` made once per test run, however many xdist workers ask (the suite
+    runs ``-n auto --dist loadfile``: a session fixture is per worker, and the files that
+    need the same case run in different ones): the first to ask builds it in a folder of
+    the run's base directory under an exclusive lock, the others wait for it (the build's
+    own time, bounded) and load its pickled result."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # the workers' base folders share this one
+        base = base.parent
+    root = base / "dg_shared"
+    root.mkdir(exist_ok=True)
+    done = root / f"{key}.pkl"
+    with open(root / f"{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if done.exists():
+                return pickle.loads(done.read_bytes())
+            folder = root / key
+            folder.mkdir(exist_ok=True)
+            result = build(folder)
+            tmp = done.with_suffix(".tmp")
+            tmp.write_bytes(pickle.dumps(result))
+            tmp.replace(done)
+            return result
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 @pytest.fixture(scope="session")
 def case(tmp_path_factory):
     cache: dict = {}
@@ -113,7 +144,8 @@ def case(tmp_path_factory):
     def get(name: str, seed: int | None = None) -> dict:
         key = (name, seed)
         if key not in cache:
-            cache[key] = make_case(tmp_path_factory.mktemp(f"dg_{name}_{seed}"), name, seed)
+            cache[key] = shared(tmp_path_factory, f"dg_{name}_{seed}",
+                                lambda d: make_case(d, name, seed))
         return cache[key]
 
     return get
@@ -125,22 +157,25 @@ def localized_case(tmp_path_factory):
 
     def get(name: str) -> dict:
         if name not in cache:
-            cache[name] = make_case(tmp_path_factory.mktemp(f"dgl_{name}"), name,
-                                    localized=True)
+            cache[name] = shared(tmp_path_factory, f"dgl_{name}",
+                                 lambda d: make_case(d, name, localized=True))
         return cache[name]
 
     return get
 
 
-@pytest.fixture(scope="session")
-def specular_case(tmp_path_factory):
-    """A recording of specular_scene (mirror and glass) diagnosed with --poses truth.tum."""
-    tmp = tmp_path_factory.mktemp("dg_specular")
+def _specular(tmp: Path) -> dict:
     scene = specular_scene(tmp)
     sim = tmp / "sim"
     info = simulate_scene(scene, sim)
     doc = diagnose(sim / "recording", CONTROL_MAP, tmp / "diag", poses=sim / "truth.tum")
     return {"sim": sim, "info": info, "doc": doc, "out": tmp / "diag", "scene": scene}
+
+
+@pytest.fixture(scope="session")
+def specular_case(tmp_path_factory):
+    """A recording of specular_scene (mirror and glass) diagnosed with --poses truth.tum."""
+    return shared(tmp_path_factory, "dg_specular", _specular)
 
 
 @pytest.fixture(scope="session")

@@ -1,5 +1,5 @@
 """The diagnosis finds a concealed effect, recovers its parameters and improves the held-out
-fit; controls yield no finding."""
+fit; controls yield no finding. (Without --poses: test_diagnosis_recovery_localized.py.)"""
 
 from __future__ import annotations
 
@@ -92,22 +92,3 @@ def test_outputs_and_profile_replays(case):
                           "residual_rmse_after_m", "explained_share", "explanation"}
     scene = apply_effects(load_scene(c["sim"].parent / "scene.yaml"), out / "profile.yaml")
     assert abs(scene.effects.latency.delay_s - 0.03) < 0.005
-
-
-def test_latency_found_when_localizing_itself(localized_case):
-    """Without --poses the localizer follows the scans and absorbs the latency; timing its
-    poses against the odometry recovers it, and re-localizing with it converges."""
-    doc = localized_case("latency25")["doc"]
-    f = findings(doc)
-    assert "latency" in f
-    assert abs(f["latency"]["parameters"]["delay_s"] - 0.025) < 0.005
-    assert "mount_offset" not in f and "range_bias" not in f
-    assert 2 <= len(doc["rounds"]) <= 3
-    assert abs(doc["rounds"][0]["localization_lag_s"] - 0.025) < 0.01
-
-
-def test_control_localizing_itself_has_no_finding(localized_case):
-    doc = localized_case("control")["doc"]
-    assert doc["findings"] == []
-    assert len(doc["rounds"]) == 1
-    assert abs(doc["rounds"][0]["localization_lag_s"]) < 0.008
