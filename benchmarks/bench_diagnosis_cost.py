@@ -16,11 +16,13 @@ numba cache should be warm (run any diagnosis there once). Cases:
 
 Each case is diagnosed (mcl.jobs.diagnose.diagnose, the whole job: figures, report) in a
 fresh Python process per tree, the baseline and this tree alternately, ``--reps`` times
-each; the figure is the process CPU time (user + system, all threads) of the ``diagnose``
-call, whose imports are done before it starts (numba kernels loaded from the cache). Prints
-the CPU model, per case the median CPU seconds of both and their ratio, and whether the
-findings agree: the same effects in the same order, and the largest difference of any
-numeric value of the diagnosis.json (findings, rejected, fit) relative to max(1, |value|).
+each, with ``NUMBA_NUM_THREADS=--threads`` (default 1: the OpenMP threads of a parallel
+cast spin between casts, and that CPU time grows with the machine's load); the figure is
+the process CPU time (user + system, all threads) of the ``diagnose`` call, whose imports
+are done before it starts (numba kernels loaded from the cache). Prints the CPU model,
+per case the median CPU seconds of both and their ratio, and whether the findings agree:
+the same effects in the same order, and the largest difference of any numeric value of the
+diagnosis.json (findings, rejected, fit) relative to max(1, |value|).
 Writes the markdown table to ``--out`` and the raw rows next to it (.json).
 """
 
@@ -94,8 +96,8 @@ def make_sim_case(tmp: Path, name: str) -> tuple[Path, Path, Path]:
     return d / "sim" / "recording", CONTROL_MAP, d / "sim" / "truth.tum"
 
 
-def run_child(tree: Path, case: str, inputs, out: Path, scans: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree))
+def run_child(tree: Path, case: str, inputs, out: Path, scans: int, threads: int) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_NUM_THREADS=str(threads))
     rec, mp, poses = inputs
     p = subprocess.run([sys.executable, "-c", CHILD, case, str(rec), str(mp), str(poses),
                         str(out), str(scans)], env=env, capture_output=True, text=True,
@@ -134,6 +136,9 @@ def main() -> None:
                                                    "fr079_yaw"])
     ap.add_argument("--reps", type=int, default=1)
     ap.add_argument("--scans", type=int, default=300, help="fr079_yaw: the first N scans")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="NUMBA_NUM_THREADS of the children (1: no OpenMP threads spinning "
+                         "between the parallel casts, whose CPU time would count)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/diagnosis_cost.md"))
     args = ap.parse_args()
     base = Path(args.baseline).resolve()
@@ -156,7 +161,8 @@ def main() -> None:
         docs = {}
         for k in range(args.reps):
             for who, tree in (("before", base), ("after", ROOT)):
-                r = run_child(tree, case, inputs, tmp / f"{case}_{who}_{k}", args.scans)
+                r = run_child(tree, case, inputs, tmp / f"{case}_{who}_{k}", args.scans,
+                              args.threads)
                 cpu[who].append(r["cpu_s"])
                 docs[who] = r["doc"]
                 print(f"{case} {who}: {r['cpu_s']:.1f} s CPU ({r['wall_s']:.1f} s wall)",
@@ -181,9 +187,10 @@ def main() -> None:
          "rows": rows}, indent=2, default=str))
     lines = [f"# `mcl diagnose` CPU cost, {label} (before) against {here} (after)", "",
              f"CPU: {cpu_model()}; `python benchmarks/bench_diagnosis_cost.py --baseline DIR "
-             f"--reps {args.reps}`; CPU s of the diagnose call (process time, all threads, "
-             f"numba cache warm), median of {args.reps}, before and after alternately in one "
-             f"run on a shared machine.", "",
+             f"--reps {args.reps} --threads {args.threads}`; CPU s of the diagnose call "
+             f"(process time, NUMBA_NUM_THREADS={args.threads}, numba cache warm), median "
+             f"of {args.reps}, before and after alternately in one run on a shared machine.",
+             "",
              "| case | before CPU s | after CPU s | speedup | findings (in order) | same | "
              "max rel. diff |", "|---|---|---|---|---|---|---|"]
     for r in rows:

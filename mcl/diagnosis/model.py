@@ -342,7 +342,9 @@ class ScanPart:
         delta = np.zeros((n, 3))
         if aa is not None:
             delta[ok] = np.linalg.solve(aa, b[ok][..., None])[..., 0]
-        return (self.jac * delta[self.scan]).sum(1), int(ok.sum())
+        c, sc = self.cols, self.scan  # (jac * delta[scan]).sum(1), column by column
+        dt = delta.T.copy()
+        return c[0] * dt[0][sc] + c[1] * dt[1][sc] + c[2] * dt[2][sc], int(ok.sum())
 
 
 def fit_map_offsets(ctx: Context, model: Model, idx: np.ndarray) -> dict:
