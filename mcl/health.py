@@ -35,8 +35,17 @@ The status, with hysteresis over scan time (seconds of scan stamps):
     look-alike room is not a kidnap). Up to ``MAX_ALTS`` distinct better matches are
     followed, each nudged per scan to the best of its ``ALT_STEP`` neighbours (odometry
     drift, a probe's coarse pose), against the estimate nudged alike; while suspect or
-    confirming, every scan with motion is weighed (:attr:`HealthMonitor.in_doubt`). Clutter lowers the fit at the estimate but does not
-    make another place fit better, so it stays ``uncertain``;
+    confirming, every scan with motion is weighed (:attr:`HealthMonitor.in_doubt`).
+    Clutter lowers the fit at the estimate but does not make another place fit better, so
+    it stays ``uncertain``. A later probe's match fitting clearly better than the one
+    followed replaces it (a look-alike found first, the true place later);
+  - at once when the scan *jumped* (it agrees below ``JUMP_AGREE`` with the previous scan
+    moved by the odometry, :func:`mcl.scanfit.scan_agreement`; asked only of scans that fit
+    poorly) and, within ``JUMP_WINDOW`` s, a probe finds a match that fits like a correct
+    pose here (at least ``fit_ok`` and ``fit_low``) while nothing near the estimate does, by
+    ``LEVEL_LEAD`` (:func:`mcl.healthmatch.level_win`); after a jump the streak probes from
+    ``lost_min_scans`` scans on, not ``lost_after`` s (scans in bursts), and such a lead on
+    a followed match counts as a clear win;
   - when a probe's narrower lead (at least ``NARROW_MIN``, while the estimate fits at least
     ``fit_ok``), summed over the scans, reaches ``EVIDENCE_SUM``;
   - when ``BEATEN_PROBES`` probes in a row of one suspect streak each found a clearly
@@ -57,9 +66,10 @@ The status, with hysteresis over scan time (seconds of scan stamps):
 
 While ``lost``, :meth:`HealthMonitor.recovery_share` tells the localizer which share of the
 particles to replace (sensor resetting: half around the followed matches that confirmed
-it, or the probe's matches, moved along the odometry, half scan-weighted uniform poses), and the monitor probes again every
-``reset_every`` s for fresh candidates. Cost: the fit is one kernel call per update (~60
-lookups); a probe (a few to ~20 ms) runs only while suspect or lost.
+it, or the probe's matches, moved along the odometry, half scan-weighted uniform poses),
+and the monitor probes again every ``reset_every`` s for fresh candidates. Cost: the fit is
+one kernel call per update (~60 lookups); a probe (a few to ~20 ms) runs only while
+suspect or lost.
 """
 
 from __future__ import annotations
@@ -70,8 +80,20 @@ import numpy as np
 
 from .beams import BeamSet
 from .config import HealthConfig
+from .healthmatch import (
+    ALT_SEP,
+    EVIDENCE_DRIFT,
+    EVIDENCE_SUM,
+    JUMP_AGREE,
+    JUMP_WINDOW,
+    NARROW_MIN,
+    alternatives,
+    better,
+    elsewhere,
+    level_win,
+)
 from .likelihood import LikelihoodField
-from .scanfit import FitGrid, Probe, climb, move_poses, scan_fit
+from .scanfit import FitGrid, Probe, climb, move_poses, scan_agreement, scan_fit
 from .types import Estimate, Health, Pose2D
 
 __all__ = ["HealthMonitor", "Probe", "scan_fit"]
@@ -96,24 +118,6 @@ ALT_GOOD_MAX = 2
 # better match away from the estimate, even if not the same place each time (none of them
 # followed long enough: a look-alike found first and dropped, the true place found later).
 BEATEN_PROBES = 3
-# A narrow win: a probe's match at least NARROW_MIN better than near the estimate (and at
-# least fit_ok itself) but not by the margin is followed too, its lead (match fit less the
-# best fit near the estimate, at most probe_margin, less EVIDENCE_DRIFT) summed over the
-# scans, at least probe_min_dist m away; lost when the sum
-# reaches EVIDENCE_SUM (confirm_after s, confirm_scans scans at least), dropped when the sum
-# or the lead turns negative. A kidnap along a corridor leaves the estimate fitting
-# 0.90-0.93 and the true place 1.0, less than the margin on any one scan but on every
-# scan; the places that outscore a correct pose on intel's map (0.93-0.95 vs 0.85-0.88)
-# do so for a few scans. Only while the scan fits at least fit_ok near the estimate (the
-# margin's floor, probe_margin, is what stops a clear win there; below it half the misfit
-# is the margin): among people a place 14 m away fitting 0.85 vs 0.72-0.77 at the true
-# pose led for 0.8 s.
-NARROW_MIN, EVIDENCE_DRIFT, EVIDENCE_SUM = 0.04, 0.02, 0.5
-# Another place must fit better by max(probe_margin, MISFIT_SHARE * (1 - fit)).
-MISFIT_SHARE = 0.5
-# A better match being confirmed: at most MAX_ALTS distinct ones (ALT_SEP m / rad apart)
-# followed, each moved per scan to the best of its ALT_STEP neighbours (m, m, rad).
-MAX_ALTS, ALT_SEP = 4, 0.5
 ALT_STEP = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [0.0, 0.05, 0.0],
                      [0.0, -0.05, 0.0], [0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
 
@@ -182,6 +186,8 @@ class HealthMonitor:
         self.last: Health | None = None
         self.n_lost_episodes = 0
         self.n_probes = 0
+        self.jump_t = -math.inf  # stamp of the last scan that jumped (see JUMP_AGREE)
+        self.prev_scan: tuple[BeamSet, Pose2D] | None = None  # the last scan assessed
 
     @property
     def in_doubt(self) -> bool:
@@ -258,6 +264,16 @@ class HealthMonitor:
             evidence = "good"
         else:
             evidence = "fair"
+        # did the scan jump? (only asked of a scan that fits poorly: ~20 us)
+        agree, prev = math.nan, self.prev_scan
+        if beams is not None and beams.size > 0:
+            self.prev_scan = (beams, odom)
+            if prev is not None and evidence in ("bad", "fair") and self.status != LOST:
+                agree = scan_agreement(prev[0], prev[1], beams, odom,
+                                       min_beams=max(cfg.min_valid_beams, 1))
+        if agree < JUMP_AGREE:
+            self.jump_t = t
+        jumped = t - self.jump_t <= JUMP_WINDOW and self.status != LOST
         if self.status == LOST or t > self.watch_until:
             self.watch_ref = math.nan
         watching = math.isfinite(self.watch_ref)
@@ -291,10 +307,10 @@ class HealthMonitor:
         bad_for = (t - self.bad_since) if self.bad_since is not None else 0.0
         good_for = (t - self.good_since) if self.good_since is not None else 0.0
 
-        probed = None
+        probed, level = None, False
         want_probe = (probe is not None and evidence in ("bad", "fair")
                       and self.suspect_scans >= cfg.lost_min_scans
-                      and suspect_for >= cfg.lost_after
+                      and (suspect_for >= cfg.lost_after or jumped)
                       and (self.last_probe_t is None
                            or t - self.last_probe_t >= cfg.probe_every))
         watch_probe = (probe is not None and below_old and self.alt is None
@@ -323,13 +339,17 @@ class HealthMonitor:
             self.alt_good = self.alt_good + 1 if neutral else 0
             lead = self.alt_fit - fit_near
             high = fit_near >= cfg.fit_ok  # the regime of narrow leads (see NARROW_MIN)
-            if high:
-                self.alt_sum += min(lead, cfg.probe_margin) - EVIDENCE_DRIFT
+            if high:  # (a lead at the level counts up to twice probe_margin: fr079, a match
+                # fitting 1.0 vs 0.78-0.82 at a level of 0.98 took 2.4 s at one margin a scan)
+                win = level_win(cfg, self.fit_low, self.alt_fit, fit_near)
+                cap = cfg.probe_margin * (2.0 if win else 1.0)
+                self.alt_sum += min(lead, cap) - EVIDENCE_DRIFT
             # (a narrow match never confirms by single clear wins: those are measured
             # against a nudge of the estimate, a lead the probe's wider search near the
             # estimate did not leave it; on intel, 0.93 vs 0.70 at the estimate, 0.85 near it)
-            clear = (not neutral and not self.alt_narrow
-                     and self._better(self.alt_fit, fit_near))
+            clear = not neutral and (
+                (not self.alt_narrow and better(cfg, self.alt_fit, fit_near))
+                or (jumped and level_win(cfg, self.fit_low, self.alt_fit, fit_near)))
             keep = (lead >= 0.0 and self.alt_good <= ALT_GOOD_MAX if neutral
                     else clear or (lead > 0.0 and self.alt_sum > 0.0 and high))
             if keep:
@@ -354,20 +374,28 @@ class HealthMonitor:
             self.last_probe_t = t
             self.n_probes += 1
             self.seeds = (probed.poses, odom)
-            elsewhere = self._elsewhere(est.pose, fit, probed)
-            narrow = not elsewhere and self._elsewhere(est.pose, fit, probed, narrow=True)
-            self.beaten = self.beaten + 1 if elsewhere else 0
-            if self.status == LOST or (self.alt is None and (elsewhere or narrow)):
+            far = elsewhere(cfg, est.pose, fit, probed)
+            narrow = not far and elsewhere(cfg, est.pose, fit, probed, narrow=True)
+            near = max(fit, probed.local_fit) if math.isfinite(probed.local_fit) else fit
+            level = (jumped and level_win(cfg, self.fit_low, probed.fit, near) and math.hypot(
+                probed.pose.x - est.pose.x, probed.pose.y - est.pose.y) >= cfg.probe_min_dist)
+            self.beaten = self.beaten + 1 if far else 0
+            # a match clearly better than the one followed replaces it (a look-alike found
+            # first, the true place by a later probe: fr079, 0.93 then 1.0 vs 0.85-0.90)
+            fresh = (far or narrow) and (self.alt is None or (
+                probed.fit >= self.alt_fit + NARROW_MIN and math.hypot(
+                    probed.pose.x - self.alt[0].x, probed.pose.y - self.alt[0].y) >= ALT_SEP))
+            if self.status == LOST or fresh or level:
                 self.cands = (probed.poses, odom)
-            if self.status != LOST and self.alt is None and (elsewhere or narrow):
+            if self.status != LOST and fresh:
                 self.alt = (probed.pose, odom)
-                self.alts = self._alternatives(est.pose, fit, probed, beams)
+                self.alts = alternatives(self.cfg, self._fit, est.pose, fit, probed, beams)
                 self.alts_odom = odom
                 self.alt_rel = probed.pose.relative_to(est.pose)
-                self.alt_since, self.alt_scans, self.alt_fit = t, int(elsewhere), probed.fit
+                self.alt_since, self.alt_scans, self.alt_fit = t, int(far), probed.fit
                 self.alt_good, self.alt_sum, self.alt_first, self.alt_n = 0, 0.0, t, 1
                 self.alt_narrow = narrow
-            elif self.status != LOST and not elsewhere and not watch_probe:
+            elif self.status != LOST and not far and not watch_probe:
                 self.misses += 1
                 if self.misses >= REF_MISSES and math.isfinite(self.fit_ref):
                     # nothing in the map fits these scans clearly better: the best any pose
@@ -392,6 +420,13 @@ class HealthMonitor:
                 status, reason = OK, ""
             else:
                 status, reason = LOST, self.reason or "lost"
+        elif level and probed is not None:
+            status = LOST
+            d = math.hypot(probed.pose.x - est.pose.x, probed.pose.y - est.pose.y)
+            reason = (f"scan jumped (agrees {agree:.2f} with the last one moved by the odometry)"
+                      f" and fits the map {d:.1f} m away as a correct pose does here (fit "
+                      f"{probed.fit:.2f}, level {self.fit_ref:.2f}; {near:.2f} near the "
+                      f"estimate)")
         elif confirmed:
             status = LOST
             if self.alts is not None and len(self.alts):
@@ -458,6 +493,7 @@ class HealthMonitor:
         self.status, self.reason = status, reason
         cov = est.covariance
         details = {"beams_valid": int(n_valid), "beams_fit": int(n_fit), "evidence": evidence,
+                   "agreement": agree,
                    "suspect_s": suspect_for, "n_clusters": est.n_clusters,
                    "converged": bool(est.converged)}
         if probed is not None:
@@ -468,27 +504,6 @@ class HealthMonitor:
                    float(cov[1, 1]), float(cov[2, 2]), details)
         self.last = h
         return h
-
-    def _alternatives(self, pose: Pose2D, fit: float, probed: Probe, beams: BeamSet
-                      ) -> np.ndarray:
-        """The probe's matches (best first) that fit clearly better than the estimate (and
-        than near it) away from it, at most MAX_ALTS, ALT_SEP apart: (K, 3), K >= 1."""
-        cfg = self.cfg
-        f = max(fit, probed.local_fit) if math.isfinite(probed.local_fit) else fit
-        keep = [probed.pose.as_array()]
-        for p in probed.poses:
-            if len(keep) >= MAX_ALTS:
-                break
-            if any(math.hypot(p[0] - q[0], p[1] - q[1]) < ALT_SEP
-                   and abs(math.remainder(p[2] - q[2], 2.0 * math.pi)) < ALT_SEP for q in keep):
-                continue
-            d = math.hypot(p[0] - pose.x, p[1] - pose.y)
-            a = abs(math.remainder(p[2] - pose.yaw, 2.0 * math.pi))
-            if d < cfg.probe_min_dist and a < cfg.probe_min_angle:
-                continue
-            if self._better(self._fit(Pose2D.from_array(p), beams)[0], f):
-                keep.append(np.asarray(p, dtype=np.float64))
-        return np.array(keep, dtype=np.float64).reshape(-1, 3)
 
     def _follow(self, odom: Pose2D, beams: BeamSet) -> tuple[Pose2D, float]:
         """The better matches moved along the odometry to this scan, each to the best of its
@@ -509,20 +524,6 @@ class HealthMonitor:
         b = int(np.argmax(best_f))
         return Pose2D.from_array(poses[b]), float(best_f[b])
 
-    def _margin(self, f: float) -> float:
-        """How much better than fit f another place must fit: probe_margin, or half the
-        misfit 1 - f when that is more (it must explain at least half of the beams that do
-        not fit at the estimate: people in a crowd misfit at every pose; measured, a quarter
-        gave a false lost among people, 0.80 vs 0.67 1.5 m away)."""
-        return max(self.cfg.probe_margin, MISFIT_SHARE * (1.0 - f))
-
-    def _better(self, alt_fit: float, fit: float) -> bool:
-        cfg = self.cfg
-        if not math.isfinite(alt_fit) or alt_fit < cfg.fit_lost:
-            return False
-        f = fit if math.isfinite(fit) else 0.0
-        return alt_fit >= f + self._margin(f)
-
     def recovery_poses(self, odom: Pose2D) -> np.ndarray | None:
         """The last probe's candidates (K, 3) moved along the odometry since, to ``odom``
         (the odometry pose, or the estimate when assess was given none)."""
@@ -538,27 +539,6 @@ class HealthMonitor:
             return None
         poses, odom0 = self.seeds
         return move_poses(poses, odom.relative_to(odom0))
-
-    def _elsewhere(self, pose: Pose2D, fit: float, probed: Probe, narrow: bool = False
-                   ) -> bool:
-        """The probe found a clearly better match away from the estimate (``narrow``: one
-        at least NARROW_MIN better and fitting at least fit_ok)."""
-        cfg = self.cfg
-        if not math.isfinite(probed.fit) or probed.fit < max(
-                cfg.fit_lost, cfg.fit_ok if narrow else 0.0):
-            return False
-        f = fit if math.isfinite(fit) else 0.0
-        if math.isfinite(probed.local_fit):  # what the scan gives near the estimate
-            f = max(f, probed.local_fit)
-        if narrow and f < cfg.fit_ok:
-            return False
-        if not probed.fit >= f + (NARROW_MIN if narrow else self._margin(f)):
-            return False
-        d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
-        a = abs(math.remainder(probed.pose.yaw - pose.yaw, 2.0 * math.pi))
-        if narrow:  # a narrow lead counts only from another place, not a turn on the spot
-            return d >= cfg.probe_min_dist
-        return d >= cfg.probe_min_dist or a >= cfg.probe_min_angle
 
     def carry(self, est: Estimate) -> Health:
         """Health on a step without a sensor update: the last assessment, with the place of
