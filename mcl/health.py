@@ -187,6 +187,7 @@ class HealthMonitor:
         self.n_lost_episodes = 0
         self.n_probes = 0
         self.jump_t = -math.inf  # stamp of the last scan that jumped (see JUMP_AGREE)
+        self.jump_agree = math.nan  # how well it agreed with the scan before
         self.prev_scan: tuple[BeamSet, Pose2D] | None = None  # the last scan assessed
 
     @property
@@ -272,7 +273,7 @@ class HealthMonitor:
                 agree = scan_agreement(prev[0], prev[1], beams, odom,
                                        min_beams=max(cfg.min_valid_beams, 1))
         if agree < JUMP_AGREE:
-            self.jump_t = t
+            self.jump_t, self.jump_agree = t, agree
         jumped = t - self.jump_t <= JUMP_WINDOW and self.status != LOST
         if self.status == LOST or t > self.watch_until:
             self.watch_ref = math.nan
@@ -423,7 +424,8 @@ class HealthMonitor:
         elif level and probed is not None:
             status = LOST
             d = math.hypot(probed.pose.x - est.pose.x, probed.pose.y - est.pose.y)
-            reason = (f"scan jumped (agrees {agree:.2f} with the last one moved by the odometry)"
+            reason = (f"scan jumped (agreed {self.jump_agree:.2f} with the last one moved by the "
+                      f"odometry {t - self.jump_t:.1f} s ago)"
                       f" and fits the map {d:.1f} m away as a correct pose does here (fit "
                       f"{probed.fit:.2f}, level {self.fit_ref:.2f}; {near:.2f} near the "
                       f"estimate)")

@@ -25,6 +25,7 @@ from mcl.kidnap import kidnap_metrics, splice
 from mcl.likelihood import LikelihoodField
 from mcl.localizer import Localizer
 from mcl.recorder import HEALTH_COLUMNS, health_summary
+from mcl.scanfit import scan_agreement
 from mcl.sim import scene_from_dict, simulate
 from mcl.types import Estimate, Pose2D, Scan
 
@@ -583,3 +584,76 @@ def test_three_probes_each_beating_the_estimate_are_lost(monitor_setup):
         t += 0.1
     j = sts.index("lost")
     assert "3 probes in a row" in reasons[j] and probes[j] == 3
+
+
+# -- a scan that jumped (mcl.scanfit.scan_agreement) --------------------------------------
+# A scan that no longer agrees with the previous one moved by the odometry, and a probe
+# finding a place that fits like a correct pose here: lost at once; the same fits without a
+# jump wait for the confirmation. An estimate that fits almost nothing (a mirror leaves the
+# true place fitting only 0.68) is lost once a place explains half its misfit.
+_EST, _THERE = Pose2D(5.0, 9.5, 0.0), Pose2D(15.0, 4.0, 1.0)
+
+
+def _run_jump(field, beams_before, beams_after, there, near, local, n=12):
+    """Settle on beams_before (fit 1.0), then beams_after with the estimate fitting
+    ``near`` and _THERE ``there``; the probe finds _THERE (its local fit
+    ``local``). (statuses, reasons, probes called so far) over n scans 0.1 s apart."""
+    mon = HealthMonitor(HealthConfig(), field)
+    mon._fit = fits = _ScriptedFit(1.0)
+    t = 0.0
+    for _ in range(30):
+        assert mon.assess(_est(_EST, t), beams_before, odom=_EST).status == "ok"
+        t += 0.1
+    fits.default = near
+    fits.table[(_THERE.x, _THERE.y)] = there
+    calls = []
+
+    def probe():
+        calls.append(t)
+        return Probe(_THERE, there, np.array([_THERE.as_array()]), local)
+
+    sts, reasons, n_probes = [], [], []
+    for _ in range(n):
+        h = mon.assess(_est(_EST, t), beams_after, probe, odom=_EST)
+        sts.append(h.status)
+        reasons.append(h.reason)
+        n_probes.append(len(calls))
+        t += 0.1
+    return sts, reasons, n_probes
+
+
+def test_scan_agreement_is_high_for_the_same_view_and_low_after_a_jump(demo_field):
+    here = _beams_seen_from(demo_field, _EST)
+    there = _beams_seen_from(demo_field, _THERE)
+    assert scan_agreement(here, _EST, here, _EST) == 1.0
+    # the robot drove 0.2 m: the scan from there, moved back by the odometry, agrees
+    ahead = Pose2D(_EST.x + 0.2, _EST.y, 0.0)
+    assert scan_agreement(here, _EST, _beams_seen_from(demo_field, ahead), ahead) > 0.8
+    assert scan_agreement(here, _EST, there, _EST) < 0.45
+    few = _beams_seen_from(demo_field, _EST, n=5)
+    assert math.isnan(scan_agreement(here, _EST, few, _EST))
+
+
+def test_a_jump_and_a_place_fitting_at_the_level_is_lost_on_the_first_probe(demo_field):
+    here = _beams_seen_from(demo_field, _EST)
+    there = _beams_seen_from(demo_field, _THERE)
+    # a 0.07 lead over near the estimate: no clear win by probe_margin on its own
+    sts, reasons, calls = _run_jump(demo_field, here, there, 1.0, 0.6, 0.93)
+    k = sts.index("lost")
+    assert calls[k] == 1 and "scan jumped" in reasons[k], reasons
+    assert k == HealthConfig().lost_min_scans - 1  # after lost_min_scans scans, not lost_after s
+    # the same fits on a scan that did not jump: not lost on that first probe
+    sts, reasons, calls = _run_jump(demo_field, here, here, 1.0, 0.6, 0.93)
+    assert all("scan jumped" not in r for r in reasons)
+    assert "lost" not in sts[:len(sts) // 2]
+
+
+def test_a_place_explaining_half_the_misfit_of_an_estimate_fitting_nothing_is_lost(
+        demo_field):
+    here = _beams_seen_from(demo_field, _EST)
+    # the estimate fits 0.1, near it 0.45, the true place 0.68 (a mirror): lost
+    sts, reasons, _ = _run_jump(demo_field, here, here, 0.68, 0.1, 0.45)
+    assert "lost" in sts and "better" in reasons[sts.index("lost")]
+    # but a place fitting only 0.5 does not explain half of it: uncertain
+    sts, _, _ = _run_jump(demo_field, here, here, 0.5, 0.1, 0.45)
+    assert "lost" not in sts
