@@ -82,13 +82,14 @@ def elsewhere(cfg: HealthConfig, pose: Pose2D, fit: float, probed: Probe,
     if narrow and f < cfg.fit_ok:
         return False
     # (an estimate that fits almost nothing, below fit_lost: the match must explain half
-    # its misfit and beat near it by probe_margin; measured, a mirror left the true place
-    # 0.68, the estimate 0.03-0.17 and near it 0.45 for 2 s)
+    # its misfit and beat near it by probe_margin, from probe_min_dist away; measured, a
+    # mirror left the true place 0.68, the estimate 0.03-0.17 and near it 0.45 for 2 s; a
+    # match 1.2 m away, turned, fitting 0.85 vs 0.12 was a mirror's look-alike)
+    d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
     if not (probed.fit >= f + (NARROW_MIN if narrow else margin(cfg, f)) or (
             not narrow and f0 < cfg.fit_lost and probed.fit >= f0 + margin(cfg, f0)
-            and probed.fit >= f + cfg.probe_margin)):
+            and probed.fit >= f + cfg.probe_margin and d >= cfg.probe_min_dist)):
         return False
-    d = math.hypot(probed.pose.x - pose.x, probed.pose.y - pose.y)
     a = abs(math.remainder(probed.pose.yaw - pose.yaw, 2.0 * math.pi))
     if narrow:  # a narrow lead counts only from another place, not a turn on the spot
         return d >= cfg.probe_min_dist
