@@ -169,6 +169,7 @@ class HealthMonitor:
         # the probe's distinct better matches (K, 3) followed along the odometry (and each
         # nudged to its best neighbour per scan) while confirming, the odometry then
         self.alts: np.ndarray | None = None
+        self.alt_fits = np.zeros(0)  # their fits on the last scan
         # the last probe's matches (poses (K, 3), odometry then): seeds of the next probe,
         # so that its search adds to this one's while the pose stays suspect
         self.seeds: tuple[np.ndarray, Pose2D] | None = None
@@ -188,6 +189,9 @@ class HealthMonitor:
         self.n_probes = 0
         self.jump_t = -math.inf  # stamp of the last scan that jumped (see JUMP_AGREE)
         self.jump_agree = math.nan  # how well it agreed with the scan before
+        # lost at a jump: the recovery waits (pending since) while its matches are followed
+        self.pending: float | None = None
+        self.pending_scans = 0
         self.prev_scan: tuple[BeamSet, Pose2D] | None = None  # the last scan assessed
 
     @property
@@ -323,6 +327,16 @@ class HealthMonitor:
                 self.last_reset is None or t - self.last_reset >= cfg.reset_every) and (
                 self.last_probe_t is None or t - self.last_probe_t >= cfg.probe_every):
             want_probe = True  # fresh candidates for the recovery
+        if self.status == LOST and self.pending is not None and evidence != "none":
+            # lost at a jump: follow the matches, keep those within NARROW_MIN of the best
+            # (a symmetric twin fits one scan as well, not the motion); then recover from
+            # them (measured: from the probe's whole list the cloud settled on the twin room)
+            _, best = self._follow(odom, beams)
+            keep = self.alt_fits >= best - NARROW_MIN
+            self.alts, self.pending_scans = self.alts[keep], self.pending_scans + 1
+            if (self.pending_scans >= cfg.confirm_scans - 1
+                    and t - self.pending >= cfg.confirm_after):
+                self.cands, self.pending, self.last_reset = (self.alts.copy(), odom), None, None
         # a better match found earlier: does it still fit better, moved with the estimate?
         confirmed = False
         if self.alt is not None and self.status != LOST and evidence != "none":
@@ -386,8 +400,8 @@ class HealthMonitor:
             fresh = (far or narrow) and (self.alt is None or (
                 probed.fit >= self.alt_fit + NARROW_MIN and math.hypot(
                     probed.pose.x - self.alt[0].x, probed.pose.y - self.alt[0].y) >= ALT_SEP))
-            if self.status == LOST or fresh or level:
-                self.cands = (probed.poses, odom)
+            if (self.status == LOST and self.last_reset is not None) or fresh or level:
+                self.cands = (probed.poses, odom)  # (not over a jump's followed matches)
             if self.status != LOST and fresh:
                 self.alt = (probed.pose, odom)
                 self.alts = alternatives(self.cfg, self._fit, est.pose, fit, probed, beams)
@@ -423,6 +437,8 @@ class HealthMonitor:
                 status, reason = LOST, self.reason or "lost"
         elif level and probed is not None:
             status = LOST
+            self.alts = alternatives(cfg, self._fit, est.pose, fit, probed, beams)
+            self.alts_odom, self.pending, self.pending_scans = odom, t, 0
             d = math.hypot(probed.pose.x - est.pose.x, probed.pose.y - est.pose.y)
             reason = (f"scan jumped (agreed {self.jump_agree:.2f} with the last one moved by the "
                       f"odometry {t - self.jump_t:.1f} s ago)"
@@ -491,7 +507,7 @@ class HealthMonitor:
             self.last_reset = None
             self.n_lost_episodes += 1
         elif status != LOST:
-            self.lost_since = None
+            self.lost_since = self.pending = None
         self.status, self.reason = status, reason
         cov = est.covariance
         details = {"beams_valid": int(n_valid), "beams_fit": int(n_fit), "evidence": evidence,
@@ -522,7 +538,7 @@ class HealthMonitor:
         keep = best_f >= self.cfg.fit_lost
         if keep.any():
             poses, best_f = poses[keep], best_f[keep]
-        self.alts, self.alts_odom = poses, odom
+        self.alts, self.alts_odom, self.alt_fits = poses, odom, best_f
         b = int(np.argmax(best_f))
         return Pose2D.from_array(poses[b]), float(best_f[b])
 
@@ -573,8 +589,8 @@ class HealthMonitor:
         unless lost (and recovery on); ``reset_share`` on the update that declared lost and
         every ``reset_every`` s after, ``inject_share`` in between."""
         cfg = self.cfg
-        if self.status != LOST or not cfg.recovery:
-            return 0.0
+        if self.status != LOST or not cfg.recovery or self.pending is not None:
+            return 0.0  # (pending: lost at a jump, its matches still being followed)
         t = stamp if math.isfinite(stamp) else 0.0
         if self.last_reset is None or t - self.last_reset >= cfg.reset_every:
             self.last_reset = t
