@@ -9,10 +9,11 @@ joins it; the accepted ones are refitted jointly at the end. ``latency`` and
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
-from .map_error import band_note
+from .map_error import band_note, band_profile, drawn_as_bands
 from .model import (
     SLOTS,
     Candidate,
@@ -80,7 +81,8 @@ def _moved(m: Model, slots: list, step: np.ndarray, lims: np.ndarray) -> Model:
     if "motion_distortion" in g:
         md = g["motion_distortion"]
         md["scan_time_s"] = float(np.clip(md["scan_time_s"], 0.0, 0.5))
-    return Model(g, m.stamp_beam, m.raydrop, map_error=m.map_error, held=m.held)
+    return Model(g, m.stamp_beam, m.raydrop, map_error=m.map_error, held=m.held,
+                 before_map=m.before_map)
 
 
 def _line_search(ctx: Context, m: Model, slots: list, step: np.ndarray, lims: np.ndarray,
@@ -118,16 +120,32 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
     CONVERGED_NATS_PER_BEAM (at most GN_ITERS steps). Without a map error the steps are
     weighted by the hit mixture's responsibilities; with one (per-cell surface offsets, a
     nuisance) by the robust inliers, the offsets projected out of every step and profiled
-    out of the likelihood the line search compares (:func:`_profiled`)."""
+    out of the likelihood the line search compares (:func:`_profiled`). The free effects in
+    the model's ``before_map`` are fitted first on the map as drawn (the offsets left out),
+    then held while the rest is fitted with the offsets profiled out (one round of block
+    coordinate ascent); the offsets are refitted at the result."""
     idx = fit_scans(idx)
     held = model.held if held is None else frozenset(held)
     m = Model({k: dict(v) for k, v in model.geometric.items()},
               stamp_beam or model.stamp_beam, model.raydrop, map_error=model.map_error,
-              held=held)
+              held=held, before_map=model.before_map)
     for name in free:
         m.geometric.setdefault(name, default_params(name))
-    slots = [(name, p) for name in free for p in SLOTS[name] if (name, p) not in held]
+    hold = held
+    pre = ({(n, p) for n in free for p in SLOTS[n] if (n, p) in m.before_map} - held
+           if m.map_error is not None else set())
+    if pre:
+        names = sorted({n for n, _ in pre})
+        rest = {(n, p) for n in names for p in SLOTS[n]} - pre
+        bare = fit_geometric(ctx, replace(m, map_error=None), names, idx, stamp_beam,
+                             held | rest)
+        for n, p in pre:
+            m.geometric[n][p] = bare.geometric[n][p]
+        hold = held | pre
+    slots = [(name, p) for name in free for p in SLOTS[name] if (name, p) not in hold]
     if not slots:
+        if pre:
+            m.map_error = fit_map_offsets(ctx, m, idx)
         return m
     lims = np.array([{"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
                       "yaw_rad": 0.05, "offset_m": 0.2, "scale": 0.05}[p] for _, p in slots])
@@ -219,6 +237,8 @@ def base_fits(ctx: Context, base: Model) -> list:
 EFFECTS = ("range_bias", "latency", "mount_offset", "motion_distortion")
 #: the mount offset fitted as a yaw alone (:meth:`Geometric.cv_mount`)
 MOUNT_YAW_ONLY = frozenset({("mount_offset", "x_m"), ("mount_offset", "y_m")})
+#: the mount yaw: fitted before the map's per-cell offsets when they are in the model
+MOUNT_YAW = frozenset({("mount_offset", "yaw_rad")})
 MOTION = ("latency", "motion_distortion")  # need motion (odometry / a moving reference)
 
 #: smallest effect that matters (practical significance, on top of the held-out gain)
@@ -231,13 +251,16 @@ PROFILE_KEYS = {"range_bias": ("scale", "offset_m"), "latency": ("delay_s",),
 
 
 def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
-                  stamp_beam: str | None = None, held: frozenset = frozenset()) -> Candidate:
+                  stamp_beam: str | None = None, held: frozenset = frozenset(),
+                  before_map: frozenset = frozenset()) -> Candidate:
     """The candidate ``name`` on top of ``base``, cross-validated (fitted with the base's
     effects on the training folds, scored on the held-out one against ``base_fits``);
-    ``held``: slots of ``name`` held at their default (0) in every fit."""
+    ``held``: slots of ``name`` held at their default (0) in every fit; ``before_map``:
+    slots of ``name`` fitted before the base's map offsets (``Model.before_map``)."""
     gains, fold_params, n_beams = [], [], 0
     free = list(base.geometric) + [name]
     held = frozenset(base.held) | frozenset(held)
+    base = replace(base, before_map=base.before_map | frozenset(before_map))
     for k, test in enumerate(ctx.folds):
         train = ctx.train_of(k)
         m = fit_geometric(ctx, base, free, train, stamp_beam, held=held)
@@ -269,9 +292,18 @@ def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
     ``c.params``: the 99 % interval, Student t with K - 1 degrees of freedom for the K-fold
     jackknife (with 5 folds: +-4.6 standard deviations; the spread of 5 fold fits is itself
     uncertain, and a per-cell surface offset leaves the range offset a few per cent of a cell
-    of model error, e.g. 1.4 mm on 5 cm cells, tests/diagnosis/test_diagnosis_map_error.py)."""
-    from dataclasses import replace
+    of model error, e.g. 1.4 mm on 5 cm cells, tests/diagnosis/test_diagnosis_map_error.py).
 
+    Where the surface lies inside its occupied cell: a map drawn as a floor plan puts it on
+    the cell (its per-cell offsets along the normal take where, the range offset along the ray
+    is told from them by incidence); a map built from scans marks the cells its end points fall
+    in, so a surface lies somewhere in its cell, or deep in a band of cells where the end
+    points scatter, and part of that placement goes along the ray (a ray entering a cell by
+    its side), into the offset. Such a map is told by its band profile (the residual grows
+    with the depth of the band a beam meets, :func:`mcl.diagnosis.map_error.drawn_as_bands`);
+    then the surface may lie anywhere up to one cell behind the face a ray meets, and the
+    interval's lower end moves down by the cell (``surface_in_cell_m``): fr079 and intel
+    (5 cm, GMapping), untouched, give +18 / +7 mm, and +47 mm with 30 mm injected."""
     from scipy.stats import t as student_t
 
     b = model.geometric["range_bias"]["offset_m"]
@@ -285,7 +317,19 @@ def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
     c.uncertainty["offset_m"] = u
     c.params["map_placement_m"] = sys_m
     q = float(student_t.ppf(0.995, max(len(ctx.folds) - 1, 1)))
-    c.params["offset_interval_m"] = [b - q * u, b + q * u]
+    cell = 0.0
+    if drawn_as_bands(band_profile(ctx, model, fit_scans(np.arange(ctx.obs.n_scans)))):
+        cell = float(ctx.caster.res)
+    c.params["surface_in_cell_m"] = cell
+    c.params["offset_interval_m"] = [b - q * u - cell, b + q * u]
+
+
+def placement_only(c: Candidate) -> bool:
+    """A range bias whose offset interval (:func:`offset_interval`) holds zero and whose scale
+    is within its practical size: where the map puts its surfaces explains it, the sensor
+    need not have it."""
+    lo, hi = c.params.get("offset_interval_m", (0.0, 0.0))
+    return lo <= 0.0 <= hi and abs(c.params["scale"] - 1.0) <= PRACTICAL["range_bias"]["scale"]
 
 
 class Geometric:
@@ -314,11 +358,13 @@ class Geometric:
             return (f"Each scan was measured {1000 * p['delay_s']:.1f} ms before its stamp, so the"
                     f" whole scan is shifted by the robot's motion over that delay (rotated in "
                     f"turns): a timestamp latency between the scanner and the robot clock.")
-        if name == "mount_offset" and p.get("fitted") == "yaw":
+        if name == "mount_offset" and str(p.get("fitted", "")).startswith("yaw"):
+            first = ("; the yaw fitted before the map's per-cell offsets, which take up a yaw "
+                     "cell by cell" if "map" in p["fitted"] else "")
             return (f"The laser is turned {math.degrees(p['yaw_rad']):+.2f} deg on its declared "
                     f"mount (fitted as a yaw alone: freeing its x and y as well gained less "
-                    f"than the margin held out): an extrinsic calibration error that rotates "
-                    f"every scan.")
+                    f"than the margin held out{first}): an extrinsic calibration error that "
+                    f"rotates every scan.")
         if name == "mount_offset":
             return (f"The laser sits {100 * p['x_m']:+.1f} cm / {100 * p['y_m']:+.1f} cm and "
                     f"{math.degrees(p['yaw_rad']):+.2f} deg off its declared mount: an extrinsic "
@@ -344,15 +390,31 @@ class Geometric:
         parameters fit the map's error and pull the yaw short (fr079, laser yawed 0.02 rad:
         x -1.1 cm, y +1.2 cm, 10.5 mrad), while a real lever-arm offset gains held out by
         far more than the margin. The yaw-alone fit is made only when the full one gains at
-        all (it costs a cross-validation)."""
-        full = cv_geometric(ctx, model, bf, "mount_offset")
-        if full.gain_per_beam <= 0:
+        all (it costs a cross-validation).
+
+        With the map's per-cell offsets in the model the yaw (alone, or with x and y) is
+        fitted before them (on the map as drawn, the offsets refitted on top; x and y then
+        with the offsets profiled out, ``Model.before_map``). A yaw turns each scan
+        about the laser; the offsets, thousands of free parameters fitted on those very
+        scans, take up the part of it that is the same for a cell from where it is seen (the
+        yaw times the cell's distance across the beam, nearly constant over a room's
+        viewpoints), and leave the yaw only the spread of viewpoints per cell (injected
+        0.02 rad, 1500 scans: fr079 15.2 mrad profiled, intel not found; before the offsets
+        21.7 / 21.3 mrad). Fitted first, the yaw is set by every scan at once; the offsets
+        on top still take the map's own error (its held-out score is re-checked after the
+        geometric effects, :meth:`mcl.diagnosis.map_error.MapErrorFamily.recheck`), and on a
+        control the yaw before the offsets stays under its practical size."""
+        first = MOUNT_YAW if model.map_error is not None else frozenset()
+        how = " (yaw before the map offsets)" if first else ""
+        full = cv_geometric(ctx, model, bf, "mount_offset", before_map=first)
+        if full.gain_per_beam <= 0 and not first:
             return full
-        yaw = cv_geometric(ctx, model, bf, "mount_offset", held=MOUNT_YAW_ONLY)
+        yaw = cv_geometric(ctx, model, bf, "mount_offset", held=MOUNT_YAW_ONLY,
+                           before_map=first)
         if full.gain_per_beam > yaw.gain_per_beam + ctx.margin:
-            full.params["fitted"] = "x, y, yaw"
+            full.params["fitted"] = "x, y, yaw" + how
             return full
-        yaw.params["fitted"] = "yaw"
+        yaw.params["fitted"] = "yaw" + how
         yaw.params["full_fit_gain_per_beam"] = full.gain_per_beam
         return yaw
 
@@ -363,13 +425,15 @@ class Geometric:
         accepted later takes back what the forward offset x stood for); the yaw alone
         replaces it when the full one no longer beats it by the margin. Returns the model."""
         mo = next((c for c in accepted if c.name == "mount_offset"), None)
-        if mo is None or mo.params.get("fitted") != "x, y, yaw" or accepted[-1] is mo:
+        if (mo is None or not str(mo.params.get("fitted")).startswith("x, y, yaw")
+                or accepted[-1] is mo):
             return model
         others = Model({k: dict(v) for k, v in model.geometric.items() if k != "mount_offset"},
                        model.stamp_beam, map_error=model.map_error,
-                       held=model.held - MOUNT_YAW_ONLY)
+                       held=model.held - MOUNT_YAW_ONLY,
+                       before_map=model.before_map - MOUNT_YAW)
         c = self.cv_mount(ctx, others, base_fits(ctx, others))
-        if c.params.get("fitted") != "yaw":
+        if not str(c.params.get("fitted")).startswith("yaw"):
             return model
         accept(ctx, c, self.significant(c.name, c.params, ctx.nominal_sigma))
         if not c.accepted:
@@ -381,9 +445,9 @@ class Geometric:
             setattr(mo, k, getattr(c, k))
         m = c.model
         return Model({k: dict(v) for k, v in m.geometric.items()}, m.stamp_beam,
-                     map_error=m.map_error, held=m.held)
+                     map_error=m.map_error, held=m.held, before_map=m.before_map)
 
-    def refit(self, ctx: Context, model: Model, accepted: list) -> Model:
+    def refit(self, ctx: Context, model: Model, accepted: list, rejected: list) -> Model:
         """The accepted effects of ``model`` refitted jointly on all scans without its map
         error (taken back, :meth:`mcl.diagnosis.map_error.MapErrorFamily.recheck`); the
         selection and the held-out gains stay those made with the map error as a nuisance."""
@@ -395,7 +459,7 @@ class Geometric:
             c.params.update({k: v for k, v in model.geometric[c.name].items()})
             if c.name == "range_bias":
                 offset_interval(ctx, model, c)
-        return model
+        return self.take_back_placement(ctx, model, accepted, rejected)
 
     def fit(self, ctx: Context, model: Model, found: list) -> tuple[Model, list, list, list]:
         """Greedy selection on top of ``model`` (no geometric effects yet). Returns (the model
@@ -445,7 +509,8 @@ class Geometric:
             accepted.append(best)
             last.pop(best.name)
             model = Model({k: dict(v) for k, v in newm.geometric.items()}, newm.stamp_beam,
-                          map_error=newm.map_error, held=newm.held)
+                          map_error=newm.map_error, held=newm.held,
+                          before_map=newm.before_map)
         model = self.recheck_mount(ctx, model, accepted, notes)
         # final geometric parameters, jointly refitted
         if model.geometric:
@@ -458,7 +523,36 @@ class Geometric:
                     note = band_note(ctx, model, fit_scans(np.arange(ctx.obs.n_scans)))
                     if note:
                         notes.append(note)
-        return model, accepted, list(last.values()), notes
+        rejected = list(last.values())
+        model = self.take_back_placement(ctx, model, accepted, rejected)
+        return model, accepted, rejected, notes
+
+    def take_back_placement(self, ctx: Context, model: Model, accepted: list,
+                            rejected: list) -> Model:
+        """An accepted range bias that is the map's placement (:func:`placement_only`) is
+        taken back (moved to ``rejected``) and the other accepted effects refitted without
+        it. Returns the model."""
+        rb = next((c for c in accepted if c.name == "range_bias"), None)
+        if rb is None or not placement_only(rb):
+            return model
+        lo, hi = rb.params["offset_interval_m"]
+        accepted.remove(rb)
+        rb.accepted = False
+        rb.reason = (f"the range offset {1000 * rb.params['offset_m']:+.1f} mm "
+                     f"({1000 * lo:+.1f} .. {1000 * hi:+.1f} mm, 99 %, where the map puts its "
+                     f"surfaces in their cells included) holds zero: the map's placement of "
+                     f"its surfaces explains it")
+        rejected.append(rb)
+        geo = {k: dict(v) for k, v in model.geometric.items() if k != "range_bias"}
+        model = replace(model, geometric=geo)
+        if geo:
+            model = fit_geometric(ctx, model, list(geo), np.arange(ctx.obs.n_scans))
+            for c in accepted:
+                if c.name in geo:
+                    c.params.update(model.geometric[c.name])
+        elif model.map_error is not None:
+            model = with_map_offsets(ctx, model, np.arange(ctx.obs.n_scans))
+        return model
 
 
 GEOMETRIC = Geometric()

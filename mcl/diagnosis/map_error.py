@@ -93,18 +93,24 @@ def band_profile(ctx: Context, model: Model, idx: np.ndarray) -> dict:
     return out
 
 
+def drawn_as_bands(prof: dict) -> bool:
+    """Whether a band profile (:func:`band_profile`) says the map draws its surfaces as bands:
+    the residual of bands 3 cells deep or deeper sits BAND_STEP_M or more behind that of
+    one-cell walls."""
+    deep = [v for k, v in prof.items() if k >= 3]
+    if 1 not in prof or not deep:
+        return False
+    rd = sum(m * n for m, n in deep) / sum(n for _, n in deep)
+    return rd - prof[1][0] >= BAND_STEP_M
+
+
 def band_note(ctx: Context, model: Model, idx: np.ndarray) -> str | None:
     """A note when the residual grows with the depth of the map's bands of occupied cells (by
     BAND_STEP_M or more from one-cell walls to bands of 3 cells or deeper): then the map draws
     its surfaces as bands, as one built from scans does, and where the surface lies in its
     band (the mapper's convention) is in a constant range offset against it; None otherwise."""
     prof = band_profile(ctx, model, idx)
-    deep = [v for k, v in prof.items() if k >= 3]
-    if 1 not in prof or not deep:
-        return None
-    r1 = prof[1][0]
-    rd = sum(m * n for m, n in deep) / sum(n for _, n in deep)
-    if rd - r1 < BAND_STEP_M:
+    if not drawn_as_bands(prof):
         return None
     cells = ", ".join(f"{1000 * m:+.0f} mm at {k}" for k, (m, _) in sorted(prof.items()))
     return (f"range offset and the map: against this map the residual along the surface normal "

@@ -61,6 +61,10 @@ class Model:
     #: geometric parameter slots (effect, parameter) held at their value by every fit (e.g.
     #: a mount offset fitted in yaw alone holds x_m and y_m at 0, :mod:`.geometric`)
     held: frozenset = frozenset()
+    #: geometric parameter slots fitted *before* the map's per-cell offsets, on the map as
+    #: drawn, the offsets then refitted on top (:func:`mcl.diagnosis.geometric.fit_geometric`;
+    #: the mount yaw, which the offsets, fitted with it profiled out, take up cell by cell)
+    before_map: frozenset = frozenset()
 
     def state(self) -> SimState:
         g = self.geometric

@@ -36,7 +36,7 @@ def select(ctx: Context) -> tuple[Model, list, list, list[str]]:
         if family is GEOMETRIC and acc:  # is the map error still the map's on top of them?
             model, taken_back = MAP_ERROR.recheck(ctx, model, accepted, rejected)
             if taken_back:  # then the accepted geometry is refitted with the map taken as exact
-                model = GEOMETRIC.refit(ctx, model, acc)
+                model = GEOMETRIC.refit(ctx, model, acc, rej)
         accepted += acc
         rejected += rej
         notes += nts

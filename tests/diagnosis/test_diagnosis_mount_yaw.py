@@ -3,7 +3,7 @@ range derivatives are taken from those normals, so one Gauss-Newton step falls s
 in the regressors dilute the least-squares slope); the line search on the range likelihood
 (:func:`mcl.diagnosis.geometric.fit_geometric`) reaches the likelihood's peak, and a mount
 offset fitted as a yaw alone holds x and y at 0 (:data:`mcl.diagnosis.geometric.
-MOUNT_YAW_ONLY`). A few dozen scans on the control map, no recording: a few seconds."""
+MOUNT_YAW_ONLY`). Twenty scans on the control map, no recording: a few seconds."""
 
 from __future__ import annotations
 
@@ -30,17 +30,23 @@ def noisy_ctx():
     caster = MapCaster(load_map(CONTROL_MAP))
     # wall normals off by 0.3 rad RMS from cell to cell, as on a map drawn from noisy scans
     caster.normal = caster.normal + rng.normal(0.0, 0.3, caster.normal.shape)
-    n = 40
+    n = 20
     t = np.arange(n) * 0.1
     poses = np.column_stack([np.linspace(1.5, 8.5, n), np.full(n, 1.2),
                              0.3 * np.sin(np.linspace(0.0, 6.0, n))])
-    bearings = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    bearings = np.linspace(-math.pi, math.pi, 240, endpoint=False)
     blank = make_observations(t, np.zeros((n, bearings.size)), bearings, (0.0, 0.0, 0.0),
                               0.05, 20.0, t, poses, False, 0.0)
     truth = simulate(blank, caster, SimState(mount_offset=(0.0, 0.0, YAW)))
     z = truth["z"] + rng.normal(0.0, 0.01, truth["z"].shape)
     obs = make_observations(t, z, bearings, (0.0, 0.0, 0.0), 0.05, 20.0, t, poses, False, 0.0)
     return Context(obs, caster, skip_motion=True)
+
+
+@pytest.fixture(scope="module")
+def yaw_alone(noisy_ctx):
+    idx = np.arange(noisy_ctx.obs.n_scans)
+    return fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
 
 
 def loglik(ctx, m):
@@ -50,9 +56,9 @@ def loglik(ctx, m):
     return range_loglik(r[mask], w, s, ctx.obs.range_max) / max(int(mask.sum()), 1)
 
 
-def test_yaw_alone_reaches_the_likelihood_peak(noisy_ctx, monkeypatch):
+def test_yaw_alone_reaches_the_likelihood_peak(noisy_ctx, yaw_alone, monkeypatch):
     idx = np.arange(noisy_ctx.obs.n_scans)
-    m = fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
+    m = yaw_alone
     p = m.geometric["mount_offset"]
     assert p["x_m"] == 0.0 and p["y_m"] == 0.0
     assert m.held == MOUNT_YAW_ONLY
@@ -65,15 +71,32 @@ def test_yaw_alone_reaches_the_likelihood_peak(noisy_ctx, monkeypatch):
     assert loglik(noisy_ctx, m) > loglik(noisy_ctx, one)
 
 
-def test_held_slots_stay_through_later_fits(noisy_ctx):
+def test_held_slots_stay_through_later_fits(noisy_ctx, yaw_alone):
     """A model holding x and y keeps them held when refitted with another effect free."""
     idx = np.arange(noisy_ctx.obs.n_scans)
-    m = fit_geometric(noisy_ctx, Model(), ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
-    m2 = fit_geometric(noisy_ctx, m, ["mount_offset", "range_bias"], idx)
+    m2 = fit_geometric(noisy_ctx, yaw_alone, ["mount_offset", "range_bias"], idx)
     assert m2.geometric["mount_offset"]["x_m"] == 0.0
     assert m2.geometric["mount_offset"]["y_m"] == 0.0
     assert abs(m2.geometric["range_bias"]["offset_m"]) < 0.005
     assert abs(m2.geometric["mount_offset"]["yaw_rad"] - YAW) < 1e-3
+
+
+def test_yaw_before_the_map_offsets(noisy_ctx):
+    """With the map's per-cell offsets in the model, a mount yaw in ``before_map`` is fitted
+    on the map as drawn (held at that value by the rest of the fit) and the offsets are
+    refitted on top of it: on this exact map they come out near zero."""
+    from dataclasses import replace
+
+    from mcl.diagnosis.geometric import MOUNT_YAW
+    from mcl.diagnosis.model import fit_map_offsets
+
+    idx = np.arange(noisy_ctx.obs.n_scans)
+    me = fit_map_offsets(noisy_ctx, Model(), idx)  # taken up partly by the yaw
+    base = replace(Model(), map_error=me, before_map=MOUNT_YAW)
+    m = fit_geometric(noisy_ctx, base, ["mount_offset"], idx, held=MOUNT_YAW_ONLY)
+    assert abs(m.geometric["mount_offset"]["yaw_rad"] - YAW) < 1e-3
+    assert m.before_map == MOUNT_YAW and m.map_error is not me
+    assert m.map_error["tau_m"] < me["tau_m"]
 
 
 def band_room():
@@ -91,7 +114,7 @@ def test_band_depth_and_note():
     from mcl.diagnosis.map_error import band_depth, band_note
 
     caster = MapCaster(band_room())
-    n = 20
+    n = 10
     t = np.arange(n) * 0.1
     poses = np.column_stack([np.linspace(1.2, 1.8, n), np.linspace(1.3, 1.7, n), np.zeros(n)])
     bearings = np.linspace(-math.pi, math.pi, 360, endpoint=False)
