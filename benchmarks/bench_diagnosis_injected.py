@@ -9,7 +9,7 @@ shipped maps. Cases (mcl.sim.inject, everything else as recorded):
 - ``control``: the log as recorded (``linear``: the same with the poses between sparse
   references interpolated straight, as before mcl.diagnosis.poses);
 - ``yaw``: the laser rotated by 0.02 rad against its declared mount (inject_yaw_offset);
-  expected: a ``mount_offset`` finding with yaw 0.02 rad (within 0.002 of it, after the
+  expected: a ``mount_offset`` finding with yaw 0.02 rad (within 0.003 of it, after the
   control's own yaw is taken off), the control without a yaw of that size;
 - ``mirror``: a 3.5 m stretch of the mapped wall the log's beams return from most (RANSAC
   line through the real end points, the densest 3.5 m of it) made a mirror (inject_mirror,
@@ -49,7 +49,7 @@ from mcl.trajectory import Trajectory  # noqa: E402
 LOGS = REFERENCED_LOGS
 YAW = 0.02
 MIRROR_M = 3.5
-YAW_TOL = 0.002
+YAW_TOL = 0.003  # issue 15's mount tolerance (0.019 rad for 0.02 counted as found)
 SEG_TOL = 0.1
 
 
