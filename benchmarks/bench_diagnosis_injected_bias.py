@@ -38,13 +38,28 @@ SENSOR_GEOMETRY = ("range_bias", "latency", "mount_offset", "motion_distortion",
 TOL_M = 0.01
 
 
+def _params(p: dict) -> dict:
+    """The scalar parameters and the offset interval of a finding's parameters."""
+    return {k: v for k, v in p.items() if not isinstance(v, (list, dict))
+            or k == "offset_interval_m"}
+
+
 def _row(doc: dict, wall: float) -> dict:
+    rb = next((r for r in doc["rejected"] if r["effect"] == "range_bias"), None)
     return {"wall_s": wall, "scans": doc["scans"],
-            "findings": [{"effect": f["effect"], "parameters": {
-                k: v for k, v in f["parameters"].items() if not isinstance(v, (list, dict))},
-                "uncertainty": f["uncertainty"], "heldout_gain_per_beam":
-                f["heldout_gain_per_beam"]} for f in doc["findings"]],
-            "rejected": {r["effect"]: r.get("reason", "") for r in doc["rejected"]}}
+            "findings": [{"effect": f["effect"], "parameters": _params(f["parameters"]),
+                          "uncertainty": f["uncertainty"], "heldout_gain_per_beam":
+                          f["heldout_gain_per_beam"]} for f in doc["findings"]],
+            "rejected": {r["effect"]: r.get("reason", "") for r in doc["rejected"]},
+            # a range bias taken back as the map's placement keeps its fit and interval
+            "rejected_range_bias": _params(rb["parameters"]) if rb else None}
+
+
+def _interval(res: dict) -> list | None:
+    """The injected log's range offset interval (accepted or taken back)."""
+    f = next((f for f in res["findings"] if f["effect"] == "range_bias"), None)
+    p = f["parameters"] if f else res.get("rejected_range_bias") or {}
+    return p.get("offset_interval_m")
 
 
 def main() -> None:
@@ -87,6 +102,9 @@ def main() -> None:
             "offset_error_m": None if off is None else off - args.bias_m,
             "offset_in_tolerance": off is not None and abs(off - args.bias_m) < TOL_M,
             "control_sensor_geometry_findings": [f["effect"] for f in ctl_sg]}
+        iv = _interval(res["injected"])
+        res["pass"]["injected_interval_m"] = iv
+        res["pass"]["interval_covers_bias"] = bool(iv and iv[0] <= args.bias_m <= iv[1])
         res["truth"] = truth
         rows["logs"][name] = res
         print(f"{name}: {res['pass']}", flush=True)

@@ -318,7 +318,9 @@ def offset_interval(ctx: Context, model: Model, c: Candidate) -> None:
     c.params["map_placement_m"] = sys_m
     q = float(student_t.ppf(0.995, max(len(ctx.folds) - 1, 1)))
     cell = 0.0
-    if drawn_as_bands(band_profile(ctx, model, fit_scans(np.arange(ctx.obs.n_scans)))):
+    # against the map as drawn (its per-cell offsets would take the band profile up)
+    drawn = replace(model, map_error=None)
+    if drawn_as_bands(band_profile(ctx, drawn, fit_scans(np.arange(ctx.obs.n_scans)))):
         cell = float(ctx.caster.res)
     c.params["surface_in_cell_m"] = cell
     c.params["offset_interval_m"] = [b - q * u - cell, b + q * u]
@@ -520,7 +522,8 @@ class Geometric:
                 c.params.update({k: v for k, v in model.geometric[c.name].items()})
                 if c.name == "range_bias":
                     offset_interval(ctx, model, c)
-                    note = band_note(ctx, model, fit_scans(np.arange(ctx.obs.n_scans)))
+                    note = band_note(ctx, replace(model, map_error=None),
+                                     fit_scans(np.arange(ctx.obs.n_scans)))
                     if note:
                         notes.append(note)
         rejected = list(last.values())
