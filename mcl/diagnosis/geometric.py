@@ -144,7 +144,7 @@ def fit_geometric(ctx: Context, model: Model, free: list[str], idx: np.ndarray,
         hold = held | pre
     slots = [(name, p) for name in free for p in SLOTS[name] if (name, p) not in hold]
     if not slots:
-        if pre:
+        if m.map_error is not None:  # the offsets of these scans at the geometry
             m.map_error = fit_map_offsets(ctx, m, idx)
         return m
     lims = np.array([{"delay_s": 0.05, "scan_time_s": 0.05, "x_m": 0.1, "y_m": 0.1,
@@ -227,7 +227,8 @@ def base_fits(ctx: Context, base: Model) -> list:
     for k in range(len(ctx.folds)):
         train = ctx.train_of(k)
         if base.geometric:
-            m = fit_geometric(ctx, base, list(base.geometric), train)
+            m = fit_geometric(ctx, base, list(base.geometric), train,
+                              held=base.held | base.before_map)
         else:
             m = with_map_offsets(ctx, base, train)
         out.append((m, fit_sigma(ctx, m, train)))
@@ -259,11 +260,14 @@ def cv_geometric(ctx: Context, base: Model, base_fits: list, name: str,
     slots of ``name`` fitted before the base's map offsets (``Model.before_map``)."""
     gains, fold_params, n_beams = [], [], 0
     free = list(base.geometric) + [name]
+    # the base's slots fitted before the map offsets stay at its value (fitted on all scans)
+    # in the folds, as in the base's own (:func:`base_fits`): the block the rest is fitted on
     held = frozenset(base.held) | frozenset(held)
+    in_folds = held | {s for s in base.before_map if s[0] != name}
     base = replace(base, before_map=base.before_map | frozenset(before_map))
     for k, test in enumerate(ctx.folds):
         train = ctx.train_of(k)
-        m = fit_geometric(ctx, base, free, train, stamp_beam, held=held)
+        m = fit_geometric(ctx, base, free, train, stamp_beam, held=in_folds)
         ws = fit_sigma(ctx, m, train)
         ll_new, _ = heldout_range(ctx, m, ws, test)
         bm, bws = base_fits[k]
