@@ -489,30 +489,31 @@ def grow_out(scan, tr_segs, opt, zones) -> int:
             oy = seg[1] + zs[b_out] * dy
             grow_rows[row, G_OUTER_X] = pose[0] + c * ox - s * oy
             grow_rows[row, G_OUTER_Y] = pose[1] + s * ox + c * oy
-        if True:
-            # where the wall beside the mirror is in this scan, place the ends on it
-            # (the prediction's yaw error taken out)
-            ok, wx, wy, wc = measured_wall(scan, seg, opt, zones, mz)
-            placed = False
-            if ok:
-                tm = (pose[0] + c * seg[0] - s * seg[1], pose[1] + s * seg[0] + c * seg[1],
-                      pose[0] + c * seg[2] - s * seg[3], pose[1] + s * seg[2] + c * seg[3])
-                qx, qy = placed_on_wall(scan, zk[a], (wx, wy, wc), tm)
-                if math.isfinite(qx):
-                    grow_rows[row, G_INNER_X] = qx
-                    grow_rows[row, G_INNER_Y] = qy
-                    placed = True
-            if not placed:
-                # no wall in this scan to take the prediction's yaw error out: the end
-                # lies where the predicted pose puts it, t * sigma_yaw / cos(incidence) off
-                sy = math.sqrt(max(scan.cov[2, 2], 0.0))
-                w = end_weight(zt[a] * max(sy, 0.0175) / 0.0175,
-                               cos_incidence(-dy, dx, px, py, lx, ly))
-                grow_rows[row, G_WEIGHT] = w
+        # where the wall beside the mirror is in this scan, place the ends on it (the
+        # prediction's yaw error taken out), the outer return too: the bracket's two sides
+        # in the same frame
+        ok, wx, wy, wc = measured_wall(scan, seg, opt, zones, mz)
+        placed = False
+        if ok:
+            tm = (pose[0] + c * seg[0] - s * seg[1], pose[1] + s * seg[0] + c * seg[1],
+                  pose[0] + c * seg[2] - s * seg[3], pose[1] + s * seg[2] + c * seg[3])
+            qx, qy = placed_on_wall(scan, zk[a], (wx, wy, wc), tm)
+            if math.isfinite(qx):
+                grow_rows[row, G_INNER_X] = qx
+                grow_rows[row, G_INNER_Y] = qy
+                placed = True
                 if b_out >= 0:
                     qx, qy = placed_on_wall(scan, zk[b_out], (wx, wy, wc), tm)
                     if math.isfinite(qx):
                         grow_rows[row, G_OUTER_X] = qx
                         grow_rows[row, G_OUTER_Y] = qy
+                    else:
+                        grow_rows[row, G_HAS_OUTER] = 0.0
+        if not placed:
+            # no wall in this scan to take the prediction's yaw error out: the end lies
+            # where the predicted pose puts it, t * sigma_yaw / cos(incidence) off
+            sy = math.sqrt(max(scan.cov[2, 2], 0.0))
+            grow_rows[row, G_WEIGHT] = end_weight(zt[a] * max(sy, 0.0175) / 0.0175,
+                                                  cos_incidence(-dy, dx, px, py, lx, ly))
         ng += 1
     return ng
