@@ -29,12 +29,10 @@ WALL_TOL = 0.04
 WALL_MIN_POINTS = 6
 WALL_MIN_EXTENT = 0.4
 WALL_MAX_TURN = math.radians(10.0)
-#: ... and WALL_BAND at most of it where a yaw error of the prediction can put it: within
-#: WALL_BAND_NEAR + WALL_BAND_PER_M * range (3.5 deg)
+#: ... and only where a yaw error of the prediction can put them: within WALL_BAND_NEAR +
+#: WALL_BAND_PER_M * range (3.5 deg) of it
 WALL_BAND_NEAR = 0.05
 WALL_BAND_PER_M = math.tan(math.radians(3.5))
-#: the consensus line (_consensus_line) is tried through pairs of at most this many of them
-WALL_PAIR_POINTS = 24
 
 
 @njit(cache=True)
@@ -85,69 +83,12 @@ def _fit_band(px, py, use, line, band):
 
 
 @njit(cache=True)
-def _consensus_line(px, py, use, line, laser):
-    """The line through two of the points (flagged in ``use``, within the band of
-    ``line`` a yaw error allows: WALL_BAND_NEAR + WALL_BAND_PER_M * their range from
-    ``laser``, at most WALL_BAND, so that a parallel wall a step nearer beyond the mirror's
-    end, dense near the robot, is not taken for this one; at least WALL_MIN_EXTENT / 2 apart along it, turned at most WALL_MAX_TURN
-    from it) that has the most points within WALL_TOL (at most WALL_PAIR_POINTS of them
-    tried as pair ends, evenly spread). Returns (count, nx, ny, c), count 0 when none."""
-    n0x, n0y, c0 = line
-    m = px.shape[0]
-    idx = np.empty(m, dtype=np.int64)
-    nb = 0
-    for a in range(m):
-        if use[a]:
-            band = min(WALL_BAND, WALL_BAND_NEAR + WALL_BAND_PER_M
-                       * math.sqrt((px[a] - laser[0]) ** 2 + (py[a] - laser[1]) ** 2))
-            if abs(n0x * px[a] + n0y * py[a] - c0) <= band:
-                idx[nb] = a
-                nb += 1
-    best = 0
-    bx = n0x
-    by = n0y
-    bc = c0
-    if nb < 2:
-        return 0, bx, by, bc
-    step = max(1, nb // WALL_PAIR_POINTS)
-    cos_turn = math.cos(WALL_MAX_TURN)
-    for i in range(0, nb, step):
-        a = idx[i]
-        for j in range(i + step, nb, step):
-            b = idx[j]
-            ex = px[b] - px[a]
-            ey = py[b] - py[a]
-            ln = math.sqrt(ex * ex + ey * ey)
-            if ln < 0.5 * WALL_MIN_EXTENT:
-                continue
-            nx = -ey / ln
-            ny = ex / ln
-            if nx * n0x + ny * n0y < 0.0:
-                nx = -nx
-                ny = -ny
-            if nx * n0x + ny * n0y < cos_turn:
-                continue
-            c = nx * px[a] + ny * py[a]
-            cnt = 0
-            for q in range(nb):
-                e = idx[q]
-                if abs(nx * px[e] + ny * py[e] - c) <= WALL_TOL:
-                    cnt += 1
-            if cnt > best:
-                best = cnt
-                bx = nx
-                by = ny
-                bc = c
-    return best, bx, by, bc
-
-
-@njit(cache=True)
 def wall_line(scan, seg: np.ndarray, zones, span):
     """The wall beside mirror segment ``seg`` (robot frame) as this scan measures it: the
     returns of the zone entries zones.*[span[0]:span[1]] (the beams crossing the segment's
-    line beyond its ends) that lie on a straight line near the segment's (within WALL_BAND,
-    the line through two of them most agree on, then WALL_TOL of their fit, twice). Returns (ok, nx, ny, c): the line n . p = c in the robot
-    frame, ok when WALL_MIN_POINTS of them span WALL_MIN_EXTENT and it turns at most
+    line beyond its ends) that lie on a straight line near the segment's (within WALL_BAND
+    and the band a yaw error allows, then WALL_TOL of their fit, twice). Returns (ok, nx,
+    ny, c): the line n . p = c in the robot frame, ok when WALL_MIN_POINTS of them span WALL_MIN_EXTENT and it turns at most
     WALL_MAX_TURN from ``seg``."""
     a0, a1 = span
     r = scan.ranges
@@ -176,11 +117,17 @@ def wall_line(scan, seg: np.ndarray, zones, span):
         else:
             px[q] = 0.0
             py[q] = 0.0
-    # the line most of the returns near the track's agree on (a wall meeting this one
-    # near its end, a door frame, would tilt a least-squares fit of the whole band: at
-    # grazing incidence a tilt that moves the line 0.1 m moves a crossing 0.3 m along it),
-    # then fitted to the returns within WALL_TOL of it, twice
-    cnt, fx, fy, fc = _consensus_line(px, py, use, line, (lx, ly))
+    # only the returns within the band of the track's line a yaw error of the prediction
+    # allows (WALL_BAND_NEAR + WALL_BAND_PER_M * range, at most WALL_BAND): a parallel wall
+    # a step nearer beyond the mirror's end, dense near the robot, would pull the fit off
+    # it (at grazing incidence a line 0.1 m off moves a crossing 0.3 m along it)
+    for q in range(m):
+        if use[q]:
+            d = math.sqrt((px[q] - lx) ** 2 + (py[q] - ly) ** 2)
+            band = min(WALL_BAND, WALL_BAND_NEAR + WALL_BAND_PER_M * d)
+            if abs(nx * px[q] + ny * py[q] - line[2]) > band:
+                use[q] = False
+    cnt, ext, fx, fy, fc = _fit_band(px, py, use, line, WALL_BAND)
     for _ in range(2):
         if cnt < WALL_MIN_POINTS:
             return False, 0.0, 0.0, 0.0
