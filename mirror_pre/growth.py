@@ -517,4 +517,3 @@ def grow_out(scan, tr_segs, opt, zones) -> int:
                                                   cos_incidence(-dy, dx, px, py, lx, ly))
         ng += 1
     return ng
-

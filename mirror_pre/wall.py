@@ -88,8 +88,8 @@ def wall_line(scan, seg: np.ndarray, zones, span):
     returns of the zone entries zones.*[span[0]:span[1]] (the beams crossing the segment's
     line beyond its ends) that lie on a straight line near the segment's (within WALL_BAND
     and the band a yaw error allows, then WALL_TOL of their fit, twice). Returns (ok, nx,
-    ny, c): the line n . p = c in the robot frame, ok when WALL_MIN_POINTS of them span WALL_MIN_EXTENT and it turns at most
-    WALL_MAX_TURN from ``seg``."""
+    ny, c): the line n . p = c in the robot frame, ok when WALL_MIN_POINTS of them span
+    WALL_MIN_EXTENT and it turns at most WALL_MAX_TURN from ``seg``."""
     a0, a1 = span
     r = scan.ranges
     valid = scan.valid
