@@ -30,9 +30,9 @@ WALL_MIN_POINTS = 6
 WALL_MIN_EXTENT = 0.4
 WALL_MAX_TURN = math.radians(10.0)
 #: ... and only where a yaw error of the prediction can put them: within WALL_BAND_NEAR +
-#: WALL_BAND_PER_M * range (3.5 deg) of it
-WALL_BAND_NEAR = 0.05
-WALL_BAND_PER_M = math.tan(math.radians(3.5))
+#: WALL_BAND_PER_M * range (6 deg) of it
+WALL_BAND_NEAR = 0.1
+WALL_BAND_PER_M = math.tan(math.radians(6.0))
 
 
 @njit(cache=True)
