@@ -29,6 +29,10 @@ WALL_TOL = 0.04
 WALL_MIN_POINTS = 6
 WALL_MIN_EXTENT = 0.4
 WALL_MAX_TURN = math.radians(10.0)
+#: ... and only where a yaw error of the prediction can put them: within WALL_BAND_NEAR +
+#: WALL_BAND_PER_M * range (6 deg) of it
+WALL_BAND_NEAR = 0.1
+WALL_BAND_PER_M = math.tan(math.radians(6.0))
 
 
 @njit(cache=True)
@@ -82,10 +86,10 @@ def _fit_band(px, py, use, line, band):
 def wall_line(scan, seg: np.ndarray, zones, span):
     """The wall beside mirror segment ``seg`` (robot frame) as this scan measures it: the
     returns of the zone entries zones.*[span[0]:span[1]] (the beams crossing the segment's
-    line beyond its ends) that lie on a straight line near the segment's (WALL_BAND, then
-    WALL_TOL of their fit, twice). Returns (ok, nx, ny, c): the line n . p = c in the robot
-    frame, ok when WALL_MIN_POINTS of them span WALL_MIN_EXTENT and it turns at most
-    WALL_MAX_TURN from ``seg``."""
+    line beyond its ends) that lie on a straight line near the segment's (within WALL_BAND
+    and the band a yaw error allows, then WALL_TOL of their fit, twice). Returns (ok, nx,
+    ny, c): the line n . p = c in the robot frame, ok when WALL_MIN_POINTS of them span
+    WALL_MIN_EXTENT and it turns at most WALL_MAX_TURN from ``seg``."""
     a0, a1 = span
     r = scan.ranges
     valid = scan.valid
@@ -113,6 +117,16 @@ def wall_line(scan, seg: np.ndarray, zones, span):
         else:
             px[q] = 0.0
             py[q] = 0.0
+    # only the returns within the band of the track's line a yaw error of the prediction
+    # allows (WALL_BAND_NEAR + WALL_BAND_PER_M * range, at most WALL_BAND): a parallel wall
+    # a step nearer beyond the mirror's end, dense near the robot, would pull the fit off
+    # it (at grazing incidence a line 0.1 m off moves a crossing 0.3 m along it)
+    for q in range(m):
+        if use[q]:
+            d = math.sqrt((px[q] - lx) ** 2 + (py[q] - ly) ** 2)
+            band = min(WALL_BAND, WALL_BAND_NEAR + WALL_BAND_PER_M * d)
+            if abs(nx * px[q] + ny * py[q] - line[2]) > band:
+                use[q] = False
     cnt, ext, fx, fy, fc = _fit_band(px, py, use, line, WALL_BAND)
     for _ in range(2):
         if cnt < WALL_MIN_POINTS:
