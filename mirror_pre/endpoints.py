@@ -36,7 +36,10 @@ def robust_end(q: np.ndarray, p: np.ndarray, along, fallback: float, opt) -> flo
     """One end of a track along sign * (tx, ty) (``along``) from its inner (q) and outer (p)
     end observations (x, y, weight), opt: EndOptions; see mirror_pre.tracking.Track.ends.
     f(e) = #(q > e) - #(p < e) is evaluated on the gaps between the distinct sorted values
-    (one merge sweep: f only falls along it)."""
+    (one merge sweep: f only falls along it). Not beyond both the k-th most extreme inner
+    point and every outer one: inner points beyond the k-th extreme are strays unless an
+    outer point lies beyond them too (a lone stray and a lone outer point short of it
+    would otherwise balance half way out)."""
     tx, ty, sign = along
     k, mid_near, w_good, w_rel = opt.k, opt.mid_near, opt.w_good, opt.w_rel
     nq = q.shape[0]
@@ -72,7 +75,7 @@ def robust_end(q: np.ndarray, p: np.ndarray, along, fallback: float, opt) -> flo
         return bound
     ps = pv[:npv]
     sort_small(ps)
-    return _balance(qs, m, ps, npv)
+    return min(_balance(qs, m, ps, npv), max(bound, ps[npv - 1]))
 
 
 @njit(cache=True)
@@ -185,7 +188,7 @@ def robust_end_ordered(inner, outer, along, fallback: float, opt) -> float:
             npv += 1
     if npv == 0:
         return bound
-    return _balance(vq, m, vp, npv)
+    return min(_balance(vq, m, vp, npv), max(bound, vp[npv - 1]))
 
 
 @njit(cache=True)

@@ -509,12 +509,14 @@ def robust_end_ref(q, p, tx, ty, sign, fallback, k, mid_near, w_good, w_rel):
     zero = np.flatnonzero(f == 0)
     below = np.concatenate(([v[0]], v))
     above = np.concatenate((v, [v[-1]]))
+    # not beyond both the k-th inner extreme and every outer point
+    cap = max(bound, ps[-1])
     if zero.size:
-        return 0.5 * (below[zero[0]] + above[zero[-1]])
+        return min(0.5 * (below[zero[0]] + above[zero[-1]]), cap)
     neg = np.flatnonzero(f < 0)
     if neg.size and neg[0] > 0:
-        return below[neg[0]]
-    return v[0]
+        return min(below[neg[0]], cap)
+    return min(v[0], cap)
 
 
 # -- lines between frames (mirror_pre.measurement.line_to_map) ----------------------------

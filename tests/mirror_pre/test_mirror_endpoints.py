@@ -34,6 +34,21 @@ def test_robust_end_balances_inner_and_outer_sightings():
     assert e - 0.05 < only_inner < e + 0.05  # the 3rd most extreme: the stray one is ignored
 
 
+
+def test_a_lone_stray_and_a_lone_outer_point_do_not_balance_half_way_out():
+    """intel_corridor's slice: the inner sightings end at 3.59 but one stray at 3.79, the one
+    outer point at 3.55; the balance alone put the end half way to the stray (3.69, 0.14 m
+    out); the end stays at the k-th inner extreme."""
+    q = np.array([[v, 0.0, 5.0] for v in (3.2, 3.4, 3.5, 3.54, 3.56, 3.57, 3.59, 3.79)])
+    p = np.array([[3.551, 0.0, 2.0]])
+    opt = EndOptions(3, 0.1, 1.0, 0.25)
+    got = robust_end(q, p, (1.0, 0.0, 1.0), 0.0, opt)
+    assert got == pytest.approx(3.57)
+    assert got == pytest.approx(robust_end_ref(q, p, 1.0, 0.0, 1.0, 0.0, 3, 0.1, 1.0, 0.25))
+    # an outer point beyond the stray: the balance holds (between 3.79 and 3.83)
+    p2 = np.array([[3.551, 0.0, 2.0], [3.83, 0.0, 2.0]])
+    assert robust_end(q, p2, (1.0, 0.0, 1.0), 0.0, opt) > 3.6
+
 def test_robust_end_and_its_kept_sorted_version_match_the_reference():
     rng = np.random.default_rng(3)
     keep = 40
