@@ -7,28 +7,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-
-from mcl.jobs.diagnose_sim import diagnose_sim
-
-REPO = Path(__file__).resolve().parents[2]
-MAP = REPO / "maps" / "control.yaml"
-
-
-def against(real: dict, sim: dict, out: Path, **kw) -> dict:
-    """diagnose_sim of two fixture recordings, reusing their own diagnoses."""
-    kw.setdefault("fits", (real["doc"], sim["doc"]))
-    return diagnose_sim(real["sim"] / "recording", MAP, out, sim["sim"] / "recording",
-                        poses=real["sim"] / "truth.tum", sim_poses=sim["sim"] / "truth.tum",
-                        **kw)
-
-
-def by_effect(doc: dict) -> dict:
-    return {f["effect"]: f for f in doc["findings"]}
+from test_diagnosis_against import MAP, against, by_effect  # the shared helpers
 
 
 @pytest.fixture(scope="module")
