@@ -57,7 +57,6 @@ from mcl.jobs.simulate import simulate  # noqa: E402
 from mcl.kidnap import kidnap_metrics, splice  # noqa: E402
 from mcl.localizer import Localizer  # noqa: E402
 from mcl.maps import load_map  # noqa: E402
-from mcl.trajectory import associate  # noqa: E402
 from mcl.types import Pose2D  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
@@ -91,13 +90,11 @@ class Source:
 
 
 def _match(stamps: np.ndarray, ref, max_dt: float = 0.02) -> np.ndarray:
-    """The reference pose of each frame, NaN where none: one to one by stamp
-    (mcl.trajectory.associate, as `mcl evaluate` scores), so that of a burst of scans stamped
-    1 ms apart (intel) only the scan the reference belongs to gets it."""
     out = np.full((len(stamps), 3), np.nan)
-    order = np.argsort(stamps, kind="stable")
-    ia, ib = associate(stamps[order], ref.stamps, max_dt)
-    out[order[ia]] = ref.poses[ib]
+    i = np.clip(np.searchsorted(ref.stamps, stamps), 1, len(ref.stamps) - 1)
+    for cand in (i - 1, i):
+        ok = np.abs(ref.stamps[cand] - stamps) <= max_dt
+        out[ok] = ref.poses[cand[ok]]
     return out
 
 
