@@ -373,8 +373,13 @@ def test_wire_every_published_type_reads_in_rosbags(replay):
         _same(msg, theirs, key)
         assert bytes(ts.serialize_cdr(theirs, typename)) == raw, key
     # the health report: the localizer's status and the node's counters
-    h = json.loads(got["health"][-1].data)
-    assert h["status"] in ("ok", "uncertain", "lost") and h["scans_processed"] > 100
+    # (the counter grows over the run; the last report received may predate the last scans
+    # when the machine is loaded: 93 of the replay's scans once in CI, so no fixed count)
+    hs = [json.loads(x.data) for x in got["health"]]
+    h = hs[-1]
+    counts = [x["scans_processed"] for x in hs]
+    assert h["status"] in ("ok", "uncertain", "lost") and counts[-1] > 0
+    assert counts == sorted(counts) and counts[-1] <= len(replay["ref"].stamps) + 1
     diag = got["diag"][-1]
     assert [s.name for s in diag.status] == ["amcl: localization", "amcl: input"]
     # the inputs the player sends read back in rosbags too (scan, tf, odom)
